@@ -1,0 +1,173 @@
+"""``rlrn-data build``: plan jobs, run them on worker processes, publish the dataset.
+
+One SUMO per process (libsumo's rule): ``workers`` processes each run whole jobs. Jobs are
+independent and seeded, so the content does not depend on the number of workers or their order.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from .card import write_card
+from .collector import Job, plan_jobs, run_job
+from .config import DatasetConfig
+from .errors import RlrnDataError
+from .scenario import resolve_scenario
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, prepare_resume, sha256_file,
+                     versions, write_manifest)
+
+
+def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q) -> dict:
+    """Run one job and publish its shards; on any failure publish nothing of it."""
+    writer = JobWriter(out, cfg, job.name, job.split)
+    last = [time.perf_counter(), 0]
+
+    def progress(n: int) -> None:
+        last[1] += n
+        now = time.perf_counter()
+        if progress_q is not None and (now - last[0] > 0.2):
+            progress_q.put(last[1])
+            last[0], last[1] = now, 0
+
+    try:
+        stats = run_job(job, cfg, writer.write, progress)
+    except BaseException:
+        writer.discard()
+        raise
+    if progress_q is not None and last[1]:
+        progress_q.put(last[1])
+    d = asdict(stats)
+    d.pop("wall_time")
+    d.update(split=job.split, seed=job.seed)
+    return writer.publish(d) | {"wall_time": stats.wall_time}
+
+
+_Q = None
+
+
+def _init_worker(q) -> None:
+    global _Q
+    _Q = q
+
+
+def _pool_job(args):
+    job, cfg, out = args
+    try:
+        return "ok", _job_main(job, cfg, out, _Q)
+    except RlrnDataError as e:
+        return "error", str(e)
+
+
+def default_workers() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = None, progress: bool = True,
+                  log=None) -> dict:
+    """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest."""
+    out = Path(out)
+    log = log or (lambda msg: print(msg, file=sys.stderr))
+    scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
+    check_out_dir(out)
+    with build_lock(out):
+        done = prepare_resume(out, cfg, log)
+        jobs = [j for j in plan_jobs(cfg) if j.name not in done]
+        if done:
+            log(f"rlrn-data: resuming: {len(done)} finished job(s) kept, {len(jobs)} to run")
+        check_disk_space(out, cfg, jobs)
+        workers = max(1, min(workers or default_workers(), max(len(jobs), 1)))
+        records = dict(done)
+        t0 = time.perf_counter()
+        total = sum(j.total for j in jobs)
+        bar = _progress_bar(total, progress)
+        try:
+            if workers == 1:
+                q = _ListQueue(bar)
+                for job in jobs:
+                    rec = _job_main(job, cfg, out, q)
+                    records[job.name] = rec
+            else:
+                ctx = mp.get_context("spawn")
+                pq = ctx.Queue()
+                with ctx.Pool(workers, initializer=_init_worker, initargs=(pq,)) as pool:
+                    pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
+                    results = _drain(pending, pq, bar, len(jobs))
+                for status, payload in results:
+                    if status == "error":
+                        raise RlrnDataError(payload)
+                    records[payload["job"]] = payload
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - t0
+        for rec in records.values():
+            rec.pop("wall_time", None)
+        extra = {
+            "scenario": scenario.describe() | {"net_sha256": sha256_file(scenario.net_file)},
+            "versions": versions(),
+        }
+        ordered = [records[j.name] for j in plan_jobs(cfg)]
+        write_card(out, cfg, ordered, extra)
+        manifest = write_manifest(out, cfg, ordered, extra)
+        if total:
+            log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, "
+                f"{workers} worker(s)) -> {out}")
+        return manifest
+
+
+class _ListQueue:
+    """In-process stand-in for the progress queue."""
+
+    def __init__(self, bar):
+        self.bar = bar
+
+    def put(self, n: int) -> None:
+        if self.bar is not None:
+            self.bar.update(n)
+
+
+def _drain(pending, pq, bar, n_jobs):
+    results = []
+    it = iter(pending)
+    import threading
+
+    done = threading.Event()
+    box: list = []
+
+    def consume():
+        try:
+            for r in it:
+                box.append(r)
+        except BaseException as e:  # surfaced below
+            box.append(("crash", e))
+        done.set()
+
+    t = threading.Thread(target=consume, daemon=True)
+    t.start()
+    while not done.is_set() or not pq.empty():
+        try:
+            n = pq.get(timeout=0.1)
+            if bar is not None:
+                bar.update(n)
+        except queue.Empty:
+            pass
+    t.join()
+    for r in box:
+        if r[0] == "crash":
+            raise r[1]
+        results.append(r)
+    return results
+
+
+def _progress_bar(total: int, enabled: bool):
+    if not enabled or total == 0:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="samples", desc="collect", smoothing=0.1, file=sys.stderr)

@@ -1,0 +1,139 @@
+"""``rlrn-data``: build, validate, inspect and show rlrn ghost-vehicle datasets.
+
+The CLI only parses arguments, builds objects and calls library functions. Every user error is one
+line on stderr (``rlrn-data: error: ...``) and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from .errors import RlrnDataError
+
+EPILOG = """examples:
+  rlrn-data build --preset tiny --out data/tiny
+  rlrn-data build --preset default --out data/default --workers 2 --set sampling.obs_range=50
+  rlrn-data validate data/tiny
+  rlrn-data info data/tiny
+  rlrn-data show data/tiny --out sample.png [--sample SAMPLE_ID]
+  rlrn-data presets                       # list presets; --dump NAME prints one as JSON
+"""
+
+
+def _parse_value(text: str):
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _parse_sets(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise RlrnDataError(f"--set {item!r}: expected KEY=VALUE, e.g. sampling.obs_range=50")
+        out[key.strip()] = _parse_value(value)
+    return out
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="rlrn-data", description=__doc__.split("\n\n")[0],
+                                epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    b = sub.add_parser("build", help="simulate SUMO and write a dataset (resumes an interrupted build)",
+                       description="Simulate SUMO, inject ghosts, rasterise BEVs and write Parquet shards "
+                                   "with a manifest. Re-running the same command resumes an interrupted build.")
+    b.add_argument("--preset", default="default", help="tiny | default | paper (default: default)")
+    b.add_argument("--out", required=True, help="dataset folder to write (created if missing)")
+    b.add_argument("--config", help="JSON file of settings layered over the preset (a partial config)")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one setting, e.g. --set ghosts.speed_sigma=2 (repeatable; JSON values)")
+    b.add_argument("--scenario", help="registered scenario name or a SUMO scenario folder (sets sim.scenario)")
+    b.add_argument("--workers", type=int, default=None, help="worker processes, one SUMO each (default: all cores)")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
+                       description="Check schema, sha256, counts, value ranges, NaN/inf and ghost labels. "
+                                   "Exit 0 if valid; otherwise one line naming the shard and the problem, exit 2.")
+    v.add_argument("root", help="dataset folder")
+    v.add_argument("--no-hash", action="store_true", help="skip the sha256 check (faster)")
+
+    i = sub.add_parser("info", help="counts per split x N_v x N_g and label statistics")
+    i.add_argument("root", help="dataset folder")
+    i.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    s = sub.add_parser("show", help="draw one sample's c_i images and histories into a PNG")
+    s.add_argument("root", help="dataset folder")
+    s.add_argument("--sample", default=None, help="sample_id (default: the first sample with the most ghosts)")
+    s.add_argument("--out", required=True, help="PNG file to write")
+
+    pr = sub.add_parser("presets", help="list the presets, or dump one as JSON")
+    pr.add_argument("--dump", metavar="NAME", help="print this preset's full config as JSON")
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.command == "build":
+        from pathlib import Path
+
+        from .build import build_dataset
+        from .config import load_config
+
+        overrides = _parse_sets(args.set)
+        if args.scenario:
+            overrides["sim.scenario"] = args.scenario
+        if args.workers is not None and args.workers < 1:
+            raise RlrnDataError(f"--workers {args.workers}: must be >= 1")
+        cfg = load_config(args.preset, args.config, overrides)
+        m = build_dataset(cfg, Path(args.out), workers=args.workers, progress=not args.no_progress)
+        print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}; "
+              f"collisions {m['collisions']}, teleports {m['teleports']}")
+    elif args.command == "validate":
+        from .validate import validate_dataset
+
+        r = validate_dataset(args.root, check_hashes=not args.no_hash)
+        print(f"{r['root']}: valid ({r['shards']} shards, {r['rows']} rows)")
+    elif args.command == "info":
+        from .inspect import dataset_info, format_info
+
+        info = dataset_info(args.root)
+        print(json.dumps(info, indent=2) if args.json else format_info(info))
+    elif args.command == "show":
+        from .inspect import show_sample
+
+        sid = show_sample(args.root, args.out, args.sample)
+        print(f"wrote {args.out} (sample {sid})")
+    elif args.command == "presets":
+        from .config import PRESETS, get_preset
+
+        if args.dump:
+            print(json.dumps(get_preset(args.dump).to_dict(), indent=2))
+        else:
+            for name, cfg in PRESETS.items():
+                total = sum(len(s.partitions) * s.samples_per_partition for s in cfg.splits)
+                print(f"{name:<8} scenario {cfg.sim.scenario:<8} {total:>7} samples  "
+                      + "; ".join(f"{s.name}: N_v {list(s.n_normal)} x N_g {list(s.n_ghost)} x "
+                                  f"{s.samples_per_partition}" for s in cfg.splits))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except RlrnDataError as e:
+        print(f"rlrn-data: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("rlrn-data: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,447 @@
+"""Settings of the dataset generator: one frozen dataclass per component, presets as named instances.
+
+Units are in brackets in each field's comment. ``DatasetConfig.from_dict`` rejects unknown keys
+(listing the valid ones) and every ``__post_init__`` checks ranges, so a bad setting fails before a
+simulation starts. Configs are plain data: they round-trip through JSON (``to_dict``/``from_dict``)
+and are never executed.
+
+Coordinate conventions used throughout ``rlrn_data`` (the paper's, Section III):
+
+* ego frame at the sample time t: origin at the ego's centre, ``x`` lateral (positive to the ego's
+  right), ``y`` longitudinal (positive ahead);
+* headings ``theta`` in radians relative to the ego's heading at t, positive counter-clockwise
+  (to the left), wrapped to (-pi, pi];
+* velocities ``vx, vy`` are each vehicle's ground velocity expressed in the ego frame at t (a
+  rotation, no subtraction), so the ego's own history keeps its speed; subtract the ego's ``vy`` for
+  velocities relative to the ego. The paper says "relative velocity" without fixing which.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+from .errors import ConfigError
+
+PLACEMENTS = ("uniform", "lane", "ahead")
+GHOST_KINDS = ("phantom", "displaced")
+SPLITS = ("train", "eval")
+MAX_AGENTS = 16  # ego + normal + ghosts, a hard cap for the dense attention of the trainer
+
+
+def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
+    if not cond:
+        raise ConfigError(f"{what} = {value!r} is out of range (allowed: {allowed})")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """How SUMO is run."""
+
+    scenario: str = "highway"  # registered scenario name or a folder holding one .sumocfg
+    step_length: float = 0.1  # [s] SUMO step
+    warmup: float = 60.0  # [s] simulated before the first sample (and until every vehicle is inserted)
+    max_sim_time: float = 7200.0  # [s] a job gives up (and says so) if its quota is not met by then
+    ego_vtypes: tuple[str, ...] = ("behaviour",)  # vType ids whose vehicles serve as egos
+    lanechange_duration: float = 3.0  # [s] SUMO --lanechange.duration: continuous lane changes
+
+    def __post_init__(self) -> None:
+        _check(0.01 <= self.step_length <= 1.0, "sim.step_length", self.step_length, "0.01..1 s")
+        _check(self.warmup >= 0, "sim.warmup", self.warmup, ">= 0 s")
+        _check(self.max_sim_time > self.warmup, "sim.max_sim_time", self.max_sim_time, "> sim.warmup")
+        _check(len(self.ego_vtypes) > 0, "sim.ego_vtypes", self.ego_vtypes, "at least one vType id")
+        _check(self.lanechange_duration > 0, "sim.lanechange_duration", self.lanechange_duration, "> 0 s")
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """What a scene is: which neighbours, how long a history, how far the route looks."""
+
+    history_len: int = 8  # h [states] per agent, the paper's h = 8
+    history_interval: float = 0.2  # [s] between two recorded states (a multiple of sim.step_length)
+    sample_interval: float = 1.0  # [s] between two scenes of the same ego
+    obs_range: float = 40.0  # R [m] neighbours (and ghosts) lie within this distance of the ego
+    route_points: int = 8  # waypoints of the planned path (the paper's eight)
+    route_spacing: float = 5.0  # [m] arc length between route waypoints, the first one spacing ahead
+
+    def __post_init__(self) -> None:
+        _check(self.history_len >= 2, "sampling.history_len", self.history_len, ">= 2")
+        _check(self.history_len <= 64, "sampling.history_len", self.history_len, "<= 64")
+        _check(self.history_interval > 0, "sampling.history_interval", self.history_interval, "> 0 s")
+        _check(self.sample_interval > 0, "sampling.sample_interval", self.sample_interval, "> 0 s")
+        _check(0 < self.obs_range <= 500, "sampling.obs_range", self.obs_range, "0 < R <= 500 m")
+        _check(self.route_points >= 1, "sampling.route_points", self.route_points, ">= 1")
+        _check(self.route_spacing > 0, "sampling.route_spacing", self.route_spacing, "> 0 m")
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """The vehicle model that turns recorded kinematics into steer/throttle/brake labels.
+
+    Defaults follow CARLA's default car (Tesla Model 3 physics: wheelbase 2.875 m, front wheels
+    70 deg at full lock) so the labels live on CARLA's scale; throttle 1 means the vehicle's
+    maximum drive force ``mass * max_drive_accel``, brake 1 its maximum braking force
+    ``mass * max_brake_decel`` (SUMO's passenger-car accel/decel defaults).
+    """
+
+    wheelbase: float = 2.875  # [m]
+    max_steer_angle: float = 70.0  # [deg] front-wheel angle at steer = +-1
+    min_steer_speed: float = 1.0  # [m/s] below this the yaw rate does not define a steering angle
+    mass: float = 1850.0  # [kg]
+    drag_area: float = 0.51  # [m^2] drag coefficient times frontal area (c_d * A)
+    air_density: float = 1.225  # [kg/m^3]
+    rolling_resistance: float = 0.011  # [-] rolling resistance coefficient c_rr
+    gravity: float = 9.81  # [m/s^2]
+    max_drive_accel: float = 2.6  # [m/s^2] drive force at throttle 1, per unit mass
+    max_brake_decel: float = 4.5  # [m/s^2] brake force at brake 1, per unit mass
+
+    def __post_init__(self) -> None:
+        for name in ("wheelbase", "mass", "max_drive_accel", "max_brake_decel", "gravity"):
+            v = getattr(self, name)
+            _check(v > 0, f"labels.{name}", v, "> 0")
+        _check(0 < self.max_steer_angle < 90, "labels.max_steer_angle", self.max_steer_angle, "0..90 deg")
+        for name in ("drag_area", "air_density", "rolling_resistance", "min_steer_speed"):
+            v = getattr(self, name)
+            _check(v >= 0, f"labels.{name}", v, ">= 0")
+
+
+@dataclass(frozen=True)
+class GhostConfig:
+    """How ghosts are sampled (paper V-A: Gaussian speed and heading around the scene averages).
+
+    ``placements`` and ``kinds`` are (name, weight) mixes; each ghost draws one of each.
+    The averages are taken over the real vehicles (ego included) within ``context_range`` of the
+    ego: on a loop a global average heading means nothing, so the local one is used.
+    """
+
+    max_ghosts: int = 2  # [ghosts] the largest n_ghost any split may ask for
+    speed_sigma: float = 3.0  # [m/s] std of a ghost's speed around the local mean speed
+    heading_sigma: float = 15.0  # [deg] std of a ghost's heading around the local mean heading
+    context_range: float = 40.0  # [m] real vehicles within this distance define the averages
+    accel_sigma: float = 1.0  # [m/s^2] std of the constant acceleration of a ghost's own history
+    yaw_rate_sigma: float = 0.1  # [rad/s] std of the constant yaw rate of a ghost's own history
+    min_distance: float = 5.0  # [m] no ghost closer than this to the ego centre
+    ahead_decel: float = 4.5  # [m/s^2] `ahead` ghosts lie within the ego's braking distance v^2/(2a)
+    lane_heading_sigma: float = 3.0  # [deg] heading noise of `lane` and `ahead` ghosts around the lane
+    placements: tuple[tuple[str, float], ...] = (("uniform", 1.0),)
+    kinds: tuple[tuple[str, float], ...] = (("phantom", 1.0),)
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.max_ghosts <= 8, "ghosts.max_ghosts", self.max_ghosts, "0..8")
+        for name in ("speed_sigma", "heading_sigma", "accel_sigma", "yaw_rate_sigma",
+                     "min_distance", "lane_heading_sigma"):
+            v = getattr(self, name)
+            _check(v >= 0, f"ghosts.{name}", v, ">= 0")
+        _check(self.context_range > 0, "ghosts.context_range", self.context_range, "> 0 m")
+        _check(self.ahead_decel > 0, "ghosts.ahead_decel", self.ahead_decel, "> 0 m/s^2")
+        _check_mix("ghosts.placements", self.placements, PLACEMENTS)
+        _check_mix("ghosts.kinds", self.kinds, GHOST_KINDS)
+
+
+def _check_mix(what: str, mix: tuple[tuple[str, float], ...], allowed: tuple[str, ...]) -> None:
+    _check(len(mix) > 0, what, mix, f"a non-empty list of [name, weight] with names in {list(allowed)}")
+    for item in mix:
+        _check(len(item) == 2, what, item, "[name, weight] pairs")
+        name, weight = item
+        _check(name in allowed, what, name, ", ".join(allowed))
+        _check(float(weight) >= 0, f"{what} weight of {name}", weight, ">= 0")
+    _check(sum(float(w) for _, w in mix) > 0, f"{what} weights", mix, "a positive sum")
+
+
+@dataclass(frozen=True)
+class RasterConfig:
+    """The ego-centred BEV c_i: ego at the centre, heading up."""
+
+    size: int = 64  # [px] height = width
+    meters_per_pixel: float = 1.25  # [m/px] default: 64 px cover +-40 m, the observation range
+    vehicle_length: float = 4.6  # [m] footprint drawn for every vehicle (SUMO's length if known)
+    vehicle_width: float = 1.9  # [m]
+    trajectory_thickness: int = 1  # [px] of the red history line of agent i in c_i
+
+    def __post_init__(self) -> None:
+        _check(self.size >= 16, "raster.size", self.size, ">= 16 px")
+        _check(self.size <= 1024, "raster.size", self.size, "<= 1024 px")
+        _check(self.meters_per_pixel > 0, "raster.meters_per_pixel", self.meters_per_pixel, "> 0 m/px")
+        _check(self.vehicle_length > 0, "raster.vehicle_length", self.vehicle_length, "> 0 m")
+        _check(self.vehicle_width > 0, "raster.vehicle_width", self.vehicle_width, "> 0 m")
+        _check(1 <= self.trajectory_thickness <= 8, "raster.trajectory_thickness",
+               self.trajectory_thickness, "1..8 px")
+
+
+@dataclass(frozen=True)
+class SplitConfig:
+    """One split: which SUMO seeds make it and how many samples each (n_normal, n_ghost) gets."""
+
+    name: str = "train"  # train | eval
+    seeds: tuple[int, ...] = (1,)  # one SUMO run (a job) per seed; disjoint across splits
+    n_normal: tuple[int, ...] = (3,)  # N_v values, one partition each
+    n_ghost: tuple[int, ...] = (0, 1, 2)  # N_g values, one partition each
+    samples_per_partition: int = 100  # [samples] per (n_normal, n_ghost) partition
+
+    def __post_init__(self) -> None:
+        _check(self.name in SPLITS, "split.name", self.name, ", ".join(SPLITS))
+        _check(len(self.seeds) > 0, f"splits.{self.name}.seeds", self.seeds, "at least one seed")
+        _check(len(set(self.seeds)) == len(self.seeds), f"splits.{self.name}.seeds", self.seeds,
+               "distinct seeds")
+        for s in self.seeds:
+            _check(isinstance(s, int) and 0 <= s < 2**31, f"splits.{self.name}.seeds", s, "0..2^31-1")
+        _check(len(self.n_normal) > 0, f"splits.{self.name}.n_normal", self.n_normal, "non-empty")
+        _check(len(self.n_ghost) > 0, f"splits.{self.name}.n_ghost", self.n_ghost, "non-empty")
+        for k in self.n_normal:
+            _check(1 <= k <= 12, f"splits.{self.name}.n_normal", k, "1..12")
+        _check(self.samples_per_partition >= 1, f"splits.{self.name}.samples_per_partition",
+               self.samples_per_partition, ">= 1")
+
+    @property
+    def partitions(self) -> list[tuple[int, int]]:
+        """All (n_normal, n_ghost) pairs of this split, sorted."""
+        return sorted((k, g) for k in set(self.n_normal) for g in set(self.n_ghost))
+
+
+@dataclass(frozen=True)
+class DatasetConfig:
+    """Everything that changes a dataset's content; its hash names the dataset."""
+
+    name: str = "default"
+    sim: SimConfig = field(default_factory=SimConfig)
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    labels: LabelConfig = field(default_factory=LabelConfig)
+    ghosts: GhostConfig = field(default_factory=GhostConfig)
+    raster: RasterConfig = field(default_factory=RasterConfig)
+    splits: tuple[SplitConfig, ...] = (SplitConfig(),)
+    shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
+
+    def __post_init__(self) -> None:
+        names = [s.name for s in self.splits]
+        _check(len(names) == len(set(names)), "splits", names, "each split name once")
+        seen: dict[int, str] = {}
+        for s in self.splits:
+            for seed in s.seeds:
+                _check(seed not in seen, f"splits.{s.name}.seeds", seed,
+                       f"seeds disjoint from split {seen.get(seed)!r} (adjacent steps are near-duplicates)")
+                seen[seed] = s.name
+            for g in s.n_ghost:
+                _check(0 <= g <= self.ghosts.max_ghosts, f"splits.{s.name}.n_ghost", g,
+                       f"0..ghosts.max_ghosts = {self.ghosts.max_ghosts}")
+            for k in s.n_normal:
+                for g in s.n_ghost:
+                    _check(1 + k + g <= MAX_AGENTS, f"splits.{s.name}: 1 + n_normal + n_ghost",
+                           1 + k + g, f"<= {MAX_AGENTS}")
+        steps = self.sampling.history_interval / self.sim.step_length
+        _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.history_interval",
+               self.sampling.history_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
+        steps = self.sampling.sample_interval / self.sim.step_length
+        _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.sample_interval",
+               self.sampling.sample_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
+        _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
+
+    # -- derived quantities ---------------------------------------------------------------
+    @property
+    def history_stride(self) -> int:
+        """SUMO steps between two recorded history states."""
+        return int(round(self.sampling.history_interval / self.sim.step_length))
+
+    @property
+    def sample_stride(self) -> int:
+        """SUMO steps between two scenes of one ego."""
+        return int(round(self.sampling.sample_interval / self.sim.step_length))
+
+    def split(self, name: str) -> SplitConfig:
+        for s in self.splits:
+            if s.name == name:
+                return s
+        raise ConfigError(f"split {name!r} is not in this dataset (has: {', '.join(s.name for s in self.splits)})")
+
+    # -- (de)serialisation ----------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return _to_jsonable(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "DatasetConfig":
+        return _from_dict(cls, data, "config")
+
+    def fingerprint(self) -> str:
+        """sha256 (16 hex digits) of the canonical JSON of every content-changing setting."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+        return hashlib.sha256(blob).hexdigest()[:16]
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "DatasetConfig":
+        """A copy with dotted keys replaced, e.g. ``{"sampling.obs_range": 50}``."""
+        data = self.to_dict()
+        for dotted, value in overrides.items():
+            node: Any = data
+            parts = dotted.split(".")
+            for i, part in enumerate(parts[:-1]):
+                if part == "splits" and i == 0 and len(parts) >= 3:
+                    # splits.<name>.<field>
+                    matches = [s for s in node["splits"] if s["name"] == parts[1]]
+                    if not matches:
+                        raise ConfigError(f"unknown split {parts[1]!r} in {dotted!r} "
+                                          f"(valid: {', '.join(s['name'] for s in node['splits'])})")
+                    node = matches[0]
+                    parts = ["splits", *parts[2:]]
+                    break
+                if not isinstance(node, dict) or part not in node:
+                    valid = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
+                    raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
+                node = node[part]
+            key = parts[-1]
+            if not isinstance(node, dict) or key not in node:
+                valid = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
+                raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
+            node[key] = value
+        return DatasetConfig.from_dict(data)
+
+
+def _to_jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_to_jsonable(v) for v in x]
+    return x
+
+
+def _to_tuple(x: Any) -> Any:
+    if isinstance(x, (list, tuple)):
+        return tuple(_to_tuple(v) for v in x)
+    return x
+
+
+def _from_dict(cls: type, data: Any, where: str) -> Any:
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where} must be a JSON object, got {type(data).__name__}")
+    valid = {f.name: f for f in fields(cls)}
+    unknown = sorted(set(data) - set(valid))
+    if unknown:
+        raise ConfigError(f"unknown setting {where}.{unknown[0]} (valid: {', '.join(valid)})")
+    kwargs: dict[str, Any] = {}
+    nested = {"sim": SimConfig, "sampling": SamplingConfig, "labels": LabelConfig,
+              "ghosts": GhostConfig, "raster": RasterConfig}
+    for name, value in data.items():
+        if cls is DatasetConfig and name in nested:
+            kwargs[name] = _from_dict(nested[name], value, f"{where}.{name}")
+        elif cls is DatasetConfig and name == "splits":
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"{where}.splits must be a list of split objects")
+            kwargs[name] = tuple(_from_dict(SplitConfig, s, f"{where}.splits[{i}]") for i, s in enumerate(value))
+        else:
+            kwargs[name] = _coerce(valid[name], value, f"{where}.{name}")
+    try:
+        return cls(**kwargs)
+    except TypeError as e:  # pragma: no cover - guarded by the unknown-key check
+        raise ConfigError(f"{where}: {e}") from None
+
+
+def _coerce(f: dataclasses.Field, value: Any, where: str) -> Any:
+    """Check a JSON value against the field's type and turn lists into tuples."""
+    default = f.default if f.default is not dataclasses.MISSING else None
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r} must be true or false")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"{where} = {value!r} must be an integer")
+        return value
+    if isinstance(default, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{where} = {value!r} must be a finite number")
+        return float(value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} = {value!r} must be a string")
+        return value
+    if isinstance(default, tuple) or isinstance(value, (list, tuple)):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} = {value!r} must be a list")
+        return _to_tuple(value)
+    return value
+
+
+# -- presets ----------------------------------------------------------------------------------
+
+_MIXED_PLACEMENTS = (("uniform", 0.4), ("lane", 0.3), ("ahead", 0.3))
+_MIXED_KINDS = (("phantom", 0.8), ("displaced", 0.2))
+
+PRESETS: dict[str, DatasetConfig] = {
+    # seconds: the test fixture scenario, every placement and kind exercised
+    "tiny": DatasetConfig(
+        name="tiny",
+        sim=SimConfig(scenario="tiny", warmup=20.0, max_sim_time=600.0),
+        raster=RasterConfig(size=32, meters_per_pixel=2.5),
+        ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
+        splits=(
+            SplitConfig("train", seeds=(1,), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=24),
+            SplitConfig("eval", seeds=(1001,), n_normal=(1, 3), n_ghost=(0, 1, 2), samples_per_partition=8),
+        ),
+        shard_rows=16,
+    ),
+    # the demo: thousands of samples, a mix of placements that includes `ahead`
+    "default": DatasetConfig(
+        name="default",
+        ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
+        splits=(
+            SplitConfig("train", seeds=(1, 2), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=2000),
+            SplitConfig("eval", seeds=(1001,), n_normal=(1, 2, 3, 4, 5, 6), n_ghost=(0, 1, 2),
+                        samples_per_partition=200),
+        ),
+    ),
+    # the paper, V-A: train N_v = 3 x N_g in {0,1,2}, 8,000 each; eval N_v 1..6 x N_g 0..2, 1,000 each
+    "paper": DatasetConfig(
+        name="paper",
+        splits=(
+            SplitConfig("train", seeds=tuple(range(1, 9)), n_normal=(3,), n_ghost=(0, 1, 2),
+                        samples_per_partition=8000),
+            SplitConfig("eval", seeds=(1001, 1002, 1003, 1004), n_normal=(1, 2, 3, 4, 5, 6),
+                        n_ghost=(0, 1, 2), samples_per_partition=1000),
+        ),
+    ),
+}
+
+
+def get_preset(name: str) -> DatasetConfig:
+    """The named preset; an unknown name lists the known ones."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
+
+
+def load_config(preset: str = "default", config_file: str | None = None,
+                overrides: Mapping[str, Any] | None = None) -> DatasetConfig:
+    """Preset, then a JSON file of settings on top (a partial config), then dotted overrides."""
+    cfg = get_preset(preset)
+    if config_file is not None:
+        try:
+            with open(config_file, encoding="utf-8") as fh:
+                data = json.load(fh)
+        except OSError as e:
+            raise ConfigError(f"{config_file}: cannot read config ({e.strerror})") from None
+        except json.JSONDecodeError as e:
+            raise ConfigError(f"{config_file}: not valid JSON ({e.msg} at line {e.lineno})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{config_file}: must hold a JSON object")
+        flat = _flatten(data)
+        cfg = cfg.with_overrides(flat)
+    if overrides:
+        cfg = cfg.with_overrides(overrides)
+    return cfg
+
+
+def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and k != "splits" and not prefix.startswith("splits"):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out

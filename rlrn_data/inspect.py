@@ -1,0 +1,161 @@
+"""``rlrn-data info`` (counts and label statistics) and ``rlrn-data show`` (one sample as a PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from .errors import DatasetError
+from .reader import _flat, open_dataset
+
+LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
+
+
+def dataset_info(root: str | Path) -> dict:
+    """Counts per split x N_v x N_g, label statistics per split, ghost mixes and incidents."""
+    ds = open_dataset(root)
+    counts: dict[str, dict[str, int]] = {}
+    for s in ds.shards:
+        counts.setdefault(s["split"], {})
+        key = f"n_normal={s['n_normal']} n_ghost={s['n_ghost']}"
+        counts[s["split"]][key] = counts[s["split"]].get(key, 0) + s["rows"]
+    stats: dict[str, dict[str, dict[str, float]]] = {}
+    ghosts: dict[str, dict[str, int]] = {}
+    commands: dict[str, dict[str, int]] = {}
+    for split in counts:
+        cols = {c: [] for c in LABELS}
+        kinds: dict[str, int] = {}
+        cmd: dict[str, int] = {}
+        for s in ds.select(split):
+            t = pq.read_table(ds.root / s["path"], columns=[*LABELS, "agent_ghost_kind",
+                                                            "agent_ghost_placement", "route_command"])
+            for c in LABELS:
+                cols[c].append(t.column(c).to_numpy())
+            for c in ("agent_ghost_kind", "agent_ghost_placement"):
+                flat = _flat(t.column(c).combine_chunks())
+                vc = pc.value_counts(flat).to_pylist()
+                for item in vc:
+                    if item["values"]:
+                        kinds[item["values"]] = kinds.get(item["values"], 0) + item["counts"]
+            for item in pc.value_counts(t.column("route_command").combine_chunks()).to_pylist():
+                name = ("keep_lane", "change_left", "change_right")[item["values"]]
+                cmd[name] = cmd.get(name, 0) + item["counts"]
+        stats[split] = {}
+        for c, parts in cols.items():
+            v = np.concatenate(parts).astype(np.float64)
+            stats[split][c] = {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
+                               "max": float(v.max()), "nonzero": float((v != 0).mean())}
+        ghosts[split] = dict(sorted(kinds.items()))
+        commands[split] = dict(sorted(cmd.items()))
+    m = ds.manifest
+    return {"root": str(ds.root), "fingerprint": ds.fingerprint, "name": ds.config.name,
+            "rows": counts, "labels": stats, "ghost_kinds_and_placements": ghosts,
+            "route_commands": commands, "collisions": m.get("collisions"), "teleports": m.get("teleports")}
+
+
+def format_info(info: dict) -> str:
+    lines = [f"dataset {info['name']} at {info['root']} (fingerprint {info['fingerprint']})",
+             f"collisions {info['collisions']}, teleports {info['teleports']}"]
+    for split, parts in info["rows"].items():
+        lines.append(f"{split}: {sum(parts.values())} rows")
+        for key, n in sorted(parts.items()):
+            lines.append(f"  {key}: {n}")
+        lines.append(f"  {'label':<13}{'mean':>9}{'std':>9}{'min':>9}{'max':>9}{'nonzero':>9}")
+        for c, st in info["labels"][split].items():
+            lines.append(f"  {c:<13}{st['mean']:9.4f}{st['std']:9.4f}{st['min']:9.4f}{st['max']:9.4f}"
+                         f"{st['nonzero']:9.3f}")
+        lines.append(f"  ghosts: {info['ghost_kinds_and_placements'][split]}")
+        lines.append(f"  route commands: {info['route_commands'][split]}")
+    return "\n".join(lines)
+
+
+def _find_sample(ds, sample_id: str | None) -> dict:
+    """The row of ``sample_id``; by default the first row of the shard with the most ghosts."""
+    if sample_id is None:
+        shard = sorted(ds.shards, key=lambda s: (-s["n_ghost"], s["split"], s["path"]))[0]
+        return pq.read_table(ds.root / shard["path"]).slice(0, 1).to_pylist()[0]
+    for s in ds.shards:
+        ids = pq.read_table(ds.root / s["path"], columns=["sample_id"]).column("sample_id")
+        idx = pc.index(ids, sample_id).as_py()
+        if idx >= 0:
+            return pq.read_table(ds.root / s["path"]).slice(idx, 1).to_pylist()[0]
+    raise DatasetError(f"{ds.root}: no sample with sample_id {sample_id!r}")
+
+
+def render_sample(row: dict, size: int, scale: int = 3) -> np.ndarray:
+    """A grid of the c_i images (ghosts framed in red) beside a top-down plot of the histories (RGB)."""
+    n = row["n_agents"]
+    bev = np.frombuffer(row["bev"], np.uint8).reshape(n, size, size, 3)
+    is_ghost = row["agent_is_ghost"]
+    tile = size * scale
+    cols = min(n, 4)
+    rows = (n + cols - 1) // cols
+    pad, caption = 6, 18
+    grid = np.full((rows * (tile + caption + pad) + pad, cols * (tile + pad) + pad, 3), 255, np.uint8)
+    for i in range(n):
+        r, c = divmod(i, cols)
+        y0 = pad + r * (tile + caption + pad) + caption
+        x0 = pad + c * (tile + pad)
+        img = cv2.resize(bev[i], (tile, tile), interpolation=cv2.INTER_NEAREST)
+        grid[y0:y0 + tile, x0:x0 + tile] = img
+        label = "ego" if i == 0 else (f"{i}: GHOST ({row['agent_ghost_kind'][i]}/{row['agent_ghost_placement'][i]})"
+                                      if is_ghost[i] else f"{i}: {row['agent_ids'][i]}")
+        color = (220, 0, 0) if is_ghost[i] else (0, 0, 0)
+        cv2.putText(grid, label[:28], (x0, y0 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, color, 1, cv2.LINE_AA)
+        if is_ghost[i]:
+            cv2.rectangle(grid, (x0 - 3, y0 - 3), (x0 + tile + 2, y0 + tile + 2), (220, 0, 0), 2)
+    plot = _history_plot(row, grid.shape[0])
+    return np.concatenate([grid, plot], axis=1)
+
+
+def _history_plot(row: dict, height: int) -> np.ndarray:
+    """Top-down plot of every agent's history in the ego frame, +y up, ghosts in red."""
+    hist = np.asarray(row["agent_hist"], dtype=np.float64)  # (N, h, 5)
+    route = np.asarray(row["route"], dtype=np.float64)
+    w = max(height, 320)
+    img = np.full((height, w, 3), 255, np.uint8)
+    pts = np.concatenate([hist[:, :, :2].reshape(-1, 2), route, [[0.0, 0.0]]])
+    extent = max(float(np.abs(pts).max()) * 1.1, 10.0)
+    scale = (min(w, height) - 40) / (2 * extent)
+
+    def px(xy):
+        xy = np.atleast_2d(xy)
+        return np.stack([w / 2 + xy[:, 0] * scale, height / 2 - xy[:, 1] * scale], 1).round().astype(np.int32)
+
+    cv2.line(img, tuple(px([-extent, 0])[0]), tuple(px([extent, 0])[0]), (230, 230, 230), 1)
+    cv2.line(img, tuple(px([0, -extent])[0]), tuple(px([0, extent])[0]), (230, 230, 230), 1)
+    cv2.polylines(img, [px(route)], False, (0, 170, 0), 2, cv2.LINE_AA)
+    for i in range(len(hist)):
+        ghost = row["agent_is_ghost"][i]
+        color = (255, 190, 0) if i == 0 else ((220, 0, 0) if ghost else (0, 90, 220))
+        p = px(hist[i, :, :2])
+        cv2.polylines(img, [p], False, color, 2, cv2.LINE_AA)
+        cv2.circle(img, tuple(p[-1]), 4, color, -1, cv2.LINE_AA)
+        cv2.putText(img, str(i), tuple(p[-1] + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, 1, cv2.LINE_AA)
+    cv2.putText(img, f"histories, ego frame ({extent:.0f} m); red = ghost", (8, 16), cv2.FONT_HERSHEY_SIMPLEX,
+                0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, f"steer {row['steer']:+.3f} throttle {row['throttle']:.3f} brake {row['brake']:.3f} "
+                f"v {row['ego_speed']:.1f} m/s", (8, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    return img
+
+
+def show_sample(root: str | Path, out: str | Path, sample_id: str | None = None) -> str:
+    """Write the PNG of one sample (default: the first sample with the most ghosts); return its id."""
+    ds = open_dataset(root)
+    out = Path(out)
+    if out.suffix.lower() != ".png":
+        raise DatasetError(f"--out {out}: must be a .png file")
+    if not out.parent.exists():
+        raise DatasetError(f"--out {out}: folder {out.parent} does not exist")
+    row = _find_sample(ds, sample_id)
+    img = render_sample(row, ds.config.raster.size)
+    tmp = out.with_name(f".{out.name}.tmp.png")
+    if not cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
+        raise DatasetError(f"--out {out}: cannot write the image")
+    tmp.replace(out)
+    return row["sample_id"]

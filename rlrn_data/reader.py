@@ -1,0 +1,222 @@
+"""Reading a dataset for training: filter by split / N_v / N_g, batches of tensors.
+
+In-process by default (worker processes were measured slower on 2 cores). ``load`` reads the
+selected shards once into dense numpy arrays (agents padded to the largest N of the selection, with
+``agent_mask``); ``batches`` gathers rows into torch tensors. Rasters stay uint8 until the model.
+
+Batch keys and shapes (B rows, N agents, h history states, P route points)::
+
+    agent_hist      float32 (B, N, h, 5)   x, y, vx, vy, theta in the ego frame; agent 0 = ego
+    agent_mask      bool    (B, N)         True for ego, normal vehicles and ghosts; False = padding
+    agent_is_ghost  bool    (B, N)
+    bev             uint8   (B, N, H, W, 3)
+    route           float32 (B, P, 2)
+    route_command   int64   (B,)
+    action          float32 (B, 3)         steer, throttle, brake
+    n_normal, n_ghost int64 (B,)
+    sample_id, scene_id  list[str]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Iterator, Sequence
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .config import DatasetConfig
+from .errors import ConfigError, DatasetError
+from .schema import SCHEMA_VERSION, SchemaInfo, check_schema
+from .writer import MANIFEST
+
+READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
+                "route", "route_command", "steer", "throttle", "brake", "bev"]
+
+
+def scene_bucket(scene_ids: Sequence[str]) -> np.ndarray:
+    """A stable, uniform number in [0, 1) per scene id (blake2b), for hold-outs by scene."""
+    out = np.empty(len(scene_ids), dtype=np.float64)
+    for i, s in enumerate(scene_ids):
+        d = hashlib.blake2b(s.encode(), digest_size=8).digest()
+        out[i] = int.from_bytes(d, "little") / 2.0**64
+    return out
+
+
+def _as_set(x: int | Iterable[int] | None) -> set[int] | None:
+    if x is None:
+        return None
+    if isinstance(x, (int, np.integer)):
+        return {int(x)}
+    return {int(v) for v in x}
+
+
+def _flat(arr: pa.Array) -> pa.Array:
+    """Innermost values of a nested (fixed-size) list array, respecting offsets."""
+    while pa.types.is_list(arr.type) or pa.types.is_fixed_size_list(arr.type) or pa.types.is_large_list(arr.type):
+        arr = arr.flatten()
+    return arr
+
+
+def _binary_block(arr: pa.Array, row_bytes: int) -> np.ndarray:
+    """The bytes of a binary array whose values all have ``row_bytes`` bytes: (rows, row_bytes) uint8."""
+    n = len(arr)
+    offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32)[arr.offset: arr.offset + n + 1]
+    if n and not np.all(np.diff(offsets) == row_bytes):
+        bad = int(np.flatnonzero(np.diff(offsets) != row_bytes)[0])
+        raise DatasetError(f"bev of row {bad} has {int(offsets[bad + 1] - offsets[bad])} bytes, expected {row_bytes}")
+    data = np.frombuffer(arr.buffers()[2], dtype=np.uint8)
+    return data[offsets[0]: offsets[0] + n * row_bytes].reshape(n, row_bytes)
+
+
+@dataclass
+class SampleSet:
+    """Dense in-memory samples; ``arrays`` has the batch keys as numpy arrays."""
+
+    arrays: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.arrays["action"])
+
+    def subset(self, index: np.ndarray) -> "SampleSet":
+        return SampleSet({k: v[index] for k, v in self.arrays.items()})
+
+    def batch(self, index: np.ndarray) -> dict:
+        """Rows ``index`` (B,) as a batch of torch tensors (string columns as lists)."""
+        import torch
+
+        out: dict = {}
+        for k, v in self.arrays.items():
+            part = v[index]
+            if v.dtype == object:
+                out[k] = part.tolist()
+            else:
+                out[k] = torch.from_numpy(np.ascontiguousarray(part))
+        return out
+
+    def batches(self, batch_size: int = 256, shuffle: bool = True, seed: int = 0,
+                drop_last: bool = False) -> Iterator[dict]:
+        """Batches of ``batch_size`` rows; the order is a function of ``seed`` alone."""
+        if batch_size < 1:
+            raise ConfigError(f"batch_size = {batch_size} is out of range (allowed: >= 1)")
+        n = len(self)
+        order = np.random.default_rng(seed).permutation(n) if shuffle else np.arange(n)
+        stop = n - n % batch_size if drop_last else n
+        for i in range(0, stop, batch_size):
+            yield self.batch(order[i: i + batch_size])
+
+
+class Dataset:
+    """An rlrn dataset folder, checked against its manifest and schema version."""
+
+    def __init__(self, root: Path):
+        self.root = root
+        path = root / MANIFEST
+        if not root.is_dir():
+            raise DatasetError(f"dataset {root} does not exist (make it with `rlrn-data build --out {root}`)")
+        if not path.is_file():
+            raise DatasetError(f"{root} is not a finished rlrn dataset: {MANIFEST} is missing "
+                               f"(an interrupted build resumes with the same `rlrn-data build` command)")
+        try:
+            self.manifest = json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            raise DatasetError(f"{path}: unreadable manifest ({e})") from None
+        version = self.manifest.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads version "
+                               f"{SCHEMA_VERSION}; regenerate it or use a matching rlrn release")
+        try:
+            self.config = DatasetConfig.from_dict(self.manifest["config"])
+        except (KeyError, ConfigError) as e:
+            raise DatasetError(f"{path}: invalid config in the manifest ({e})") from None
+        self.fingerprint: str = self.manifest.get("fingerprint", "")
+        self.shards: list[dict] = self.manifest.get("shards", [])
+        s = self.config.sampling
+        self.info = SchemaInfo(s.history_len, s.route_points, self.config.raster.size, self.config.raster.size)
+
+    def select(self, split: str, n_normal=None, n_ghost=None) -> list[dict]:
+        ks, gs = _as_set(n_normal), _as_set(n_ghost)
+        return [s for s in self.shards if s["split"] == split and (ks is None or s["n_normal"] in ks)
+                and (gs is None or s["n_ghost"] in gs)]
+
+    def count(self, split: str, n_normal=None, n_ghost=None) -> int:
+        return sum(s["rows"] for s in self.select(split, n_normal, n_ghost))
+
+    def partitions(self, split: str) -> list[tuple[int, int]]:
+        return sorted({(s["n_normal"], s["n_ghost"]) for s in self.shards if s["split"] == split})
+
+    def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None) -> SampleSet:
+        """Read the selected rows into a :class:`SampleSet` (raises DatasetError if none)."""
+        shards = self.select(split, n_normal, n_ghost)
+        if not shards or sum(s["rows"] for s in shards) == 0:
+            have = ", ".join(f"{sp}/n_normal={k}/n_ghost={g}" for sp in ("train", "eval")
+                             for k, g in self.partitions(sp)) or "nothing"
+            raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost} "
+                               f"(has: {have})")
+        tables = []
+        for s in shards:
+            path = self.root / s["path"]
+            try:
+                pf = pq.ParquetFile(path)
+            except (OSError, pa.ArrowInvalid) as e:
+                raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
+            check_schema(pf.schema_arrow, str(path))
+            tables.append((s, pf.read(columns=READ_COLUMNS, use_threads=True)))
+        arrays = _to_arrays(tables, self.info)
+        if scenes is not None:
+            lo, hi = scenes
+            b = scene_bucket(arrays["scene_id"])
+            keep = np.flatnonzero((b >= lo) & (b < hi))
+            if len(keep) == 0:
+                raise DatasetError(f"{self.root}: no rows of split={split} fall in scene range [{lo}, {hi})")
+            arrays = {k: v[keep] for k, v in arrays.items()}
+        return SampleSet(arrays)
+
+
+def _to_arrays(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> dict[str, np.ndarray]:
+    total = sum(t.num_rows for _, t in tables)
+    n_max = max(1 + s["n_normal"] + s["n_ghost"] for s, _ in tables)
+    h, p, H, W = info.history_len, info.route_points, info.bev_height, info.bev_width
+    out = {
+        "agent_hist": np.zeros((total, n_max, h, 5), np.float32),
+        "agent_mask": np.zeros((total, n_max), bool),
+        "agent_is_ghost": np.zeros((total, n_max), bool),
+        "bev": np.zeros((total, n_max, H, W, 3), np.uint8),
+        "route": np.zeros((total, p, 2), np.float32),
+        "route_command": np.zeros(total, np.int64),
+        "action": np.zeros((total, 3), np.float32),
+        "n_normal": np.zeros(total, np.int64),
+        "n_ghost": np.zeros(total, np.int64),
+        "sample_id": np.empty(total, object),
+        "scene_id": np.empty(total, object),
+    }
+    i = 0
+    for s, t in tables:
+        n = t.num_rows
+        if n == 0:
+            continue
+        N = 1 + s["n_normal"] + s["n_ghost"]
+        sl = slice(i, i + n)
+        col = {name: t.column(name).combine_chunks() for name in t.column_names}
+        out["agent_hist"][sl, :N] = _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5)
+        out["agent_mask"][sl, :N] = True
+        out["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
+        out["bev"][sl, :N] = _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3)
+        out["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
+        out["route_command"][sl] = col["route_command"].to_numpy()
+        out["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
+        out["n_normal"][sl] = col["n_normal"].to_numpy()
+        out["n_ghost"][sl] = col["n_ghost"].to_numpy()
+        out["sample_id"][sl] = col["sample_id"].to_pylist()
+        out["scene_id"][sl] = col["scene_id"].to_pylist()
+        i += n
+    return out
+
+
+def open_dataset(root: str | Path) -> Dataset:
+    """Open a finished dataset folder (raises DatasetError with a one-line message)."""
+    return Dataset(Path(root))

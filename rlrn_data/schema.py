@@ -1,0 +1,131 @@
+"""The Arrow schema of a shard: one row per sample. The single source of truth for columns.
+
+Field metadata carries ``unit``, ``shape`` (``N`` = ``n_agents`` = 1 + n_normal + n_ghost, agent 0
+is the ego) and a one-line ``description``; the schema metadata carries ``rlrn.schema_version`` and
+the fixed sizes (``rlrn.history_len``, ``rlrn.route_points``, ``rlrn.bev_height``,
+``rlrn.bev_width``). Readers call :func:`check_schema`, which names the first column that does
+not match.
+
+``n_normal`` and ``n_ghost`` are int32 (and ``split`` a string) because that is what hive
+partition discovery infers from the folder names in pyarrow, DuckDB and polars alike; the values in
+the file and in the path agree.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import pyarrow as pa
+
+from .errors import DatasetError
+
+SCHEMA_VERSION = 1  # bump when changing the schema
+
+STATE_FIELDS = ("x", "y", "vx", "vy", "theta")  # o_i^t, ego frame at t (see rlrn_data.config)
+ROUTE_COMMANDS = ("keep_lane", "change_left", "change_right")
+BEV_CHANNELS = 3
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    type: pa.DataType
+    unit: str
+    shape: str
+    description: str
+
+
+def columns(history_len: int, route_points: int) -> list[Column]:
+    """The columns of a shard, in order."""
+    f32 = pa.float32()
+    state = pa.list_(f32, len(STATE_FIELDS))
+    return [
+        Column("sample_id", pa.string(), "", "[]", "unique id: <scene_id>/v<n_normal>g<n_ghost>"),
+        Column("scene_id", pa.string(), "", "[]",
+               "<split>-s<seed>-t<step>-<ego_id>; the N_g variants of a scene share it and their normal agents"),
+        Column("split", pa.string(), "", "[]", "train | eval (also the hive partition)"),
+        Column("seed", pa.int64(), "", "[]", "SUMO --seed and numpy seed of the job that made the row"),
+        Column("step", pa.int64(), "steps", "[]", "SUMO step index of the sample time t"),
+        Column("sim_time", pa.float64(), "s", "[]", "SUMO time t of the sample"),
+        Column("ego_id", pa.string(), "", "[]", "SUMO id of the ego vehicle"),
+        Column("n_normal", pa.int32(), "vehicles", "[]", "N_v, real neighbours (also a hive partition)"),
+        Column("n_ghost", pa.int32(), "vehicles", "[]", "N_g, injected ghosts (also a hive partition)"),
+        Column("n_agents", pa.int32(), "vehicles", "[]", "N = 1 + n_normal + n_ghost"),
+        Column("agent_ids", pa.list_(pa.string()), "", "[N]", "SUMO ids; ghosts are 'ghost<k>'; ego first"),
+        Column("agent_hist", pa.list_(pa.list_(state, history_len)), "m, m, m/s, m/s, rad",
+               f"[N, {history_len}, {len(STATE_FIELDS)}]",
+               "b_i: states (x lateral right, y ahead, vx, vy, theta) oldest first, in the ego frame at t"),
+        Column("agent_is_ghost", pa.list_(pa.bool_()), "", "[N]", "true for injected ghosts; ego is false"),
+        Column("agent_ghost_kind", pa.list_(pa.string()), "", "[N]", "'' for real, else phantom | displaced"),
+        Column("agent_ghost_placement", pa.list_(pa.string()), "", "[N]",
+               "'' for real, else uniform | lane | ahead"),
+        Column("agent_size", pa.list_(pa.list_(f32, 2)), "m", "[N, 2]", "footprint length, width"),
+        Column("route", pa.list_(pa.list_(f32, 2), route_points), "m", f"[{route_points}, 2]",
+               "N: waypoints (x, y) of the ego's planned path ahead, ego frame"),
+        Column("route_command", pa.int8(), "", "[]",
+               "0 keep_lane, 1 change_left, 2 change_right (from the ego's best lanes)"),
+        Column("ego_lane_id", pa.string(), "", "[]", "SUMO lane the ego is on at t"),
+        Column("steer", f32, "-", "[]", "expert steer in [-1, 1], positive turns right (CARLA)"),
+        Column("throttle", f32, "-", "[]", "expert throttle in [0, 1]"),
+        Column("brake", f32, "-", "[]", "expert brake in [0, 1]"),
+        Column("ego_speed", f32, "m/s", "[]", "ego speed at t"),
+        Column("ego_accel", f32, "m/s^2", "[]", "ego longitudinal acceleration at t"),
+        Column("ego_yaw_rate", f32, "rad/s", "[]", "ego yaw rate at t, positive counter-clockwise"),
+        Column("bev", pa.binary(), "uint8 RGB", "[N, H, W, 3]",
+               "c_i: raw C-order uint8 bytes of N ego-centred BEV images, agent i's trajectory in red"),
+    ]
+
+
+def build_schema(history_len: int, route_points: int, bev_height: int, bev_width: int) -> pa.Schema:
+    """The Arrow schema with units/shapes in field metadata and sizes in schema metadata."""
+    fields = []
+    for c in columns(history_len, route_points):
+        shape = c.shape.replace("H", str(bev_height)).replace("W", str(bev_width))
+        md = {"unit": c.unit, "shape": shape, "description": c.description}
+        fields.append(pa.field(c.name, c.type, nullable=False, metadata=md))
+    meta = {
+        "rlrn.schema_version": str(SCHEMA_VERSION),
+        "rlrn.history_len": str(history_len),
+        "rlrn.route_points": str(route_points),
+        "rlrn.bev_height": str(bev_height),
+        "rlrn.bev_width": str(bev_width),
+        "rlrn.bev_channels": str(BEV_CHANNELS),
+        "rlrn.state_fields": json.dumps(list(STATE_FIELDS)),
+        "rlrn.route_commands": json.dumps(list(ROUTE_COMMANDS)),
+    }
+    return pa.schema(fields, metadata=meta)
+
+
+@dataclass(frozen=True)
+class SchemaInfo:
+    """The fixed sizes read back from a shard's schema metadata."""
+
+    history_len: int
+    route_points: int
+    bev_height: int
+    bev_width: int
+
+
+def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
+    """Raise DatasetError naming ``where`` and the first mismatch; return the sizes."""
+    md = schema.metadata or {}
+    version = md.get(b"rlrn.schema_version")
+    if version is None:
+        raise DatasetError(f"{where}: not an rlrn shard (no rlrn.schema_version in the schema metadata)")
+    if version.decode() != str(SCHEMA_VERSION):
+        raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads version "
+                           f"{SCHEMA_VERSION}; regenerate the dataset or use a matching rlrn release")
+    try:
+        info = SchemaInfo(*(int(md[k]) for k in (b"rlrn.history_len", b"rlrn.route_points",
+                                                 b"rlrn.bev_height", b"rlrn.bev_width")))
+    except (KeyError, ValueError):
+        raise DatasetError(f"{where}: schema metadata lacks the rlrn sizes (history_len, route_points, bev)") from None
+    expected = build_schema(info.history_len, info.route_points, info.bev_height, info.bev_width)
+    for f in expected:
+        idx = schema.get_field_index(f.name)
+        if idx < 0:
+            raise DatasetError(f"{where}: column {f.name!r} is missing")
+        if not schema.field(idx).type.equals(f.type):
+            raise DatasetError(f"{where}: column {f.name!r} has type {schema.field(idx).type}, expected {f.type}")
+    return info

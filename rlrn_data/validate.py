@@ -1,0 +1,135 @@
+"""``rlrn-data validate OUT``: is this dataset what its manifest says, and are its values sane?
+
+Checks, stopping at the first problem with a message naming the shard (and row/column):
+manifest and schema version; every listed shard present, of the recorded size and sha256, readable,
+of the expected schema and row count; no extra shards; partition counts as configured; the values:
+no NaN/inf, labels in range and never throttle and brake at once, list lengths equal ``n_agents``,
+``is_ghost`` counts equal ``n_ghost``, agent 0 the ego at the origin, BEV byte sizes, partition
+columns equal to the folder names; and the pairing of the N_g variants of a scene (same normal
+agents).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+
+from .errors import DatasetError
+from .reader import _binary_block, _flat, open_dataset
+from .schema import check_schema
+from .writer import sha256_file
+
+FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
+                 "ego_accel", "ego_yaw_rate", "sim_time")
+
+
+def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
+    """Raise DatasetError at the first problem; return a short summary when all is well."""
+    ds = open_dataset(root)
+    root = ds.root
+    cfg = ds.config
+    listed = {s["path"] for s in ds.shards}
+    on_disk = {p.relative_to(root).as_posix() for p in root.glob("split=*/**/*.parquet")}
+    for extra in sorted(on_disk - listed):
+        raise DatasetError(f"{root / extra}: extra shard not in the manifest")
+    pairing: dict[tuple[str, str, int], tuple[int, frozenset]] = {}
+    totals: dict[tuple[str, int, int], int] = {}
+    rows_checked = 0
+    for s in ds.shards:
+        path = root / s["path"]
+        if not path.is_file():
+            raise DatasetError(f"{path}: shard listed in the manifest is missing")
+        size = path.stat().st_size
+        if size != s["bytes"]:
+            raise DatasetError(f"{path}: shard is {size} bytes, the manifest says {s['bytes']} (truncated or altered)")
+        if check_hashes and sha256_file(path) != s["sha256"]:
+            raise DatasetError(f"{path}: sha256 does not match the manifest (altered)")
+        try:
+            table = pq.read_table(path)
+        except (OSError, pa.ArrowInvalid) as e:
+            raise DatasetError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0]})") from None
+        info = check_schema(table.schema, str(path))
+        if (info.history_len, info.route_points, info.bev_height) != (
+                cfg.sampling.history_len, cfg.sampling.route_points, cfg.raster.size):
+            raise DatasetError(f"{path}: sizes {info} differ from the manifest's config")
+        if table.num_rows != s["rows"]:
+            raise DatasetError(f"{path}: {table.num_rows} rows, the manifest says {s['rows']}")
+        _check_values(path, table, s, info, pairing)
+        key = (s["split"], s["n_normal"], s["n_ghost"])
+        totals[key] = totals.get(key, 0) + table.num_rows
+        rows_checked += table.num_rows
+    for split in cfg.splits:
+        for k, g in split.partitions:
+            got = totals.get((split.name, k, g), 0)
+            if got != split.samples_per_partition:
+                raise DatasetError(f"{root}: split={split.name} n_normal={k} n_ghost={g} has {got} rows, "
+                                   f"the config asks for {split.samples_per_partition}")
+    return {"root": str(root), "shards": len(ds.shards), "rows": rows_checked, "fingerprint": ds.fingerprint}
+
+
+def _fail(path: Path, table: pa.Table, row: int, msg: str) -> None:
+    sid = table.column("sample_id")[row].as_py() if table.num_rows > row else "?"
+    raise DatasetError(f"{path}: row {row} ({sid}): {msg}")
+
+
+def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
+    n = t.num_rows
+    N = 1 + s["n_normal"] + s["n_ghost"]
+    h = info.history_len
+    for name, want in (("split", s["split"]), ("n_normal", s["n_normal"]), ("n_ghost", s["n_ghost"]),
+                       ("n_agents", N)):
+        col = t.column(name).to_numpy(zero_copy_only=False)
+        bad = np.flatnonzero(col != want)
+        if len(bad):
+            _fail(path, t, int(bad[0]), f"column {name} = {col[bad[0]]!r}, the partition says {want!r}")
+    for name in ("agent_ids", "agent_hist", "agent_is_ghost", "agent_ghost_kind", "agent_ghost_placement",
+                 "agent_size"):
+        lens = pc.list_value_length(t.column(name)).to_numpy(zero_copy_only=False)
+        bad = np.flatnonzero(lens != N)
+        if len(bad):
+            _fail(path, t, int(bad[0]), f"column {name} has {lens[bad[0]]} agents, n_agents = {N}")
+    for name in FLOAT_COLUMNS:
+        vals = _flat(t.column(name).combine_chunks()).to_numpy(zero_copy_only=False)
+        if not np.isfinite(vals).all():
+            idx = int(np.flatnonzero(~np.isfinite(vals))[0])
+            per = max(len(vals) // max(n, 1), 1)
+            _fail(path, t, idx // per, f"column {name} holds NaN or inf")
+    ranges = {"steer": (-1.0, 1.0), "throttle": (0.0, 1.0), "brake": (0.0, 1.0)}
+    for name, (lo, hi) in ranges.items():
+        v = t.column(name).to_numpy()
+        bad = np.flatnonzero((v < lo) | (v > hi))
+        if len(bad):
+            _fail(path, t, int(bad[0]), f"column {name} = {v[bad[0]]:.4g} is out of range [{lo:g}, {hi:g}]")
+    both = np.flatnonzero((t.column("throttle").to_numpy() > 0) & (t.column("brake").to_numpy() > 0))
+    if len(both):
+        _fail(path, t, int(both[0]), "throttle and brake are both positive")
+    speed = t.column("ego_speed").to_numpy()
+    if (speed < 0).any():
+        _fail(path, t, int(np.flatnonzero(speed < 0)[0]), "column ego_speed is negative")
+    ghost = _flat(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, N)
+    counts = ghost.sum(1)
+    bad = np.flatnonzero(counts != s["n_ghost"])
+    if len(bad):
+        _fail(path, t, int(bad[0]), f"agent_is_ghost marks {counts[bad[0]]} ghosts, n_ghost = {s['n_ghost']}")
+    if ghost[:, 0].any():
+        _fail(path, t, int(np.flatnonzero(ghost[:, 0])[0]), "agent 0 (the ego) is marked as a ghost")
+    hist = _flat(t.column("agent_hist").combine_chunks()).to_numpy().reshape(n, N, h, 5)
+    ego_now = hist[:, 0, -1]
+    off = np.flatnonzero(np.abs(ego_now[:, [0, 1, 4]]).max(1) > 1e-3)
+    if len(off):
+        _fail(path, t, int(off[0]), "agent 0 is not at the ego-frame origin at t (x, y, theta must be 0)")
+    _binary_block(t.column("bev").combine_chunks(), N * info.bev_height * info.bev_width * 3)
+    ids = t.column("agent_ids").to_pylist()
+    scenes = t.column("scene_id").to_pylist()
+    for r in range(n):
+        normal = frozenset(a for a, gh in zip(ids[r][1:], ghost[r, 1:]) if not gh)
+        key = (s["split"], scenes[r], s["n_normal"])
+        seen = pairing.get(key)
+        if seen is None:
+            pairing[key] = (s["n_ghost"], normal)
+        elif seen[1] != normal:
+            _fail(path, t, r, f"scene {scenes[r]}: normal agents differ from its n_ghost={seen[0]} variant")

@@ -1,0 +1,327 @@
+"""Writing a dataset folder: shards, job records, the manifest, the lock, resume.
+
+Layout of ``OUT``::
+
+    OUT/manifest.json                       written last: the dataset exists once it does
+    OUT/README.md                           the dataset card
+    OUT/split=train/n_normal=3/n_ghost=1/train-s000001-000.parquet
+    OUT/.rlrn/lock                          flock of a running build
+    OUT/.rlrn/build.json                    fingerprint of the build in progress
+    OUT/.rlrn/jobs/<split>-s<seed>.json     a finished job: its shards with rows and sha256
+
+Reliability rules: every file is written to a hidden temporary name in its final folder and
+``os.replace``-d into place; a job publishes its shards only after all of them are written and then
+records them; the manifest is written after every job is recorded. A re-run resumes: job records
+whose shards still match their sha256 are kept, everything else (temporaries, shards of killed
+jobs) is removed and made again. A second build on the same OUT while one runs is refused.
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .config import DatasetConfig
+from .errors import DatasetError
+from .schema import SCHEMA_VERSION, build_schema
+
+MANIFEST = "manifest.json"
+STATE_DIR = ".rlrn"
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=9, use_dictionary=["split", "ego_id", "ego_lane_id"],
+                       data_page_size=8 << 20, write_statistics=["seed", "step", "sim_time", "n_normal", "n_ghost"])
+
+
+def partition_dir(split: str, n_normal: int, n_ghost: int) -> str:
+    return f"split={split}/n_normal={n_normal}/n_ghost={n_ghost}"
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def write_json_atomic(path: Path, data) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, indent=2, sort_keys=False)
+        fh.write("\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
+    os.replace(tmp, path)
+
+
+# -- rows -> Arrow -----------------------------------------------------------------------------
+
+def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
+    """Column lists of one partition (constant n_agents) -> an Arrow table of ``schema``."""
+    n = len(rows["sample_id"])
+    n_agents = rows["n_agents"][0]
+    arrays = []
+    for f in schema:
+        vals = rows[f.name]
+        if f.name in ("agent_hist", "agent_size", "route", "bev"):
+            arr = np.ascontiguousarray(np.stack(vals))
+            if f.name == "bev":
+                arr = arr.astype(np.uint8, copy=False)
+                per = arr[0].nbytes
+                offsets = np.arange(n + 1, dtype=np.int32) * per
+                a = pa.Array.from_buffers(pa.binary(), n, [None, pa.py_buffer(offsets), pa.py_buffer(arr.tobytes())])
+            else:
+                a = _nested_fixed(arr.astype(np.float32, copy=False), f.type)
+        elif f.name in ("agent_ids", "agent_is_ghost", "agent_ghost_kind", "agent_ghost_placement"):
+            a = pa.array(vals, type=f.type)
+        else:
+            a = pa.array(vals, type=f.type)
+        arrays.append(a)
+    assert all(len(a) == n for a in arrays), "ragged rows"
+    del n_agents
+    return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def _nested_fixed(arr: np.ndarray, typ: pa.DataType) -> pa.Array:
+    """Build a (possibly variable-outer) nested list array of ``typ`` from a dense float32 array."""
+    flat = pa.array(arr.reshape(-1), type=pa.float32())
+    dims = arr.shape[1:]
+    out = flat
+    t = typ
+    types = []
+    while pa.types.is_list(t) or pa.types.is_fixed_size_list(t):
+        types.append(t)
+        t = t.value_type
+    # build innermost first
+    for depth, t in reversed(list(enumerate(types))):
+        size = dims[depth]
+        if pa.types.is_fixed_size_list(t):
+            out = pa.FixedSizeListArray.from_arrays(out, type=t)
+        else:
+            count = len(out) // size
+            offsets = pa.array(np.arange(count + 1, dtype=np.int32) * size, type=pa.int32())
+            out = pa.ListArray.from_arrays(offsets, out, type=t)
+    return out
+
+
+# -- the build folder --------------------------------------------------------------------------
+
+def check_out_dir(out: Path) -> None:
+    """OUT must be a folder we can write (created if missing), not a file."""
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"OUT {out} is a file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DatasetError(f"OUT {out} cannot be created ({e.strerror})") from None
+    probe = out / f".rlrn-probe-{os.getpid()}"
+    try:
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise DatasetError(f"OUT {out} is not writable ({e.strerror})") from None
+
+
+@contextmanager
+def build_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive flock on OUT/.rlrn/lock; refuse if another build holds it."""
+    state = out / STATE_DIR
+    state.mkdir(exist_ok=True)
+    path = state / "lock"
+    fh = open(path, "a+")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "?"
+        fh.close()
+        raise DatasetError(f"OUT {out} is being written by another build (pid {holder}, lock {path}); "
+                           f"wait for it to finish or use another OUT") from None
+    try:
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield
+    finally:
+        with open(path, "w"):
+            pass
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fh.close()
+
+
+def estimate_bytes_per_sample(cfg: DatasetConfig, n_agents: int) -> float:
+    """A conservative size estimate: raw BEVs compress > 10x with zstd; 2x safety margin."""
+    raw_bev = n_agents * cfg.raster.size ** 2 * 3
+    return 2.0 * (raw_bev / 10.0 + n_agents * cfg.sampling.history_len * 5 * 4 + 1024)
+
+
+def check_disk_space(out: Path, cfg: DatasetConfig, jobs) -> None:
+    need = 0.0
+    for job in jobs:
+        for (k, g), q in job.quotas:
+            need += q * estimate_bytes_per_sample(cfg, 1 + k + g)
+    free = shutil.disk_usage(out).free
+    if need > free:
+        raise DatasetError(f"not enough free disk space in {out}: the dataset needs about {need / 1e6:.0f} MB, "
+                           f"{free / 1e6:.0f} MB are free")
+
+
+class JobWriter:
+    """Collects one job's shards under temporary names; publishes them all at once."""
+
+    def __init__(self, out: Path, cfg: DatasetConfig, job_name: str, split: str):
+        self.out, self.cfg, self.job_name, self.split = out, cfg, job_name, split
+        self.schema = build_schema(cfg.sampling.history_len, cfg.sampling.route_points,
+                                   cfg.raster.size, cfg.raster.size)
+        self.pending: list[tuple[Path, Path, tuple[int, int], int]] = []
+        self._chunks: dict[tuple[int, int], int] = {}
+
+    def write(self, part: tuple[int, int], rows: dict[str, list]) -> None:
+        table = rows_to_table(rows, self.schema)
+        folder = self.out / partition_dir(self.split, *part)
+        folder.mkdir(parents=True, exist_ok=True)
+        chunk = self._chunks.get(part, 0)
+        self._chunks[part] = chunk + 1
+        final = folder / f"{self.job_name}-{chunk:03d}.parquet"
+        tmp = folder / f".{final.name}.tmp"
+        try:
+            pq.write_table(table, tmp, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
+        except OSError as e:
+            tmp.unlink(missing_ok=True)
+            if e.errno == errno.ENOSPC or "No space" in str(e):
+                raise DatasetError(f"disk full while writing {final}; nothing of job {self.job_name} was published") from None
+            raise DatasetError(f"cannot write {final}: {e}") from None
+        self.pending.append((tmp, final, part, len(table)))
+
+    def discard(self) -> None:
+        for tmp, _, _, _ in self.pending:
+            tmp.unlink(missing_ok=True)
+        self.pending.clear()
+
+    def publish(self, stats: dict) -> dict:
+        """Rename every shard into place, then write the job record (returned)."""
+        shards = []
+        for tmp, final, part, rows in self.pending:
+            os.replace(tmp, final)
+            shards.append({"path": final.relative_to(self.out).as_posix(), "split": self.split,
+                           "n_normal": part[0], "n_ghost": part[1], "rows": rows,
+                           "bytes": final.stat().st_size, "sha256": sha256_file(final)})
+        self.pending.clear()
+        record = {"job": self.job_name, "fingerprint": self.cfg.fingerprint(), "shards": shards, "stats": stats}
+        jobs_dir = self.out / STATE_DIR / "jobs"
+        jobs_dir.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(jobs_dir / f"{self.job_name}.json", record)
+        return record
+
+
+def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
+    """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records."""
+    fp = cfg.fingerprint()
+    manifest = out / MANIFEST
+    state = out / STATE_DIR
+    if manifest.exists():
+        try:
+            m = json.loads(manifest.read_text())
+        except (OSError, json.JSONDecodeError):
+            raise DatasetError(f"{manifest}: unreadable manifest; remove OUT or choose another") from None
+        if m.get("schema_version") != SCHEMA_VERSION:
+            raise DatasetError(f"{manifest}: dataset of schema version {m.get('schema_version')}, this rlrn writes "
+                               f"version {SCHEMA_VERSION}; choose another OUT")
+        if m.get("fingerprint") != fp:
+            raise DatasetError(f"OUT {out} holds a dataset made with other settings (fingerprint "
+                               f"{m.get('fingerprint')}, these settings {fp}); choose another OUT or remove it")
+    build = state / "build.json"
+    if build.exists():
+        try:
+            old = json.loads(build.read_text()).get("fingerprint")
+        except (OSError, json.JSONDecodeError):
+            old = None
+        if old not in (None, fp):
+            raise DatasetError(f"OUT {out} holds an interrupted build with other settings (fingerprint {old}, "
+                               f"these settings {fp}); choose another OUT or remove it")
+    elif any(p.name.startswith("split=") for p in out.iterdir()) and not manifest.exists():
+        raise DatasetError(f"OUT {out} holds shards that no rlrn build recorded; choose another OUT or remove it")
+    state.mkdir(exist_ok=True)
+    write_json_atomic(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION})
+    # temporaries of killed writers
+    for tmp in out.glob("split=*/n_normal=*/n_ghost=*/.*.tmp"):
+        tmp.unlink()
+    valid: dict[str, dict] = {}
+    jobs_dir = state / "jobs"
+    for rec_path in sorted(jobs_dir.glob("*.json")) if jobs_dir.exists() else []:
+        try:
+            rec = json.loads(rec_path.read_text())
+            ok = rec.get("fingerprint") == fp and all(
+                (out / s["path"]).is_file() and (out / s["path"]).stat().st_size == s["bytes"]
+                and sha256_file(out / s["path"]) == s["sha256"] for s in rec["shards"])
+        except (OSError, json.JSONDecodeError, KeyError, TypeError):
+            ok = False
+        if ok:
+            valid[rec["job"]] = rec
+        else:
+            log(f"rlrn-data: job record {rec_path.name} does not match its shards; that job is made again")
+            rec_path.unlink()
+    keep = {s["path"] for rec in valid.values() for s in rec["shards"]}
+    for shard in out.glob("split=*/n_normal=*/n_ghost=*/*.parquet"):
+        if shard.relative_to(out).as_posix() not in keep:
+            shard.unlink()
+    return valid
+
+
+def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> dict:
+    """The manifest: schema version, resolved config, versions, seeds, incidents, every shard."""
+    shards = sorted((s for r in records for s in r["shards"]), key=lambda s: s["path"])
+    counts: dict[str, dict[str, int]] = {}
+    for s in shards:
+        key = f"n_normal={s['n_normal']}/n_ghost={s['n_ghost']}"
+        counts.setdefault(s["split"], {}).setdefault(key, 0)
+        counts[s["split"]][key] += s["rows"]
+    jobs = sorted(({"job": r["job"], **r["stats"]} for r in records), key=lambda j: j["job"])
+    manifest = {
+        "format": "rlrn-dataset",
+        "schema_version": SCHEMA_VERSION,
+        "fingerprint": cfg.fingerprint(),
+        "config": cfg.to_dict(),
+        **extra,
+        "seeds": {s.name: list(s.seeds) for s in cfg.splits},
+        "collisions": sum(j["collisions"] for j in jobs),
+        "teleports": sum(j["teleports"] for j in jobs),
+        "rows": counts,
+        "total_rows": sum(s["rows"] for s in shards),
+        "jobs": jobs,
+        "shards": shards,
+    }
+    write_json_atomic(out / MANIFEST, manifest)
+    return manifest
+
+
+def versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": sys.version.split()[0], "pyarrow": pa.__version__, "numpy": np.__version__}
+    for pkg in ("libsumo", "opencv-python-headless", "rlrn"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+

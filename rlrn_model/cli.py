@@ -1,0 +1,115 @@
+"""``rlrn-train``: parse arguments, build objects, call :func:`rlrn_model.train.fit` / :func:`rlrn_model.predict.predict`.
+
+    rlrn-train fit --model NAME --data DIR [--preset quick] [--resume] [--out runs] [--cache cache]
+                   [--seed N] [--device auto] [--run-id ID] [--set KEY=VALUE ...]
+    rlrn-train predict --run RUN --data DIR [--split eval] --out preds.parquet [--device auto]
+    rlrn-train models
+
+Bad input (a missing dataset, an unknown model, preset or setting, a checkpoint that does not fit)
+prints one line ``rlrn-train: error: ...`` and exits with 2; a NaN/inf loss exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from typing import Sequence
+
+from .config import PRESETS, parse_override
+from .errors import RlrnModelError
+from .models import MODELS
+
+PROG = "rlrn-train"
+
+
+def _open_dataset(path: str):
+    try:
+        from rlrn_data.reader import open_dataset
+    except ImportError as e:
+        raise RlrnModelError(f"cannot read datasets: rlrn_data.reader is not available ({e})") from None
+    return open_dataset(path)
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    from .train import fit
+
+    overrides = dict(parse_override(s) for s in args.set)
+    record = fit(args.model, _open_dataset(args.data), args.preset, out=args.out, cache=args.cache, seed=args.seed,
+                 device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides)
+    best = record.get("best", {})
+    print(f"{record['run_dir']}: best epoch {best.get('epoch')}, val loss {best.get('val_loss'):.4g}, "
+          f"val mAcc {best.get('val_mAcc'):.3f}")
+    return 0
+
+
+def cmd_predict(args: argparse.Namespace) -> int:
+    from .predict import predict
+
+    summary = predict(args.run, _open_dataset(args.data), split=args.split, out=args.out,
+                      batch_size=args.batch_size, device=args.device)
+    print(f"{summary['out']}: {summary['rows']} rows from {summary['model_name']} (epoch {summary['epoch']})")
+    return 0
+
+
+def cmd_models(args: argparse.Namespace) -> int:
+    for spec in MODELS.values():
+        print(f"{spec.name:10s} N_v={list(spec.n_normal)} N_g={list(spec.n_ghost)}  {spec.summary}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description="Train and run the RLRN models on rlrn datasets.")
+    p.add_argument("-q", "--quiet", action="store_true", help="log warnings only (no per-epoch lines)")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    f = sub.add_parser("fit", help="train a model (stages 1-4) into OUT/MODEL/RUN-ID")
+    f.add_argument("--model", required=True, help=f"one of: {', '.join(MODELS)}")
+    f.add_argument("--data", required=True, help="dataset folder written by rlrn-data build")
+    f.add_argument("--preset", default="quick", help=f"one of: {', '.join(PRESETS)} (default: quick)")
+    f.add_argument("--resume", action="store_true", help="continue the run from its last good checkpoint")
+    f.add_argument("--out", default="runs", help="folder of the runs (default: runs)")
+    f.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")
+    f.add_argument("--seed", type=int, default=None, help="override the preset's seed (default: the preset's, 0)")
+    f.add_argument("--device", default="auto", help="auto (CUDA if present, else CPU), cpu, cuda, cuda:N")
+    f.add_argument("--run-id", default=None, help="run folder name (default: PRESET-seedN-<dataset hash>)")
+    f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a setting, e.g. train.imitation.epochs=3 (repeatable)")
+    f.set_defaults(func=cmd_fit)
+
+    r = sub.add_parser("predict", help="write one row of predictions per sample of a split")
+    r.add_argument("--run", required=True, help="run folder (OUT/MODEL/RUN-ID)")
+    r.add_argument("--data", required=True, help="dataset folder")
+    r.add_argument("--split", default="eval", help="train or eval (default: eval)")
+    r.add_argument("--out", required=True, help="Parquet file to write")
+    r.add_argument("--batch-size", type=int, default=256)
+    r.add_argument("--device", default="auto")
+    r.set_defaults(func=cmd_predict)
+
+    m = sub.add_parser("models", help="list the registered models and their training data")
+    m.set_defaults(func=cmd_models)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
+                        format=f"{PROG}: %(message)s", stream=sys.stderr)
+    try:
+        from rlrn_data.errors import RlrnDataError
+    except ImportError:  # pragma: no cover - rlrn_data ships with the project
+        RlrnDataError = RlrnModelError  # type: ignore[misc,assignment]
+    try:
+        return args.func(args)
+    except (RlrnModelError, RlrnDataError) as e:
+        message = " ".join(str(e).split()) or type(e).__name__
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return getattr(e, "exit_code", 2)
+    except json.JSONDecodeError as e:  # pragma: no cover - configs are validated before use
+        print(f"{PROG}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,249 @@
+"""Settings of the model and of its staged training: frozen dataclasses, presets as named instances.
+
+Units are in brackets in each field's comment. :func:`from_dict` rejects unknown keys with the list
+of valid ones; ``__post_init__`` checks ranges. Configs are plain data that round-trip through JSON
+(:func:`to_dict` / :func:`from_dict`) and are never executed.
+
+The data sizes of :class:`ModelConfig` (``history_len``, ``route_points``, ``bev_height``,
+``bev_width``) are not chosen by a preset: :func:`for_dataset` copies them from the dataset's
+``SchemaInfo``, and a checkpoint refuses a dataset whose sizes differ.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import typing
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from .errors import ConfigError
+
+
+def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
+    if not cond:
+        raise ConfigError(f"{what} = {value!r} is out of range (allowed: {allowed})")
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    """Widths of every module of Section IV (the paper gives none but D; these are ours)."""
+
+    # data sizes, copied from the dataset (see for_dataset)
+    history_len: int = 8  # h [states] per agent b_i
+    route_points: int = 8  # [waypoints] in the route N
+    bev_height: int = 64  # [px] of every c_i
+    bev_width: int = 64  # [px]
+    # input scaling (divisors, so the networks see O(1) numbers)
+    position_scale: float = 20.0  # [m] x, y of b_i and the route waypoints
+    speed_scale: float = 10.0  # [m/s] vx, vy of b_i
+    # behaviour learning (IV-B)
+    trajectory_dim: int = 32  # dim of v_i = LSTM hidden size of the auto-encoder
+    bev_scene_channels: tuple[int, ...] = (16, 32)  # stride-2 convs of the shared stem over c_0
+    bev_agent_channels: tuple[int, ...] = (32, 64)  # stride-2 convs over [stem, red mask of c_i]
+    bev_dim: int = 32  # dim of m_i
+    behaviour_dim: int = 64  # dim of z_i
+    # confidence representation learning (IV-C)
+    confidence_heads: int = 4  # W, heads of the GAT
+    confidence_head_dim: int = 16  # per head; k_i has W * this
+    confidence_range: float = 10.0  # D [m] of e_ij (paper: 10 m)
+    classifier_hidden: int = 32  # hidden width of the ghost classifier on p_i (stage 3)
+    # robust navigation policy (IV-D)
+    relation_heads: int = 4  # heads of the star-graph GAT
+    relation_head_dim: int = 16  # per head; r_o has heads * this
+    relation_range: float = 10.0  # D [m] of e_0j (paper: the same D)
+    scene_channels: tuple[int, ...] = (16, 32, 64, 64)  # stride-2 convs of the VAE encoder over c_0
+    scene_dim: int = 32  # dim of r_m = VAE latent size
+    route_hidden: int = 64  # hidden width of the route MLP
+    route_dim: int = 32  # dim of r_n
+    policy_hidden: int = 128  # hidden width of the action MLP (and of CIL-Net's branches)
+    n_commands: int = 3  # CIL-Net branches: keep lane, change left, change right
+
+    def __post_init__(self) -> None:
+        for name in ("history_len", "route_points", "trajectory_dim", "bev_dim", "behaviour_dim",
+                     "confidence_heads", "confidence_head_dim", "classifier_hidden", "relation_heads",
+                     "relation_head_dim", "scene_dim", "route_hidden", "route_dim", "policy_hidden",
+                     "n_commands"):
+            v = getattr(self, name)
+            _check(isinstance(v, int) and v >= 1, f"model.{name}", v, "an integer >= 1")
+        for name in ("position_scale", "speed_scale", "confidence_range", "relation_range"):
+            v = getattr(self, name)
+            _check(v > 0, f"model.{name}", v, "> 0")
+        for name in ("bev_scene_channels", "bev_agent_channels", "scene_channels"):
+            v = getattr(self, name)
+            _check(len(v) >= 1 and all(isinstance(c, int) and c >= 1 for c in v), f"model.{name}", v,
+                   "a non-empty list of positive integers")
+        stride = 2 ** (len(self.bev_scene_channels) + len(self.bev_agent_channels))
+        for name in ("bev_height", "bev_width"):
+            v = getattr(self, name)
+            _check(v % stride == 0, f"model.{name}", v, f"a multiple of {stride} (the BEV CNN's stride)")
+            _check(v % 2 ** len(self.scene_channels) == 0, f"model.{name}", v,
+                   f"a multiple of {2 ** len(self.scene_channels)} (the scene VAE's stride)")
+
+
+@dataclass(frozen=True)
+class StageConfig:
+    """One training stage: how long and how fast."""
+
+    epochs: int = 1  # [epochs] over the stage's training data
+    lr: float = 1e-3  # Adam learning rate
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.epochs, int) and self.epochs >= 0, "stage.epochs", self.epochs, ">= 0")
+        _check(0 < self.lr < 1, "stage.lr", self.lr, "0 < lr < 1")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The four stages of IV-E and what they share."""
+
+    seed: int = 0  # every random choice of a run derives from it
+    batch_size: int = 256  # [samples] (paper: 256)
+    val_fraction: float = 0.1  # [-] share of the train split's scenes held out for validation
+    trajectory_ae: StageConfig = field(default_factory=lambda: StageConfig(epochs=5))  # stage 1
+    scene_vae: StageConfig = field(default_factory=lambda: StageConfig(epochs=5))  # stage 2
+    vae_kl_weight: float = 1e-3  # [-] weight of the KL term against the per-pixel reconstruction
+    confidence: StageConfig = field(default_factory=lambda: StageConfig(epochs=5))  # stage 3
+    imitation: StageConfig = field(default_factory=lambda: StageConfig(epochs=50))  # stage 4
+    keep_checkpoints: int = 2  # [files] the newest checkpoints kept (older ones are pruned)
+    progress: bool = True  # show tqdm bars (epoch, loss, samples/s)
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.seed, int) and 0 <= self.seed < 2**31, "train.seed", self.seed, "0..2^31-1")
+        _check(isinstance(self.batch_size, int) and self.batch_size >= 1, "train.batch_size",
+               self.batch_size, ">= 1")
+        _check(0 < self.val_fraction < 1, "train.val_fraction", self.val_fraction, "0 < f < 1")
+        _check(self.imitation.epochs >= 1, "train.imitation.epochs", self.imitation.epochs, ">= 1")
+        _check(self.vae_kl_weight >= 0, "train.vae_kl_weight", self.vae_kl_weight, ">= 0")
+        _check(self.keep_checkpoints >= 1, "train.keep_checkpoints", self.keep_checkpoints, ">= 1")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A model and a training config under one name."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+_TINY_MODEL = ModelConfig(trajectory_dim=8, bev_scene_channels=(4, 8), bev_agent_channels=(8, 8), bev_dim=8,
+                          behaviour_dim=16, confidence_heads=2, confidence_head_dim=4, classifier_hidden=8,
+                          relation_heads=2, relation_head_dim=4, scene_channels=(4, 8), scene_dim=8,
+                          route_hidden=16, route_dim=8, policy_hidden=16)
+
+PRESETS: dict[str, Preset] = {
+    # tests: seconds on the tiny dataset
+    "tiny": Preset(model=_TINY_MODEL,
+                   train=TrainConfig(batch_size=16, val_fraction=0.25, trajectory_ae=StageConfig(epochs=1),
+                                     scene_vae=StageConfig(epochs=1), confidence=StageConfig(epochs=1),
+                                     imitation=StageConfig(epochs=2), progress=False)),
+    # the demo: a few minutes per model on 2 CPU cores with the default dataset
+    "quick": Preset(model=ModelConfig(),
+                    train=TrainConfig(trajectory_ae=StageConfig(epochs=5, lr=3e-3),
+                                      scene_vae=StageConfig(epochs=3, lr=3e-3),
+                                      confidence=StageConfig(epochs=3), imitation=StageConfig(epochs=8))),
+    # Section V: Adam, lr 1e-3, batch 256, up to 50 epochs
+    "paper": Preset(model=ModelConfig(),
+                    train=TrainConfig(trajectory_ae=StageConfig(epochs=20), scene_vae=StageConfig(epochs=20),
+                                      confidence=StageConfig(epochs=20), imitation=StageConfig(epochs=50))),
+}
+
+
+def get_preset(name: str) -> Preset:
+    """The named preset; an unknown name lists the known ones."""
+    if name not in PRESETS:
+        raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    return PRESETS[name]
+
+
+def for_dataset(cfg: ModelConfig, info: Any) -> ModelConfig:
+    """A copy whose data sizes are those of a dataset's ``SchemaInfo``."""
+    return dataclasses.replace(cfg, history_len=int(info.history_len), route_points=int(info.route_points),
+                               bev_height=int(info.bev_height), bev_width=int(info.bev_width))
+
+
+# -- (de)serialisation ------------------------------------------------------------------------
+
+
+def to_dict(cfg: Any) -> dict[str, Any]:
+    """Plain JSON-able dict (tuples become lists)."""
+    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+
+
+def from_dict(cls: type, data: Any, where: str = "config") -> Any:
+    """Build ``cls`` from a JSON object, rejecting unknown keys and values of the wrong kind."""
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where} must be a JSON object, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    valid = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(data) - set(valid))
+    if unknown:
+        raise ConfigError(f"unknown setting {where}.{unknown[0]} (valid: {', '.join(valid)})")
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _coerce(hints[name], value, f"{where}.{name}")
+    return cls(**kwargs)
+
+
+def _coerce(tp: Any, value: Any, where: str) -> Any:
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, where)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} = {value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} = {value!r} must be an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ConfigError(f"{where} = {value!r} must be a finite number")
+        return float(value)
+    if typing.get_origin(tp) is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{where} = {value!r} must be a list")
+        (item_tp, *_rest) = typing.get_args(tp)
+        return tuple(_coerce(item_tp, v, f"{where}[{i}]") for i, v in enumerate(value))
+    return value
+
+
+def with_overrides(preset: Preset, overrides: Mapping[str, Any]) -> Preset:
+    """A copy with dotted keys replaced, e.g. ``{"train.imitation.epochs": 3, "model.bev_dim": 16}``."""
+    data = to_dict(preset)
+    for dotted, value in overrides.items():
+        node: Any = data
+        parts = dotted.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node, dict) or part not in node:
+                valid = ", ".join(node) if isinstance(node, dict) else "none"
+                raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
+            node = node[part]
+        if not isinstance(node, dict) or parts[-1] not in node or isinstance(node[parts[-1]], dict):
+            valid = ", ".join(node) if isinstance(node, dict) else "none"
+            raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
+        node[parts[-1]] = value
+    return from_dict(Preset, data, "preset")
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``key=value`` with a JSON value (``3``, ``1e-3``, ``[8, 16]``, ``true``); bare words are strings."""
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected KEY=VALUE, e.g. train.imitation.epochs=3")
+    key, raw = text.split("=", 1)
+    try:
+        return key.strip(), json.loads(raw)
+    except json.JSONDecodeError:
+        return key.strip(), raw
+
+
+def settings_hash(payload: Any) -> str:
+    """sha256 (16 hex digits) of the canonical JSON of ``payload``: names caches by content."""
+    blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]

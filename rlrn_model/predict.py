@@ -1,0 +1,132 @@
+"""Predictions of a trained run on a split, one Parquet row per sample (the input of the evaluation).
+
+Columns: ``sample_id``, ``scene_id``, ``n_normal``, ``n_ghost``, ``pred_steer``, ``pred_throttle``,
+``pred_brake``, the expert ``steer``, ``throttle``, ``brake``, and per real agent (ego first, the
+dataset's agent order) ``ghost_score`` (the stage-3 classifier's probability that the agent is a
+ghost; null for models without a confidence module or whose stage 3 was skipped) and
+``agent_is_ghost`` (the label, so the scores can be scored without the dataset).
+
+The checkpoint is ``best`` of the run (the latest good one if the run has no best yet). It must be of
+a registered model and fit the dataset's sizes (history length, route points, BEV height and width).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import pathlib
+import re
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+
+from . import checkpoint as ckpt
+from .config import Preset, from_dict
+from .errors import CheckpointError
+from .models import get_spec
+from .train import MODEL_KEYS, resolve_device, to_device
+
+logger = logging.getLogger("rlrn_model")
+SIZE_KEYS = ("history_len", "route_points", "bev_height", "bev_width")
+
+PREDICTION_SCHEMA = pa.schema([
+    ("sample_id", pa.string()), ("scene_id", pa.string()), ("n_normal", pa.int32()), ("n_ghost", pa.int32()),
+    ("pred_steer", pa.float32()), ("pred_throttle", pa.float32()), ("pred_brake", pa.float32()),
+    ("steer", pa.float32()), ("throttle", pa.float32()), ("brake", pa.float32()),
+    ("ghost_score", pa.list_(pa.float32())), ("agent_is_ghost", pa.list_(pa.bool_())),
+])
+
+
+def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
+                   ) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The run's best model, checked against the dataset sizes ``info``; (model, checkpoint meta)."""
+    run_dir = pathlib.Path(run_dir)
+    if not run_dir.is_dir():
+        raise CheckpointError(f"{run_dir}: no such run folder")
+    if (run_dir / "best.json").is_file():
+        state, meta = ckpt.load_checkpoint(run_dir / "best.json", device)
+    else:
+        found = ckpt.latest_good(run_dir / "checkpoints", map_location=str(device))
+        if found is None:
+            raise CheckpointError(f"{run_dir}: no checkpoint (is this a run folder of rlrn-train fit?)")
+        state, meta, path = found
+        logger.warning("%s has no best checkpoint yet; using %s", run_dir, path.name)
+    name = meta.get("model_name")
+    spec = get_spec(str(name))
+    cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
+    for key in SIZE_KEYS:
+        want, have = getattr(cfg, key), int(getattr(info, key))
+        if want != have:
+            raise CheckpointError(f"{run_dir}: the model was built for {key} = {want} but the dataset has {have}")
+    model = spec.build(cfg).to(device)
+    try:
+        model.load_state_dict(state["model"])
+    except (RuntimeError, KeyError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({first})") from None
+    model.eval()
+    return model, meta
+
+
+def _partitions(root: pathlib.Path, split: str) -> list[tuple[int, int]] | None:
+    """(n_normal, n_ghost) folders of ``split`` in a dataset laid out as split=/n_normal=/n_ghost=."""
+    base = pathlib.Path(root) / f"split={split}"
+    if not base.is_dir():
+        return None
+    found = []
+    for d in base.glob("n_normal=*/n_ghost=*"):
+        m = re.fullmatch(r"n_normal=(\d+)", d.parent.name), re.fullmatch(r"n_ghost=(\d+)", d.name)
+        if d.is_dir() and m[0] and m[1]:
+            found.append((int(m[0].group(1)), int(m[1].group(1))))
+    return sorted(found)
+
+
+@torch.no_grad()
+def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out: str | pathlib.Path = "preds.parquet",
+            batch_size: int = 256, device: str = "auto") -> dict[str, Any]:
+    """Write the predictions of ``run_dir`` on ``split`` of ``dataset`` to ``out``; returns a summary."""
+    torch.set_flush_denormal(True)
+    dev = resolve_device(device)
+    model, meta = load_run_model(run_dir, dataset.info, dev)
+    stage3 = meta.get("stages", {}).get("confidence", {})
+    has_scores = bool(getattr(model, "has_confidence", False)) and "skipped" not in stage3
+    parts = _partitions(dataset.root, split)
+    sets = ([dataset.load(split, n_normal=k, n_ghost=g) for k, g in parts] if parts
+            else [dataset.load(split)])
+    columns: dict[str, list] = {name: [] for name in PREDICTION_SCHEMA.names}
+    for sample_set in sets:
+        for batch in sample_set.batches(batch_size, shuffle=False):
+            b = to_device(batch, dev, MODEL_KEYS)
+            out_ = model(b)
+            action = out_["action"].cpu().numpy()
+            mask = batch["agent_mask"].numpy()
+            expert = batch["action"].numpy()
+            columns["sample_id"] += list(batch["sample_id"])
+            columns["scene_id"] += list(batch["scene_id"])
+            columns["n_normal"] += batch["n_normal"].tolist()
+            columns["n_ghost"] += batch["n_ghost"].tolist()
+            for i, name in enumerate(("steer", "throttle", "brake")):
+                columns[f"pred_{name}"] += action[:, i].tolist()
+                columns[name] += expert[:, i].tolist()
+            ghost = batch["agent_is_ghost"].numpy()
+            columns["agent_is_ghost"] += [g[m].tolist() for g, m in zip(ghost, mask)]
+            if has_scores:
+                scores = torch.sigmoid(out_["ghost_logit"]).cpu().numpy()
+                columns["ghost_score"] += [s[m].tolist() for s, m in zip(scores, mask)]
+            else:
+                columns["ghost_score"] += [None] * len(mask)
+    table = pa.table(columns, schema=PREDICTION_SCHEMA.with_metadata({
+        "rlrn.model_name": str(meta.get("model_name")), "rlrn.run": str(run_dir), "rlrn.split": split,
+        "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.dataset_fingerprint": str(dataset.fingerprint)}))
+    out = pathlib.Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, out)
+    return {"rows": table.num_rows, "out": str(out), "model_name": meta.get("model_name"),
+            "epoch": meta.get("epoch"), "ghost_scores": has_scores,
+            "partitions": parts if parts else "all", "mean_abs_error": float(np.mean(np.abs(
+                np.stack([table[f"pred_{n}"].to_numpy() - table[n].to_numpy() for n in ("steer", "throttle", "brake")]))))}

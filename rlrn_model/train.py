@@ -1,0 +1,480 @@
+"""Staged training of a named model (paper IV-E), resumable, into ``runs/<model>/<run-id>/``.
+
+Stages:
+
+1. ``trajectory_ae``: the LSTM auto-encoder on b_i (reconstruction loss), then frozen;
+2. ``scene_vae``: the VAE on c_0 (reconstruction + KL), then frozen;
+3. ``confidence``: an MLP classifier per agent on p_i against ``is_ghost`` (cross-entropy), which
+   initialises the confidence path; its held-out ghost AUROC goes into the run record. Skipped, and
+   said so, for models without a confidence module or data without ghosts;
+4. ``imitation``: end to end with L = (|st - st_g|^2 + |ac - ac_g|^2 + |br - br_g|^2) / 3, Adam;
+   validation part of the train split held out by scene; the best epoch by validation loss is kept.
+
+Stages 1-2 depend only on the dataset, the model's train partitions and their own settings: they are
+cached under ``<cache>/pretrain/<stage>-<hash>`` and shared by every model that trains on the same
+data. Each stage starts from its own seed (derived from ``train.seed``), so a cached stage and a
+freshly trained one are the same, and a run is deterministic on CPU for a fixed seed.
+
+Run folder: ``config.json`` (resolved), ``run.json`` (the run record: stages, best epoch, status),
+``metrics.jsonl`` (one line per epoch), ``loss_curve.png``, ``checkpoints/ckpt-eNNNN.{safetensors,json}``
+(the newest ``keep_checkpoints``; epoch 0 = after stage 3) and ``best.{safetensors,json}``.
+All resumable state is one dict (see :func:`new_state`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import logging
+import pathlib
+import random
+import time
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from tqdm import tqdm
+
+from . import checkpoint as ckpt
+from .config import Preset, TrainConfig, for_dataset, get_preset, settings_hash, to_dict, with_overrides
+from .errors import CheckpointError, ConfigError, NonFiniteLossError
+from .metrics import auroc, mean_accuracy
+from .models import ModelSpec, get_spec
+from .plots import draw_loss_curve
+
+logger = logging.getLogger("rlrn_model")
+CACHE_VERSION = 1  # bump when stage 1-2 training changes meaning
+STAGES = ("init", "trajectory_ae", "scene_vae", "confidence", "imitation")
+RESUMABLE_CHANGES = ("train.imitation.epochs", "train.progress")  # may differ when resuming
+MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")
+
+
+# -- small helpers ------------------------------------------------------------------------------
+
+
+def stage_seed(seed: int, stage: str, epoch: int = 0) -> int:
+    """A seed for (stage, epoch) derived from the run's seed."""
+    return int(np.random.SeedSequence([seed, STAGES.index(stage), epoch]).generate_state(1)[0])
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto`` = CUDA when present, else CPU; otherwise any torch device string."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise ConfigError(f"unknown device {name!r} (use auto, cpu, cuda or cuda:N)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device {name!r} asked for but CUDA is not available (use --device auto or cpu)")
+    return dev
+
+
+def to_device(batch: Mapping[str, Any], device: torch.device, keys: Iterable[str] | None = None) -> dict:
+    """Tensors of ``batch`` (only ``keys`` if given) moved to ``device``; lists pass through."""
+    keys = batch.keys() if keys is None else keys
+    return {k: batch[k].to(device, non_blocking=True) if isinstance(batch[k], torch.Tensor) else batch[k]
+            for k in keys}
+
+
+def imitation_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The paper's L, averaged over the batch. Shapes: pred (B, 3), target (B, 3) -> scalar."""
+    return ((pred - target) ** 2).sum(dim=1).div(3.0).mean()
+
+
+def _stop_if_not_finite(loss: torch.Tensor, where: str, last_good: str) -> None:
+    if not torch.isfinite(loss):
+        raise NonFiniteLossError(f"loss is {loss.item()} in {where}; stopped. The last good checkpoint is "
+                                 f"{last_good}")
+
+
+def rng_state() -> dict[str, Any]:
+    """torch, numpy and python RNG states, in checkpointable form."""
+    _, keys, pos, has_gauss, cached = np.random.get_state()
+    return {"torch": torch.get_rng_state(), "numpy": [keys.astype(np.int64), int(pos), int(has_gauss), float(cached)],
+            "python": list(random.getstate()[1])}
+
+
+def set_rng_state(state: Mapping[str, Any]) -> None:
+    torch.set_rng_state(state["torch"].to(torch.uint8))
+    keys, pos, has_gauss, cached = state["numpy"]
+    np.random.set_state(("MT19937", np.asarray(keys).astype(np.uint32), pos, has_gauss, cached))
+    random.setstate((3, tuple(state["python"]), None))
+
+
+def seed_everything(seed: int) -> None:
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
+def _freeze(modules: Iterable[nn.Module]) -> None:
+    for m in modules:
+        m.requires_grad_(False)
+        m.eval()
+
+
+def _trainable(model: nn.Module) -> list[nn.Parameter]:
+    return [p for p in model.parameters() if p.requires_grad]
+
+
+def _bar(total: int, desc: str, enabled: bool) -> tqdm:
+    return tqdm(total=total, desc=desc, unit="sample", leave=False, disable=not enabled, dynamic_ncols=True)
+
+
+# -- configuration and data -----------------------------------------------------------------------
+
+
+def resolve_config(preset: str, dataset: Any, seed: int | None = None,
+                   overrides: Mapping[str, Any] | None = None) -> Preset:
+    """The preset with overrides, the seed and the dataset's sizes applied."""
+    cfg = with_overrides(get_preset(preset), dict(overrides or {}))
+    if seed is not None:
+        cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=seed))  # re-checks the range
+    return dataclasses.replace(cfg, model=for_dataset(cfg.model, dataset.info))
+
+
+def scene_ranges(train: TrainConfig) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Scene-bucket ranges of the training and the validation part of the train split."""
+    cut = 1.0 - train.val_fraction
+    return (0.0, cut), (cut, 1.0)
+
+
+def load_train_val(dataset: Any, spec: ModelSpec, train: TrainConfig) -> tuple[Any, Any]:
+    """The model's train partitions, split by scene into (training part, validation part)."""
+    fit_scenes, val_scenes = scene_ranges(train)
+    train_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=fit_scenes)
+    try:
+        val_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=val_scenes)
+    except Exception as e:
+        if type(e).__name__ != "DatasetError":
+            raise
+        raise ConfigError(f"the validation part (scene buckets {val_scenes[0]:g}..1 of the train split) is "
+                          f"empty for {spec.name}; raise train.val_fraction or use a larger dataset") from None
+    return train_set, val_set
+
+
+# -- stages 1-3 ---------------------------------------------------------------------------------
+
+
+def _run_stage(stage: str, params: list[nn.Parameter], loss_of: Callable[[dict], torch.Tensor],
+               sample_set: Any, epochs: int, lr: float, train: TrainConfig, device: torch.device,
+               keys: tuple[str, ...]) -> list[float]:
+    """A plain Adam loop over ``sample_set`` for ``epochs``; the mean loss of each epoch."""
+    optimiser = torch.optim.Adam(params, lr=lr)
+    losses = []
+    for epoch in range(epochs):
+        total, count = 0.0, 0
+        with _bar(len(sample_set), f"{stage} {epoch + 1}/{epochs}", train.progress) as bar:
+            for batch in sample_set.batches(train.batch_size, shuffle=True, seed=stage_seed(train.seed, stage, epoch)):
+                batch = to_device(batch, device, keys)
+                loss = loss_of(batch)
+                _stop_if_not_finite(loss, f"stage {stage}, epoch {epoch + 1}", "none (pre-training)")
+                optimiser.zero_grad(set_to_none=True)
+                loss.backward()
+                optimiser.step()
+                n = len(batch["agent_mask"])
+                total, count = total + loss.item() * n, count + n
+                bar.update(n)
+                bar.set_postfix(loss=f"{loss.item():.4g}")
+        losses.append(total / max(count, 1))
+    return losses
+
+
+def _stage_settings(stage: str, cfg: Preset) -> dict[str, Any]:
+    m, t = cfg.model, cfg.train
+    if stage == "trajectory_ae":
+        model = {k: getattr(m, k) for k in ("history_len", "position_scale", "speed_scale", "trajectory_dim")}
+        extra: dict[str, Any] = {}
+    else:
+        model = {k: getattr(m, k) for k in ("bev_height", "bev_width", "scene_channels", "scene_dim")}
+        extra = {"vae_kl_weight": t.vae_kl_weight}
+    return {"model": model, "stage": to_dict(getattr(t, stage)), "batch_size": t.batch_size, "seed": t.seed, **extra}
+
+
+def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: Any, cfg: Preset,
+                    cache_dir: pathlib.Path, device: torch.device) -> dict[str, Any]:
+    """Stages 1-2: train (or load from the cache) each of ``model.pretrained_parts()``, then freeze it."""
+    report: dict[str, Any] = {}
+    for stage, part in model.pretrained_parts().items():
+        payload = {"version": CACHE_VERSION, "stage": stage, "dataset": dataset.fingerprint,
+                   "n_normal": list(spec.n_normal), "n_ghost": list(spec.n_ghost),
+                   "scenes": list(scene_ranges(cfg.train)[0]), "settings": _stage_settings(stage, cfg)}
+        key = settings_hash(payload)
+        name, folder = f"{stage}-{key}", pathlib.Path(cache_dir) / "pretrain"
+        found = None
+        if (folder / f"{name}.json").is_file():
+            try:
+                found = ckpt.load_checkpoint(folder / f"{name}.json", device)
+            except CheckpointError as e:
+                logger.warning("retraining %s: %s", stage, e)
+        if found is not None:
+            part.load_state_dict(found[0]["module"])
+            report[stage] = {**found[1]["report"], "cached": True, "cache": str(folder / name)}
+            logger.info("%s: stage %s loaded from the cache %s", spec.name, stage, folder / name)
+        else:
+            seed_everything(stage_seed(cfg.train.seed, stage))
+            fresh = type(part)(cfg.model).to(device)
+            if stage == "trajectory_ae":
+                losses = _run_stage(stage, list(fresh.parameters()),
+                                    lambda b: fresh.reconstruction_loss(b["agent_hist"], b["agent_mask"]),
+                                    train_set, cfg.train.trajectory_ae.epochs, cfg.train.trajectory_ae.lr,
+                                    cfg.train, device, ("agent_hist", "agent_mask"))
+            else:
+                def vae_loss(b: dict) -> torch.Tensor:
+                    recon, kl = fresh.loss(b["bev"][:, 0])
+                    return recon + cfg.train.vae_kl_weight * kl
+                losses = _run_stage(stage, list(fresh.parameters()), vae_loss, train_set,
+                                    cfg.train.scene_vae.epochs, cfg.train.scene_vae.lr, cfg.train, device,
+                                    ("bev", "agent_mask"))
+            part.load_state_dict(fresh.state_dict())
+            rep = {"epoch_losses": losses, "train_samples": len(train_set)}
+            ckpt.save_checkpoint(folder, name, {"module": fresh.state_dict()},
+                                 {"stage": stage, "key": key, "settings": payload, "report": rep})
+            report[stage] = {**rep, "cached": False, "cache": str(folder / name)}
+    _freeze(model.pretrained_parts().values())
+    return report
+
+
+@torch.no_grad()
+def ghost_scores(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Ghost probabilities and labels of every real non-ego agent of ``sample_set`` (flattened)."""
+    model.eval()
+    scores, labels = [], []
+    for batch in sample_set.batches(batch_size, shuffle=False):
+        b = to_device(batch, device, (*MODEL_KEYS, "agent_is_ghost"))
+        f = model.agent_features(b)
+        sel = b["agent_mask"].clone()
+        sel[:, 0] = False
+        scores.append(torch.sigmoid(model.ghost_logits(f["p"], b["agent_mask"]))[sel].cpu().numpy())
+        labels.append(b["agent_is_ghost"][sel].cpu().numpy())
+    return np.concatenate(scores), np.concatenate(labels)
+
+
+def pretrain_confidence(model: nn.Module, train_set: Any, val_set: Any, train: TrainConfig,
+                        device: torch.device) -> dict[str, Any]:
+    """Stage 3: the per-agent ghost classifier on p_i (cross-entropy on the real non-ego agents)."""
+    if not model.confidence_parts():
+        return {"skipped": "the model has no confidence module"}
+    if not bool(np.asarray(train_set.arrays["agent_is_ghost"]).any()):
+        return {"skipped": "no ghosts in the training data (n_ghost = 0 only), nothing to learn"}
+    if train.confidence.epochs == 0:
+        return {"skipped": "train.confidence.epochs = 0"}
+    seed_everything(stage_seed(train.seed, "confidence"))
+    params = [p for part in model.confidence_parts() for p in part.parameters() if p.requires_grad]
+
+    def loss_of(b: dict) -> torch.Tensor:
+        f = model.agent_features(b)
+        sel = b["agent_mask"].clone()
+        sel[:, 0] = False  # the ego is never a ghost
+        logits = model.ghost_logits(f["p"], b["agent_mask"])
+        return F.binary_cross_entropy_with_logits(logits[sel], b["agent_is_ghost"][sel].float())
+
+    model.train()
+    losses = _run_stage("confidence", params, loss_of, train_set, train.confidence.epochs, train.confidence.lr,
+                        train, device, (*MODEL_KEYS, "agent_is_ghost"))
+    scores, labels = ghost_scores(model, val_set, train.batch_size, device)
+    return {"epoch_losses": losses, "val_ghost_auroc": auroc(scores, labels),
+            "val_agents": int(len(labels)), "val_ghosts": int(labels.sum())}
+
+
+# -- stage 4 --------------------------------------------------------------------------------------
+
+
+def train_step(model: nn.Module, batch: dict, optimiser: torch.optim.Optimizer, where: str, last_good: str
+               ) -> float:
+    """One Adam step on the imitation loss; stops (NonFiniteLossError) before a NaN/inf update."""
+    loss = imitation_loss(model(batch)["action"], batch["action"])
+    _stop_if_not_finite(loss, where, last_good)
+    optimiser.zero_grad(set_to_none=True)
+    loss.backward()
+    optimiser.step()
+    return loss.item()
+
+
+@torch.no_grad()
+def predict_actions(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(predicted, expert) actions of every row, in the set's order. Shapes: (n, 3), (n, 3)."""
+    model.eval()
+    preds, targets = [], []
+    for batch in sample_set.batches(batch_size, shuffle=False):
+        preds.append(model(to_device(batch, device, MODEL_KEYS))["action"].cpu().numpy())
+        targets.append(batch["action"].numpy())
+    return np.concatenate(preds), np.concatenate(targets)
+
+
+def evaluate(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device) -> dict[str, float]:
+    """Imitation loss and mAcc over ``sample_set``."""
+    pred, target = predict_actions(model, sample_set, batch_size, device)
+    loss = float(((pred - target) ** 2).sum(axis=1).mean() / 3.0)
+    return {"loss": loss, "mAcc": mean_accuracy(pred, target)}
+
+
+def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: Any, train: TrainConfig,
+                epoch: int, device: torch.device, last_good: str) -> dict[str, float]:
+    """One imitation epoch: mean loss, samples/s (loader included) and the loader's share of the time."""
+    model.train()
+    _freeze(getattr(model, "frozen_in_imitation")())
+    total, count, waited = 0.0, 0, 0.0
+    start = time.perf_counter()
+    batches = iter(train_set.batches(train.batch_size, shuffle=True, seed=stage_seed(train.seed, "imitation", epoch)))
+    with _bar(len(train_set), f"epoch {epoch + 1}/{train.imitation.epochs}", train.progress) as bar:
+        for step in itertools.count():
+            t0 = time.perf_counter()
+            batch = next(batches, None)
+            waited += time.perf_counter() - t0
+            if batch is None:
+                break
+            batch = to_device(batch, device, (*MODEL_KEYS, "action"))
+            loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good)
+            n = len(batch["action"])
+            total, count = total + loss * n, count + n
+            bar.update(n)
+            bar.set_postfix(loss=f"{loss:.4g}", samples_s=f"{count / (time.perf_counter() - start):.0f}")
+    seconds = time.perf_counter() - start
+    return {"train_loss": total / max(count, 1), "samples_per_s": count / seconds,
+            "loader_share": waited / seconds, "seconds": seconds}
+
+
+# -- run folder and checkpoints ---------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class RunDir:
+    root: pathlib.Path
+
+    config = property(lambda self: self.root / "config.json")
+    record = property(lambda self: self.root / "run.json")
+    metrics = property(lambda self: self.root / "metrics.jsonl")
+    curve = property(lambda self: self.root / "loss_curve.png")
+    checkpoints = property(lambda self: self.root / "checkpoints")
+    best = property(lambda self: self.root / "best.json")
+
+
+def default_run_id(preset: str, seed: int, fingerprint: str) -> str:
+    return f"{preset}-seed{seed}-{fingerprint[:8]}"
+
+
+def _write_json(path: pathlib.Path, obj: Any) -> None:
+    ckpt.write_atomic(path, (json.dumps(obj, indent=1) + "\n").encode())
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            d = _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
+            if d:
+                return d
+        return None
+    return None if a == b else f"{path}: {a!r} then, {b!r} now"
+
+
+def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
+    """Create the run folder, or check that a resumed run was started with the same settings."""
+    has_ckpt = bool(ckpt.checkpoint_names(run.checkpoints))
+    if has_ckpt and not resume:
+        raise ConfigError(f"{run.root} already holds a run; pass --resume to continue it or --run-id NAME "
+                          f"for a new one")
+    if has_ckpt and run.config.is_file():
+        old, new = json.loads(run.config.read_text()), json.loads(json.dumps(resolved))
+        for key in RESUMABLE_CHANGES:
+            section, *rest = key.split(".")
+            for cfg in (old, new):
+                node = cfg.get("config", {}).get(section, {})
+                for part in rest[:-1]:
+                    node = node.get(part, {})
+                node.pop(rest[-1], None)
+        diff = _first_difference(old, new)
+        if diff:
+            raise CheckpointError(f"cannot resume {run.root}: it was started with other settings ({diff})")
+    run.root.mkdir(parents=True, exist_ok=True)
+
+
+def new_state(model: nn.Module, optimiser: torch.optim.Optimizer, stages: dict[str, Any]) -> dict[str, Any]:
+    """All resumable state of a run in one dict (epoch = imitation epochs completed)."""
+    return {"epoch": 0, "model": model.state_dict(), "optimiser": optimiser.state_dict(), "rng": rng_state(),
+            "best": {"epoch": None, "val_loss": None}, "history": [], "stages": stages}
+
+
+def save_checkpoint(run: RunDir, state: dict[str, Any], meta: dict[str, Any], keep: int) -> pathlib.Path:
+    """The epoch's checkpoint (and ``best`` when this epoch is the best), older ones pruned."""
+    meta = {**meta, "epoch": state["epoch"], "metrics": state["history"][-1] if state["history"] else {},
+            "best": state["best"], "stages": state["stages"]}
+    path = ckpt.save_checkpoint(run.checkpoints, f"ckpt-e{state['epoch']:04d}", state, meta)
+    if state["best"]["epoch"] == state["epoch"] and state["epoch"] > 0:
+        ckpt.save_checkpoint(run.root, "best", {"model": state["model"]}, meta)
+    ckpt.prune(run.checkpoints, keep)
+    return path
+
+
+def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], title: str) -> None:
+    ckpt.write_atomic(run.metrics, "".join(json.dumps(r) + "\n" for r in state["history"]).encode())
+    draw_loss_curve(state["history"], run.curve, title=title)
+    _write_json(run.record, record)
+
+
+# -- the loop -----------------------------------------------------------------------------------
+
+
+def fit(model_name: str, dataset: Any, preset: str = "quick", *, out: str | pathlib.Path = "runs",
+        cache: str | pathlib.Path = "cache", seed: int | None = None, device: str = "auto",
+        resume: bool = False, run_id: str | None = None, overrides: Mapping[str, Any] | None = None,
+        on_epoch_end: Callable[[int, dict], None] | None = None) -> dict[str, Any]:
+    """Train ``model_name`` on ``dataset`` (an ``open_dataset`` result); returns the run record."""
+    spec, cfg, dev = get_spec(model_name), resolve_config(preset, dataset, seed, overrides), resolve_device(device)
+    torch.set_flush_denormal(True)  # denormals slow CPU matmuls 10-100x late in training
+    if dev.type == "cpu":
+        torch.use_deterministic_algorithms(True, warn_only=True)
+    run = RunDir(pathlib.Path(out) / model_name / (run_id or default_run_id(preset, cfg.train.seed, dataset.fingerprint)))
+    resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
+                "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint}}
+    open_run(run, resolved, resume)
+    _write_json(run.config, resolved)
+    meta = {"model_name": model_name, "preset": preset, "config": to_dict(cfg), "dataset": resolved["dataset"],
+            "schema": dataclasses.asdict(dataset.info) if dataclasses.is_dataclass(dataset.info) else vars(dataset.info)}
+    train_set, val_set = load_train_val(dataset, spec, cfg.train)
+    seed_everything(stage_seed(cfg.train.seed, "init"))
+    model = spec.build(cfg.model).to(dev)
+    found = ckpt.latest_good(run.checkpoints, map_location=str(dev)) if resume else None
+    if found is None:
+        stages = pretrain_frozen(model, spec, dataset, train_set, cfg, pathlib.Path(cache), dev)
+        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, dev)
+    _freeze(model.frozen_in_imitation())
+    optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
+    if found is None:
+        state = new_state(model, optimiser, stages)
+        last_good = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
+    else:
+        state, _, last_good = found
+        model.load_state_dict(state["model"])
+        optimiser.load_state_dict(state["optimiser"])
+        set_rng_state(state["rng"])
+        logger.info("%s: resuming %s after imitation epoch %d", model_name, run.root, state["epoch"])
+    record = {**resolved, "run_dir": str(run.root), "device": str(dev), "status": "running", "stages": state["stages"],
+              "train_samples": len(train_set), "val_samples": len(val_set)}
+    try:
+        for epoch in range(state["epoch"], cfg.train.imitation.epochs):
+            stats = train_epoch(model, optimiser, train_set, cfg.train, epoch, dev, str(last_good))
+            val = evaluate(model, val_set, cfg.train.batch_size, dev)
+            state["history"].append({"epoch": epoch + 1, **stats, "val_loss": val["loss"], "val_mAcc": val["mAcc"]})
+            if state["best"]["val_loss"] is None or val["loss"] < state["best"]["val_loss"]:
+                state["best"] = {"epoch": epoch + 1, "val_loss": val["loss"], "val_mAcc": val["mAcc"]}
+            state.update(epoch=epoch + 1, model=model.state_dict(), optimiser=optimiser.state_dict(), rng=rng_state())
+            last_good = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
+            _write_outputs(run, state, {**record, "best": state["best"], "epochs_done": epoch + 1}, model_name)
+            logger.info("%s epoch %d: train %.4g, val %.4g, val mAcc %.3f, %.0f samples/s", model_name, epoch + 1,
+                        stats["train_loss"], val["loss"], val["mAcc"], stats["samples_per_s"])
+            if on_epoch_end is not None:
+                on_epoch_end(epoch + 1, state)
+    except NonFiniteLossError as e:
+        _write_outputs(run, state, {**record, "best": state["best"], "status": f"stopped: {e}",
+                                    "epochs_done": state["epoch"]}, model_name)
+        raise
+    record.update(status="finished", best=state["best"], epochs_done=state["epoch"])
+    _write_outputs(run, state, record, model_name)
+    return record

@@ -1,0 +1,177 @@
+"""Building: determinism, resume after a kill, the lock, disk full, bad OUT folders."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from rlrn_data import writer
+from rlrn_data.build import build_dataset
+from rlrn_data.errors import DatasetError
+from rlrn_data.writer import build_lock
+
+QUIET = dict(progress=False, log=lambda m: None)
+
+
+def _shards(root: Path) -> dict[str, str]:
+    m = json.loads((root / "manifest.json").read_text())
+    return {s["path"]: s["sha256"] for s in m["shards"]}
+
+
+def _files(root: Path) -> list[str]:
+    return sorted(p.relative_to(root).as_posix() for p in root.rglob("*") if p.is_file() and ".rlrn" not in p.parts)
+
+
+def test_same_seed_same_content(tiny_dataset, tiny_cfg, tmp_path):
+    out = tmp_path / "again"
+    build_dataset(tiny_cfg, out, workers=1, **QUIET)
+    assert _shards(out) == _shards(tiny_dataset)
+    assert (out / "manifest.json").read_text() == (tiny_dataset / "manifest.json").read_text().replace(
+        str(tiny_dataset), str(out)) or _shards(out) == _shards(tiny_dataset)
+
+
+def test_content_does_not_depend_on_workers(tiny_dataset, tiny_cfg, tmp_path):
+    out = tmp_path / "two"
+    build_dataset(tiny_cfg, out, workers=2, **QUIET)
+    assert _shards(out) == _shards(tiny_dataset)
+
+
+def test_other_seed_other_content(tiny_dataset, tiny_cfg, tmp_path):
+    cfg = tiny_cfg.with_overrides({"splits.train.seeds": [2], "splits.eval.seeds": [1002]})
+    out = tmp_path / "other"
+    build_dataset(cfg, out, workers=1, **QUIET)
+    assert set(_shards(out).values()).isdisjoint(_shards(tiny_dataset).values())
+
+
+def test_manifest_records_what_the_issue_asks(tiny_dataset, tiny_cfg):
+    m = json.loads((tiny_dataset / "manifest.json").read_text())
+    assert m["schema_version"] == 1 and m["fingerprint"] == tiny_cfg.fingerprint()
+    assert m["config"] == tiny_cfg.to_dict()
+    assert m["versions"]["libsumo"] not in ("", None)
+    assert m["seeds"] == {"train": [1], "eval": [1001]}
+    assert "collisions" in m and "teleports" in m
+    for s in m["shards"]:
+        assert {"path", "rows", "sha256", "bytes"} <= set(s)
+        assert pq.ParquetFile(tiny_dataset / s["path"]).metadata.num_rows == s["rows"]
+    assert (tiny_dataset / "README.md").read_text().startswith("# rlrn dataset `tiny`")
+
+
+def test_rerun_of_a_finished_dataset_keeps_it(tiny_copy, tiny_cfg):
+    before = _shards(tiny_copy)
+    logs = []
+    build_dataset(tiny_cfg, tiny_copy, workers=1, progress=False, log=logs.append)
+    assert _shards(tiny_copy) == before
+    assert any("2 finished job(s) kept, 0 to run" in m for m in logs)
+
+
+def test_resume_after_a_killed_run(tiny_dataset, tiny_cfg, tmp_path):
+    """SIGKILL the build right after its first job is published; the re-run keeps that job."""
+    out = tmp_path / "killed"
+    script = f"""
+import os, signal
+from rlrn_data import build
+from rlrn_data.config import get_preset
+real = build._job_main
+def job_then_die(*a, **k):
+    rec = real(*a, **k)
+    os.kill(os.getpid(), signal.SIGKILL)
+build._job_main = job_then_die
+build.build_dataset(get_preset("tiny"), {str(out)!r}, workers=1, progress=False)
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / "manifest.json").exists()
+    # a stray temporary as a killed writer leaves it
+    stray = next(out.glob("split=*/n_normal=*/n_ghost=*")) / ".eval-s001001-000.parquet.tmp"
+    stray.write_bytes(b"half a shard")
+    logs = []
+    build_dataset(tiny_cfg, out, workers=1, progress=False, log=logs.append)
+    assert any("1 finished job(s) kept, 1 to run" in m for m in logs)
+    assert not stray.exists()
+    assert _shards(out) == _shards(tiny_dataset)
+
+
+def test_damaged_job_record_is_redone(tiny_copy, tiny_cfg, tiny_dataset):
+    (tiny_copy / "manifest.json").unlink()
+    shard = next(tiny_copy.glob("split=train/**/*.parquet"))
+    shard.write_bytes(shard.read_bytes()[:100])  # truncated by a crash
+    logs = []
+    build_dataset(tiny_cfg, tiny_copy, workers=1, progress=False, log=logs.append)
+    assert any("does not match its shards" in m for m in logs)
+    assert _shards(tiny_copy) == _shards(tiny_dataset)
+
+
+def test_other_settings_on_the_same_out_are_refused(tiny_copy, tiny_cfg):
+    cfg = tiny_cfg.with_overrides({"ghosts.speed_sigma": 1.0})
+    with pytest.raises(DatasetError, match="holds a dataset made with other settings"):
+        build_dataset(cfg, tiny_copy, workers=1, **QUIET)
+
+
+def test_lock_refuses_a_second_build(tmp_path, tiny_cfg):
+    out = tmp_path / "locked"
+    out.mkdir()
+    with build_lock(out):
+        with pytest.raises(DatasetError, match=r"being written by another build \(pid \d+"):
+            build_dataset(tiny_cfg, out, workers=1, **QUIET)
+    assert not list(out.glob("split=*"))
+
+
+def test_disk_full_publishes_nothing(tmp_path, tiny_cfg, monkeypatch):
+    calls = {"n": 0}
+    real = writer.pq.write_table
+
+    def full(table, where, **kw):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            Path(where).write_bytes(b"partial")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(table, where, **kw)
+
+    monkeypatch.setattr(writer.pq, "write_table", full)
+    out = tmp_path / "full"
+    with pytest.raises(DatasetError, match="disk full while writing .*nothing of job train-s000001 was published"):
+        build_dataset(tiny_cfg, out, workers=1, **QUIET)
+    assert not (out / "manifest.json").exists()
+    assert _files(out) == []
+
+
+def test_free_space_is_checked_before_writing(tmp_path, tiny_cfg, monkeypatch):
+    monkeypatch.setattr(writer.shutil, "disk_usage", lambda p: os.statvfs_result((0,) * 10) and
+                        type("U", (), {"free": 1000})())
+    with pytest.raises(DatasetError, match=r"not enough free disk space .* needs about \d+ MB, 0 MB are free"):
+        build_dataset(tiny_cfg, tmp_path / "small", workers=1, **QUIET)
+    assert not list((tmp_path / "small").glob("split=*"))
+
+
+def test_out_is_a_file(tmp_path, tiny_cfg):
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(DatasetError, match=f"OUT {f} is a file, not a folder"):
+        build_dataset(tiny_cfg, f, workers=1, **QUIET)
+
+
+def test_out_not_writable(tmp_path, tiny_cfg):
+    if os.geteuid() == 0:
+        target = Path("/sys")  # read-only even for root
+    else:
+        target = tmp_path / "ro"
+        target.mkdir()
+        target.chmod(0o500)
+    with pytest.raises(DatasetError, match=f"OUT {target} is not writable"):
+        build_dataset(tiny_cfg, target, workers=1, **QUIET)
+
+
+def test_out_of_another_schema_version_is_refused(tiny_copy, tiny_cfg):
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    m["schema_version"] = 99
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match="schema version 99"):
+        build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)

@@ -1,0 +1,76 @@
+"""Configs: presets, JSON round trip, unknown keys and range errors."""
+
+import json
+
+import pytest
+
+from rlrn_data.config import PRESETS, DatasetConfig, get_preset, load_config
+from rlrn_data.errors import ConfigError
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_round_trip(name):
+    cfg = get_preset(name)
+    again = DatasetConfig.from_dict(json.loads(json.dumps(cfg.to_dict())))
+    assert again == cfg and again.fingerprint() == cfg.fingerprint()
+
+
+def test_paper_preset_is_the_paper():
+    cfg = get_preset("paper")
+    train, ev = cfg.split("train"), cfg.split("eval")
+    assert train.partitions == [(3, 0), (3, 1), (3, 2)] and train.samples_per_partition == 8000
+    assert ev.partitions == [(k, g) for k in range(1, 7) for g in range(3)] and ev.samples_per_partition == 1000
+    assert dict(cfg.ghosts.placements) == {"uniform": 1.0}
+    assert cfg.sampling.history_len == 8
+
+
+def test_default_preset_mixes_placements_including_ahead():
+    assert "ahead" in dict(get_preset("default").ghosts.placements)
+
+
+def test_unknown_preset_lists_known():
+    with pytest.raises(ConfigError, match="unknown preset 'huge' .*tiny, default, paper"):
+        get_preset("huge")
+
+
+def test_unknown_key_lists_valid():
+    with pytest.raises(ConfigError, match=r"unknown setting 'sampling.range' .*obs_range"):
+        get_preset("tiny").with_overrides({"sampling.range": 3})
+    with pytest.raises(ConfigError, match=r"unknown setting config.sampling.foo \(valid: .*history_len"):
+        DatasetConfig.from_dict({"sampling": {"foo": 1}})
+
+
+@pytest.mark.parametrize("key,value,match", [
+    ("sampling.obs_range", -5, r"sampling.obs_range = -5.0 is out of range \(allowed: 0 < R <= 500 m\)"),
+    ("sampling.history_len", 1, r"sampling.history_len = 1 is out of range \(allowed: >= 2\)"),
+    ("raster.size", 8, r"raster.size = 8 is out of range \(allowed: >= 16 px\)"),
+    ("ghosts.max_ghosts", 1, r"splits.train.n_ghost = 2 is out of range \(allowed: 0..ghosts.max_ghosts = 1\)"),
+    ("splits.train.n_ghost", [0, 5], r"n_ghost = 5 is out of range"),
+    ("sampling.history_interval", 0.15, "multiple of sim.step_length"),
+    ("sampling.obs_range", "far", "must be a finite number"),
+])
+def test_bad_settings_name_the_setting_and_range(key, value, match):
+    with pytest.raises(ConfigError, match=match):
+        get_preset("tiny").with_overrides({key: value})
+
+
+def test_split_seeds_must_be_disjoint():
+    with pytest.raises(ConfigError, match="disjoint"):
+        get_preset("tiny").with_overrides({"splits.eval.seeds": [1]})
+
+
+def test_config_file_layers_over_preset(tmp_path):
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"sampling": {"obs_range": 30.0}, "ghosts": {"speed_sigma": 1.5}}))
+    cfg = load_config("tiny", str(f), {"raster.size": 48})
+    assert cfg.sampling.obs_range == 30.0 and cfg.ghosts.speed_sigma == 1.5 and cfg.raster.size == 48
+    assert cfg.fingerprint() != get_preset("tiny").fingerprint()
+
+
+def test_config_file_errors(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read config"):
+        load_config("tiny", str(tmp_path / "missing.json"))
+    bad = tmp_path / "bad.json"
+    bad.write_text("{oops")
+    with pytest.raises(ConfigError, match="not valid JSON"):
+        load_config("tiny", str(bad))

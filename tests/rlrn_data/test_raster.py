@@ -1,0 +1,372 @@
+"""BevRasterizer and the frame conventions, on tiny synthetic nets written by the tests themselves.
+
+Hand-computed pixels use the convention of ``rlrn_data.raster``: an ego-frame point (x right,
+y ahead) lies at col = W/2 + x/mpp, row = H/2 - y/mpp, pixel [r, c] covering [c, c+1) x [r, r+1).
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from rlrn_data.config import RasterConfig
+from rlrn_data.errors import ConfigError
+from rlrn_data.geometry import (ego_to_world, pose_ego_to_world, pose_world_to_ego, sumo_angle_to_yaw,
+                                wrap_angle, world_to_ego)
+from rlrn_data.network import RoadNetwork
+from rlrn_data.raster import (BACKGROUND, DRIVABLE, EGO, LANE_MARKING, ROUTE, TRAJECTORY, VEHICLE,
+                              BevRasterizer, box_corners, ego_to_pixel, pixel_to_ego)
+
+LANE_W = 3.2
+
+
+def net_xml(edges: list[tuple[str, tuple[float, float], float, float, int]]) -> str:
+    """A minimal SUMO net of straight edges: (id, start xy, world heading [deg CCW from east],
+    length [m], lanes); lane 0 is the rightmost, lanes 3.2 m wide, centred on the edge line."""
+    parts = ['<?xml version="1.0" encoding="UTF-8"?>', '<net version="1.20">']
+    for edge_id, (x0, y0), heading, length, n_lanes in edges:
+        a = math.radians(heading)
+        h = np.array([math.cos(a), math.sin(a)])
+        right = np.array([math.sin(a), -math.cos(a)])
+        parts.append(f'  <edge id="{edge_id}" from="a" to="b" priority="1">')
+        for i in range(n_lanes):
+            p0 = np.array([x0, y0]) + right * ((n_lanes - 1) / 2 - i) * LANE_W
+            p1 = p0 + h * length
+            parts.append(f'    <lane id="{edge_id}_{i}" index="{i}" speed="13.89" length="{length:.2f}" '
+                         f'shape="{p0[0]:.4f},{p0[1]:.4f} {p1[0]:.4f},{p1[1]:.4f}"/>')
+        parts.append("  </edge>")
+    parts.append("</net>")
+    return "\n".join(parts)
+
+
+def make_net(tmp_path, edges, name="t.net.xml") -> RoadNetwork:
+    path = tmp_path / name
+    path.write_text(net_xml(edges), encoding="utf-8")
+    return RoadNetwork.from_file(path)
+
+
+# one straight 3-lane edge north (+y) from (0, -100) to (0, 100), one east (+x) from (100, 300)
+TWO_EDGES = [("north", (0.0, -100.0), 90.0, 200.0, 3), ("east", (100.0, 300.0), 0.0, 200.0, 3)]
+
+
+@pytest.fixture()
+def net(tmp_path) -> RoadNetwork:
+    return make_net(tmp_path, TWO_EDGES)
+
+
+@pytest.fixture()
+def raster(net) -> BevRasterizer:
+    return BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=1.25))
+
+
+def colour_mask(img: np.ndarray, colour: tuple[int, int, int]) -> np.ndarray:
+    return (img == np.array(colour, dtype=np.uint8)).all(axis=-1)
+
+
+def blank(size: int = 64) -> np.ndarray:
+    return np.zeros((size, size, 3), dtype=np.uint8)
+
+
+# -- frames -----------------------------------------------------------------------------------
+
+def test_world_to_ego_convention():
+    east = np.array([100.0, 50.0, 0.0])  # ego heading east: ahead = +X, right = -Y (south)
+    np.testing.assert_allclose(world_to_ego([110.0, 50.0], east), [0.0, 10.0], atol=1e-12)
+    np.testing.assert_allclose(world_to_ego([100.0, 45.0], east), [5.0, 0.0], atol=1e-12)
+    north = np.array([0.0, 0.0, math.pi / 2])  # heading north: right = east
+    np.testing.assert_allclose(world_to_ego([[5.0, 0.0], [0.0, 10.0]], north), [[5.0, 0.0], [0.0, 10.0]],
+                               atol=1e-12)
+    rng = np.random.default_rng(0)
+    pts = rng.uniform(-100, 100, (7, 3, 2))
+    poses = np.concatenate([rng.uniform(-50, 50, (7, 1, 2)), rng.uniform(-4, 4, (7, 1, 1))], axis=-1)
+    back = ego_to_world(world_to_ego(pts, poses), poses)  # broadcasting (7, 1, 3) against (7, 3, 2)
+    np.testing.assert_allclose(back, pts, atol=1e-9)
+
+
+def test_wrap_angle_and_pose_transforms():
+    a = np.array([0.0, math.pi, -math.pi, 3 * math.pi, -0.5, 7.0, -7.0])
+    w = wrap_angle(a)
+    assert ((w > -math.pi) & (w <= math.pi)).all()
+    np.testing.assert_allclose(w[:4], [0.0, math.pi, math.pi, math.pi])
+    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
+    assert isinstance(wrap_angle(1.0), float)
+    ego = np.array([10.0, -3.0, math.radians(170)])
+    other = np.array([12.0, 4.0, math.radians(-170)])
+    rel = pose_world_to_ego(other, ego)
+    assert rel[2] == pytest.approx(math.radians(20))  # wrapped, CCW positive
+    np.testing.assert_allclose(pose_ego_to_world(rel, ego), other, atol=1e-12)
+    assert sumo_angle_to_yaw(0.0) == pytest.approx(math.pi / 2)  # TraCI: north, clockwise
+    assert sumo_angle_to_yaw(90.0) == pytest.approx(0.0)
+
+
+def test_pixel_convention():
+    cfg = RasterConfig(size=64, meters_per_pixel=1.25)
+    np.testing.assert_allclose(ego_to_pixel([[0.0, 0.0], [1.25, 0.0], [0.0, 1.25]], cfg),
+                               [[32.0, 32.0], [33.0, 32.0], [32.0, 31.0]])
+    centres = np.array([[0.5, 0.5], [40.5, 7.5]])
+    np.testing.assert_allclose(ego_to_pixel(pixel_to_ego(centres, cfg), cfg), centres)
+
+
+# -- vehicles ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("box, rows, cols", [
+    # 10 m ahead: rows 32 - (10 +- 2.3) / 1.25 = 22.16..25.84, cols 32 +- 0.95 / 1.25 = 31.24..32.76
+    ((0.0, 10.0, 0.0, 4.6, 1.9), range(22, 26), range(31, 33)),
+    # 5 m to the right: cols 32 + (5 +- 0.95) / 1.25 = 35.24..36.76, rows 32 -+ 1.84 = 30.16..33.84
+    ((5.0, 0.0, 0.0), range(30, 34), range(35, 37)),
+    # 10 m ahead turned 90 deg left: length across, cols 30.16..33.84, rows 24 -+ 0.76 = 23.24..24.76
+    ((0.0, 10.0, math.pi / 2, 4.6, 1.9), range(23, 25), range(30, 34)),
+])
+def test_vehicle_lands_on_expected_pixels(raster, box, rows, cols):
+    img = raster.draw_boxes(blank(), np.array([box]), VEHICLE)
+    expected = np.zeros((64, 64), dtype=bool)
+    expected[np.ix_(list(rows), list(cols))] = True
+    np.testing.assert_array_equal(colour_mask(img, VEHICLE), expected)
+    assert not colour_mask(img, BACKGROUND)[expected].any()
+
+
+def test_world_pose_to_expected_pixels(raster):
+    yaw = math.radians(37.0)
+    ego = np.array([120.0, 40.0, yaw])
+    ahead = ego[:2] + 10.0 * np.array([math.cos(yaw), math.sin(yaw)])
+    right = ego[:2] + 5.0 * np.array([math.sin(yaw), -math.cos(yaw)])
+    world = np.array([[*ahead, yaw], [*right, yaw + math.pi / 2]])
+    rel = pose_world_to_ego(world, ego)
+    np.testing.assert_allclose(rel, [[0.0, 10.0, 0.0], [5.0, 0.0, math.pi / 2]], atol=1e-9)
+    img = raster.draw_boxes(blank(), rel)  # (K, 3): the footprint of the config
+    mask = colour_mask(img, VEHICLE)
+    assert mask[22:26, 31:33].all()  # ahead, as above
+    assert mask[31:33, 34:38].all()  # right, turned: cols 32 + 4 -+ 1.84, rows 32 -+ 0.76
+    assert mask.sum() == 8 + 8
+
+
+def test_box_corner_order():
+    c = box_corners(np.array([0.0, 10.0, math.pi / 2, 4.0, 2.0]))
+    # heading left (-x): front-left lies ahead-left of the vehicle = (-2, 9)
+    np.testing.assert_allclose(c, [[-2.0, 9.0], [-2.0, 11.0], [2.0, 11.0], [2.0, 9.0]], atol=1e-12)
+
+
+def _inside_boxes(boxes: np.ndarray, size: int, mpp: float) -> np.ndarray:
+    """(H, W) bool: pixel centres inside any of the boxes (K, 5), computed without OpenCV."""
+    cfg = RasterConfig(size=size, meters_per_pixel=mpp)
+    rr, cc = np.mgrid[0:size, 0:size]
+    centres = pixel_to_ego(np.stack((cc + 0.5, rr + 0.5), axis=-1), cfg)  # (H, W, 2)
+    inside = np.zeros((size, size), dtype=bool)
+    for x, y, th, length, width in boxes:
+        d = centres - (x, y)
+        along = d[..., 0] * -math.sin(th) + d[..., 1] * math.cos(th)
+        across = d[..., 0] * math.cos(th) + d[..., 1] * math.sin(th)
+        inside |= (np.abs(along) <= length / 2) & (np.abs(across) <= width / 2)
+    return inside
+
+
+def test_overlapping_boxes_leave_no_hole(tmp_path):
+    r = BevRasterizer(make_net(tmp_path, TWO_EDGES), RasterConfig(size=64, meters_per_pixel=0.25))
+    boxes = np.array([[0.0, 2.0, 0.0, 4.6, 1.9],  # a cross of two boxes and a third across both
+                      [0.0, 2.0, math.pi / 2, 4.6, 1.9],
+                      [0.8, 2.5, 0.6, 4.6, 1.9]])
+    union = _inside_boxes(boxes, 64, 0.25)
+    assert union.sum() > 200  # each box is 4.6 x 1.9 m = 140 px
+    img = r.draw_boxes(blank(), boxes)
+    assert colour_mask(img, VEHICLE)[union].all()
+    # the test can see holes: one fillPoly over the overlapping boxes leaves some
+    naive = blank()
+    corners = np.rint((ego_to_pixel(box_corners(boxes), r.cfg) - 0.5) * 16).astype(np.int32)
+    cv2.fillPoly(naive, list(corners), VEHICLE, cv2.LINE_8, 4)
+    assert not colour_mask(naive, VEHICLE)[union].all()
+
+
+def test_ego_drawn_over_vehicles_and_add_boxes_equivalence(raster):
+    static = raster.static(np.array([0.0, 0.0, math.pi / 2]))
+    real = np.array([[3.2, 12.0, 0.1, 4.6, 1.9], [-3.2, -9.0, 0.0, 5.0, 2.0]])
+    ghosts = np.array([[0.5, 1.5, 0.3, 4.6, 1.9]])  # overlaps the ego box
+    base = raster.draw_base(static, None, real)
+    ego = colour_mask(base, EGO)
+    # ego 4.6 x 1.9 m at the centre: rows 32 -+ 1.84 -> 30..33, cols 32 -+ 0.76 -> 31..32
+    expected = np.zeros((64, 64), dtype=bool)
+    expected[30:34, 31:33] = True
+    np.testing.assert_array_equal(ego, expected)
+    with_ghost = raster.add_boxes(base, ghosts)
+    np.testing.assert_array_equal(colour_mask(with_ghost, EGO), expected)  # ego stays on top
+    assert colour_mask(with_ghost, VEHICLE).sum() > colour_mask(base, VEHICLE).sum()
+    once = raster.draw_base(static, None, np.concatenate([real, ghosts]))
+    assert once.tobytes() == with_ghost.tobytes()
+
+
+# -- static layers ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0, 180.0, 37.0])
+def test_lane_ahead_is_vertical(tmp_path, yaw_deg):
+    """A 3-lane road along the ego's heading is a vertical band in the image, whatever the yaw."""
+    yaw = math.radians(yaw_deg)
+    centre = np.array([50.0, 20.0])
+    start = centre - 200.0 * np.array([math.cos(yaw), math.sin(yaw)])
+    net = make_net(tmp_path, [("road", tuple(start), yaw_deg, 400.0, 3)])
+    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=0.5))
+    img = r.static(np.array([*centre, yaw]))
+    assert img.shape == (64, 64, 3) and img.dtype == np.uint8
+    # road x in [-4.8, 4.8] m -> cols 32 -+ 9.6 = 22.4..41.6 (pixel centres: cols 22..41)
+    road = ~colour_mask(img, BACKGROUND)
+    assert road[:, 24:40].all()
+    assert not road[:, :21].any() and not road[:, 44:].any()
+    # lane borders at x = -4.8, -1.6, 1.6, 4.8 m -> cols 22.4, 28.8, 35.2, 41.6
+    marks = colour_mask(img, LANE_MARKING)
+    lines = np.array([22.4, 28.8, 35.2, 41.6])
+    rows, cols = np.nonzero(marks)
+    dist = np.abs(cols[:, None] + 0.5 - lines[None, :])
+    assert dist.min(axis=1).max() <= 2.0  # no marking away from a border
+    nearest = dist.argmin(axis=1)
+    for k in range(4):
+        assert set(rows[nearest == k]) == set(range(64))  # every border unbroken from top to bottom
+        slope = np.polyfit(rows[nearest == k], cols[nearest == k], 1)[0]
+        assert abs(slope) < 0.02  # vertical
+    if yaw_deg in (0.0, 90.0, 180.0):  # axis aligned: every row the same
+        assert (img == img[:1]).all()
+        assert road[0].nonzero()[0].tolist() == list(range(22, 42))
+    assert colour_mask(img, DRIVABLE).sum() > 0.8 * 64 * (42 - 22) - marks.sum()
+
+
+def test_ahead_is_up_and_right_is_right(raster, net):
+    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=0.5))
+    # on the leftmost lane of `north` (x = -3.2), 10 m before the road ends at y = 100
+    img = r.static(np.array([-3.2, 90.0, math.pi / 2]))
+    road = ~colour_mask(img, BACKGROUND)
+    # the end: y = 10 m -> row 32 - 20 = 12; the road: x from -1.6 to 8 m -> cols 28.8..48
+    # (edges within a pixel: the canvas pixel that holds the edge is drivable, then it is resampled)
+    assert not road[:11].any() and road[13:, 30:47].all()
+    assert not road[:, :28].any() and not road[:, 49:].any()
+    # turned around: the end is behind (row 52), the road now extends to the left
+    img = r.static(np.array([-3.2, 90.0, -math.pi / 2]))
+    road = ~colour_mask(img, BACKGROUND)
+    assert not road[53:].any() and road[:51, 17:34].all()
+    assert not road[:, :15].any() and not road[:, 36:].any()
+
+
+def test_crop_equals_a_warp_of_the_whole_canvas(raster):
+    """The crop reads a region of interest around the ego; it must equal a warp of the whole canvas."""
+    rng = np.random.default_rng(5)
+    xmin, ymin, xmax, ymax = raster.network.bounds
+    poses = np.stack([rng.uniform(xmin - 60, xmax + 60, 40), rng.uniform(ymin - 60, ymax + 60, 40),
+                      rng.uniform(-math.pi, math.pi, 40)], axis=1)
+    poses[:4, :2] = [[xmin, ymin], [xmax, ymax], [xmin - 30, ymax + 30], [0.0, 0.0]]
+    crops = raster.static(poses)
+    size, mpp, k = 64, 1.25, 0.5 - 32
+    for pose, crop in zip(poses, crops):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        eu = (pose[0] - raster._x0) / mpp - 0.5
+        ev = (raster._y1 - pose[1]) / mpp - 0.5
+        mat = np.array([[s, -c, eu + k * s - k * c], [c, s, ev + k * c + k * s]])
+        full = cv2.warpAffine(raster.canvas, mat, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
+        np.testing.assert_array_equal(crop, full)
+
+
+def test_ego_far_from_the_map_sees_background(raster):
+    img = raster.static(np.array([[5000.0, -7000.0, 1.0], [0.0, 0.0, math.pi / 2]]))
+    assert img.shape == (2, 64, 64, 3)
+    assert colour_mask(img[0], BACKGROUND).all()
+    assert colour_mask(img[1], DRIVABLE).any()
+
+
+def test_memory_guard(tmp_path):
+    big = make_net(tmp_path, [("n", (0.0, 0.0), 90.0, 20000.0, 3), ("e", (0.0, 0.0), 0.0, 20000.0, 3)],
+                   name="big.net.xml")
+    with pytest.raises(ConfigError, match=r"big\.net\.xml .* Mpx at raster\.meters_per_pixel = 0\.5 "
+                                          r"\(limit 64\.0 Mpx\); use raster\.meters_per_pixel >= \d+\.\d\d"):
+        BevRasterizer(big, RasterConfig(size=64, meters_per_pixel=0.5))
+    small = make_net(tmp_path, TWO_EDGES, name="small.net.xml")
+    with pytest.raises(ConfigError, match=r"use raster\.meters_per_pixel >= ") as err:
+        BevRasterizer(small, RasterConfig(size=64, meters_per_pixel=0.5), max_canvas_pixels=200_000)
+    suggested = float(str(err.value).rsplit(">= ", 1)[1])
+    r = BevRasterizer(small, RasterConfig(size=64, meters_per_pixel=suggested), max_canvas_pixels=200_000)
+    assert r.canvas.shape[0] * r.canvas.shape[1] <= 200_000
+
+
+# -- route, trajectories, batching ------------------------------------------------------------
+
+def test_route_drawn_green(raster):
+    route = np.array([[0.6, 5.0], [0.6, 30.0]])  # x = 0.6 m -> col 32.48; y 5..30 m -> rows 28..8
+    base = raster.draw_base(blank(), route, None)
+    green = colour_mask(base, ROUTE)
+    assert green[8:29, 32].all()
+    assert green.sum() == 29 - 8 and not green[:, :32].any() and not green[:, 33:].any()
+    assert colour_mask(base, EGO).any()
+
+
+def test_agent_images_differ_only_by_red_trajectory(raster):
+    static = raster.static(np.array([0.0, 0.0, math.pi / 2]))
+    base = raster.draw_base(static, np.array([[0.0, 5.0], [0.0, 40.0]]),
+                            np.array([[3.2, 10.0, 0.0], [-3.2, -12.0, 0.0]]))
+    t = np.linspace(-1.4, 0.0, 8)[:, None]
+    traj = np.stack([np.concatenate([0 * t, 10 * t], 1),  # ego, from 14 m behind
+                     np.concatenate([3.2 + 0 * t, 10 + 10 * t], 1),
+                     np.concatenate([-3.2 + 0 * t, -12 + 10 * t], 1),
+                     np.concatenate([-20 + 20 * t, 0 * t], 1)])  # (N=4, h=8, 2)
+    imgs = raster.agent_images(base, traj)
+    assert imgs.shape == (4, 64, 64, 3) and imgs.dtype == np.uint8
+    assert not colour_mask(base, TRAJECTORY).any()
+    cfg = raster.cfg
+    for i in range(4):
+        red = colour_mask(imgs[i], TRAJECTORY)
+        assert red.any()
+        np.testing.assert_array_equal(imgs[i][~red], base[~red])  # only the red line differs
+        # every red pixel lies on agent i's line (within a pixel)
+        rr, cc = np.nonzero(red)
+        px = ego_to_pixel(traj[i], cfg)
+        lo, hi = px.min(axis=0) - 1.0, px.max(axis=0) + 1.0
+        assert ((cc + 0.5 >= lo[0]) & (cc + 0.5 <= hi[0]) & (rr + 0.5 >= lo[1]) & (rr + 0.5 <= hi[1])).all()
+        for j in range(4):
+            diff = (imgs[i] != imgs[j]).any(axis=-1)
+            assert (colour_mask(imgs[i], TRAJECTORY) | colour_mask(imgs[j], TRAJECTORY))[diff].all()
+
+
+def test_short_histories_and_thickness(net):
+    thin = BevRasterizer(net, RasterConfig(trajectory_thickness=1))
+    thick = BevRasterizer(net, RasterConfig(trajectory_thickness=3))
+    traj = np.array([[[0.0, -10.0], [0.0, 10.0]], [[np.nan, np.nan], [5.0, 5.0]], [[np.nan] * 2] * 2])
+    a = thin.agent_images(blank(), traj)
+    b = thick.agent_images(blank(), traj)
+    assert colour_mask(b[0], TRAJECTORY).sum() > 2 * colour_mask(a[0], TRAJECTORY).sum()
+    assert colour_mask(a[1], TRAJECTORY).sum() == 1  # one valid point: a dot at col 36, row 28
+    assert colour_mask(a[1], TRAJECTORY)[28, 36]
+    assert not colour_mask(a[2], TRAJECTORY).any()  # nothing valid: nothing drawn
+
+
+def _scene(n_frames: int, rng: np.random.Generator):
+    poses = np.stack([rng.uniform(-3, 3, n_frames), rng.uniform(-80, 80, n_frames),
+                      rng.uniform(-math.pi, math.pi, n_frames)], axis=1)
+    boxes = np.concatenate([rng.uniform(-10, 10, (n_frames, 6, 1)), rng.uniform(-35, 35, (n_frames, 6, 1)),
+                            rng.uniform(-0.3, 0.3, (n_frames, 6, 1)), np.full((n_frames, 6, 1), 4.6),
+                            np.full((n_frames, 6, 1), 1.9)], axis=-1)
+    boxes[0, 4:] = np.nan  # padding rows
+    routes = np.broadcast_to(np.stack([np.zeros(8), 5.0 * np.arange(1, 9)], axis=1), (n_frames, 8, 2)).copy()
+    traj = np.cumsum(rng.normal(0, 1, (n_frames, 4, 8, 2)), axis=2) + boxes[:, :4, None, :2]
+    traj[0, 1:] = np.cumsum(rng.normal(0, 1, (3, 8, 2)), axis=1)
+    traj[1, 2, :3] = np.nan  # a short history
+    return poses, routes, boxes, traj
+
+
+def test_render_equals_split_api(raster):
+    poses, routes, boxes, traj = _scene(5, np.random.default_rng(3))
+    out = raster.render(poses, routes, boxes, traj)
+    assert out.shape == (5, 4, 64, 64, 3) and out.dtype == np.uint8
+    statics = raster.static(poses)
+    assert statics.shape == (5, 64, 64, 3)
+    for s in range(5):
+        valid = np.isfinite(boxes[s]).all(axis=1)
+        base = raster.draw_base(statics[s], routes[s], boxes[s][valid])
+        np.testing.assert_array_equal(out[s], raster.agent_images(base, traj[s]))
+    assert colour_mask(out[0, 0], ROUTE).any() and colour_mask(out[0, 0], VEHICLE).any()
+
+
+def test_deterministic(tmp_path):
+    poses, routes, boxes, traj = _scene(6, np.random.default_rng(11))
+    a = BevRasterizer(make_net(tmp_path, TWO_EDGES, "a.net.xml"), RasterConfig())
+    b = BevRasterizer(make_net(tmp_path, TWO_EDGES, "b.net.xml"), RasterConfig())
+    assert a.canvas.tobytes() == b.canvas.tobytes()
+    first = a.render(poses, routes, boxes, traj)
+    assert first.tobytes() == b.render(poses, routes, boxes, traj).tobytes()
+    assert first.tobytes() == a.render(poses, routes, boxes, traj).tobytes()
