@@ -28,7 +28,7 @@ import numpy as np
 from .config import DatasetConfig
 from .errors import ScenarioError
 from .geometry import wrap_angle, world_to_ego
-from .ghosts import Ghosts, SceneContext, heading_dir, sample_ghosts
+from .ghosts import Ghosts, SceneContext, draw_mix, heading_dir, sample_ghosts
 from .labels import expert_action
 from .network import RoadNetwork
 from .raster import BevRasterizer
@@ -216,11 +216,19 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
     if not scenes:
         return 0
     statics = raster.static(np.stack([sc[2] for sc in scenes]))
+    # expert actions of every ego of this step at once, from its own kinematics
+    ego_idx = np.array([sc[0] for sc in scenes])
+    prev = (hist.head - 1) % h
+    yaw_rate = wrap_angle(yaw_now[ego_idx] - hist.yaw[prev, slots[ego_idx]]) / dt_hist
+    speed = speed_now[ego_idx]
+    accel = np.array([sim.ls.vehicle.getAcceleration(sc[1]) for sc in scenes])
+    actions = expert_action(yaw_rate, speed, accel, cfg.labels)
     added = 0
     for k, (e, vid, pose, rel, dist, cand, parts, path_w, command, lane_id) in enumerate(scenes):
+        kin = (float(yaw_rate[k]), float(speed[k]), float(accel[k]), actions[k])
         added += _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, statics[k], e, vid, pose,
                              rel, dist, cand, parts, path_w, command, lane_id, order, slots, yaw_now,
-                             speed_now, h, dt_hist, view_radius, ctx_range)
+                             speed_now, h, dt_hist, view_radius, ctx_range, kin)
     return added
 
 
@@ -238,15 +246,10 @@ def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray
 
 def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, vid, pose, rel, dist, cand,
                 parts, path_w, command, lane_id, order, slots, yaw_now, speed_now, h, dt_hist,
-                view_radius, ctx_range) -> int:
+                view_radius, ctx_range, kin) -> int:
     hist = sim.history
     s = cfg.sampling
-    # expert action from the ego's own kinematics
-    prev = (hist.head - 1) % h
-    yaw_rate = float(wrap_angle(yaw_now[e] - hist.yaw[prev, slots[e]]) / dt_hist)
-    speed = float(speed_now[e])
-    accel = float(sim.ls.vehicle.getAcceleration(vid))
-    action = expert_action(np.array(yaw_rate), np.array(speed), np.array(accel), cfg.labels)
+    yaw_rate, speed, accel, action = kin
     # agents: ego + candidates (nearest first)
     max_n = max(p[0] for p in parts)
     sel = np.concatenate([[e], cand[:max_n]])
@@ -262,7 +265,8 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
     if max_g > 0:
         in_ctx = dist <= ctx_range
         in_ctx[e] = True
-        lane_idx = network.points_within(pose[:2], s.obs_range)
+        mix = draw_mix(max_g, cfg.ghosts, rng)
+        lane_idx = network.points_within(pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
         lane_pts = world_to_ego(network.lane_points[lane_idx], pose) if len(lane_idx) else np.zeros((0, 2))
         lane_hd = wrap_angle(network.lane_point_heading[lane_idx] - pose[2]) if len(lane_idx) else np.zeros(0)
         ctx = SceneContext(
@@ -274,7 +278,7 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
             lane_points=lane_pts, lane_heading=lane_hd, path=path,
         )
         ghosts = sample_ghosts(max_g, ctx, cfg.ghosts, s.obs_range, h, dt_hist,
-                               (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng)
+                               (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix)
         for kd, pl in zip(ghosts.kind, ghosts.placement):
             stats.kinds[kd] = stats.kinds.get(kd, 0) + 1
             stats.placements[pl] = stats.placements.get(pl, 0) + 1
@@ -290,28 +294,18 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
     stats.scenes += 1
     scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{vid}"
     added = 0
+    # every agent of the scene once: ego, neighbours nearest first, then ghosts
+    k_real = len(agent_hist)
+    all_hist = np.concatenate([agent_hist, ghosts.hist]).astype(np.float32)
+    all_size = np.concatenate([agent_size, ghosts.size]).astype(np.float32)
+    all_ids = agent_ids + [f"ghost{j}" for j in range(len(ghosts.kind))]
+    all_kind = [""] * k_real + list(ghosts.kind)
+    all_place = [""] * k_real + list(ghosts.placement)
+    route32 = route.astype(np.float32)
     for (n_normal, n_ghost) in parts:
-        members = [("n", i) for i in range(1, n_normal + 1)] + [("g", j) for j in range(n_ghost)]
-        perm = rng.permutation(len(members))
-        members = [members[i] for i in perm]
-        hist_rows = [agent_hist[0]]
-        ids_row, ghost_row, kind_row, place_row, size_row = [agent_ids[0]], [False], [""], [""], [agent_size[0]]
-        for typ, i in members:
-            if typ == "n":
-                hist_rows.append(agent_hist[i])
-                ids_row.append(agent_ids[i])
-                ghost_row.append(False)
-                kind_row.append("")
-                place_row.append("")
-                size_row.append(agent_size[i])
-            else:
-                hist_rows.append(ghosts.hist[i])
-                ids_row.append(f"ghost{i}")
-                ghost_row.append(True)
-                kind_row.append(ghosts.kind[i])
-                place_row.append(ghosts.placement[i])
-                size_row.append(ghosts.size[i])
-        a_hist = np.stack(hist_rows).astype(np.float32)
+        members = np.concatenate([np.arange(1, n_normal + 1), k_real + np.arange(n_ghost)])
+        order = np.concatenate([[0], members[rng.permutation(len(members))]])
+        a_hist = all_hist[order]
         bev = raster.agent_images(bases[n_ghost], a_hist[:, :, :2])
         rows = buffers[(n_normal, n_ghost)]
         rows["sample_id"].append(f"{scene_id}/v{n_normal}g{n_ghost}")
@@ -323,14 +317,14 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
         rows["ego_id"].append(vid)
         rows["n_normal"].append(n_normal)
         rows["n_ghost"].append(n_ghost)
-        rows["n_agents"].append(1 + n_normal + n_ghost)
-        rows["agent_ids"].append(ids_row)
+        rows["n_agents"].append(len(order))
+        rows["agent_ids"].append([all_ids[i] for i in order])
         rows["agent_hist"].append(a_hist)
-        rows["agent_is_ghost"].append(ghost_row)
-        rows["agent_ghost_kind"].append(kind_row)
-        rows["agent_ghost_placement"].append(place_row)
-        rows["agent_size"].append(np.stack(size_row).astype(np.float32))
-        rows["route"].append(route.astype(np.float32))
+        rows["agent_is_ghost"].append((order >= k_real).tolist())
+        rows["agent_ghost_kind"].append([all_kind[i] for i in order])
+        rows["agent_ghost_placement"].append([all_place[i] for i in order])
+        rows["agent_size"].append(all_size[order])
+        rows["route"].append(route32)
         rows["route_command"].append(command)
         rows["ego_lane_id"].append(lane_id)
         rows["steer"].append(float(action[0]))

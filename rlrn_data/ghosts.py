@@ -84,79 +84,95 @@ def _choice(rng: np.random.Generator, mix: tuple[tuple[str, float], ...]) -> str
     return mix[-1][0]
 
 
-def phantom_history(pos: np.ndarray, theta: float, speed: float, accel: float, yaw_rate: float,
-                    h: int, dt: float, substeps: int = 8) -> np.ndarray:
-    """Integrate a constant-acceleration, constant-yaw-rate motion backwards from its current state.
+def phantom_history(pos: np.ndarray, theta: np.ndarray, speed: np.ndarray, accel: np.ndarray,
+                    yaw_rate: np.ndarray, h: int, dt: float, substeps: int = 8) -> np.ndarray:
+    """Integrate constant-acceleration, constant-yaw-rate motions backwards from their current states.
 
-    Shapes: pos (2,) -> (h, 5) states (x, y, vx, vy, theta), oldest first, the last equal to the
-    current state. Speed is kept >= 0 along the way (a car does not drive backwards)."""
+    Shapes: pos (G, 2), theta/speed/accel/yaw_rate (G,) -> (G, h, 5) states (x, y, vx, vy, theta),
+    oldest first, the last equal to the current state. Speed is kept >= 0 along the way (a car does
+    not drive backwards). A single ghost may be given with pos (2,) and scalars -> (h, 5)."""
+    single = np.ndim(pos) == 1
+    pos = np.atleast_2d(pos)
+    theta, speed, accel, yaw_rate = (np.atleast_1d(np.asarray(a, dtype=np.float64))[:, None]
+                                     for a in (theta, speed, accel, yaw_rate))
     n = (h - 1) * substeps
-    tau = np.linspace(0.0, (h - 1) * dt, n + 1)  # time before t
-    th = theta - yaw_rate * tau
+    tau = np.linspace(0.0, (h - 1) * dt, n + 1)[None, :]  # time before t, (1, T)
+    th = theta - yaw_rate * tau  # (G, T)
     v = np.maximum(speed - accel * tau, 0.0)
-    vel = v[:, None] * heading_dir(th)
+    vel = v[..., None] * heading_dir(th)  # (G, T, 2)
     # p(t - tau) = p(t) - integral_0^tau vel; trapezoid on the fine grid
-    step = np.diff(tau)[:, None] * 0.5 * (vel[1:] + vel[:-1])
-    disp = np.concatenate([np.zeros((1, 2)), np.cumsum(step, axis=0)])
-    p = pos[None, :] - disp
+    step = (dt / substeps) * 0.5 * (vel[:, 1:] + vel[:, :-1])
+    disp = np.concatenate([np.zeros((len(pos), 1, 2)), np.cumsum(step, axis=1)], axis=1)
     k = np.arange(h)[::-1] * substeps  # oldest first
-    out = np.concatenate([p[k], vel[k], wrap_angle(th[k])[:, None]], axis=1)
-    return out
+    p = pos[:, None, :] - disp[:, k]
+    out = np.concatenate([p, vel[:, k], wrap_angle(th[:, k])[..., None]], axis=-1)
+    return out[0] if single else out
+
+
+def draw_mix(n: int, cfg: GhostConfig, rng: np.random.Generator) -> tuple[list[str], list[str]]:
+    """The kind and placement of each of ``n`` ghosts, drawn from the configured mixes."""
+    kinds, places = [], []
+    for _ in range(n):
+        kinds.append(_choice(rng, cfg.kinds))
+        places.append(_choice(rng, cfg.placements))
+    return kinds, places
 
 
 def sample_ghosts(n: int, ctx: SceneContext, cfg: GhostConfig, obs_range: float, h: int, dt: float,
-                  default_size: tuple[float, float], rng: np.random.Generator) -> Ghosts:
-    """Draw ``n`` ghosts for one scene. Shapes: see :class:`SceneContext` -> :class:`Ghosts`."""
+                  default_size: tuple[float, float], rng: np.random.Generator,
+                  mix: tuple[list[str], list[str]] | None = None) -> Ghosts:
+    """Draw ``n`` ghosts for one scene. Shapes: see :class:`SceneContext` -> :class:`Ghosts`.
+
+    ``mix`` (from :func:`draw_mix`) lets the caller look at the placements first, e.g. to skip
+    finding lane points when no ghost is placed on a lane."""
     mean_speed = float(ctx.context_speed.mean()) if len(ctx.context_speed) else ctx.ego_speed
     mean_heading = circular_mean(ctx.context_heading)
     r_min = min(cfg.min_distance, 0.9 * obs_range)
-    hists, sizes, kinds, places = [], [], [], []
+    if n == 0:
+        return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
+    pos = np.zeros((n, 2))
+    theta = np.zeros(n)
+    speed = np.maximum(rng.normal(mean_speed, cfg.speed_sigma, n), 0.0)
+    kinds, places = [], []
+    mix_kinds, mix_places = mix if mix is not None else draw_mix(n, cfg, rng)
     lane_ok = None
     if len(ctx.lane_points):
         d = np.linalg.norm(ctx.lane_points, axis=1)
         lane_ok = np.flatnonzero((d >= r_min) & (d <= obs_range))
-    for _ in range(n):
-        kind = _choice(rng, cfg.kinds)
-        place = _choice(rng, cfg.placements)
+    for i in range(n):
+        kind, place = mix_kinds[i], mix_places[i]
         if kind == "displaced" and len(ctx.neighbour_hist) == 0:
             kind = "phantom"
         if place == "lane" and (lane_ok is None or len(lane_ok) == 0):
             place = "uniform"
         if place == "ahead" and len(ctx.path) < 2:
             place = "uniform"
-        speed = max(float(rng.normal(mean_speed, cfg.speed_sigma)), 0.0)
         if place == "uniform":
             r = np.sqrt(rng.uniform(r_min ** 2, obs_range ** 2))
             phi = rng.uniform(0.0, 2 * np.pi)
-            pos = np.array([r * np.cos(phi), r * np.sin(phi)])
-            theta = float(rng.normal(mean_heading, np.deg2rad(cfg.heading_sigma)))
+            pos[i] = r * np.cos(phi), r * np.sin(phi)
+            theta[i] = rng.normal(mean_heading, np.deg2rad(cfg.heading_sigma))
         elif place == "lane":
             j = int(lane_ok[rng.integers(len(lane_ok))])
-            pos = ctx.lane_points[j].copy()
-            theta = float(ctx.lane_heading[j] + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma)))
+            pos[i] = ctx.lane_points[j]
+            theta[i] = ctx.lane_heading[j] + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma))
         else:  # ahead
             brake_dist = ctx.ego_speed ** 2 / (2.0 * cfg.ahead_decel)
             s_hi = float(np.clip(brake_dist, r_min + 1.0, obs_range))
-            s = rng.uniform(r_min, s_hi)
-            pts, yaw = path_heading_at(ctx.path, np.array([s]))
-            pos = pts[0]
-            # path yaw is in the ego frame's math convention (CCW from +x); heading CCW from +y
-            theta = float(yaw[0] - np.pi / 2 + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma)))
-        theta = float(wrap_angle(theta))
-        if kind == "phantom":
-            a = float(rng.normal(0.0, cfg.accel_sigma))
-            w = float(rng.normal(0.0, cfg.yaw_rate_sigma))
-            hist = phantom_history(pos, theta, speed, a, w, h, dt)
-            size = np.asarray(default_size, dtype=np.float64)
-        else:
-            j = int(rng.integers(len(ctx.neighbour_hist)))
-            hist = ctx.neighbour_hist[j].astype(np.float64).copy()
-            hist[:, :2] += pos - hist[-1, :2]
-            size = ctx.neighbour_size[j].astype(np.float64)
-        hists.append(hist)
-        sizes.append(size)
+            pts, yaw = path_heading_at(ctx.path, np.array([rng.uniform(r_min, s_hi)]))
+            pos[i] = pts[0]
+            # path yaw is in the ego frame's math convention (CCW from +x); heading is CCW from +y
+            theta[i] = yaw[0] - np.pi / 2 + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma))
         kinds.append(kind)
         places.append(place)
-    if n == 0:
-        return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
-    return Ghosts(np.stack(hists), np.stack(sizes), tuple(kinds), tuple(places))
+    theta = wrap_angle(theta)
+    accel = rng.normal(0.0, cfg.accel_sigma, n)
+    yaw_rate = rng.normal(0.0, cfg.yaw_rate_sigma, n)
+    hist = phantom_history(pos, theta, speed, accel, yaw_rate, h, dt)
+    size = np.tile(np.asarray(default_size, dtype=np.float64), (n, 1))
+    for i in (i for i, k in enumerate(kinds) if k == "displaced"):
+        j = int(rng.integers(len(ctx.neighbour_hist)))
+        hist[i] = ctx.neighbour_hist[j]
+        hist[i, :, :2] += pos[i] - hist[i, -1, :2]
+        size[i] = ctx.neighbour_size[j]
+    return Ghosts(hist, size, tuple(kinds), tuple(places))

@@ -28,19 +28,18 @@ def dataset_info(root: str | Path) -> dict:
     commands: dict[str, dict[str, int]] = {}
     for split in counts:
         cols = {c: [] for c in LABELS}
-        kinds: dict[str, int] = {}
+        kinds: dict[str, dict[str, int]] = {"kind": {}, "placement": {}}
         cmd: dict[str, int] = {}
         for s in ds.select(split):
             t = pq.read_table(ds.root / s["path"], columns=[*LABELS, "agent_ghost_kind",
                                                             "agent_ghost_placement", "route_command"])
             for c in LABELS:
                 cols[c].append(t.column(c).to_numpy())
-            for c in ("agent_ghost_kind", "agent_ghost_placement"):
-                flat = _flat(t.column(c).combine_chunks())
-                vc = pc.value_counts(flat).to_pylist()
-                for item in vc:
+            for c, key in (("agent_ghost_kind", "kind"), ("agent_ghost_placement", "placement")):
+                for item in pc.value_counts(_flat(t.column(c).combine_chunks())).to_pylist():
                     if item["values"]:
-                        kinds[item["values"]] = kinds.get(item["values"], 0) + item["counts"]
+                        d = kinds[key]
+                        d[item["values"]] = d.get(item["values"], 0) + item["counts"]
             for item in pc.value_counts(t.column("route_command").combine_chunks()).to_pylist():
                 name = ("keep_lane", "change_left", "change_right")[item["values"]]
                 cmd[name] = cmd.get(name, 0) + item["counts"]
@@ -49,11 +48,11 @@ def dataset_info(root: str | Path) -> dict:
             v = np.concatenate(parts).astype(np.float64)
             stats[split][c] = {"mean": float(v.mean()), "std": float(v.std()), "min": float(v.min()),
                                "max": float(v.max()), "nonzero": float((v != 0).mean())}
-        ghosts[split] = dict(sorted(kinds.items()))
+        ghosts[split] = {k: dict(sorted(v.items())) for k, v in kinds.items()}
         commands[split] = dict(sorted(cmd.items()))
     m = ds.manifest
     return {"root": str(ds.root), "fingerprint": ds.fingerprint, "name": ds.config.name,
-            "rows": counts, "labels": stats, "ghost_kinds_and_placements": ghosts,
+            "rows": counts, "labels": stats, "ghosts": ghosts,
             "route_commands": commands, "collisions": m.get("collisions"), "teleports": m.get("teleports")}
 
 
@@ -68,7 +67,8 @@ def format_info(info: dict) -> str:
         for c, st in info["labels"][split].items():
             lines.append(f"  {c:<13}{st['mean']:9.4f}{st['std']:9.4f}{st['min']:9.4f}{st['max']:9.4f}"
                          f"{st['nonzero']:9.3f}")
-        lines.append(f"  ghosts: {info['ghost_kinds_and_placements'][split]}")
+        g = info["ghosts"][split]
+        lines.append(f"  ghost kinds: {g['kind']}; placements: {g['placement']}")
         lines.append(f"  route commands: {info['route_commands'][split]}")
     return "\n".join(lines)
 

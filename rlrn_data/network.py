@@ -135,6 +135,7 @@ class PointGrid:
             cell *= math.sqrt(n_cells / max_cells)
         self.cell = float(cell)
         self._nx, self._ny = (int(v) for v in np.floor(extent / cell).astype(np.int64) + 1)
+        self._n_cells = np.array([self._nx, self._ny], dtype=np.int64)
         ij = np.floor((pts - self._origin) / cell).astype(np.int64)
         key = ij[:, 0] * self._ny + ij[:, 1]
         self._order = np.argsort(key, kind="stable")
@@ -146,8 +147,28 @@ class PointGrid:
 
         Shapes: xy (2,) -> (Q,) int64.
         """
-        _, idx = self.within_many(np.asarray(xy, dtype=np.float64).reshape(1, 2), radius)
-        return np.sort(idx)
+        x, y = (float(v) for v in np.asarray(xy, dtype=np.float64).reshape(2))
+        if len(self.points) == 0 or not radius >= 0:
+            return np.zeros(0, dtype=np.int64)
+        ox, oy = self._origin
+        c = self.cell
+        i0 = max(int(math.floor(max((x - radius - ox) / c, -1.0))), 0)
+        i1 = min(int(math.floor(min((x + radius - ox) / c, self._nx))), self._nx - 1)
+        j0 = max(int(math.floor(max((y - radius - oy) / c, -1.0))), 0)
+        j1 = min(int(math.floor(min((y + radius - oy) / c, self._ny))), self._ny - 1)
+        if i0 > i1 or j0 > j1:
+            return np.zeros(0, dtype=np.int64)
+        # for a fixed column i the cells j0..j1 are one contiguous run of the sorted points
+        cols = np.arange(i0, i1 + 1, dtype=np.int64) * self._ny
+        starts = self._starts[cols + j0]
+        lengths = self._starts[cols + j1 + 1] - starts
+        total = int(lengths.sum())
+        if total == 0:
+            return np.zeros(0, dtype=np.int64)
+        offsets = np.cumsum(lengths) - lengths
+        cand = self._order[np.arange(total, dtype=np.int64) - np.repeat(offsets - starts, lengths)]
+        d = np.take(self.points, cand, axis=0) - (x, y)  # (row gathers: take is fast)
+        return np.sort(cand[d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= radius * radius])
 
     def within_many(self, xy: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
         """Every (query, point) pair closer than ``radius`` m (<=), in one batch of numpy calls.
@@ -155,36 +176,49 @@ class PointGrid:
         Shapes: xy (S, 2) -> query (T,) int64 ascending, index (T,) int64 into ``points``.
         """
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        empty = np.zeros(0, dtype=np.int64)
-        if len(self.points) == 0 or len(xy) == 0 or not radius >= 0:
+        if not radius >= 0:
+            empty = np.zeros(0, dtype=np.int64)
             return empty, empty
-        n = np.array([self._nx, self._ny])
-        # cell ranges, clipped in float first so that far-away or huge queries cannot overflow
-        lo = np.floor(np.clip((xy - radius - self._origin) / self.cell, -1.0, n)).astype(np.int64)
-        hi = np.floor(np.clip((xy + radius - self._origin) / self.cell, -1.0, n)).astype(np.int64)
-        lo = np.maximum(lo, 0)
-        hi = np.minimum(hi, n - 1)
-        n_cols = np.where((hi >= lo).all(axis=1), hi[:, 0] - lo[:, 0] + 1, 0)  # (S,)
+        query, cand = self.candidates_many(xy - radius, xy + radius)
+        d = np.take(self.points, cand, axis=0) - np.take(xy, query, axis=0)
+        keep = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= radius * radius
+        return query[keep], cand[keep]
+
+    def candidates_many(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Every (query, point) pair of a point in a cell that overlaps the query's box: a superset
+        of the points in the box [lo, hi], for the caller to filter.
+
+        Shapes: lo (S, 2), hi (S, 2) [m] -> query (T,) int64 ascending, index (T,) int64 into
+        ``points`` (in cell order within a query).
+        """
+        lo = np.asarray(lo, dtype=np.float64).reshape(-1, 2)
+        hi = np.asarray(hi, dtype=np.float64).reshape(-1, 2)
+        empty = np.zeros(0, dtype=np.int64)
+        if len(self.points) == 0 or len(lo) == 0:
+            return empty, empty
+        n = self._n_cells
+        # cell ranges c0..c1, clipped in float first (far-away boxes cannot overflow): c0 in
+        # [0, n], c1 in [-1, n - 1] (fmin/fmax: NaN too), empty where c1 < c0 or a bound is NaN
+        c0 = np.floor(np.fmin(np.fmax((lo - self._origin) / self.cell, 0.0), n)).astype(np.int64)
+        c1 = np.floor(np.fmin(np.fmax((hi - self._origin) / self.cell, -1.0), n - 1)).astype(np.int64)
+        ok = np.isfinite(lo).all(axis=1) & np.isfinite(hi).all(axis=1) & (c1[:, 1] >= c0[:, 1])
+        n_cols = np.maximum(c1[:, 0] - c0[:, 0] + 1, 0) * ok  # (S,)
         width = int(n_cols.max())
         if width == 0:
             return empty, empty
         # for a fixed column i the cells j0..j1 are one contiguous run of the sorted points
         step = np.arange(width, dtype=np.int64)
-        cols = (lo[:, :1] + step) * self._ny  # (S, width)
         used = step < n_cols[:, None]
-        cols = np.where(used, cols, 0)
-        starts = self._starts[cols + lo[:, 1:]]
-        lengths = np.where(used, self._starts[cols + hi[:, 1:] + 1] - starts, 0).reshape(-1)
+        cols = np.minimum(c0[:, :1] + step, n[0] - 1) * self._ny  # (S, width)
+        starts = self._starts[cols + np.minimum(c0[:, 1:], n[1] - 1)].reshape(-1)
+        lengths = (self._starts[cols + np.maximum(c1[:, 1:], 0) + 1].reshape(-1) - starts) * used.reshape(-1)
         total = int(lengths.sum())
         if total == 0:
             return empty, empty
         offsets = np.cumsum(lengths) - lengths
-        run = np.arange(total, dtype=np.int64) - np.repeat(offsets - starts.reshape(-1), lengths)
-        cand = self._order[run]
-        query = np.repeat(np.repeat(np.arange(len(xy), dtype=np.int64), width), lengths)
-        d = self.points[cand] - xy[query]
-        keep = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= radius * radius
-        return query[keep], cand[keep]
+        run = np.arange(total, dtype=np.int64) - np.repeat(offsets - starts, lengths)
+        query = np.repeat(np.repeat(np.arange(len(lo), dtype=np.int64), width), lengths)
+        return query, self._order[run]
 
 
 class RoadNetwork:

@@ -17,13 +17,17 @@ fractional bits (sub-pixel accuracy, integer maths, deterministic).
 
 Layers, in draw order, with their RGB colours (module constants):
 
-1. static, pre-rendered once per network into a world-aligned canvas (north up) at
-   ``cfg.meters_per_pixel`` and cropped per frame with ``cv2.warpAffine(INTER_NEAREST)``:
-   background ``BACKGROUND``, drivable area ``DRIVABLE`` (each lane's centre line +- half its width,
-   internal lanes included, and the junction polygons), lane markings ``LANE_MARKING`` (both borders
-   of every non-internal lane, a 1 px line; drawn 4-connected on the canvas so that the rotated
-   nearest-neighbour crop never breaks it, hence 1 px wide on axis-aligned roads and 1-2 px on
-   diagonal ones). Edges are within about a pixel: the canvas is sampled a second time by the crop;
+1. static: background ``BACKGROUND`` and the drivable area ``DRIVABLE`` (each lane's centre line
+   +- half its width, internal lanes included, and the junction polygons), pre-rendered once per
+   network into a world-aligned canvas (north up) at ``cfg.meters_per_pixel`` and cropped per frame
+   with ``cv2.warpAffine(INTER_NEAREST)`` (filled areas survive the nearest-neighbour rotation;
+   their edges are within about a pixel, as the canvas is sampled a second time by the crop); then
+   the lane markings ``LANE_MARKING``, drawn per frame in the ego frame as exact 1 px ``LINE_8``
+   lines: one line per boundary of the lanes of a normal edge (the separators between neighbours
+   and the two outer borders, each drawn once), none on internal (junction) lanes. The marking
+   lines are cut once per network into straight pieces of at most ``MARKING_PIECE`` m held in a
+   grid hash; a frame selects the pieces within half its view diagonal and draws them with one
+   ``cv2.polylines`` call, every coordinate of every frame transformed in one batch;
 2. the route ``ROUTE`` (polyline of the waypoints, ``ROUTE_THICKNESS`` px);
 3. every detected vehicle ``VEHICLE`` (ghosts look the same), each box filled on its own;
 4. the ego ``EGO``;
@@ -50,7 +54,7 @@ import numpy as np
 from .config import RasterConfig
 from .errors import ConfigError
 from .geometry import ego_to_world, wrap_angle, world_to_ego  # noqa: F401  (re-exported)
-from .network import RoadNetwork
+from .network import PointGrid, RoadNetwork
 
 __all__ = [
     "BevRasterizer",
@@ -70,6 +74,7 @@ __all__ = [
     "ROUTE_THICKNESS",
     "SHIFT",
     "MAX_CANVAS_PIXELS",
+    "MARKING_PIECE",
 ]
 
 # colours, RGB uint8 (images are stored RGB)
@@ -83,6 +88,9 @@ TRAJECTORY = (255, 0, 0)
 
 ROUTE_THICKNESS = 1  # [px] of the route polyline
 LANE_MARKING_THICKNESS = 1  # [px]
+MARKING_PIECE = 20.0  # [m] the marking lines are cut into chunks at most this long (grid-hash items)
+MARKING_CELL = 20.0  # [m] cell of the grid hash of the marking chunks (by centre)
+MARKING_TOLERANCE = 0.1  # [px] marking lines are simplified (Douglas-Peucker) to within this
 SHIFT = 4  # fractional bits of the fixed-point coordinates handed to OpenCV (1/16 px)
 MAX_CANVAS_PIXELS = 64_000_000  # [px] the static canvas (3 bytes per px) may not exceed this
 _FIX = float(1 << SHIFT)
@@ -128,8 +136,9 @@ def box_corners(boxes: np.ndarray) -> np.ndarray:
 class BevRasterizer:
     """Ego-centred BEV images of one road network.
 
-    The static layers are rendered once, here; the per-frame work is a crop and a few dozen
-    OpenCV draw calls on small images, with every coordinate transform batched in numpy.
+    The drivable area is rendered once, here, and the lane markings cut into indexed pieces; the
+    per-frame work is a crop and a few dozen OpenCV draw calls on small images, with every
+    coordinate transform batched in numpy.
 
     Args:
         network: the road network (its drivable lanes and junctions are drawn).
@@ -165,6 +174,8 @@ class BevRasterizer:
         # ego frame [m] -> OpenCV fixed point: X = o + k x, Y = o - k y (k = 2^SHIFT / mpp)
         k = _FIX / self.mpp
         o = (cfg.size / 2.0 - 0.5) * _FIX
+        self._pt_k, self._pt_o = k, o
+        self._build_markings()
         self._pt_scale = np.array([k, -k])
         self._pt_offset = np.array([o, o])
         self._cos_sin_phase = np.array([0.0, math.pi / 2.0])  # cos(theta - phase) = [cos, sin]
@@ -214,22 +225,16 @@ class BevRasterizer:
         # drivable: one rectangle per centre-line segment (centre +- width/2) and a disc of the
         # lane's half width at every inner vertex (a round join closes the wedge of a bend)
         seg_a, seg_b, seg_hw, joints, joint_r = [], [], [], [], []
-        borders = []
         for lane in lanes:
-            pts = lane.shape
-            d = np.diff(pts, axis=0)
-            keep = np.hypot(d[:, 0], d[:, 1]) > 1e-6
-            if not keep.any():
+            pts = _clean_polyline(lane.shape)
+            if pts is None:
                 continue
-            pts = np.concatenate((pts[:1], pts[1:][keep]))
             seg_a.append(pts[:-1])
             seg_b.append(pts[1:])
             seg_hw.append(np.full(len(pts) - 1, lane.width / 2.0))
             if len(pts) > 2:
                 joints.append(pts[1:-1])
                 joint_r.append(np.full(len(pts) - 2, lane.width / 2.0))
-            if not lane.internal:
-                borders.extend(_offset_polylines(pts, lane.width / 2.0))
         if seg_a:
             a, b, hw = np.concatenate(seg_a), np.concatenate(seg_b), np.concatenate(seg_hw)
             t = b - a
@@ -244,16 +249,70 @@ class BevRasterizer:
                 cv2.circle(canvas, (cu, cv), r, DRIVABLE, -1, cv2.LINE_8, SHIFT)
         for poly in self.network.junctions:
             cv2.fillPoly(canvas, [self._world_to_canvas_fixed(poly)], DRIVABLE, cv2.LINE_8, SHIFT)
-        if borders:
-            # 4-connected (OpenCV draws LINE_4 only without fractional bits): an 8-connected line
-            # is ~0.7 px thick on diagonals, and the nearest-neighbour crop would break it into dashes
-            half = 1 << (SHIFT - 1)
-            lines = [(self._world_to_canvas_fixed(p) + half) >> SHIFT for p in borders]
-            cv2.polylines(canvas, lines, False, LANE_MARKING, LANE_MARKING_THICKNESS, cv2.LINE_4, 0)
+
+    def _build_markings(self) -> None:
+        """The lane markings as world polylines cut into short chunks, with a grid hash of the chunks.
+
+        Every non-internal lane gives its left border (the separator from its left neighbour, or
+        the edge's outer line), and its right border too where it has no right neighbour (the
+        other outer line): each boundary of an edge once. A line is simplified to within
+        ``MARKING_TOLERANCE`` px, its segments are split to at most ``MARKING_PIECE``, then grouped into chunks of consecutive segments at most
+        ``MARKING_PIECE`` long (or one segment); a chunk is a slice of the point array and shares
+        its end point with the next chunk of the same line.
+        """
+        net = self.network
+        tolerance = MARKING_TOLERANCE * self.mpp
+        lines = []
+        for i, lane in enumerate(net.lanes):
+            centre = None if lane.internal else _clean_polyline(lane.shape)
+            if centre is None:
+                continue
+            left, right = _offset_polylines(centre, lane.width / 2.0)
+            for line in ((left, right) if net.lane_right_neighbour[i] < 0 else (left,)):
+                lines.append(_subdivide(_simplify(line, tolerance), MARKING_PIECE))
+        # chunks: greedily the longest run of whole segments from the end of the previous chunk
+        first, last = [], []
+        n_pts = 0
+        for line in lines:
+            arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))))
+            i = 0
+            while i < len(line) - 1:
+                j = max(int(np.searchsorted(arc, arc[i] + MARKING_PIECE, side="right")) - 1, i + 1)
+                first.append(n_pts + i)
+                last.append(n_pts + j)
+                i = j
+            n_pts += len(line)
+        pts = np.concatenate(lines) if lines else np.zeros((0, 2))
+        first = np.asarray(first, dtype=np.int64).reshape(-1)
+        last = np.asarray(last, dtype=np.int64).reshape(-1)
+        n_chunks = len(first)
+        # chunk c = points first[c]..last[c] (inclusive)
+        joined = np.zeros(n_chunks, dtype=bool)
+        joined[1:] = first[1:] == last[:-1]  # chunk c continues chunk c - 1 on the same line
+        # bounding circle of each chunk: centre of its box, radius to the farthest of its points
+        owner = np.repeat(np.arange(n_chunks), last - first + 1)
+        run = np.arange(len(owner)) - np.repeat(np.cumsum(last - first + 1) - (last - first + 1) - first,
+                                                last - first + 1)
+        lo = np.full((n_chunks, 2), np.inf)
+        hi = np.full((n_chunks, 2), -np.inf)
+        np.minimum.at(lo, owner, pts[run])
+        np.maximum.at(hi, owner, pts[run])
+        centre = 0.5 * (lo + hi)
+        reach = np.zeros(n_chunks)
+        np.maximum.at(reach, owner, np.hypot(*(pts[run] - centre[owner]).T))
+        self._marking_points = pts  # (P, 2) world [m], every line one after the other
+        self._marking_first, self._marking_last, self._marking_joined = first, last, joined
+        self._marking_grid = PointGrid(centre.reshape(-1, 2), MARKING_CELL)
+        self._marking_reach_max = float(reach.max()) if n_chunks else 0.0  # [m]
+        # a chunk can touch the view only if its circle reaches the view square, half the size
+        # from the ego (+ a pixel: a line lights the pixels it passes near)
+        self._marking_half_view = (self.size / 2.0 + 1.0) * self.mpp  # [m]
+        self._marking_reach_fixed = (reach + self._marking_half_view) * (_FIX / self.mpp)  # (C,) [1/16 px]
 
     # -- per frame ----------------------------------------------------------------------------
     def static(self, ego_pose_world: np.ndarray) -> np.ndarray:
-        """Static layers around each ego pose, ego at the centre, heading up.
+        """Static layers around each ego pose, ego at the centre, heading up: the drivable crop
+        and the lane markings.
 
         Shapes: ego_pose_world (S, 3) [X, Y, yaw] world -> (S, H, W, 3) uint8; a single pose (3,)
         gives (H, W, 3).
@@ -264,6 +323,12 @@ class BevRasterizer:
         if not np.isfinite(poses).all():
             bad = int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])
             raise ValueError(f"ego pose {bad} is not finite: {poses[bad].tolist()}")
+        out = self._crop(poses)
+        self._draw_markings(out, poses)
+        return out[0] if single else out
+
+    def _crop(self, poses: np.ndarray) -> np.ndarray:
+        """The drivable canvas around each pose. Shapes: poses (S, 3) finite -> (S, H, W, 3) uint8."""
         n_frames = len(poses)
         size, mpp = self.size, self.mpp
         out = np.empty((n_frames, size, size, 3), dtype=np.uint8)
@@ -286,16 +351,72 @@ class BevRasterizer:
         mats = np.empty((n_frames, 2, 3), dtype=np.float64)
         mats[:, 0, 0], mats[:, 0, 1], mats[:, 0, 2] = s, -c, tu - c0
         mats[:, 1, 0], mats[:, 1, 1], mats[:, 1, 2] = c, s, tv - r0
-        flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
+        flags, border = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP, cv2.BORDER_CONSTANT
         dsize = (size, size)
         canvas, warp = self.canvas, cv2.warpAffine
-        for i, (a, b, cc, d) in enumerate(zip(r0.tolist(), r1.tolist(), c0.tolist(), c1.tolist())):
+        for img, mat, a, b, cc, d in zip(out, mats, r0.tolist(), r1.tolist(), c0.tolist(), c1.tolist()):
             if a >= b or cc >= d:
-                out[i] = BACKGROUND  # the ego is far outside the map
+                img[...] = BACKGROUND  # the ego is far outside the map
                 continue
-            warp(canvas[a:b, cc:d], mats[i], dsize, dst=out[i], flags=flags,
-                 borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
-        return out[0] if single else out
+            # positional arguments: src, M, dsize, dst, flags, borderMode, borderValue
+            warp(canvas[a:b, cc:d], mat, dsize, img, flags, border, BACKGROUND)
+        return out
+
+    def _draw_markings(self, out: np.ndarray, poses: np.ndarray) -> None:
+        """The lane-marking chunks near each pose, one ``cv2.polylines`` call per frame.
+
+        The chunks near a frame that follow each other on a line are joined into one polyline,
+        the points of all frames are transformed at once. Shapes: out (S, H, W, 3) uint8, drawn
+        in place; poses (S, 3) finite world [X, Y, yaw].
+        """
+        c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        ex, ey = poses[:, 0], poses[:, 1]
+        # per frame: world [m] -> OpenCV fixed point, X = m0 Xw + m1 Yw + m2, Y = m3 Xw + m4 Yw + m5
+        # (ego x = dX s - dY c, y = dX c + dY s of the offset from the ego; X = o + k x, Y = o - k y)
+        k, o = self._pt_k, self._pt_o
+        mat = np.empty((len(poses), 6))
+        mat[:, 0], mat[:, 1] = k * s, -k * c
+        mat[:, 3], mat[:, 4] = mat[:, 1], -mat[:, 0]
+        mat[:, 2] = o - mat[:, 0] * ex - mat[:, 1] * ey
+        mat[:, 5] = o - mat[:, 3] * ex - mat[:, 4] * ey
+        # candidates: the chunks in the grid cells under the box around the (rotated) view square
+        box = (self._marking_half_view + self._marking_reach_max) * (np.abs(c) + np.abs(s))
+        frame, chunk = self._marking_grid.candidates_many(poses[:, :2] - box[:, None],
+                                                          poses[:, :2] + box[:, None])
+        if not len(chunk):
+            return
+        # keep the chunks whose circle reaches the view square, in fixed point around its centre
+        centre = np.take(self._marking_grid.points, chunk, axis=0)  # (row gathers: take is fast)
+        m = np.take(mat, frame, axis=0)  # (T, 6)
+        reach = self._marking_reach_fixed[chunk]
+        keep = np.abs(m[:, 0] * centre[:, 0] + m[:, 1] * centre[:, 1] + (m[:, 2] - o)) <= reach
+        keep &= np.abs(m[:, 3] * centre[:, 0] + m[:, 4] * centre[:, 1] + (m[:, 5] - o)) <= reach
+        n_chunks = len(self._marking_first)
+        key = np.sort(frame[keep] * n_chunks + chunk[keep])
+        frame, chunk = np.divmod(key, n_chunks)
+        # a run of chunks: consecutive on one line, in one frame
+        new = np.ones(len(key), dtype=bool)
+        new[1:] = (np.diff(key) != 1) | ~self._marking_joined[chunk[1:]]
+        starts = np.flatnonzero(new)
+        ends = np.append(starts[1:], len(key)) - 1
+        first = self._marking_first[chunk[starts]]
+        n_pts = self._marking_last[chunk[ends]] - first + 1
+        offsets = np.cumsum(n_pts) - n_pts
+        idx = np.arange(int(n_pts.sum())) - np.repeat(offsets - first, n_pts)
+        run_frame = frame[starts]
+        w = np.take(self._marking_points, idx, axis=0)  # (G, 2) world [m]
+        m = np.repeat(np.take(mat, run_frame, axis=0), n_pts, axis=0)  # (G, 6)
+        f = np.empty_like(w)
+        f[:, 0] = m[:, 0] * w[:, 0] + m[:, 1] * w[:, 1] + m[:, 2]
+        f[:, 1] = m[:, 3] * w[:, 0] + m[:, 4] * w[:, 1] + m[:, 5]
+        np.rint(f, out=f)
+        fixed = f.astype(np.int32)
+        lines = [fixed[a:b] for a, b in zip(offsets.tolist(), (offsets + n_pts).tolist())]
+        bounds = np.searchsorted(run_frame, np.arange(len(out) + 1)).tolist()
+        poly, colour, thick, line8 = cv2.polylines, LANE_MARKING, LANE_MARKING_THICKNESS, cv2.LINE_8
+        for img, a, b in zip(out, bounds[:-1], bounds[1:]):
+            if a < b:
+                poly(img, lines[a:b], False, colour, thick, line8, SHIFT)
 
     # -- fixed-point geometry (a handful of numpy calls per array, whatever its size) -----------
     def _cast(self, f: np.ndarray, item_ndim: int) -> tuple[np.ndarray, np.ndarray | None]:
@@ -485,8 +606,58 @@ class BevRasterizer:
         return out
 
 
+def _clean_polyline(pts: np.ndarray) -> np.ndarray | None:
+    """A polyline without repeated points, or None where it has no length.
+
+    Shapes: pts (P, 2) -> (Q, 2), Q >= 2, or None.
+    """
+    d = np.diff(pts, axis=0)
+    keep = np.hypot(d[:, 0], d[:, 1]) > 1e-6
+    if not keep.any():
+        return None
+    return np.concatenate((pts[:1], pts[1:][keep]))
+
+
+def _simplify(pts: np.ndarray, tolerance: float) -> np.ndarray:
+    """Douglas-Peucker: the fewest of the polyline's points (both ends kept) that leave every
+    dropped point within ``tolerance`` of the simplified line. Shapes: pts (P, 2) -> (Q, 2), Q >= 2.
+    """
+    keep = np.zeros(len(pts), dtype=bool)
+    keep[0] = keep[-1] = True
+    stack = [(0, len(pts) - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j - i < 2:
+            continue
+        a, ab = pts[i], pts[j] - pts[i]
+        p = pts[i + 1:j] - a
+        t = np.clip(p @ ab / max(float(ab @ ab), 1e-24), 0.0, 1.0)  # distance to the segment
+        off = p - t[:, None] * ab
+        dist = np.hypot(off[:, 0], off[:, 1])
+        m = int(np.argmax(dist))
+        if dist[m] > tolerance:
+            keep[i + 1 + m] = True
+            stack += [(i, i + 1 + m), (i + 1 + m, j)]
+    return pts[keep]
+
+
+def _subdivide(pts: np.ndarray, max_len: float) -> np.ndarray:
+    """The polyline with points inserted so that no segment is longer than ``max_len``; the
+    original points are kept exactly. Shapes: pts (P, 2), P >= 2 -> (Q, 2), Q >= P.
+    """
+    d = np.diff(pts, axis=0)
+    n_sub = np.maximum(np.ceil(np.hypot(d[:, 0], d[:, 1]) / max_len), 1).astype(np.int64)
+    if (n_sub == 1).all():
+        return pts
+    seg = np.repeat(np.arange(len(d)), n_sub)
+    k = np.arange(len(seg)) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)  # step k of n_sub
+    inner = pts[:-1][seg] + d[seg] * (k / n_sub[seg])[:, None]  # k = 0: the segment's start
+    return np.concatenate((inner, pts[-1:]))
+
+
 def _offset_polylines(pts: np.ndarray, offset: float) -> list[np.ndarray]:
-    """The two borders of a lane: its centre line shifted by +-offset along the vertex normals.
+    """The two borders of a lane, [left, right]: its centre line shifted by +-offset along the
+    vertex normals (left = +offset along the left normal of the direction of travel).
 
     Inner vertices use the miter of the two segment normals (limited to 2x the offset at sharp
     bends). Shapes: pts (P, 2), P >= 2, no repeated points -> [(P, 2), (P, 2)].

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Sequence
 
@@ -73,29 +72,62 @@ def _binary_block(arr: pa.Array, row_bytes: int) -> np.ndarray:
     return data[offsets[0]: offsets[0] + n * row_bytes].reshape(n, row_bytes)
 
 
-@dataclass
 class SampleSet:
-    """Dense in-memory samples; ``arrays`` has the batch keys as numpy arrays."""
+    """Samples in memory, ready to batch.
 
-    arrays: dict[str, np.ndarray]
+    The heavy columns (``agent_hist``, ``bev``) stay zero-copy views of the decompressed Arrow
+    buffers of each shard; a batch gathers its rows from them into padded arrays. The light columns
+    are held as dense arrays over all rows. ``arrays`` materialises every key densely (padded),
+    which costs the memory of a copy; batching does not need it.
+    """
+
+    HEAVY = ("agent_hist", "bev")
+
+    def __init__(self, light: dict[str, np.ndarray], heavy: list[dict[str, np.ndarray]],
+                 part_of_row: np.ndarray, local_row: np.ndarray, n_max: int, keep: list | None = None):
+        self._light = light
+        self._heavy = heavy  # per shard: agent_hist (n, N, h, 5), bev (n, N, H, W, 3)
+        self._part = part_of_row
+        self._local = local_row
+        self.n_max = n_max
+        self._keep = keep  # the tables whose buffers the views point into
 
     def __len__(self) -> int:
-        return len(self.arrays["action"])
+        return len(self._part)
 
     def subset(self, index: np.ndarray) -> "SampleSet":
-        return SampleSet({k: v[index] for k, v in self.arrays.items()})
+        index = np.asarray(index)
+        return SampleSet({k: v[index] for k, v in self._light.items()}, self._heavy, self._part[index],
+                         self._local[index], self.n_max, self._keep)
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        return self._gather(np.arange(len(self)))
+
+    def _gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
+        out = {k: v[index] for k, v in self._light.items()}
+        b = len(index)
+        part, local = self._part[index], self._local[index]
+        for key in self.HEAVY:
+            proto = self._heavy[0][key]
+            dst = np.zeros((b, self.n_max, *proto.shape[2:]), proto.dtype)
+            for g in np.unique(part):
+                rows = np.flatnonzero(part == g)
+                src = self._heavy[g][key]
+                if len(rows) == b and src.shape[1] == self.n_max:
+                    dst = src[local]  # one shard fills the batch: a single gather
+                else:
+                    dst[rows, : src.shape[1]] = src[local[rows]]
+            out[key] = dst
+        return out
 
     def batch(self, index: np.ndarray) -> dict:
         """Rows ``index`` (B,) as a batch of torch tensors (string columns as lists)."""
         import torch
 
         out: dict = {}
-        for k, v in self.arrays.items():
-            part = v[index]
-            if v.dtype == object:
-                out[k] = part.tolist()
-            else:
-                out[k] = torch.from_numpy(np.ascontiguousarray(part))
+        for k, v in self._gather(np.asarray(index)).items():
+            out[k] = v.tolist() if v.dtype == object else torch.from_numpy(np.ascontiguousarray(v))
         return out
 
     def batches(self, batch_size: int = 256, shuffle: bool = True, seed: int = 0,
@@ -166,55 +198,57 @@ class Dataset:
                 raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
             check_schema(pf.schema_arrow, str(path))
             tables.append((s, pf.read(columns=READ_COLUMNS, use_threads=True)))
-        arrays = _to_arrays(tables, self.info)
+        sample_set = _to_sample_set(tables, self.info)
         if scenes is not None:
             lo, hi = scenes
-            b = scene_bucket(arrays["scene_id"])
+            b = scene_bucket(sample_set._light["scene_id"])
             keep = np.flatnonzero((b >= lo) & (b < hi))
             if len(keep) == 0:
                 raise DatasetError(f"{self.root}: no rows of split={split} fall in scene range [{lo}, {hi})")
-            arrays = {k: v[keep] for k, v in arrays.items()}
-        return SampleSet(arrays)
+            sample_set = sample_set.subset(keep)
+        return sample_set
 
 
-def _to_arrays(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> dict[str, np.ndarray]:
+def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> SampleSet:
+    h, p, H, W = info.history_len, info.route_points, info.bev_height, info.bev_width
+    tables = [(s, t) for s, t in tables if t.num_rows]
     total = sum(t.num_rows for _, t in tables)
     n_max = max(1 + s["n_normal"] + s["n_ghost"] for s, _ in tables)
-    h, p, H, W = info.history_len, info.route_points, info.bev_height, info.bev_width
-    out = {
-        "agent_hist": np.zeros((total, n_max, h, 5), np.float32),
+    light = {
         "agent_mask": np.zeros((total, n_max), bool),
         "agent_is_ghost": np.zeros((total, n_max), bool),
-        "bev": np.zeros((total, n_max, H, W, 3), np.uint8),
-        "route": np.zeros((total, p, 2), np.float32),
-        "route_command": np.zeros(total, np.int64),
-        "action": np.zeros((total, 3), np.float32),
-        "n_normal": np.zeros(total, np.int64),
-        "n_ghost": np.zeros(total, np.int64),
+        "route": np.empty((total, p, 2), np.float32),
+        "route_command": np.empty(total, np.int64),
+        "action": np.empty((total, 3), np.float32),
+        "n_normal": np.empty(total, np.int64),
+        "n_ghost": np.empty(total, np.int64),
         "sample_id": np.empty(total, object),
         "scene_id": np.empty(total, object),
     }
+    heavy, parts, locals_ = [], [], []
     i = 0
-    for s, t in tables:
+    for g, (s, t) in enumerate(tables):
         n = t.num_rows
-        if n == 0:
-            continue
         N = 1 + s["n_normal"] + s["n_ghost"]
         sl = slice(i, i + n)
         col = {name: t.column(name).combine_chunks() for name in t.column_names}
-        out["agent_hist"][sl, :N] = _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5)
-        out["agent_mask"][sl, :N] = True
-        out["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
-        out["bev"][sl, :N] = _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3)
-        out["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
-        out["route_command"][sl] = col["route_command"].to_numpy()
-        out["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
-        out["n_normal"][sl] = col["n_normal"].to_numpy()
-        out["n_ghost"][sl] = col["n_ghost"].to_numpy()
-        out["sample_id"][sl] = col["sample_id"].to_pylist()
-        out["scene_id"][sl] = col["scene_id"].to_pylist()
+        heavy.append({
+            "agent_hist": _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
+            "bev": _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
+        })
+        light["agent_mask"][sl, :N] = True
+        light["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
+        light["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
+        light["route_command"][sl] = col["route_command"].to_numpy()
+        light["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
+        light["n_normal"][sl] = col["n_normal"].to_numpy()
+        light["n_ghost"][sl] = col["n_ghost"].to_numpy()
+        light["sample_id"][sl] = col["sample_id"].to_pylist()
+        light["scene_id"][sl] = col["scene_id"].to_pylist()
+        parts.append(np.full(n, g, np.int32))
+        locals_.append(np.arange(n, dtype=np.int64))
         i += n
-    return out
+    return SampleSet(light, heavy, np.concatenate(parts), np.concatenate(locals_), n_max, [t for _, t in tables])
 
 
 def open_dataset(root: str | Path) -> Dataset:

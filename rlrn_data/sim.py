@@ -25,6 +25,7 @@ import numpy as np
 
 from .config import DatasetConfig
 from .errors import ScenarioError
+from .geometry import sumo_angle_to_yaw
 from .scenario import Scenario
 
 
@@ -33,11 +34,6 @@ def import_libsumo():
     with contextlib.redirect_stdout(io.StringIO()):
         import libsumo  # noqa: PLC0415
     return libsumo
-
-
-def sumo_angle_to_yaw(angle_deg: np.ndarray) -> np.ndarray:
-    """SUMO angle (deg, clockwise from north) -> yaw (rad, counter-clockwise from east)."""
-    return np.pi / 2 - np.deg2rad(angle_deg)
 
 
 def sumo_version() -> str:
@@ -208,19 +204,13 @@ class Simulation:
             self.history.width[s] = v.getWidth(vid)
             self._vtype_of[vid] = v.getTypeID(vid)
         n = len(ids)
-        front = np.empty((n, 2))
-        speed = np.empty(n)
-        angle = np.empty(n)
-        get_pos, get_speed, get_angle, get_lane = v.getPosition, v.getSpeed, v.getAngle, v.getLaneID
+        # map() over libsumo's getters is the cheapest per-vehicle loop Python offers
+        front = np.array(list(map(v.getPosition, ids)), dtype=np.float64).reshape(n, 2)
+        angle = np.fromiter(map(v.getAngle, ids), np.float64, n)
         ratio = self._geo_ratio
-        for i, vid in enumerate(ids):
-            front[i] = get_pos(vid)
-            lane = get_lane(vid)
-            r = ratio.get(lane)
-            if r is None:
-                r = self._lane_ratio(lane)
-            speed[i] = get_speed(vid) * r
-            angle[i] = get_angle(vid)
+        lanes = list(map(v.getLaneID, ids))
+        r = np.fromiter((ratio[ln] if ln in ratio else self._lane_ratio(ln) for ln in lanes), np.float64, n)
+        speed = np.fromiter(map(v.getSpeed, ids), np.float64, n) * r
         yaw = sumo_angle_to_yaw(angle)
         half = 0.5 * self.history.length[slots]
         centre = front - half[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], 1)

@@ -1,8 +1,10 @@
 """Behaviour learning (paper IV-B): b_i -> v_i (LSTM auto-encoder), c_i -> m_i (BEV CNN), [v_i, m_i] -> z_i.
 
-Padded agents (``mask`` False) are never computed: each module gathers the real rows
-(``mask.nonzero()``), runs on those only and scatters the result back into zeros, so padding neither
-costs time nor changes any output.
+Padded agents (``mask`` False) cannot change any output. The LSTM gathers the real rows
+(``mask.nonzero()``), runs on those only and scatters the result back into zeros. The BEV CNN's
+light per-agent part runs densely over all N rows (each row independently) and zeroes the padded
+ones afterwards: gathering the real rows of the (B, N, H, W, 3) images cost more than the <= 1/3
+of padding it saves in the training mix (N_g = 0..2 padded to N = 6).
 
 The BEV CNN and the shared image
 --------------------------------
@@ -12,9 +14,10 @@ the work on the same road and vehicles. :class:`BevEncoder` instead
 
 1. runs a *shared stem* (``bev_scene_channels``, stride-2 convs) once per sample over c_0, the
    scene as the ego sees it, down to 1/4 resolution (1/2^len(stem));
-2. for each real agent takes the *red mask* of c_i, ``redness = max(R - max(G, B), 0) / 255``
-   (1 on the pure-red line, 0 on grey, white, yellow or black pixels), max- and average-pooled to
-   the stem's resolution (where the line passes through a cell, and how much of it);
+2. for each agent takes the *red mask* of c_i, ``redness = max(R - max(G, B), 0) / 255``
+   (1 on the pure-red line, 0 on grey, white, yellow, blue, green or black pixels), max- and
+   average-pooled to the stem's resolution (where the line passes through a cell, and how much of
+   it), computed in uint8 on the raw images;
 3. runs the per-agent convs (``bev_agent_channels``) at that reduced resolution over the
    concatenation [stem features, the two mask channels], then a global average pool and a linear
    layer -> m_i. The first of these convs is linear in its input, so it is computed as
@@ -72,10 +75,23 @@ def images_to_float(images: torch.Tensor) -> torch.Tensor:
 
 
 def red_mask(images: torch.Tensor) -> torch.Tensor:
-    """uint8 (M, H, W, 3) -> float (M, 1, H, W): ``max(R - max(G, B), 0) / 255``, 1 on pure red."""
-    r = images[..., 0].to(torch.int16)
-    gb = torch.maximum(images[..., 1], images[..., 2]).to(torch.int16)
-    return (r - gb).clamp_(min=0).to(torch.float32).mul_(1.0 / 255.0).unsqueeze(1)
+    """uint8 (..., H, W, 3) -> uint8 (..., H, W): ``max(R - max(G, B), 0)``, 255 on pure red, 0 on grey,
+    white, yellow, blue, green or black pixels."""
+    r = images[..., 0]
+    return r - torch.minimum(r, torch.maximum(images[..., 1], images[..., 2]))  # uint8, never below 0
+
+
+def pooled_red_mask(bev: torch.Tensor, pool: int) -> torch.Tensor:
+    """The red mask of every c_i, max- and mean-pooled over ``pool`` x ``pool`` cells, in [0, 1].
+
+    Shapes: bev uint8 (B, N, H, W, 3) -> float (B, N, 2, H/pool, W/pool) [max, mean].
+    Reductions over a reshaped view in uint8 / int32: cheaper than converting N full images to float.
+    """
+    b, n, h, w, _ = bev.shape
+    cells = red_mask(bev).view(b, n, h // pool, pool, w // pool, pool)
+    peak = cells.amax(dim=5).amax(dim=3).float()  # innermost first: faster than both at once
+    mean = cells.sum(dim=5, dtype=torch.int32).sum(dim=3).float().div_(pool * pool)
+    return torch.stack([peak, mean], dim=2).div_(255.0)
 
 
 def scatter_rows(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -144,15 +160,16 @@ class BevEncoder(nn.Module):
 
     def forward(self, bev: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Shapes: bev uint8 (B, N, H, W, 3), mask (B, N) -> m (B, N, bev_dim), zeros on padding."""
-        if tuple(bev.shape[2:4]) != self.bev_size:
-            raise ValueError(f"BEV of {tuple(bev.shape[2:4])} px but the model was built for {self.bev_size}")
-        scene = self.agent_scene(self.stem(images_to_float(bev[:, 0])))  # (B, C1, H/2p, W/2p), once per sample
-        b_idx, a_idx = mask.nonzero(as_tuple=True)
-        red = red_mask(bev[b_idx, a_idx])  # (M, 1, H, W)
-        red = torch.cat([F.max_pool2d(red, self.pool), F.avg_pool2d(red, self.pool)], dim=1)
-        red = self.agent_red(red.contiguous(memory_format=torch.channels_last))  # (M, C1, H/2p, W/2p)
-        x = self.agent(scene.index_select(0, b_idx) + red)
-        return scatter_rows(self.head(x.mean(dim=(2, 3))), mask)
+        b, n, h, w, _ = bev.shape
+        if (h, w) != self.bev_size:
+            raise ValueError(f"BEV of {(h, w)} px but the model was built for {self.bev_size}")
+        scene = self.agent_scene(self.stem(images_to_float(bev[:, 0])))  # (B, C1, h', w'), once per sample
+        red = pooled_red_mask(bev, self.pool).flatten(0, 1)  # (B*N, 2, H/p, W/p)
+        red = self.agent_red(red.contiguous(memory_format=torch.channels_last))  # (B*N, C1, h', w')
+        x = (red.unflatten(0, (b, n)) + scene.unsqueeze(1)).flatten(0, 1)
+        x = self.agent(x.contiguous(memory_format=torch.channels_last))
+        m = self.head(x.mean(dim=(2, 3))).view(b, n, -1)
+        return m * mask.unsqueeze(-1)
 
 
 class BehaviourFeatures(nn.Module):

@@ -42,7 +42,7 @@ class ModelConfig:
     # behaviour learning (IV-B)
     trajectory_dim: int = 32  # dim of v_i = LSTM hidden size of the auto-encoder
     bev_scene_channels: tuple[int, ...] = (16, 32)  # stride-2 convs of the shared stem over c_0
-    bev_agent_channels: tuple[int, ...] = (32, 64)  # stride-2 convs over [stem, red mask of c_i]
+    bev_agent_channels: tuple[int, ...] = (32, 32)  # stride-2 convs over [stem, red mask of c_i]
     bev_dim: int = 32  # dim of m_i
     behaviour_dim: int = 64  # dim of z_i
     # confidence representation learning (IV-C)
@@ -54,7 +54,7 @@ class ModelConfig:
     relation_heads: int = 4  # heads of the star-graph GAT
     relation_head_dim: int = 16  # per head; r_o has heads * this
     relation_range: float = 10.0  # D [m] of e_0j (paper: the same D)
-    scene_channels: tuple[int, ...] = (16, 32, 64, 64)  # stride-2 convs of the VAE encoder over c_0
+    scene_channels: tuple[int, ...] = (8, 16, 32, 32)  # stride-2 convs of the VAE encoder over c_0
     scene_dim: int = 32  # dim of r_m = VAE latent size
     route_hidden: int = 64  # hidden width of the route MLP
     route_dim: int = 32  # dim of r_n

@@ -256,11 +256,11 @@ def ghost_scores(model: nn.Module, sample_set: Any, batch_size: int, device: tor
 
 
 def pretrain_confidence(model: nn.Module, train_set: Any, val_set: Any, train: TrainConfig,
-                        device: torch.device) -> dict[str, Any]:
+                        device: torch.device, has_ghosts: bool) -> dict[str, Any]:
     """Stage 3: the per-agent ghost classifier on p_i (cross-entropy on the real non-ego agents)."""
     if not model.confidence_parts():
         return {"skipped": "the model has no confidence module"}
-    if not bool(np.asarray(train_set.arrays["agent_is_ghost"]).any()):
+    if not has_ghosts:
         return {"skipped": "no ghosts in the training data (n_ghost = 0 only), nothing to learn"}
     if train.confidence.epochs == 0:
         return {"skipped": "train.confidence.epochs = 0"}
@@ -443,7 +443,8 @@ def fit(model_name: str, dataset: Any, preset: str = "quick", *, out: str | path
     found = ckpt.latest_good(run.checkpoints, map_location=str(dev)) if resume else None
     if found is None:
         stages = pretrain_frozen(model, spec, dataset, train_set, cfg, pathlib.Path(cache), dev)
-        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, dev)
+        has_ghosts = dataset.count("train", spec.n_normal, [g for g in spec.n_ghost if g > 0]) > 0
+        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, dev, has_ghosts)
     _freeze(model.frozen_in_imitation())
     optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
     if found is None:

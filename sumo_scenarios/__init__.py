@@ -9,20 +9,22 @@ the vehicles (``.rou.xml``) and the ``.sumocfg`` that a collector starts.
 Scenarios
 ---------
 ``highway``
-    A Town04-like closed divided highway: an "egg"-shaped loop of about 3.0 km per carriageway
-    (centreline 3043 m; east end R = 300 m, west end R = 150 m with a 100 km/h limit, a gentle S-bend
-    of R = 1000 m on the north straight, 120 km/h elsewhere). Two one-way carriageways of 3 lanes
-    (3.5 m), 4 m apart: ``A`` counter-clockwise outside, ``B`` clockwise inside. Each carriageway has
-    two interchanges: a 120 m deceleration lane, a one-lane off-ramp (60 km/h), a 140 m local road
-    (50 km/h), a one-lane on-ramp and a 200 m acceleration lane that ends; the local road leads back,
-    so the population stays 320: 300 ``basic`` (ids ``bg.<k>``) and 20 ``behaviour`` (``ego.<k>``),
-    all inserted in the first seconds, spread along both carriageways. Routes are single laps
-    repeated 1000 times (``A_main``, ``A_via1``, ``A_via2``, ``A_via12`` and the same for ``B``);
-    20 % of basic and 60 % of behaviour vehicles take at least one interchange on every lap.
+    A Town04-like closed divided highway: an "egg"-shaped loop whose centreline is 3043 m long
+    (east end R = 300 m; west end R = 150 m, limited to 100 km/h; a gentle S-bend of R = 1000 m on the
+    north straight; 120 km/h elsewhere). Two one-way carriageways of 3 lanes (3.5 m) with a 4 m median:
+    ``A`` counter-clockwise outside (one lap 3.05 km), ``B`` clockwise inside (2.95 km). Each
+    carriageway has two interchanges: a 120 m deceleration lane, a one-lane off-ramp (60 km/h), a
+    140 m local road (50 km/h), a one-lane on-ramp and a 200 m acceleration lane that ends. The local
+    road leads back to the highway, so the population stays 320: 300 ``basic`` (ids ``bg.<k>``) and
+    20 ``behaviour`` (``ego.<k>``), all departing at t = 0 spread along both carriageways (all
+    inserted by t = 6 s). Routes are one lap repeated 1000 times: ``A_main``, ``A_via1``, ``A_via2``,
+    ``A_via12`` and the same for ``B``; on each carriageway 20 % of the basic and 60 % of the
+    behaviour vehicles take one or both interchanges on every lap, so merges never stop.
 ``tiny``
-    The same design shrunk for the unit tests: a 695 m loop (R = 80 m / 50 m, 80 km/h, 3 lanes per
-    carriageway) with one interchange on carriageway ``A``, 40 ``basic`` + 6 ``behaviour`` vehicles —
-    dense enough that an ego has 3 or more others within 40 m in about 9 scenes out of 10.
+    The same design shrunk for the unit tests: a 695 m centreline (R = 80 m / 50 m, 80 km/h; laps of
+    0.72 km and 0.65 km), 3 lanes per carriageway, one interchange on ``A``, 40 ``basic`` + 6
+    ``behaviour`` vehicles inserted within 1 s — dense enough that an ego has 3 or more others within
+    40 m in about 9 scenes out of 10. 60 s simulated take about 0.3 s.
 
 vTypes
 ------

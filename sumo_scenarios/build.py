@@ -135,7 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         epilog="netconvert is looked up next to the Python interpreter, then on PATH, then in the "
                "eclipse-sumo package. Exit status: 0 ok, 1 a committed net is out of date (--check), "
                "2 netconvert missing or failing.")
-    p.add_argument("names", nargs="*", metavar="NAME", help=f"scenarios to build (default: all of {', '.join(known)})")
+    p.add_argument("names", nargs="*", metavar="NAME",
+                   help=f"scenarios to build (default: all of {', '.join(known)})")
     p.add_argument("--check", action="store_true",
                    help="build into a temporary folder and exit 1 if a committed net differs from it")
     args = p.parse_args(argv)
@@ -147,8 +148,9 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.names or known:
             if args.check:
                 if not check_net(name, exe):
-                    print(f"{name}: {committed_net(name).relative_to(SCENARIO_ROOT.parent)} is out of date with its "
-                          f"sources; run python -m sumo_scenarios.build {name}", file=sys.stderr)
+                    net = committed_net(name).relative_to(SCENARIO_ROOT.parent)
+                    print(f"{name}: {net} is out of date with its sources; "
+                          f"run python -m sumo_scenarios.build {name}", file=sys.stderr)
                     return 1
                 print(f"{name}: net up to date")
             else:

@@ -346,21 +346,28 @@ def _network(layout: Layout) -> _Network:
             accel, post = by_role[f"x{i}.merge"], by_role[f"x{i}.accel_end"]
             pre = main_ids[main_ids.index(decel.id) - 1]  # cyclic
             connections += [(pre, decel.id, j, j + 1) for j in range(n)]
-            connections += [(decel.id, mid.id, j + 1, j) for j in range(n)] + [(decel.id, f"{cw_name}_off{i}", 0, 0)]
-            connections += [(mid.id, accel.id, j, j + 1) for j in range(n)] + [(f"{cw_name}_on{i}", accel.id, 0, 0)]
+            connections += [(decel.id, mid.id, j + 1, j) for j in range(n)]
+            connections.append((decel.id, f"{cw_name}_off{i}", 0, 0))
+            connections += [(mid.id, accel.id, j, j + 1) for j in range(n)]
+            connections.append((f"{cw_name}_on{i}", accel.id, 0, 0))
             connections += [(accel.id, post.id, j + 1, j) for j in range(n)]  # lane 0 ends: merge left
             far = right + x.offset
             u_d, u_x, u_y, u_m = pts["diverge"], pts["local_start"], pts["local_end"], pts["merge"]
             nx, ny = f"{cw_name}_x{i}a", f"{cw_name}_x{i}b"
             nodes[nx] = cw.point(u_x, far)
             nodes[ny] = cw.point(u_y, far)
-            off = _Edge(f"{cw_name}_off{i}", mid.frm, nx, "ramp",
-                        cw.polyline(u_d, u_x, lambda u, a=u_d, b=u_x: right + x.offset * _smoothstep((u - a) / (b - a)),
-                                    varying=True), u0=u_d, u1=u_x)
-            loc = _Edge(f"{cw_name}_local{i}", nx, ny, "local", cw.polyline(u_x, u_y, lambda u: far), u0=u_x, u1=u_y)
-            on = _Edge(f"{cw_name}_on{i}", ny, accel.frm, "ramp",
-                       cw.polyline(u_y, u_m, lambda u, a=u_y, b=u_m: right + x.offset * (1 - _smoothstep((u - a) / (b - a))),
-                                   varying=True), u0=u_y, u1=u_m)
+            def out(u, a=u_d, b=u_x):  # off-ramp: from the highway's right border out to the local road
+                return right + x.offset * _smoothstep((u - a) / (b - a))
+
+            def back(u, a=u_y, b=u_m):  # on-ramp: back in
+                return right + x.offset * (1.0 - _smoothstep((u - a) / (b - a)))
+
+            off = _Edge(f"{cw_name}_off{i}", mid.frm, nx, "ramp", cw.polyline(u_d, u_x, out, varying=True),
+                        u0=u_d, u1=u_x)
+            loc = _Edge(f"{cw_name}_local{i}", nx, ny, "local", cw.polyline(u_x, u_y, lambda u, f=far: f),
+                        u0=u_x, u1=u_y)
+            on = _Edge(f"{cw_name}_on{i}", ny, accel.frm, "ramp", cw.polyline(u_y, u_m, back, varying=True),
+                       u0=u_y, u1=u_m)
             edges += [off, loc, on]
             connections += [(off.id, loc.id, 0, 0), (loc.id, on.id, 0, 0)]
             detours[i] = (decel.id, [off.id, loc.id, on.id], accel.id)
@@ -370,17 +377,16 @@ def _network(layout: Layout) -> _Network:
             subsets.append(tuple(detours))
         for sub in subsets:
             lap: list[str] = []
-            skip = False
+            until = None  # while on a detour: the mainline edge where it rejoins
             for eid in main_ids:
-                hit = next((i for i in sub if detours[i][2] == eid), None)
-                if skip and hit is None:
+                if until is not None and eid != until:
                     continue
-                skip = False
+                until = None
                 lap.append(eid)
-                start = next((i for i in sub if detours[i][0] == eid), None)
-                if start is not None:
-                    lap += detours[start][1]
-                    skip = True
+                leave = next((i for i in sub if detours[i][0] == eid), None)
+                if leave is not None:
+                    lap += detours[leave][1]
+                    until = detours[leave][2]
             rid = f"{cw_name}_main" if not sub else f"{cw_name}_via" + "".join(str(i) for i in sub)
             routes[rid] = lap
             route_cw[rid] = cw_name
@@ -391,8 +397,8 @@ def _network(layout: Layout) -> _Network:
 def _header(layout: Layout, what: str) -> str:
     return (f'<?xml version="1.0" encoding="UTF-8"?>\n'
             f"<!-- {layout.name}: {what}.\n"
-            f"     Written by `python -m sumo_scenarios.layout` from {layout.name.upper()} in sumo_scenarios/layout.py:\n"
-            f"     edit the parameters there, not this file. -->\n")
+            f"     Written by `python -m sumo_scenarios.layout` from {layout.name.upper()} in\n"
+            f"     sumo_scenarios/layout.py: edit the parameters there, not this file. -->\n")
 
 
 def _nodes_xml(layout: Layout, net: _Network) -> str:
@@ -501,10 +507,8 @@ def _routes_xml(layout: Layout, net: _Network) -> str:
         kinds = ["basic"] * n
         for k in range(fleet.behaviour):  # egos evenly among the others
             kinds[int((k + 0.5) * n / fleet.behaviour)] = "behaviour"
-        rows = []
+        placed = []  # (kind, mainline index, edge, lane, pos) per slot
         for k, kind in enumerate(kinds):
-            share = fleet.basic_ramp_share if kind == "basic" else fleet.behaviour_ramp_share
-            rid = rng.choice(ramp_variants) if ramp_variants and rng.random() < share else f"{cw_name}_main"
             u = (k + 0.5 + rng.uniform(-0.25, 0.25)) * centre.length / n
             i = next(j for j, e in enumerate(mains) if e.u0 <= u < e.u1)
             while True:  # move forward out of short edges and the first 10 / last 15 m of an edge
@@ -517,15 +521,23 @@ def _routes_xml(layout: Layout, net: _Network) -> str:
                     break
                 i = (i + 1) % len(mains)
                 u = mains[i].u0
-            lap = net.routes[rid]
-            if edge.id not in lap:  # departs beside an interchange's ramps: drop those interchanges
-                keep = tuple(x for x in net.route_interchanges[rid] if edge.id in net.routes[f"{cw_name}_via{x}"])
-                rid = next((r for r in variants if net.route_interchanges[r] == keep), f"{cw_name}_main")
-                lap = net.routes[rid]
+            placed.append((kind, i, edge, lane, pos))
+        # routes: a fixed share of each kind takes the interchanges (cycling through the variants);
+        # only vehicles that depart on an edge every variant drives can take them
+        route_of = [f"{cw_name}_main"] * n
+        for kind, share in (("basic", fleet.basic_ramp_share), ("behaviour", fleet.behaviour_ramp_share)):
+            able = [k for k, p in enumerate(placed) if p[0] == kind and
+                    all(p[2].id in net.routes[r] for r in ramp_variants)]
+            want = round(share * sum(1 for p in placed if p[0] == kind)) if ramp_variants else 0
+            for j, k in enumerate(sorted(rng.sample(able, min(want, len(able))))):
+                route_of[k] = ramp_variants[j % len(ramp_variants)]
+        rows = []
+        for k, (kind, i, edge, lane, pos) in enumerate(placed):
+            rid = route_of[k]
             vid = f"{'bg' if kind == 'basic' else 'ego'}.{counters[kind]}"
             counters[kind] += 1
             rows.append((i, pos, f'    <vehicle id="{vid}" type="{kind}" route="{rid}" depart="0.00" '
-                                 f'departEdge="{lap.index(edge.id)}" departLane="{lane}" '
+                                 f'departEdge="{net.routes[rid].index(edge.id)}" departLane="{lane}" '
                                  f'departPos="{pos:.2f}" departSpeed="max"/>'))
         lines += [xml for _, _, xml in sorted(rows, key=lambda r: (r[0], r[1]), reverse=True)]
     lines.append("</routes>")

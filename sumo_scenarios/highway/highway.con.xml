@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- highway: lane connections around the interchanges (the acceleration lane has none: it ends).
-     Written by `python -m sumo_scenarios.layout` from HIGHWAY in sumo_scenarios/layout.py:
-     edit the parameters there, not this file. -->
+     Written by `python -m sumo_scenarios.layout` from HIGHWAY in
+     sumo_scenarios/layout.py: edit the parameters there, not this file. -->
 
 <connections>
     <connection from="A0" to="A1" fromLane="0" toLane="1"/>

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- highway: edges; each shape is the edge's left (median-side) border, lanes spread right.
-     Written by `python -m sumo_scenarios.layout` from HIGHWAY in sumo_scenarios/layout.py:
-     edit the parameters there, not this file. -->
+     Written by `python -m sumo_scenarios.layout` from HIGHWAY in
+     sumo_scenarios/layout.py: edit the parameters there, not this file. -->
 
 <edges>
     <edge id="A0" from="A0" to="A1" type="highway" spreadType="right" shape="-28.50,-149.30 10.79,-156.80"/>

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- highway: junctions (carriageway A counter-clockwise outside, B clockwise inside).
-     Written by `python -m sumo_scenarios.layout` from HIGHWAY in sumo_scenarios/layout.py:
-     edit the parameters there, not this file. -->
+     Written by `python -m sumo_scenarios.layout` from HIGHWAY in
+     sumo_scenarios/layout.py: edit the parameters there, not this file. -->
 
 <nodes>
     <node id="A0" x="-28.50" y="-149.30" type="priority"/>

@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- tiny: junctions (carriageway A counter-clockwise outside, B clockwise inside).
-     Written by `python -m sumo_scenarios.layout` from TINY in sumo_scenarios/layout.py:
-     edit the parameters there, not this file. -->
+     Written by `python -m sumo_scenarios.layout` from TINY in
+     sumo_scenarios/layout.py: edit the parameters there, not this file. -->
 
 <nodes>
     <node id="A0" x="-11.14" y="-50.79" type="priority"/>

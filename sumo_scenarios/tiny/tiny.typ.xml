@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- tiny: road types.
-     Written by `python -m sumo_scenarios.layout` from TINY in sumo_scenarios/layout.py:
-     edit the parameters there, not this file. -->
+     Written by `python -m sumo_scenarios.layout` from TINY in
+     sumo_scenarios/layout.py: edit the parameters there, not this file. -->
 
 <types>
     <type id="highway" priority="3" numLanes="3" speed="22.22" width="3.5" disallow="pedestrian bicycle moped" oneway="true" spreadType="right"/>

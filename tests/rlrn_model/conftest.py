@@ -14,11 +14,15 @@ from rlrn_model.synthetic import SyntheticDataset
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _flush_denormals():
-    """As fit() does: denormal floats make CPU LSTM/matmul steps 10-100x slower."""
-    before = torch.set_flush_denormal(True)
+def _cpu_settings():
+    """Flush denormals as fit() does, and one intra-op thread: the tests' tensors are tiny, and two
+    OpenMP threads on a busy 2-core machine stall at barriers (a 10-step LSTM fit took 3 s, not 0.03 s)."""
+    threads = torch.get_num_threads()
+    torch.set_flush_denormal(True)
+    torch.set_num_threads(1)
     yield
-    torch.set_flush_denormal(False if before else False)
+    torch.set_num_threads(threads)
+    torch.set_flush_denormal(False)
 
 
 @pytest.fixture(scope="session")

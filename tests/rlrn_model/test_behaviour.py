@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from rlrn_model.behaviour import BehaviourFeatures, BevEncoder, TrajectoryAutoEncoder, red_mask
+from rlrn_model.behaviour import BehaviourFeatures, BevEncoder, TrajectoryAutoEncoder, pooled_red_mask, red_mask
 
 
 def test_batch_follows_the_reader_contract(batch, check_contract):
@@ -29,7 +29,19 @@ def test_trajectory_autoencoder_shapes(batch, tiny_model_cfg):
 def test_red_mask_is_one_on_pure_red_only():
     px = torch.tensor([[[[255, 0, 0], [255, 255, 255], [80, 80, 80], [255, 220, 0], [255, 0, 255], [0, 0, 0]]]],
                       dtype=torch.uint8)
-    assert red_mask(px).flatten().tolist() == pytest.approx([1.0, 0.0, 0.0, 35 / 255, 0.0, 0.0])
+    assert red_mask(px).flatten().tolist() == [255, 0, 0, 35, 0, 0]
+    assert red_mask(px).dtype == torch.uint8
+
+
+def test_pooled_red_mask_by_hand():
+    bev = torch.zeros(1, 2, 4, 4, 3, dtype=torch.uint8)
+    bev[0, 1, 0, 0] = torch.tensor([255, 0, 0], dtype=torch.uint8)  # one red pixel in the top-left cell of c_1
+    bev[0, 0, 3, 3] = torch.tensor([255, 255, 0], dtype=torch.uint8)  # the yellow ego is not red
+    pooled = pooled_red_mask(bev, 2)
+    assert pooled.shape == (1, 2, 2, 2, 2)
+    assert pooled[0, 1, 0].tolist() == [[1.0, 0.0], [0.0, 0.0]]  # max
+    assert pooled[0, 1, 1].tolist() == [[0.25, 0.0], [0.0, 0.0]]  # mean
+    assert pooled[0, 0].abs().sum() == 0
 
 
 def test_bev_encoder_shapes_channels_last_and_xavier(batch, tiny_model_cfg):

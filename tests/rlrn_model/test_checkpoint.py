@@ -1,0 +1,74 @@
+"""rlrn_model/checkpoint.py: round trip, atomic files, torn-checkpoint fallback, loading never unpickles."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+from rlrn_model import checkpoint as ckpt
+from rlrn_model.errors import CheckpointError
+
+
+def _state(x: float = 1.0) -> dict:
+    return {"epoch": 3, "model": {"w": torch.full((2, 3), x), "b": torch.arange(4)},
+            "optimiser": {"state": {0: {"step": torch.tensor(5.0)}}, "param_groups": [{"lr": 1e-3, "betas": (0.9, 0.999)}]},
+            "rng": {"numpy": [np.arange(4, dtype=np.int64), 2]}, "best": {"epoch": None}, "history": [{"loss": 0.5}]}
+
+
+def test_round_trip_keeps_types(tmp_path):
+    path = ckpt.save_checkpoint(tmp_path, "ckpt-e0003", _state(), {"model_name": "rlrn-t"})
+    state, meta = ckpt.load_checkpoint(path)
+    assert meta["model_name"] == "rlrn-t" and meta["tensor_file"] == "ckpt-e0003.safetensors"
+    assert torch.equal(state["model"]["w"], torch.ones(2, 3)) and state["model"]["b"].dtype == torch.int64
+    assert list(state["optimiser"]["state"]) == [0]  # int keys survive JSON
+    assert state["optimiser"]["param_groups"][0]["betas"] == (0.9, 0.999)
+    assert isinstance(state["rng"]["numpy"][0], np.ndarray) and state["best"] == {"epoch": None}
+    assert not list(tmp_path.glob(".*tmp"))  # no temporary files left behind
+
+
+def test_torn_checkpoint_falls_back_to_the_previous_good_one(tmp_path):
+    ckpt.save_checkpoint(tmp_path, "ckpt-e0001", _state(1.0), {})
+    ckpt.save_checkpoint(tmp_path, "ckpt-e0002", _state(2.0), {})
+    data = (tmp_path / "ckpt-e0002.safetensors").read_bytes()
+    (tmp_path / "ckpt-e0002.safetensors").write_bytes(data[: len(data) // 2])  # killed mid-write
+    warnings = []
+    state, _, path = ckpt.latest_good(tmp_path, warn=warnings.append)
+    assert path.name == "ckpt-e0001.json" and torch.equal(state["model"]["w"], torch.ones(2, 3))
+    assert "does not match the hash" in warnings[0]
+    (tmp_path / "ckpt-e0001.json").write_text("{not json")
+    assert ckpt.latest_good(tmp_path, warn=warnings.append) is None
+
+
+def test_loading_never_unpickles(tmp_path, monkeypatch):
+    """A pickle disguised as a checkpoint is refused; torch.load is never called."""
+    def boom(*a, **k):
+        raise AssertionError("torch.load must not be used")
+    monkeypatch.setattr(torch, "load", boom)
+    (tmp_path / "evil.safetensors").write_bytes(pickle.dumps({"w": torch.ones(1)}))
+    digest = ckpt._sha256(tmp_path / "evil.safetensors")
+    (tmp_path / "evil.json").write_text(json.dumps({"format_version": ckpt.FORMAT_VERSION, "tensor_file":
+                                                    "evil.safetensors", "sha256": digest, "state": {}}))
+    with pytest.raises(CheckpointError, match="not a readable safetensors file"):
+        ckpt.load_checkpoint(tmp_path / "evil.json")
+    good = ckpt.save_checkpoint(tmp_path, "good", _state(), {})
+    ckpt.load_checkpoint(good)  # the normal path works without torch.load
+
+
+def test_prune_keeps_the_newest(tmp_path):
+    for e in range(4):
+        ckpt.save_checkpoint(tmp_path, f"ckpt-e{e:04d}", _state(), {})
+    ckpt.prune(tmp_path, keep=2)
+    assert [p.name for p in ckpt.checkpoint_names(tmp_path)] == ["ckpt-e0002.json", "ckpt-e0003.json"]
+    assert not (tmp_path / "ckpt-e0000.safetensors").exists()
+
+
+def test_other_files_are_refused(tmp_path):
+    (tmp_path / "x.json").write_text(json.dumps({"format_version": 99}))
+    with pytest.raises(CheckpointError, match="not an rlrn checkpoint"):
+        ckpt.load_checkpoint(tmp_path / "x.json")
+    with pytest.raises(CheckpointError, match="no such checkpoint"):
+        ckpt.load_checkpoint(tmp_path / "missing.json")

@@ -1,0 +1,53 @@
+"""The trainer on the real tiny dataset (``tiny_dataset`` is provided by tests/conftest.py).
+
+Skipped only while ``rlrn_data.reader`` cannot be imported yet.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+reader = pytest.importorskip("rlrn_data.reader", reason="rlrn_data.reader is not written yet")
+
+from rlrn_model.config import PRESETS, for_dataset  # noqa: E402
+from rlrn_model.models import MODELS, get_model  # noqa: E402
+from rlrn_model.predict import predict  # noqa: E402
+from rlrn_model.train import fit, imitation_loss  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny(tiny_dataset):
+    """The dataset object of the tiny dataset folder."""
+    return reader.open_dataset(tiny_dataset)
+
+
+@pytest.fixture(scope="module")
+def real_batch(tiny):
+    return next(tiny.load("train").batches(batch_size=8, shuffle=True, seed=0))
+
+
+def test_reader_batches_follow_the_contract(real_batch, check_contract):
+    check_contract(real_batch)
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_every_model_trains_one_step_on_the_tiny_dataset(name, tiny, real_batch):
+    torch.manual_seed(0)
+    model = get_model(name, for_dataset(PRESETS["tiny"].model, tiny.info))
+    for part in model.frozen_in_imitation():
+        part.requires_grad_(False)
+    opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
+    loss = imitation_loss(model(real_batch)["action"], real_batch["action"])
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+    assert torch.isfinite(loss)
+
+
+def test_fit_and_predict_rlrn_t(tiny, tmp_path):
+    rec = fit("rlrn-t", tiny, "tiny", out=tmp_path / "runs", cache=tmp_path / "cache", device="cpu")
+    assert rec["status"] == "finished"
+    summary = predict(rec["run_dir"], tiny, "eval", tmp_path / "preds.parquet", device="cpu")
+    assert summary["rows"] == tiny.count("eval")
+    assert summary["partitions"] == [(1, 0), (1, 1), (1, 2), (3, 0), (3, 1), (3, 2)]

@@ -1,0 +1,70 @@
+"""rlrn_model/predict.py: the predictions table and refusals of checkpoints that do not fit."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from rlrn_model.errors import CheckpointError, ConfigError
+from rlrn_model.predict import PREDICTION_SCHEMA, predict
+from rlrn_model.synthetic import SyntheticDataset
+from rlrn_model.train import fit
+
+
+@pytest.fixture(scope="module")
+def trained(synthetic_dataset, tmp_path_factory):
+    root = tmp_path_factory.mktemp("predict")
+    runs = {}
+    for name in ("rlrn-t", "cil-net"):
+        runs[name] = fit(name, synthetic_dataset, "tiny", out=root / "runs", cache=root / "cache", device="cpu")["run_dir"]
+    return runs
+
+
+def test_predictions_have_one_row_per_sample(trained, synthetic_dataset, tmp_path):
+    out = tmp_path / "preds.parquet"
+    summary = predict(trained["rlrn-t"], synthetic_dataset, "eval", out, device="cpu")
+    table = pq.read_table(out)
+    assert table.schema.names == PREDICTION_SCHEMA.names
+    assert table.num_rows == summary["rows"] == synthetic_dataset.count("eval")
+    df = table.to_pydict()
+    assert len(set(df["sample_id"])) == table.num_rows
+    assert all(-1 <= s <= 1 for s in df["pred_steer"]) and all(0 <= t <= 1 for t in df["pred_throttle"])
+    for n_n, n_g, scores, labels in zip(df["n_normal"], df["n_ghost"], df["ghost_score"], df["agent_is_ghost"]):
+        assert len(scores) == len(labels) == 1 + n_n + n_g and sum(labels) == n_g
+    assert table.schema.metadata[b"rlrn.model_name"] == b"rlrn-t"
+
+
+def test_models_without_confidence_write_null_scores(trained, synthetic_dataset, tmp_path):
+    predict(trained["cil-net"], synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
+    assert all(s is None for s in pq.read_table(tmp_path / "p.parquet").column("ghost_score").to_pylist())
+
+
+def test_bev_size_mismatch_is_refused(trained, tmp_path):
+    other = SyntheticDataset(samples_per_partition=4, bev_size=64)
+    with pytest.raises(CheckpointError, match="built for bev_height = 32 but the dataset has 64"):
+        predict(trained["rlrn-t"], other, "eval", tmp_path / "p.parquet", device="cpu")
+
+
+def test_checkpoint_of_another_model_is_refused(trained, synthetic_dataset, tmp_path):
+    import shutil
+    run = tmp_path / "run"
+    shutil.copytree(trained["cil-net"], run)
+    meta = json.loads((run / "best.json").read_text())
+    meta["model_name"] = "rlrn-t"
+    (run / "best.json").write_text(json.dumps(meta))
+    with pytest.raises(CheckpointError, match="checkpoint does not fit model 'rlrn-t'"):
+        predict(run, synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
+    meta["model_name"] = "rlrn-zzz"
+    (run / "best.json").write_text(json.dumps(meta))
+    with pytest.raises(ConfigError, match="unknown model 'rlrn-zzz'"):
+        predict(run, synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
+    with pytest.raises(CheckpointError, match="no such run folder"):
+        predict(tmp_path / "nothing", synthetic_dataset, "eval", tmp_path / "p.parquet")
+
+
+def test_mean_abs_error_is_reported(trained, synthetic_dataset, tmp_path):
+    s = predict(trained["rlrn-t"], synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
+    assert np.isfinite(s["mean_abs_error"])

@@ -1,0 +1,118 @@
+"""rlrn_model/train.py: run outputs, the stage cache, determinism, resume, NaN stop, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from rlrn_model import checkpoint as ckpt
+from rlrn_model import train as train_mod
+from rlrn_model.errors import CheckpointError, ConfigError, NonFiniteLossError
+from rlrn_model.synthetic import SyntheticDataset
+from rlrn_model.train import fit, imitation_loss
+
+
+def _fit(ds, tmp_path, name="rlrn-t", **kw):
+    kw.setdefault("out", tmp_path / "runs")
+    kw.setdefault("cache", tmp_path / "cache")
+    return fit(name, ds, "tiny", device="cpu", **kw)
+
+
+def _weights(run_dir):
+    state, _ = ckpt.load_checkpoint(ckpt.checkpoint_names(run_dir / "checkpoints")[-1])
+    return state["model"]
+
+
+def test_imitation_loss_is_the_papers():
+    pred = torch.tensor([[0.1, 0.5, 0.0], [0.0, 0.0, 1.0]])
+    true = torch.tensor([[0.0, 0.2, 0.0], [0.0, 0.0, 0.4]])
+    want = ((0.01 + 0.09) / 3 + 0.36 / 3) / 2
+    assert imitation_loss(pred, true).item() == pytest.approx(want)
+
+
+def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
+    rec = _fit(synthetic_dataset, tmp_path)
+    run = tmp_path / "runs" / "rlrn-t" / f"tiny-seed0-{synthetic_dataset.fingerprint[:8]}"
+    assert rec["run_dir"] == str(run) and rec["status"] == "finished" and rec["epochs_done"] == 2
+    for name in ("config.json", "run.json", "metrics.jsonl", "loss_curve.png", "best.json", "best.safetensors"):
+        assert (run / name).is_file(), name
+    lines = (run / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(x)["epoch"] for x in lines] == [1, 2]
+    assert {"train_loss", "val_loss", "val_mAcc", "samples_per_s", "loader_share"} <= set(json.loads(lines[0]))
+    assert (run / "loss_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    meta = ckpt.read_meta(run / "best.json")
+    assert meta["model_name"] == "rlrn-t" and meta["dataset"]["fingerprint"] == synthetic_dataset.fingerprint
+    stages = json.loads((run / "run.json").read_text())["stages"]
+    assert stages["trajectory_ae"]["cached"] is False and stages["scene_vae"]["cached"] is False
+    assert 0.0 <= stages["confidence"]["val_ghost_auroc"] <= 1.0
+
+
+def test_stage_cache_is_shared_and_changes_nothing(synthetic_dataset, tmp_path):
+    first = _fit(synthetic_dataset, tmp_path, name="rlrn-wo-r")
+    second = _fit(synthetic_dataset, tmp_path, name="rlrn-wo-r", run_id="again")
+    assert second["stages"]["trajectory_ae"]["cached"] and second["stages"]["scene_vae"]["cached"]
+    a, b = _weights(tmp_path / "runs/rlrn-wo-r" / first["run_dir"].split("/")[-1]), _weights(tmp_path / "runs/rlrn-wo-r/again")
+    assert all(torch.equal(a[k], b[k]) for k in a)  # deterministic for a fixed seed, cached or not
+    base = _fit(synthetic_dataset, tmp_path, name="baseline")  # other data: its own cache entry
+    assert not base["stages"]["trajectory_ae"]["cached"]
+    assert "no ghosts" in base["stages"]["confidence"]["skipped"]
+
+
+def test_resume_equals_an_uninterrupted_run(synthetic_dataset, tmp_path):
+    over = {"train.imitation.epochs": 3}
+    _fit(synthetic_dataset, tmp_path, run_id="straight", overrides=over)
+
+    def killed(epoch, state):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _fit(synthetic_dataset, tmp_path, run_id="resumed", overrides=over, on_epoch_end=killed)
+    with pytest.raises(ConfigError, match="already holds a run; pass --resume"):
+        _fit(synthetic_dataset, tmp_path, run_id="resumed", overrides=over)
+    rec = _fit(synthetic_dataset, tmp_path, run_id="resumed", overrides=over, resume=True)
+    assert rec["epochs_done"] == 3
+    a, b = _weights(tmp_path / "runs/rlrn-t/straight"), _weights(tmp_path / "runs/rlrn-t/resumed")
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    hist = [json.loads(x) for x in (tmp_path / "runs/rlrn-t/resumed/metrics.jsonl").read_text().splitlines()]
+    straight = [json.loads(x) for x in (tmp_path / "runs/rlrn-t/straight/metrics.jsonl").read_text().splitlines()]
+    assert [h["val_loss"] for h in hist] == [h["val_loss"] for h in straight]
+    with pytest.raises(CheckpointError, match="other settings"):
+        _fit(synthetic_dataset, tmp_path, run_id="resumed", resume=True, overrides={**over, "train.batch_size": 8})
+
+
+def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(synthetic_dataset, tmp_path, monkeypatch):
+    calls = {"n": 0}
+    real = train_mod.imitation_loss
+    steps_per_epoch = -(-len(synthetic_dataset.load("train", scenes=(0.0, 0.75))) // 16)
+
+    def poisoned(pred, target):
+        calls["n"] += 1
+        loss = real(pred, target)
+        return loss * float("nan") if calls["n"] > steps_per_epoch else loss  # NaN in epoch 2
+
+    monkeypatch.setattr(train_mod, "imitation_loss", poisoned)
+    with pytest.raises(NonFiniteLossError, match=r"loss is nan in imitation epoch 2, step 1; stopped. "
+                                                 r"The last good checkpoint is .*ckpt-e0001.json"):
+        _fit(synthetic_dataset, tmp_path, run_id="nan")
+    run = tmp_path / "runs/rlrn-t/nan"
+    names = [p.name for p in ckpt.checkpoint_names(run / "checkpoints")]
+    assert names[-1] == "ckpt-e0001.json"
+    state, _ = ckpt.load_checkpoint(run / "checkpoints" / names[-1])
+    assert all(torch.isfinite(v).all() for v in state["model"].values() if v.is_floating_point())
+    assert json.loads((run / "run.json").read_text())["status"].startswith("stopped: loss is nan")
+
+
+def test_empty_validation_part_is_a_clear_error(tmp_path):
+    ds = SyntheticDataset(partitions={"train": [(3, 0)]}, samples_per_partition=1, bev_size=32)
+    with pytest.raises(Exception, match="no rows|validation part"):
+        _fit(ds, tmp_path, name="baseline")
+
+
+def test_unknown_model_and_device(synthetic_dataset, tmp_path):
+    with pytest.raises(ConfigError, match="unknown model 'nope'"):
+        _fit(synthetic_dataset, tmp_path, name="nope")
+    with pytest.raises(ConfigError, match="unknown device"):
+        fit("rlrn-t", synthetic_dataset, "tiny", out=tmp_path, device="tpu")
