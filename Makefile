@@ -7,21 +7,24 @@ OUT        ?= data/$(PRESET)
 WORKERS    ?=
 MODEL      ?= rlrn-t
 DATA       ?= data/default
-TRAIN_PRESET ?= quick
+# `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
+TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
+MODELS     := baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
 
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.install-stamp
 WORKERS_ARG := $(if $(WORKERS),--workers $(WORKERS),)
 
-.PHONY: help install test dataset demo bench scenarios train train-all report clean-venv
+.PHONY: help install test dataset demo bench scenarios train train-all clean-venv
 
 help:
 	@echo "make demo                      build, validate and show the default dataset (installs first)"
 	@echo "make test                      run the test suite (installs first)"
 	@echo "make dataset PRESET=tiny|default|paper OUT=data/NAME [WORKERS=N]"
-	@echo "make train MODEL=rlrn-s [DATA=data/default] [TRAIN_PRESET=quick]"
+	@echo "make train MODEL=rlrn-s [DATA=data/default] [PRESET=tiny|quick|paper]   (default preset: quick)"
+	@echo "make train-all [DATA=...] [PRESET=...]   the seven models of the paper and its ablations"
 	@echo "make bench                     performance figures -> bench/results.json"
-	@echo "make scenarios                 regenerate the committed .net.xml files with netconvert"
+	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev]"
 
 install: $(STAMP)
@@ -47,12 +50,17 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m rlrn_data.bench --out bench/results.json
+	$(BIN)/python -m rlrn_model.bench --out bench/results.json
 
 scenarios: $(STAMP)
+	$(BIN)/python -m sumo_scenarios.layout
 	$(BIN)/python -m sumo_scenarios.build
 
 train: $(STAMP)
 	$(BIN)/rlrn-train fit --model $(MODEL) --data $(DATA) --preset $(TRAIN_PRESET)
+
+train-all: $(STAMP)
+	@for m in $(MODELS); do $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) || exit $$?; done
 
 clean-venv:
 	rm -rf $(VENV)

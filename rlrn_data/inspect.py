@@ -86,9 +86,10 @@ def _find_sample(ds, sample_id: str | None) -> dict:
     raise DatasetError(f"{ds.root}: no sample with sample_id {sample_id!r}")
 
 
-def render_sample(row: dict, size: int, scale: int = 3) -> np.ndarray:
+def render_sample(row: dict, size: int, scale: int | None = None) -> np.ndarray:
     """A grid of the c_i images (ghosts framed in red) beside a top-down plot of the histories (RGB)."""
     n = row["n_agents"]
+    scale = scale or max(1, 192 // size)
     bev = np.frombuffer(row["bev"], np.uint8).reshape(n, size, size, 3)
     is_ghost = row["agent_is_ghost"]
     tile = size * scale
@@ -102,8 +103,9 @@ def render_sample(row: dict, size: int, scale: int = 3) -> np.ndarray:
         x0 = pad + c * (tile + pad)
         img = cv2.resize(bev[i], (tile, tile), interpolation=cv2.INTER_NEAREST)
         grid[y0:y0 + tile, x0:x0 + tile] = img
-        label = "ego" if i == 0 else (f"{i}: GHOST ({row['agent_ghost_kind'][i]}/{row['agent_ghost_placement'][i]})"
-                                      if is_ghost[i] else f"{i}: {row['agent_ids'][i]}")
+        label = "0: ego " + row["agent_ids"][0] if i == 0 else (
+            f"{i}: GHOST {row['agent_ghost_kind'][i]}/{row['agent_ghost_placement'][i]}"
+            if is_ghost[i] else f"{i}: {row['agent_ids'][i]}")
         color = (220, 0, 0) if is_ghost[i] else (0, 0, 0)
         cv2.putText(grid, label[:28], (x0, y0 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, color, 1, cv2.LINE_AA)
         if is_ghost[i]:

@@ -115,7 +115,7 @@ def _resample(shape: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray
 
 
 class PointGrid:
-    """Uniform grid hash of 2-D points (points sorted by cell, CSR offsets per cell) for radius queries.
+    """Uniform grid hash of 2-D points (points sorted by cell, CSR offsets per cell): radius and box queries.
 
     Args:
         points: (M, 2) float64 [m], indexed by the queries' answers.
@@ -211,7 +211,8 @@ class PointGrid:
         used = step < n_cols[:, None]
         cols = np.minimum(c0[:, :1] + step, n[0] - 1) * self._ny  # (S, width)
         starts = self._starts[cols + np.minimum(c0[:, 1:], n[1] - 1)].reshape(-1)
-        lengths = (self._starts[cols + np.maximum(c1[:, 1:], 0) + 1].reshape(-1) - starts) * used.reshape(-1)
+        ends = self._starts[cols + np.maximum(c1[:, 1:], 0) + 1].reshape(-1)
+        lengths = (ends - starts) * used.reshape(-1)
         total = int(lengths.sum())
         if total == 0:
             return empty, empty
@@ -242,9 +243,6 @@ class RoadNetwork:
             SUMO index one lower (the lane to the right), -1 where there is none (the rightmost
             lane, or its neighbour is not open to cars); ``lane_left_neighbour`` likewise, one higher.
     """
-
-    lane_right_neighbour: np.ndarray
-    lane_left_neighbour: np.ndarray
 
     def __init__(self, lanes: list[Lane] | tuple[Lane, ...], junctions: dict[str, np.ndarray] | None = None,
                  *, excluded_lane_ids: tuple[str, ...] = (), source: str = "",
@@ -341,6 +339,8 @@ class RoadNetwork:
         self.lane_point_lane = np.concatenate(lane_idx) if lane_idx else np.zeros(0, dtype=np.int64)
 
     def _build_neighbours(self) -> None:
+        """``lane_right_neighbour`` / ``lane_left_neighbour``: the kept lanes of the same edge with
+        SUMO index one lower / higher (-1: none)."""
         by_edge: dict[tuple[str, int], int] = {}
         for i, lane in enumerate(self.lanes):
             by_edge.setdefault((lane.edge_id, lane.index), i)

@@ -25,9 +25,12 @@ Layers, in draw order, with their RGB colours (module constants):
    the lane markings ``LANE_MARKING``, drawn per frame in the ego frame as exact 1 px ``LINE_8``
    lines: one line per boundary of the lanes of a normal edge (the separators between neighbours
    and the two outer borders, each drawn once), none on internal (junction) lanes. The marking
-   lines are cut once per network into straight pieces of at most ``MARKING_PIECE`` m held in a
-   grid hash; a frame selects the pieces within half its view diagonal and draws them with one
-   ``cv2.polylines`` call, every coordinate of every frame transformed in one batch;
+   lines are simplified (to ``MARKING_TOLERANCE`` px) and cut once per network into chunks of at
+   most ``MARKING_PIECE`` m held in a grid hash; a frame selects the chunks that reach its view
+   and draws them with one ``cv2.polylines`` call, the points of every frame transformed in one
+   batch. 1 px wide: one pixel per row (or column) along the line, 8-connected, unbroken; on
+   the border within half a pixel on axis-aligned lines, about a pixel on diagonals (OpenCV's
+   fixed-point ``LINE_8`` steps the line from its clipped start);
 2. the route ``ROUTE`` (polyline of the waypoints, ``ROUTE_THICKNESS`` px);
 3. every detected vehicle ``VEHICLE`` (ghosts look the same), each box filled on its own;
 4. the ego ``EGO``;
@@ -75,6 +78,7 @@ __all__ = [
     "SHIFT",
     "MAX_CANVAS_PIXELS",
     "MARKING_PIECE",
+    "MARKING_TOLERANCE",
 ]
 
 # colours, RGB uint8 (images are stored RGB)
@@ -88,8 +92,8 @@ TRAJECTORY = (255, 0, 0)
 
 ROUTE_THICKNESS = 1  # [px] of the route polyline
 LANE_MARKING_THICKNESS = 1  # [px]
-MARKING_PIECE = 20.0  # [m] the marking lines are cut into chunks at most this long (grid-hash items)
-MARKING_CELL = 20.0  # [m] cell of the grid hash of the marking chunks (by centre)
+MARKING_PIECE = 20.0  # [m] longest chunk of a marking line (the items of its grid hash)
+MARKING_CELL = 20.0  # [m] cell of the grid hash of the marking chunks (by their centres)
 MARKING_TOLERANCE = 0.1  # [px] marking lines are simplified (Douglas-Peucker) to within this
 SHIFT = 4  # fractional bits of the fixed-point coordinates handed to OpenCV (1/16 px)
 MAX_CANVAS_PIXELS = 64_000_000  # [px] the static canvas (3 bytes per px) may not exceed this
@@ -136,9 +140,9 @@ def box_corners(boxes: np.ndarray) -> np.ndarray:
 class BevRasterizer:
     """Ego-centred BEV images of one road network.
 
-    The drivable area is rendered once, here, and the lane markings cut into indexed pieces; the
-    per-frame work is a crop and a few dozen OpenCV draw calls on small images, with every
-    coordinate transform batched in numpy.
+    The drivable area is rendered once, here, and the lane markings are cut into chunks held in a
+    grid hash; the per-frame work is a crop and a few dozen OpenCV draw calls on small images,
+    with every coordinate transform batched in numpy.
 
     Args:
         network: the road network (its drivable lanes and junctions are drawn).
@@ -251,14 +255,15 @@ class BevRasterizer:
             cv2.fillPoly(canvas, [self._world_to_canvas_fixed(poly)], DRIVABLE, cv2.LINE_8, SHIFT)
 
     def _build_markings(self) -> None:
-        """The lane markings as world polylines cut into short chunks, with a grid hash of the chunks.
+        """The lane markings as world polylines cut into chunks, and a grid hash of the chunks.
 
         Every non-internal lane gives its left border (the separator from its left neighbour, or
         the edge's outer line), and its right border too where it has no right neighbour (the
         other outer line): each boundary of an edge once. A line is simplified to within
-        ``MARKING_TOLERANCE`` px, its segments are split to at most ``MARKING_PIECE``, then grouped into chunks of consecutive segments at most
-        ``MARKING_PIECE`` long (or one segment); a chunk is a slice of the point array and shares
-        its end point with the next chunk of the same line.
+        ``MARKING_TOLERANCE`` px and its segments are split to at most ``MARKING_PIECE``; a chunk
+        is the longest run of whole segments from the end of the previous one that stays within
+        ``MARKING_PIECE`` (at least one segment): a slice of the point array that shares its last
+        point with the next chunk of the line.
         """
         net = self.network
         tolerance = MARKING_TOLERANCE * self.mpp
@@ -270,8 +275,7 @@ class BevRasterizer:
             left, right = _offset_polylines(centre, lane.width / 2.0)
             for line in ((left, right) if net.lane_right_neighbour[i] < 0 else (left,)):
                 lines.append(_subdivide(_simplify(line, tolerance), MARKING_PIECE))
-        # chunks: greedily the longest run of whole segments from the end of the previous chunk
-        first, last = [], []
+        first, last = [], []  # chunk c = points first[c]..last[c] of the concatenated lines
         n_pts = 0
         for line in lines:
             arc = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(line, axis=0).T))))
@@ -284,29 +288,26 @@ class BevRasterizer:
             n_pts += len(line)
         pts = np.concatenate(lines) if lines else np.zeros((0, 2))
         first = np.asarray(first, dtype=np.int64).reshape(-1)
-        last = np.asarray(last, dtype=np.int64).reshape(-1)
-        n_chunks = len(first)
-        # chunk c = points first[c]..last[c] (inclusive)
-        joined = np.zeros(n_chunks, dtype=bool)
-        joined[1:] = first[1:] == last[:-1]  # chunk c continues chunk c - 1 on the same line
-        # bounding circle of each chunk: centre of its box, radius to the farthest of its points
-        owner = np.repeat(np.arange(n_chunks), last - first + 1)
-        run = np.arange(len(owner)) - np.repeat(np.cumsum(last - first + 1) - (last - first + 1) - first,
-                                                last - first + 1)
-        lo = np.full((n_chunks, 2), np.inf)
-        hi = np.full((n_chunks, 2), -np.inf)
-        np.minimum.at(lo, owner, pts[run])
-        np.maximum.at(hi, owner, pts[run])
-        centre = 0.5 * (lo + hi)
-        reach = np.zeros(n_chunks)
-        np.maximum.at(reach, owner, np.hypot(*(pts[run] - centre[owner]).T))
-        self._marking_points = pts  # (P, 2) world [m], every line one after the other
-        self._marking_first, self._marking_last, self._marking_joined = first, last, joined
-        self._marking_grid = PointGrid(centre.reshape(-1, 2), MARKING_CELL)
-        self._marking_reach_max = float(reach.max()) if n_chunks else 0.0  # [m]
+        count = np.asarray(last, dtype=np.int64).reshape(-1) - first + 1
+        # bounding circle of each chunk: the centre of its box, the radius to its farthest point
+        chunk_pts = pts[_ranges(first, count)]
+        offsets = np.cumsum(count) - count
+        if len(first):
+            centre = 0.5 * (np.minimum.reduceat(chunk_pts, offsets) + np.maximum.reduceat(chunk_pts, offsets))
+            d = chunk_pts - np.repeat(centre, count, axis=0)
+            reach = np.maximum.reduceat(np.hypot(d[:, 0], d[:, 1]), offsets)
+        else:
+            centre, reach = np.zeros((0, 2)), np.zeros(0)
+        self._marking_points = pts  # (P, 2) world [m]
+        self._marking_first = first  # (C,) first point of each chunk
+        self._marking_count = count  # (C,) its number of points, >= 2
+        self._marking_joined = np.zeros(len(first), dtype=bool)  # (C,) continues chunk c - 1
+        self._marking_joined[1:] = first[1:] == first[:-1] + count[:-1] - 1
+        self._marking_grid = PointGrid(centre, MARKING_CELL)
         # a chunk can touch the view only if its circle reaches the view square, half the size
-        # from the ego (+ a pixel: a line lights the pixels it passes near)
+        # from the ego, + a pixel (a line lights the pixels it passes near)
         self._marking_half_view = (self.size / 2.0 + 1.0) * self.mpp  # [m]
+        self._marking_reach_max = float(reach.max()) if len(reach) else 0.0  # [m]
         self._marking_reach_fixed = (reach + self._marking_half_view) * (_FIX / self.mpp)  # (C,) [1/16 px]
 
     # -- per frame ----------------------------------------------------------------------------
@@ -365,13 +366,15 @@ class BevRasterizer:
     def _draw_markings(self, out: np.ndarray, poses: np.ndarray) -> None:
         """The lane-marking chunks near each pose, one ``cv2.polylines`` call per frame.
 
-        The chunks near a frame that follow each other on a line are joined into one polyline,
-        the points of all frames are transformed at once. Shapes: out (S, H, W, 3) uint8, drawn
-        in place; poses (S, 3) finite world [X, Y, yaw].
+        The grid hash gives the chunks under the box around each (rotated) view; those whose
+        circle reaches the view square are kept; consecutive kept chunks of a line are joined
+        into one polyline (a run); the points of every frame go through one batched world ->
+        fixed-point transform. Shapes: out (S, H, W, 3) uint8, drawn in place; poses (S, 3)
+        finite world [X, Y, yaw].
         """
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
         ex, ey = poses[:, 0], poses[:, 1]
-        # per frame: world [m] -> OpenCV fixed point, X = m0 Xw + m1 Yw + m2, Y = m3 Xw + m4 Yw + m5
+        # per frame: world [m] -> fixed point, X = m0 Xw + m1 Yw + m2, Y = m3 Xw + m4 Yw + m5
         # (ego x = dX s - dY c, y = dX c + dY s of the offset from the ego; X = o + k x, Y = o - k y)
         k, o = self._pt_k, self._pt_o
         mat = np.empty((len(poses), 6))
@@ -379,39 +382,37 @@ class BevRasterizer:
         mat[:, 3], mat[:, 4] = mat[:, 1], -mat[:, 0]
         mat[:, 2] = o - mat[:, 0] * ex - mat[:, 1] * ey
         mat[:, 5] = o - mat[:, 3] * ex - mat[:, 4] * ey
-        # candidates: the chunks in the grid cells under the box around the (rotated) view square
-        box = (self._marking_half_view + self._marking_reach_max) * (np.abs(c) + np.abs(s))
+        box = (self._marking_half_view + self._marking_reach_max) * (np.abs(c) + np.abs(s))  # (S,) [m]
         frame, chunk = self._marking_grid.candidates_many(poses[:, :2] - box[:, None],
                                                           poses[:, :2] + box[:, None])
         if not len(chunk):
             return
-        # keep the chunks whose circle reaches the view square, in fixed point around its centre
         centre = np.take(self._marking_grid.points, chunk, axis=0)  # (row gathers: take is fast)
         m = np.take(mat, frame, axis=0)  # (T, 6)
         reach = self._marking_reach_fixed[chunk]
         keep = np.abs(m[:, 0] * centre[:, 0] + m[:, 1] * centre[:, 1] + (m[:, 2] - o)) <= reach
         keep &= np.abs(m[:, 3] * centre[:, 0] + m[:, 4] * centre[:, 1] + (m[:, 5] - o)) <= reach
+        # runs: kept chunks in (frame, chunk) order, a new run where the next one does not follow
         n_chunks = len(self._marking_first)
         key = np.sort(frame[keep] * n_chunks + chunk[keep])
+        if not len(key):
+            return
         frame, chunk = np.divmod(key, n_chunks)
-        # a run of chunks: consecutive on one line, in one frame
         new = np.ones(len(key), dtype=bool)
         new[1:] = (np.diff(key) != 1) | ~self._marking_joined[chunk[1:]]
         starts = np.flatnonzero(new)
         ends = np.append(starts[1:], len(key)) - 1
         first = self._marking_first[chunk[starts]]
-        n_pts = self._marking_last[chunk[ends]] - first + 1
-        offsets = np.cumsum(n_pts) - n_pts
-        idx = np.arange(int(n_pts.sum())) - np.repeat(offsets - first, n_pts)
+        count = self._marking_first[chunk[ends]] + self._marking_count[chunk[ends]] - first
         run_frame = frame[starts]
-        w = np.take(self._marking_points, idx, axis=0)  # (G, 2) world [m]
-        m = np.repeat(np.take(mat, run_frame, axis=0), n_pts, axis=0)  # (G, 6)
+        w = np.take(self._marking_points, _ranges(first, count), axis=0)  # (G, 2) world [m]
+        m = np.repeat(np.take(mat, run_frame, axis=0), count, axis=0)  # (G, 6)
         f = np.empty_like(w)
         f[:, 0] = m[:, 0] * w[:, 0] + m[:, 1] * w[:, 1] + m[:, 2]
         f[:, 1] = m[:, 3] * w[:, 0] + m[:, 4] * w[:, 1] + m[:, 5]
-        np.rint(f, out=f)
-        fixed = f.astype(np.int32)
-        lines = [fixed[a:b] for a, b in zip(offsets.tolist(), (offsets + n_pts).tolist())]
+        fixed = np.rint(f, out=f).astype(np.int32)
+        ends = np.cumsum(count)
+        lines = [fixed[a:b] for a, b in zip((ends - count).tolist(), ends.tolist())]
         bounds = np.searchsorted(run_frame, np.arange(len(out) + 1)).tolist()
         poly, colour, thick, line8 = cv2.polylines, LANE_MARKING, LANE_MARKING_THICKNESS, cv2.LINE_8
         for img, a, b in zip(out, bounds[:-1], bounds[1:]):
@@ -604,6 +605,15 @@ class BevRasterizer:
             out[i] = base
         self._draw_trajectories(out.reshape((n_s * n_agents,) + self.shape), t_fix, t_ok)
         return out
+
+
+def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(f, f + n) for f, n in zip(first, count)])`` in a few numpy calls.
+
+    Shapes: first (R,) int64, count (R,) int64 >= 0 -> (sum(count),) int64.
+    """
+    offsets = np.cumsum(count) - count
+    return np.arange(int(count.sum()), dtype=np.int64) - np.repeat(offsets - first, count)
 
 
 def _clean_polyline(pts: np.ndarray) -> np.ndarray | None:

@@ -1,6 +1,6 @@
 """Training throughput and inference latency of a model (the training section of ``make bench``).
 
-    python -m rlrn_model.bench [--data DIR] [--model rlrn-t] [--preset quick] [--out bench/train.json]
+    python -m rlrn_model.bench [--data DIR] [--model rlrn-t] [--preset quick] [--out bench/results.json]  (adds a "training" section)
 
 * ``train``: stage-4 steps (forward, backward, Adam; stages 1-2 frozen as in training) over the
   ``n_ghost = 2`` partition (N = 6 agents, all real) and over the model's full train mix; samples/s
@@ -103,7 +103,8 @@ def run(data: str | None, model_name: str, preset: str, batch_size: int, max_bat
     mix = ds.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost)
     threads = torch.get_num_threads()
     out: dict[str, Any] = {
-        "model": model_name, "preset": preset, "data": data or "synthetic", "bev": [ds.info.bev_height, ds.info.bev_width],
+        "model": model_name, "preset": preset, "data": data or "synthetic",
+        "bev": [ds.info.bev_height, ds.info.bev_width],
         "torch": torch.__version__, "threads": threads, "cpu": platform.processor() or platform.machine(),
         "load_average_1min": os.getloadavg()[0],
         "train_n6": bench_training(six, _model(model_name, preset, ds.info), batch_size, max_batches),
@@ -126,13 +127,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="JSON file to write (default: print only)")
     args = p.parse_args(argv)
     result = run(args.data, args.model, args.preset, args.batch_size, args.batches)
-    text = json.dumps(result, indent=1)
-    print(text)
+    print(json.dumps(result, indent=1))
     if args.out:
+        # the training section of a results file that the data benchmark may already have written
         path = pathlib.Path(args.out)
         path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            merged = json.loads(path.read_text()) if path.exists() else {}
+        except json.JSONDecodeError:
+            merged = {}
+        merged = merged if isinstance(merged, dict) else {}
+        merged["training"] = result
         tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text + "\n")
+        tmp.write_text(json.dumps(merged, indent=2) + "\n")
         os.replace(tmp, path)
     return 0
 

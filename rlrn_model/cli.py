@@ -1,4 +1,5 @@
-"""``rlrn-train``: parse arguments, build objects, call :func:`rlrn_model.train.fit` / :func:`rlrn_model.predict.predict`.
+"""``rlrn-train``: parse arguments, build objects, call :func:`rlrn_model.train.fit` and
+:func:`rlrn_model.predict.predict`.
 
     rlrn-train fit --model NAME --data DIR [--preset quick] [--resume] [--out runs] [--cache cache]
                    [--seed N] [--device auto] [--run-id ID] [--set KEY=VALUE ...]

@@ -158,6 +158,14 @@ def get_preset(name: str) -> Preset:
     return PRESETS[name]
 
 
+DATA_SIZES = ("history_len", "route_points", "bev_height", "bev_width")  # fields shared with SchemaInfo
+
+
+def data_sizes(info: Any) -> dict[str, int]:
+    """The sizes of a dataset's ``SchemaInfo`` as a plain dict."""
+    return {k: int(getattr(info, k)) for k in DATA_SIZES}
+
+
 def for_dataset(cfg: ModelConfig, info: Any) -> ModelConfig:
     """A copy whose data sizes are those of a dataset's ``SchemaInfo``."""
     return dataclasses.replace(cfg, history_len=int(info.history_len), route_points=int(info.route_points),

@@ -24,7 +24,8 @@ def draw_loss_curve(history: Sequence[dict], path: pathlib.Path, title: str = ""
     series = {k: [(r["epoch"], r[f"{k}_loss"]) for r in history if _finite(r.get(f"{k}_loss"))]
               for k in ("train", "val")}
     values = [v for pts in series.values() for _, v in pts]
-    cv2.putText(img, title or "imitation loss", (left, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    heading = f"{title}: imitation loss L per epoch" if title else "imitation loss L per epoch"
+    cv2.putText(img, heading, (left, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
     cv2.rectangle(img, (left, top), (w - right, h - bottom), (0, 0, 0), 1)
     if values:
         lo, hi = min(values), max(values)

@@ -24,13 +24,12 @@ import pyarrow.parquet as pq
 import torch
 
 from . import checkpoint as ckpt
-from .config import Preset, from_dict
+from .config import DATA_SIZES, Preset, from_dict
 from .errors import CheckpointError
 from .models import get_spec
 from .train import MODEL_KEYS, resolve_device, to_device
 
 logger = logging.getLogger("rlrn_model")
-SIZE_KEYS = ("history_len", "route_points", "bev_height", "bev_width")
 
 PREDICTION_SCHEMA = pa.schema([
     ("sample_id", pa.string()), ("scene_id", pa.string()), ("n_normal", pa.int32()), ("n_ghost", pa.int32()),
@@ -57,7 +56,7 @@ def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
     name = meta.get("model_name")
     spec = get_spec(str(name))
     cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
-    for key in SIZE_KEYS:
+    for key in DATA_SIZES:
         want, have = getattr(cfg, key), int(getattr(info, key))
         if want != have:
             raise CheckpointError(f"{run_dir}: the model was built for {key} = {want} but the dataset has {have}")
@@ -126,7 +125,7 @@ def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out:
     tmp = out.with_name(f".{out.name}.tmp")
     pq.write_table(table, tmp)
     os.replace(tmp, out)
+    errors = [table[f"pred_{n}"].to_numpy() - table[n].to_numpy() for n in ("steer", "throttle", "brake")]
     return {"rows": table.num_rows, "out": str(out), "model_name": meta.get("model_name"),
-            "epoch": meta.get("epoch"), "ghost_scores": has_scores,
-            "partitions": parts if parts else "all", "mean_abs_error": float(np.mean(np.abs(
-                np.stack([table[f"pred_{n}"].to_numpy() - table[n].to_numpy() for n in ("steer", "throttle", "brake")]))))}
+            "epoch": meta.get("epoch"), "ghost_scores": has_scores, "partitions": parts if parts else "all",
+            "mean_abs_error": float(np.mean(np.abs(np.stack(errors))))}

@@ -39,7 +39,8 @@ from torch import nn
 from tqdm import tqdm
 
 from . import checkpoint as ckpt
-from .config import Preset, TrainConfig, for_dataset, get_preset, settings_hash, to_dict, with_overrides
+from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, settings_hash, to_dict,
+                     with_overrides)
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
@@ -421,6 +422,30 @@ def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], t
 # -- the loop -----------------------------------------------------------------------------------
 
 
+def prepare(spec: ModelSpec, cfg: Preset, dataset: Any, train_set: Any, val_set: Any, run: RunDir,
+            meta: dict[str, Any], cache: pathlib.Path, device: torch.device, resume: bool
+            ) -> tuple[nn.Module, torch.optim.Optimizer, dict[str, Any], pathlib.Path]:
+    """The model and optimiser at the start of stage 4: stages 1-3 run (or cached), or a checkpoint resumed."""
+    seed_everything(stage_seed(cfg.train.seed, "init"))
+    model = spec.build(cfg.model).to(device)
+    found = ckpt.latest_good(run.checkpoints, map_location=str(device)) if resume else None
+    if found is None:
+        stages = pretrain_frozen(model, spec, dataset, train_set, cfg, cache, device)
+        has_ghosts = dataset.count("train", spec.n_normal, [g for g in spec.n_ghost if g > 0]) > 0
+        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, device, has_ghosts)
+    _freeze(model.frozen_in_imitation())
+    optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
+    if found is None:
+        state = new_state(model, optimiser, stages)
+        return model, optimiser, state, save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
+    state, _, last_good = found
+    model.load_state_dict(state["model"])
+    optimiser.load_state_dict(state["optimiser"])
+    set_rng_state(state["rng"])
+    logger.info("%s: resuming %s after imitation epoch %d", spec.name, run.root, state["epoch"])
+    return model, optimiser, state, last_good
+
+
 def fit(model_name: str, dataset: Any, preset: str = "quick", *, out: str | pathlib.Path = "runs",
         cache: str | pathlib.Path = "cache", seed: int | None = None, device: str = "auto",
         resume: bool = False, run_id: str | None = None, overrides: Mapping[str, Any] | None = None,
@@ -430,32 +455,16 @@ def fit(model_name: str, dataset: Any, preset: str = "quick", *, out: str | path
     torch.set_flush_denormal(True)  # denormals slow CPU matmuls 10-100x late in training
     if dev.type == "cpu":
         torch.use_deterministic_algorithms(True, warn_only=True)
-    run = RunDir(pathlib.Path(out) / model_name / (run_id or default_run_id(preset, cfg.train.seed, dataset.fingerprint)))
+    run_id = run_id or default_run_id(preset, cfg.train.seed, dataset.fingerprint)
+    run = RunDir(pathlib.Path(out) / model_name / run_id)
     resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
                 "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint}}
     open_run(run, resolved, resume)
     _write_json(run.config, resolved)
-    meta = {"model_name": model_name, "preset": preset, "config": to_dict(cfg), "dataset": resolved["dataset"],
-            "schema": dataclasses.asdict(dataset.info) if dataclasses.is_dataclass(dataset.info) else vars(dataset.info)}
+    meta = {**resolved, "schema": data_sizes(dataset.info)}
     train_set, val_set = load_train_val(dataset, spec, cfg.train)
-    seed_everything(stage_seed(cfg.train.seed, "init"))
-    model = spec.build(cfg.model).to(dev)
-    found = ckpt.latest_good(run.checkpoints, map_location=str(dev)) if resume else None
-    if found is None:
-        stages = pretrain_frozen(model, spec, dataset, train_set, cfg, pathlib.Path(cache), dev)
-        has_ghosts = dataset.count("train", spec.n_normal, [g for g in spec.n_ghost if g > 0]) > 0
-        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, dev, has_ghosts)
-    _freeze(model.frozen_in_imitation())
-    optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
-    if found is None:
-        state = new_state(model, optimiser, stages)
-        last_good = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
-    else:
-        state, _, last_good = found
-        model.load_state_dict(state["model"])
-        optimiser.load_state_dict(state["optimiser"])
-        set_rng_state(state["rng"])
-        logger.info("%s: resuming %s after imitation epoch %d", model_name, run.root, state["epoch"])
+    model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta,
+                                                 pathlib.Path(cache), dev, resume)
     record = {**resolved, "run_dir": str(run.root), "device": str(dev), "status": "running", "stages": state["stages"],
               "train_samples": len(train_set), "val_samples": len(val_set)}
     try:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rlrn_data.errors import ScenarioError
-from rlrn_data.network import DEFAULT_LANE_WIDTH, RoadNetwork, load_network
+from rlrn_data.network import DEFAULT_LANE_WIDTH, PointGrid, RoadNetwork, load_network
 
 # One straight 3-lane edge north (+y) with a sidewalk, one straight 3-lane edge east (+x) whose
 # rightmost lane is closed to cars, a junction polygon with an internal lane, and a walking area.
@@ -122,6 +122,47 @@ def test_points_within_matches_brute_force(net_path, cell_size):
             want = np.flatnonzero(d2 <= radius * radius)
             np.testing.assert_array_equal(got, want)
             assert got.dtype == np.int64
+
+
+def test_lane_neighbours(net):
+    """Neighbours on the same edge by SUMO index; a lane closed to cars is no neighbour."""
+    def ids(table):
+        return {net.lane_ids[i]: (net.lane_ids[j] if j >= 0 else None) for i, j in enumerate(table)}
+    assert net.lane_right_neighbour.dtype == np.int64 and net.lane_right_neighbour.shape == (len(net.lanes),)
+    assert ids(net.lane_right_neighbour) == {"north_0": None, "north_1": "north_0", "north_2": "north_1",
+                                             "east_1": None, "east_2": "east_1", ":J1_0_0": None}
+    assert ids(net.lane_left_neighbour) == {"north_0": "north_1", "north_1": "north_2", "north_2": None,
+                                            "east_1": "east_2", "east_2": None, ":J1_0_0": None}
+
+
+@pytest.mark.parametrize("cell", [3.0, 10.0, 1000.0])
+def test_point_grid_batched_queries_match_brute_force(net, cell):
+    pts = net.lane_points
+    grid = PointGrid(pts, cell)
+    rng = np.random.default_rng(3)
+    xy = np.concatenate([rng.uniform([-20, -120], [320, 320], (30, 2)), [[-500.0, -500.0], [1e6, 0.0]]])
+    for radius in (0.0, 4.0, 25.0, 400.0):
+        query, idx = grid.within_many(xy, radius)
+        assert (np.diff(query) >= 0).all() and query.dtype == idx.dtype == np.int64
+        for q in range(len(xy)):
+            want = np.flatnonzero(((pts - xy[q]) ** 2).sum(axis=1) <= radius * radius)
+            np.testing.assert_array_equal(np.sort(idx[query == q]), want)
+            np.testing.assert_array_equal(grid.within(xy[q], radius), want)
+    lo = rng.uniform([-50, -150], [300, 300], (20, 2))
+    hi = lo + rng.uniform(-10, 150, (20, 2))  # some boxes empty (hi < lo)
+    lo[:3] = [[np.nan, 0.0], [-1e300, -1e300], [1e20, 1e20]]  # NaN, everything, far away
+    hi[:3] = [[10.0, 10.0], [1e300, 1e300], [1e21, 1e21]]
+    query, idx = grid.candidates_many(lo, hi)
+    assert (np.diff(query) >= 0).all()
+    for q in range(len(lo)):
+        got = idx[query == q]
+        assert len(np.unique(got)) == len(got)
+        inside = np.flatnonzero(((pts >= lo[q]) & (pts <= hi[q])).all(axis=1))
+        assert set(inside) <= set(got)  # a superset: the points of the cells under the box
+    assert not (query == 0).any() and not (query == 2).any()
+    assert (query == 1).sum() == len(pts)
+    empty = PointGrid(np.zeros((0, 2)), 10.0)
+    assert empty.within_many(xy, 5.0)[1].size == 0 and empty.candidates_many(lo, hi)[1].size == 0
 
 
 def test_load_network_alias(net_path):

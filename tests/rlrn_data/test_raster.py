@@ -198,35 +198,169 @@ def test_ego_drawn_over_vehicles_and_add_boxes_equivalence(raster):
 
 # -- static layers ----------------------------------------------------------------------------
 
+# lane borders of a 3-lane road centred on the ego: x = -4.8, -1.6, 1.6, 4.8 m (4 marking lines)
+BORDERS = np.array([-4.8, -1.6, 1.6, 4.8])
+
+
+@pytest.mark.parametrize("mpp", [0.5, 1.25])
 @pytest.mark.parametrize("yaw_deg", [0.0, 90.0, 180.0, 37.0])
-def test_lane_ahead_is_vertical(tmp_path, yaw_deg):
-    """A 3-lane road along the ego's heading is a vertical band in the image, whatever the yaw."""
+def test_lane_ahead_is_vertical(tmp_path, yaw_deg, mpp):
+    """A 3-lane road along the ego's heading is a vertical band in the image, whatever the yaw,
+    with 4 marking lines (2 separators, 2 outer lines), each exactly 1 px wide and unbroken."""
     yaw = math.radians(yaw_deg)
     centre = np.array([50.0, 20.0])
     start = centre - 200.0 * np.array([math.cos(yaw), math.sin(yaw)])
     net = make_net(tmp_path, [("road", tuple(start), yaw_deg, 400.0, 3)])
-    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=0.5))
+    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=mpp))
     img = r.static(np.array([*centre, yaw]))
     assert img.shape == (64, 64, 3) and img.dtype == np.uint8
-    # road x in [-4.8, 4.8] m -> cols 32 -+ 9.6 = 22.4..41.6 (pixel centres: cols 22..41)
+    # road x in [-4.8, 4.8] m; at 0.5 m/px cols 32 -+ 9.6 = 22.4..41.6 (pixel centres: cols 22..41)
+    lo, hi = 32 - 4.8 / mpp, 32 + 4.8 / mpp
     road = ~colour_mask(img, BACKGROUND)
-    assert road[:, 24:40].all()
-    assert not road[:, :21].any() and not road[:, 44:].any()
-    # lane borders at x = -4.8, -1.6, 1.6, 4.8 m -> cols 22.4, 28.8, 35.2, 41.6
+    assert road[:, math.ceil(lo) + 1:math.floor(hi) - 1].all()
+    assert not road[:, :math.floor(lo) - 1].any() and not road[:, math.ceil(hi) + 1:].any()
+    # the markings: in every row exactly the pixel under each border, nothing else
     marks = colour_mask(img, LANE_MARKING)
-    lines = np.array([22.4, 28.8, 35.2, 41.6])
-    rows, cols = np.nonzero(marks)
-    dist = np.abs(cols[:, None] + 0.5 - lines[None, :])
-    assert dist.min(axis=1).max() <= 2.0  # no marking away from a border
-    nearest = dist.argmin(axis=1)
-    for k in range(4):
-        assert set(rows[nearest == k]) == set(range(64))  # every border unbroken from top to bottom
-        slope = np.polyfit(rows[nearest == k], cols[nearest == k], 1)[0]
-        assert abs(slope) < 0.02  # vertical
+    expected = np.zeros((64, 64), dtype=bool)
+    expected[:, np.floor(32 + BORDERS / mpp).astype(int)] = True  # 0.5 m/px: cols 22, 28, 35, 41
+    np.testing.assert_array_equal(marks, expected)
     if yaw_deg in (0.0, 90.0, 180.0):  # axis aligned: every row the same
         assert (img == img[:1]).all()
-        assert road[0].nonzero()[0].tolist() == list(range(22, 42))
-    assert colour_mask(img, DRIVABLE).sum() > 0.8 * 64 * (42 - 22) - marks.sum()
+        if mpp == 0.5:
+            assert road[0].nonzero()[0].tolist() == list(range(22, 42))
+    assert colour_mask(img, DRIVABLE)[:, math.ceil(lo):math.floor(hi)].mean() > 0.6
+
+
+def _line_pixels_ok(mask: np.ndarray, angle: float) -> None:
+    """One 1 px LINE_8 line in mask (H, W) at ``angle`` from the image's vertical: one pixel per
+    row (steep) or per column (flat) over a contiguous range, neighbours 8-connected."""
+    rows, cols = np.nonzero(mask)
+    steep = abs(math.cos(angle)) >= abs(math.sin(angle))
+    major, minor = (rows, cols) if steep else (cols, rows)
+    order = np.argsort(major, kind="stable")
+    major, minor = major[order], minor[order]
+    assert len(np.unique(major)) == len(major)  # 1 px wide: one pixel per step
+    assert (np.diff(major) == 1).all()  # unbroken
+    assert (np.abs(np.diff(minor)) <= 1).all()  # 8-connected
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0, 180.0, 37.0])
+def test_markings_one_pixel_wide_at_any_yaw(tmp_path, yaw_deg):
+    """An east-west 3-lane road seen from an ego with another heading: 4 thin unbroken lines at the
+    borders, turned by the yaw (vertical at 0 and 180 deg, horizontal at 90, diagonal at 37)."""
+    centre = np.array([50.0, 20.0])
+    net = make_net(tmp_path, [("road", (-350.0, 20.0), 0.0, 800.0, 3)])
+    mpp = 0.5
+    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=mpp))
+    yaw = math.radians(yaw_deg)
+    img = r.static(np.array([*centre, yaw]))
+    marks = colour_mask(img, LANE_MARKING)
+    # the road's world left normal (0, 1) in the ego frame (x right, y ahead) and the distance of
+    # every marking pixel centre from the road's centre line along it
+    normal = world_to_ego(centre + [0.0, 1.0], np.array([*centre, yaw]))
+    rows, cols = np.nonzero(marks)
+    across = pixel_to_ego(np.stack((cols + 0.5, rows + 0.5), axis=1), r.cfg) @ normal  # [m]
+    dist = np.abs(across[:, None] - BORDERS[None, :])
+    # every marking pixel on a border: within 1/2 px when axis aligned; OpenCV's fixed-point LINE_8
+    # steps the line from its clipped start, a diagonal pixel may be about 1 px off
+    assert dist.min(axis=1).max() <= (0.5 if yaw_deg % 90 == 0 else 1.1) * mpp
+    nearest = dist.argmin(axis=1)
+    angle = -yaw  # the road's direction in the image, from the vertical
+    n_lines, labels = cv2.connectedComponents(marks.astype(np.uint8), connectivity=8)
+    assert n_lines - 1 == 4  # 4 separate lines (two separators, two outer lines)
+    for k in range(4):
+        line = np.zeros_like(marks)
+        line[rows[nearest == k], cols[nearest == k]] = True
+        _line_pixels_ok(line, angle)
+        rr, cc = np.nonzero(line)
+        on_border = (rr == 0) | (rr == 63) | (cc == 0) | (cc == 63)
+        ends = np.argsort(rr if abs(math.cos(angle)) >= abs(math.sin(angle)) else cc)[[0, -1]]
+        assert on_border[ends].all()  # crosses the whole view, border to border
+    if yaw_deg in (0.0, 90.0, 180.0):  # axis aligned: straight full rows or columns
+        line_axis = 0 if yaw_deg != 90.0 else 1
+        assert (marks.sum(axis=line_axis) % 64 == 0).all()
+
+
+def test_curved_markings_follow_the_borders(tmp_path):
+    """A 2-lane arc (radius 60 m, 1 m vertices): 3 unbroken lines within about a pixel of the true
+    borders (the lines are simplified to 0.1 px, then drawn with LINE_8)."""
+    radius, n_lanes = 60.0, 2
+    theta = np.linspace(-0.9, 0.9, 109)  # ~1 m steps, ~108 m of arc around the ego
+    parts = ['<net version="1.20">', '  <edge id="arc" from="a" to="b" priority="1">']
+    for i in range(n_lanes):
+        rad = radius + ((n_lanes - 1) / 2 - i) * LANE_W  # lane 0 rightmost = outside of a left turn
+        pts = " ".join(f"{rad * math.sin(t):.4f},{radius - rad * math.cos(t):.4f}" for t in theta)
+        parts.append(f'    <lane id="arc_{i}" index="{i}" speed="13.89" shape="{pts}"/>')
+    parts += ["  </edge>", "</net>"]
+    path = tmp_path / "arc.net.xml"
+    path.write_text("\n".join(parts), encoding="utf-8")
+    r = BevRasterizer(RoadNetwork.from_file(path), RasterConfig(size=64, meters_per_pixel=0.5))
+    img = r.static(np.array([0.0, 0.0, 0.0]))  # heading east, on the arc's middle, turning left
+    marks = colour_mask(img, LANE_MARKING)
+    rows, cols = np.nonzero(marks)
+    world = ego_to_world(pixel_to_ego(np.stack((cols + 0.5, rows + 0.5), axis=1), r.cfg),
+                         np.array([0.0, 0.0, 0.0]))
+    rad = np.hypot(world[:, 0], world[:, 1] - radius)  # distance from the arc's centre (0, 60)
+    borders = radius + np.array([-LANE_W, 0.0, LANE_W])
+    assert np.abs(rad[:, None] - borders[None, :]).min(axis=1).max() <= 1.2 * 0.5  # ~1 px (see above)
+    n_lines, _ = cv2.connectedComponents(marks.astype(np.uint8), connectivity=8)
+    assert n_lines - 1 == 3
+
+
+def _junction_net(tmp_path) -> RoadNetwork:
+    """A 3-lane road north, y -100..0, a junction 0..20 crossed by 3 internal lanes, then y 20..120."""
+    lanes = lambda edge, y0, y1, internal: "".join(  # noqa: E731
+        f'<lane id="{edge}_{i}" index="{i}" speed="13.89" shape="{(1 - i) * LANE_W:.2f},{y0} '
+        f'{(1 - i) * LANE_W:.2f},{y1}"/>' for i in range(3))
+    xml = (f'<net version="1.20"><edge id="in" from="a" to="J">{lanes("in", -100, 0, False)}</edge>'
+           f'<edge id=":J_0" function="internal">{lanes(":J_0", 0, 20, True)}</edge>'
+           f'<edge id="out" from="J" to="b">{lanes("out", 20, 120, False)}</edge>'
+           '<junction id="J" type="priority" x="0" y="10" shape="-4.8,0 4.8,0 4.8,20 -4.8,20"/></net>')
+    path = tmp_path / "junction.net.xml"
+    path.write_text(xml, encoding="utf-8")
+    return RoadNetwork.from_file(path)
+
+
+def test_no_markings_on_internal_lanes(tmp_path):
+    net = _junction_net(tmp_path)
+    assert sum(lane.internal for lane in net.lanes) == 3
+    r = BevRasterizer(net, RasterConfig(size=64, meters_per_pixel=0.5))
+    img = r.static(np.array([0.0, 10.0, math.pi / 2]))  # in the junction, heading north
+    marks = colour_mask(img, LANE_MARKING)
+    # y = 20 m -> row 32 - 10 / 0.5 = 12, y = 0 -> row 52: the edges' markings end there
+    assert not marks[14:51].any()
+    assert (marks[:11].sum(axis=1) == 4).all() and (marks[54:].sum(axis=1) == 4).all()
+    assert colour_mask(img, DRIVABLE)[14:51, 24:40].all()  # the junction is drivable
+    # a network of internal lanes only has no markings at all
+    only = RoadNetwork([lane for lane in net.lanes if lane.internal])
+    img = BevRasterizer(only, RasterConfig(size=64, meters_per_pixel=0.5)).static(
+        np.array([0.0, 10.0, math.pi / 2]))
+    assert not colour_mask(img, LANE_MARKING).any() and colour_mask(img, DRIVABLE).any()
+
+
+def test_each_boundary_drawn_once(tmp_path):
+    """n + 1 marking lines for an edge of n car lanes; an edge whose middle lane is closed to cars
+    has a line on each side of the gap."""
+    xml = ['<net version="1.20">']
+    for edge, y, n_lanes, closed in (("three", 0.0, 3, None), ("one", 100.0, 1, None), ("gap", 200.0, 3, 1)):
+        xml.append(f'<edge id="{edge}" from="a" to="b">')
+        for i in range(n_lanes):
+            width = ' width="3.50"' if i == 0 else ""  # a wider rightmost lane: its centre moves out
+            off = -(1.75 + 1.6) if i == 0 else (i - 1) * LANE_W
+            allow = ' allow="bus"' if i == closed else ""
+            xml.append(f'<lane id="{edge}_{i}" index="{i}" speed="13.89"{width}{allow} '
+                       f'shape="0,{y + off:.2f} 300,{y + off:.2f}"/>')
+        xml.append("</edge>")
+    xml.append("</net>")
+    path = tmp_path / "lines.net.xml"
+    path.write_text("".join(xml), encoding="utf-8")
+    r = BevRasterizer(RoadNetwork.from_file(path), RasterConfig(size=64, meters_per_pixel=0.5))
+    starts = np.flatnonzero(~r._marking_joined)  # the first chunk of every line
+    first_y = r._marking_points[r._marking_first[starts], 1]
+    ys = sorted(np.round(first_y, 2).tolist())
+    # three: borders at y = -5.1, -1.6, 1.6, 4.8 (the shared -1.6 and 1.6 once); one: 94.9, 98.4;
+    # gap: 194.9, 198.4 around lane 0 and 201.6, 204.8 around lane 2
+    assert ys == [-5.1, -1.6, 1.6, 4.8, 94.9, 98.4, 194.9, 198.4, 201.6, 204.8]
 
 
 def test_ahead_is_up_and_right_is_right(raster, net):
@@ -246,13 +380,14 @@ def test_ahead_is_up_and_right_is_right(raster, net):
 
 
 def test_crop_equals_a_warp_of_the_whole_canvas(raster):
-    """The crop reads a region of interest around the ego; it must equal a warp of the whole canvas."""
+    """The crop reads a region of interest around the ego; it must equal a warp of the whole canvas.
+    static() is that crop with the markings drawn over it, and a batch equals its frames one by one."""
     rng = np.random.default_rng(5)
     xmin, ymin, xmax, ymax = raster.network.bounds
     poses = np.stack([rng.uniform(xmin - 60, xmax + 60, 40), rng.uniform(ymin - 60, ymax + 60, 40),
                       rng.uniform(-math.pi, math.pi, 40)], axis=1)
     poses[:4, :2] = [[xmin, ymin], [xmax, ymax], [xmin - 30, ymax + 30], [0.0, 0.0]]
-    crops = raster.static(poses)
+    crops = raster._crop(poses)
     size, mpp, k = 64, 1.25, 0.5 - 32
     for pose, crop in zip(poses, crops):
         c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -262,6 +397,13 @@ def test_crop_equals_a_warp_of_the_whole_canvas(raster):
         full = cv2.warpAffine(raster.canvas, mat, (size, size), flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=BACKGROUND)
         np.testing.assert_array_equal(crop, full)
+    statics = raster.static(poses)
+    changed = (statics != crops).any(axis=-1)
+    assert changed.any()
+    assert colour_mask(statics, LANE_MARKING)[changed].all()  # only markings are added
+    assert not colour_mask(raster.canvas, LANE_MARKING).any()  # none on the canvas
+    for pose, img in zip(poses, statics):
+        np.testing.assert_array_equal(raster.static(pose), img)
 
 
 def test_ego_far_from_the_map_sees_background(raster):

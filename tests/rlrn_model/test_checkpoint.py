@@ -15,7 +15,8 @@ from rlrn_model.errors import CheckpointError
 
 def _state(x: float = 1.0) -> dict:
     return {"epoch": 3, "model": {"w": torch.full((2, 3), x), "b": torch.arange(4)},
-            "optimiser": {"state": {0: {"step": torch.tensor(5.0)}}, "param_groups": [{"lr": 1e-3, "betas": (0.9, 0.999)}]},
+            "optimiser": {"state": {0: {"step": torch.tensor(5.0)}},
+                          "param_groups": [{"lr": 1e-3, "betas": (0.9, 0.999)}]},
             "rng": {"numpy": [np.arange(4, dtype=np.int64), 2]}, "best": {"epoch": None}, "history": [{"loss": 0.5}]}
 
 

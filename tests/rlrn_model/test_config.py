@@ -24,7 +24,7 @@ def test_unknown_preset_and_keys_list_the_valid_ones():
         get_preset("huge")
     with pytest.raises(ConfigError, match=r"unknown setting config.batchsize \(valid: seed, batch_size,"):
         from_dict(TrainConfig, {"batchsize": 3})
-    with pytest.raises(ConfigError, match=r"unknown setting 'train.imitation.epoch' \(valid at this level: epochs, lr\)"):
+    with pytest.raises(ConfigError, match=r"unknown setting 'train.imitation.epoch' \(valid at this level: epochs, lr"):
         with_overrides(get_preset("tiny"), {"train.imitation.epoch": 3})
 
 

@@ -19,7 +19,8 @@ def trained(synthetic_dataset, tmp_path_factory):
     root = tmp_path_factory.mktemp("predict")
     runs = {}
     for name in ("rlrn-t", "cil-net"):
-        runs[name] = fit(name, synthetic_dataset, "tiny", out=root / "runs", cache=root / "cache", device="cpu")["run_dir"]
+        rec = fit(name, synthetic_dataset, "tiny", out=root / "runs", cache=root / "cache", device="cpu")
+        runs[name] = rec["run_dir"]
     return runs
 
 

@@ -53,7 +53,7 @@ def test_stage_cache_is_shared_and_changes_nothing(synthetic_dataset, tmp_path):
     first = _fit(synthetic_dataset, tmp_path, name="rlrn-wo-r")
     second = _fit(synthetic_dataset, tmp_path, name="rlrn-wo-r", run_id="again")
     assert second["stages"]["trajectory_ae"]["cached"] and second["stages"]["scene_vae"]["cached"]
-    a, b = _weights(tmp_path / "runs/rlrn-wo-r" / first["run_dir"].split("/")[-1]), _weights(tmp_path / "runs/rlrn-wo-r/again")
+    a, b = _weights(tmp_path / first["run_dir"]), _weights(tmp_path / "runs/rlrn-wo-r/again")
     assert all(torch.equal(a[k], b[k]) for k in a)  # deterministic for a fixed seed, cached or not
     base = _fit(synthetic_dataset, tmp_path, name="baseline")  # other data: its own cache entry
     assert not base["stages"]["trajectory_ae"]["cached"]
