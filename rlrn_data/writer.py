@@ -39,7 +39,7 @@ from .schema import SCHEMA_VERSION, build_schema
 
 MANIFEST = "manifest.json"
 STATE_DIR = ".rlrn"
-PARQUET_OPTIONS = dict(compression="zstd", compression_level=9, use_dictionary=["split", "ego_id", "ego_lane_id"],
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=["split", "ego_id", "ego_lane_id"],
                        data_page_size=8 << 20, write_statistics=["seed", "step", "sim_time", "n_normal", "n_ghost"])
 
 

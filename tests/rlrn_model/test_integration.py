@@ -1,19 +1,15 @@
-"""The trainer on the real tiny dataset (``tiny_dataset`` is provided by tests/conftest.py).
-
-Skipped only while ``rlrn_data.reader`` cannot be imported yet.
-"""
+"""The trainer on the real tiny dataset (``tiny_dataset`` is provided by tests/conftest.py)."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
-reader = pytest.importorskip("rlrn_data.reader", reason="rlrn_data.reader is not written yet")
-
-from rlrn_model.config import PRESETS, for_dataset  # noqa: E402
-from rlrn_model.models import MODELS, get_model  # noqa: E402
-from rlrn_model.predict import predict  # noqa: E402
-from rlrn_model.train import fit, imitation_loss  # noqa: E402
+from rlrn_data import reader
+from rlrn_model.config import PRESETS, for_dataset
+from rlrn_model.models import MODELS, get_model
+from rlrn_model.predict import predict
+from rlrn_model.train import fit, imitation_loss
 
 
 @pytest.fixture(scope="module")

@@ -17,15 +17,13 @@ from sumo_scenarios import build, layout
 
 def _libsumo():
     with contextlib.redirect_stdout(io.StringIO()):  # libsumo's banner about pyarrow's version
-        return pytest.importorskip("libsumo")
+        import libsumo
+    return libsumo
 
 
 @pytest.fixture(scope="module")
 def netconvert():
-    try:
-        return build.find_netconvert()
-    except build.NetconvertNotFound as e:
-        pytest.skip(str(e))
+    return build.find_netconvert()  # eclipse-sumo is a dev dependency: missing netconvert fails
 
 
 # -- committed files ----------------------------------------------------------------------------
@@ -151,7 +149,8 @@ def test_libsumo_restarts_reproducibly():
 
 @pytest.fixture(scope="module")
 def highway_net():
-    sumolib = pytest.importorskip("sumolib")
+    import sumolib
+
     return sumolib.net.readNet(str(build.committed_net("highway")), withInternal=False)
 
 
