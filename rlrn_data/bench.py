@@ -9,7 +9,8 @@ Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figu
   and of the 1 + 3 + 2 partition alone;
 * ``raster_us_per_image`` — static crop + base + ghost boxes + agent images, per output image;
 * ``bytes_per_sample`` — shard bytes on disk per row, overall and for 1 + 3 + 2 agents;
-* ``reader_samples_per_s`` — ``open_dataset().load()`` plus one pass of ``batches(256)`` into tensors;
+* ``reader_samples_per_s`` — ``open_dataset().load()`` (Parquet -> memory), one shuffled epoch of
+  ``batches(256)`` into tensors, and both together (best of 3, one process);
 * ``collector_overhead`` — the collector's wall time over a bare ``sumo`` run of the same
   scenario, seed and number of steps.
 
@@ -91,13 +92,19 @@ def bench_raster(cfg: DatasetConfig, frames: int = 256, boxes: int = 10, agents:
     return (time.perf_counter() - t) / (frames * agents) * 1e6
 
 
-def bench_reader(root: Path) -> float:
-    t = time.perf_counter()
-    s = open_dataset(root).load("train")
-    n = 0
-    for b in s.batches(256, shuffle=True, seed=0):
-        n += len(b["sample_id"])
-    return n / (time.perf_counter() - t)
+def bench_reader(root: Path, repeats: int = 3) -> dict:
+    """Best of ``repeats``: Parquet -> memory (``load``), one epoch of ``batches(256)``, and both."""
+    best = {"load": 0.0, "batches": 0.0, "load_and_one_epoch": 0.0}
+    for _ in range(repeats):
+        t = time.perf_counter()
+        s = open_dataset(root).load("train")
+        t_load = time.perf_counter() - t
+        t = time.perf_counter()
+        n = sum(len(b["sample_id"]) for b in s.batches(256, shuffle=True, seed=0))
+        t_batch = time.perf_counter() - t
+        for key, dt in (("load", t_load), ("batches", t_batch), ("load_and_one_epoch", t_load + t_batch)):
+            best[key] = max(best[key], n / dt)
+    return best
 
 
 def bench_bare_sumo(cfg: DatasetConfig, steps: int, seed: int) -> float | None:
@@ -143,8 +150,7 @@ def run(out: Path, per_partition: int = 1000) -> dict:
             "agents_1_3_2": sum(s["bytes"] for s in g2) / sum(s["rows"] for s in g2),
         }
         print("reader ...", file=sys.stderr)
-        bench_reader(tmp / "all")  # warm the page cache
-        results["reader_samples_per_s"] = {"one_process": bench_reader(tmp / "all")}
+        results["reader_samples_per_s"] = bench_reader(tmp / "all")
         print("raster ...", file=sys.stderr)
         results["raster_us_per_image"] = bench_raster(mix)
         print("bare sumo ...", file=sys.stderr)

@@ -33,6 +33,7 @@ from .labels import expert_action
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
+from .schema import columns
 from .sim import Simulation, resample_path
 
 Partition = tuple[int, int]  # (n_normal, n_ghost)
@@ -162,10 +163,11 @@ def _check_usable(sim: Simulation, ego_types: set[str], sumocfg) -> None:
                             f"vTypes present: {', '.join(seen)} — set sim.ego_vtypes")
 
 
-def _empty_rows() -> Rows:
-    from .schema import columns  # local: the column list is the schema's
+COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # the names do not depend on the sizes
 
-    return {c.name: [] for c in columns(2, 1)}
+
+def _empty_rows() -> Rows:
+    return {name: [] for name in COLUMN_NAMES}
 
 
 def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRasterizer, network: RoadNetwork,
@@ -287,10 +289,10 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
     theta_view = wrap_angle(yaw_now[in_view] - pose[2])
     boxes = np.column_stack([rel[in_view], theta_view, hist.length[slots[in_view]], hist.width[slots[in_view]]])
     ego_box = np.array([0.0, 0.0, 0.0, hist.length[slots[e]], hist.width[slots[e]]])
-    bases = [raster.draw_base(static, route, boxes, ego_box)]
+    bases = [raster.draw_base(static, np.vstack([[0.0, 0.0], route]), boxes, ego_box)]  # route from the ego
     for g in range(max_g):
         gb = np.array([[*ghosts.hist[g, -1, :2], ghosts.hist[g, -1, 4], *ghosts.size[g]]])
-        bases.append(raster.draw_boxes(bases[-1].copy(), gb))
+        bases.append(raster.add_boxes(bases[-1], gb, ego_box))  # the ego stays on top
     stats.scenes += 1
     scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{vid}"
     added = 0

@@ -27,6 +27,10 @@ from typing import Any, Mapping
 
 from .errors import ConfigError
 
+# Bump when the generator's output changes for the same settings (a new raster, label or ghost
+# model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
+CONTENT_VERSION = 2
+
 PLACEMENTS = ("uniform", "lane", "ahead")
 GHOST_KINDS = ("phantom", "displaced")
 SPLITS = ("train", "eval")
@@ -237,6 +241,10 @@ class DatasetConfig:
         steps = self.sampling.sample_interval / self.sim.step_length
         _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.sample_interval",
                self.sampling.sample_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
+        ratio = self.sampling.sample_interval / self.sampling.history_interval
+        _check(abs(ratio - round(ratio)) < 1e-6, "sampling.sample_interval", self.sampling.sample_interval,
+               f"a multiple of sampling.history_interval = {self.sampling.history_interval} "
+               f"(a scene's time t must be a recorded state)")
         _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
 
     # -- derived quantities ---------------------------------------------------------------
@@ -265,8 +273,9 @@ class DatasetConfig:
         return _from_dict(cls, data, "config")
 
     def fingerprint(self) -> str:
-        """sha256 (16 hex digits) of the canonical JSON of every content-changing setting."""
-        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":")).encode()
+        """sha256 (16 hex digits) of every content-changing setting and the generator's version."""
+        data = {"config": self.to_dict(), "content_version": CONTENT_VERSION}
+        blob = json.dumps(data, sort_keys=True, separators=(",", ":")).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "DatasetConfig":

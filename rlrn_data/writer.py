@@ -33,7 +33,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .config import DatasetConfig
+from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
 from .schema import SCHEMA_VERSION, build_schema
 
@@ -77,7 +77,6 @@ def write_text_atomic(path: Path, text: str) -> None:
 def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
     """Column lists of one partition (constant n_agents) -> an Arrow table of ``schema``."""
     n = len(rows["sample_id"])
-    n_agents = rows["n_agents"][0]
     arrays = []
     for f in schema:
         vals = rows[f.name]
@@ -90,13 +89,9 @@ def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
                 a = pa.Array.from_buffers(pa.binary(), n, [None, pa.py_buffer(offsets), pa.py_buffer(arr.tobytes())])
             else:
                 a = _nested_fixed(arr.astype(np.float32, copy=False), f.type)
-        elif f.name in ("agent_ids", "agent_is_ghost", "agent_ghost_kind", "agent_ghost_placement"):
-            a = pa.array(vals, type=f.type)
         else:
             a = pa.array(vals, type=f.type)
         arrays.append(a)
-    assert all(len(a) == n for a in arrays), "ragged rows"
-    del n_agents
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
@@ -299,6 +294,7 @@ def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: di
     manifest = {
         "format": "rlrn-dataset",
         "schema_version": SCHEMA_VERSION,
+        "content_version": CONTENT_VERSION,
         "fingerprint": cfg.fingerprint(),
         "config": cfg.to_dict(),
         **extra,

@@ -74,3 +74,8 @@ def test_config_file_errors(tmp_path):
     bad.write_text("{oops")
     with pytest.raises(ConfigError, match="not valid JSON"):
         load_config("tiny", str(bad))
+
+
+def test_sample_time_must_be_a_recorded_state():
+    with pytest.raises(ConfigError, match="a multiple of sampling.history_interval"):
+        get_preset("tiny").with_overrides({"sampling.sample_interval": 0.5, "sampling.history_interval": 0.3})
