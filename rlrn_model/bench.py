@@ -97,7 +97,7 @@ def run(data: str | None, model_name: str, preset: str, batch_size: int, max_bat
         ds = open_dataset(data)
     else:
         from .synthetic import SyntheticDataset
-        ds = SyntheticDataset(partitions={"train": [(3, 0), (3, 1), (3, 2)]}, samples_per_partition=1024,
+        ds = SyntheticDataset(partitions={"train": [(3, 0), (3, 1), (3, 2)]}, samples_per_partition=2048,
                               bev_size=64)
     six = ds.load("train", n_normal=3, n_ghost=2)
     mix = ds.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost)
