@@ -6,6 +6,13 @@ dataset's agent order) ``ghost_score`` (the stage-3 classifier's probability tha
 ghost; null for models without a confidence module or whose stage 3 was skipped) and
 ``agent_is_ghost`` (the label, so the scores can be scored without the dataset).
 
+What ``ghost_score`` means depends on the model. The classifier is trained in stage 3 only (the
+paper trains no classifier end to end) and applied to the final p_i = [k_i, v_i]. For ``rlrn-f`` the
+confidence path is frozen after stage 3, so the score is exactly the pre-trained classifier's. For
+the others, stage 4 moves p_i and the stale classifier reads it as a probe of how much ghost evidence
+the end-to-end representation still carries in the stage-3 coordinates (expect a lower AUROC than
+the stage-3 figure in the run record).
+
 The checkpoint is ``best`` of the run (the latest good one if the run has no best yet). It must be of
 a registered model and fit the dataset's sizes (history length, route points, BEV height and width).
 """
