@@ -236,9 +236,10 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
 
 def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """States of vehicles (K,) over the ring (oldest first) in the ego frame at t: (K, h, 5)."""
-    pos = hist.pos[order][:, slots_sel]  # (h, K, 2)
-    yaw = hist.yaw[order][:, slots_sel]
-    spd = hist.speed[order][:, slots_sel]
+    ix = np.ix_(order, slots_sel)  # gather only the K columns of the ring
+    pos = hist.pos[ix]  # (h, K, 2)
+    yaw = hist.yaw[ix]
+    spd = hist.speed[ix]
     rel = world_to_ego(pos, pose)
     theta = wrap_angle(yaw - pose[2])
     vel = spd[..., None] * heading_dir(theta)

@@ -84,6 +84,20 @@ def _choice(rng: np.random.Generator, mix: tuple[tuple[str, float], ...]) -> str
     return mix[-1][0]
 
 
+_GRID_CACHE: dict[tuple[int, float, int], tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _grid(h: int, dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray]:
+    """Fine time grid before t (1, T) and the indices of the h recorded states on it, oldest first."""
+    key = (h, dt, substeps)
+    hit = _GRID_CACHE.get(key)
+    if hit is None:
+        tau = np.linspace(0.0, (h - 1) * dt, (h - 1) * substeps + 1)[None, :]
+        hit = (tau, np.arange(h)[::-1] * substeps)
+        _GRID_CACHE[key] = hit
+    return hit
+
+
 def phantom_history(pos: np.ndarray, theta: np.ndarray, speed: np.ndarray, accel: np.ndarray,
                     yaw_rate: np.ndarray, h: int, dt: float, substeps: int = 8) -> np.ndarray:
     """Integrate constant-acceleration, constant-yaw-rate motions backwards from their current states.
@@ -95,17 +109,19 @@ def phantom_history(pos: np.ndarray, theta: np.ndarray, speed: np.ndarray, accel
     pos = np.atleast_2d(pos)
     theta, speed, accel, yaw_rate = (np.atleast_1d(np.asarray(a, dtype=np.float64))[:, None]
                                      for a in (theta, speed, accel, yaw_rate))
-    n = (h - 1) * substeps
-    tau = np.linspace(0.0, (h - 1) * dt, n + 1)[None, :]  # time before t, (1, T)
-    th = theta - yaw_rate * tau  # (G, T)
+    tau, k = _grid(h, dt, substeps)
+    th = theta - yaw_rate * tau  # (G, T), tau = time before t
     v = np.maximum(speed - accel * tau, 0.0)
-    vel = v[..., None] * heading_dir(th)  # (G, T, 2)
-    # p(t - tau) = p(t) - integral_0^tau vel; trapezoid on the fine grid
-    step = (dt / substeps) * 0.5 * (vel[:, 1:] + vel[:, :-1])
-    disp = np.concatenate([np.zeros((len(pos), 1, 2)), np.cumsum(step, axis=1)], axis=1)
-    k = np.arange(h)[::-1] * substeps  # oldest first
-    p = pos[:, None, :] - disp[:, k]
-    out = np.concatenate([p, vel[:, k], wrap_angle(th[:, k])[..., None]], axis=-1)
+    vel = np.empty((*th.shape, 2))
+    vel[..., 0] = -v * np.sin(th)  # heading_dir, inlined
+    vel[..., 1] = v * np.cos(th)
+    # p(t - tau) = p(t) - integral_0^tau vel: trapezoid on the fine grid
+    disp = np.zeros_like(vel)
+    np.cumsum((0.5 * dt / substeps) * (vel[:, 1:] + vel[:, :-1]), axis=1, out=disp[:, 1:])
+    out = np.empty((len(pos), h, 5))
+    out[..., :2] = pos[:, None, :] - disp[:, k]
+    out[..., 2:4] = vel[:, k]
+    out[..., 4] = wrap_angle(th[:, k])
     return out[0] if single else out
 
 
@@ -133,43 +149,46 @@ def sample_ghosts(n: int, ctx: SceneContext, cfg: GhostConfig, obs_range: float,
     pos = np.zeros((n, 2))
     theta = np.zeros(n)
     speed = np.maximum(rng.normal(mean_speed, cfg.speed_sigma, n), 0.0)
-    kinds, places = [], []
-    mix_kinds, mix_places = mix if mix is not None else draw_mix(n, cfg, rng)
-    lane_ok = None
-    if len(ctx.lane_points):
-        d = np.linalg.norm(ctx.lane_points, axis=1)
+    kinds, places = mix if mix is not None else draw_mix(n, cfg, rng)
+    kinds, places = list(kinds), list(places)
+    lane_ok = np.zeros(0, np.int64)
+    if "lane" in places and len(ctx.lane_points):
+        d = np.hypot(ctx.lane_points[:, 0], ctx.lane_points[:, 1])
         lane_ok = np.flatnonzero((d >= r_min) & (d <= obs_range))
-    for i in range(n):
-        kind, place = mix_kinds[i], mix_places[i]
-        if kind == "displaced" and len(ctx.neighbour_hist) == 0:
-            kind = "phantom"
-        if place == "lane" and (lane_ok is None or len(lane_ok) == 0):
-            place = "uniform"
-        if place == "ahead" and len(ctx.path) < 2:
-            place = "uniform"
-        if place == "uniform":
-            r = np.sqrt(rng.uniform(r_min ** 2, obs_range ** 2))
-            phi = rng.uniform(0.0, 2 * np.pi)
-            pos[i] = r * np.cos(phi), r * np.sin(phi)
-            theta[i] = rng.normal(mean_heading, np.deg2rad(cfg.heading_sigma))
-        elif place == "lane":
-            j = int(lane_ok[rng.integers(len(lane_ok))])
-            pos[i] = ctx.lane_points[j]
-            theta[i] = ctx.lane_heading[j] + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma))
-        else:  # ahead
-            brake_dist = ctx.ego_speed ** 2 / (2.0 * cfg.ahead_decel)
-            s_hi = float(np.clip(brake_dist, r_min + 1.0, obs_range))
-            pts, yaw = path_heading_at(ctx.path, np.array([rng.uniform(r_min, s_hi)]))
-            pos[i] = pts[0]
-            # path yaw is in the ego frame's math convention (CCW from +x); heading is CCW from +y
-            theta[i] = yaw[0] - np.pi / 2 + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma))
-        kinds.append(kind)
-        places.append(place)
+    for i in range(n):  # fall back where a mode has nothing to work with
+        if kinds[i] == "displaced" and len(ctx.neighbour_hist) == 0:
+            kinds[i] = "phantom"
+        if (places[i] == "lane" and len(lane_ok) == 0) or (places[i] == "ahead" and len(ctx.path) < 2):
+            places[i] = "uniform"
+    where = {p: np.array([i for i in range(n) if places[i] == p], np.int64) for p in ("uniform", "lane", "ahead")}
+    pos = np.zeros((n, 2))
+    theta = np.zeros(n)
+    speed = np.maximum(rng.normal(mean_speed, cfg.speed_sigma, n), 0.0)
+    u = where["uniform"]
+    if len(u):
+        r = np.sqrt(rng.uniform(r_min ** 2, obs_range ** 2, len(u)))
+        phi = rng.uniform(0.0, 2 * np.pi, len(u))
+        pos[u] = np.stack([r * np.cos(phi), r * np.sin(phi)], 1)
+        theta[u] = rng.normal(mean_heading, np.deg2rad(cfg.heading_sigma), len(u))
+    ln = where["lane"]
+    if len(ln):
+        j = lane_ok[rng.integers(len(lane_ok), size=len(ln))]
+        pos[ln] = ctx.lane_points[j]
+        theta[ln] = ctx.lane_heading[j] + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma), len(ln))
+    a = where["ahead"]
+    if len(a):
+        brake_dist = ctx.ego_speed ** 2 / (2.0 * cfg.ahead_decel)
+        s_hi = float(np.clip(brake_dist, r_min + 1.0, obs_range))
+        pts, yaw = path_heading_at(ctx.path, rng.uniform(r_min, s_hi, len(a)))
+        pos[a] = pts
+        # path yaw is in the ego frame's math convention (CCW from +x); heading is CCW from +y
+        theta[a] = yaw - np.pi / 2 + rng.normal(0.0, np.deg2rad(cfg.lane_heading_sigma), len(a))
     theta = wrap_angle(theta)
     accel = rng.normal(0.0, cfg.accel_sigma, n)
     yaw_rate = rng.normal(0.0, cfg.yaw_rate_sigma, n)
     hist = phantom_history(pos, theta, speed, accel, yaw_rate, h, dt)
-    size = np.tile(np.asarray(default_size, dtype=np.float64), (n, 1))
+    size = np.empty((n, 2))
+    size[:] = default_size
     for i in (i for i, k in enumerate(kinds) if k == "displaced"):
         j = int(rng.integers(len(ctx.neighbour_hist)))
         hist[i] = ctx.neighbour_hist[j]
