@@ -97,7 +97,7 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
                 pq = ctx.Queue()
                 with ctx.Pool(workers, initializer=_init_worker, initargs=(pq,)) as pool:
                     pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
-                    results = _drain(pending, pq, bar, len(jobs))
+                    results = _drain(pending, pq, bar)
                 for status, payload in results:
                     if status == "error":
                         raise RlrnDataError(payload)
@@ -132,7 +132,8 @@ class _ListQueue:
             self.bar.update(n)
 
 
-def _drain(pending, pq, bar, n_jobs):
+def _drain(pending, pq, bar):
+    """Collect the pool's results while feeding the progress bar from the workers' queue."""
     results = []
     it = iter(pending)
     import threading

@@ -104,8 +104,6 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
     dt_hist = s.history_interval
     warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
     max_steps = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
-    max_n = max(k for k, _ in need)
-    max_g = max(g for _, g in need)
     # recording starts early enough to have a full history at the first sample
     first_record = max(0, warm_steps - (h - 1) * hs - hs)
     ego_types = set(cfg.sim.ego_vtypes)
@@ -134,7 +132,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                 _check_usable(sim, ego_types, scenario.sumocfg)
                 checked = True
             n_new = _sample_step(sim, job, cfg, raster, network, rng, need, buffers, stats,
-                                 ego_types, max_n, max_g, h, dt_hist)
+                                 ego_types, h, dt_hist)
             for part, rows in buffers.items():
                 if len(rows["sample_id"]) >= cfg.shard_rows:
                     sink(part, rows)
@@ -172,7 +170,7 @@ def _empty_rows() -> Rows:
 
 def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRasterizer, network: RoadNetwork,
                  rng: np.random.Generator, need: dict[Partition, int], buffers: dict[Partition, Rows],
-                 stats: JobStats, ego_types: set[str], max_n: int, max_g: int, h: int, dt_hist: float) -> int:
+                 stats: JobStats, ego_types: set[str], h: int, dt_hist: float) -> int:
     """Make the scenes of one sample step. Returns the number of samples added."""
     hist = sim.history
     s = cfg.sampling
@@ -225,38 +223,43 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
     speed = speed_now[ego_idx]
     accel = np.array([sim.ls.vehicle.getAcceleration(sc[1]) for sc in scenes])
     actions = expert_action(yaw_rate, speed, accel, cfg.labels)
+    # histories of every scene's agents (ego + nearest neighbours) in one gather and transform
+    sels = [np.concatenate([[sc[0]], sc[5][: max(p[0] for p in sc[6])]]) for sc in scenes]
+    poses = np.stack([sc[2] for sc in scenes])
+    owner = np.repeat(np.arange(len(scenes)), [len(x) for x in sels])
+    all_hists = np.split(_agent_hist(hist, slots[np.concatenate(sels)], order, poses[owner]),
+                         np.cumsum([len(x) for x in sels])[:-1])
     added = 0
-    for k, (e, vid, pose, rel, dist, cand, parts, path_w, command, lane_id) in enumerate(scenes):
+    for k, (e, vid, pose, rel, dist, _cand, parts, path_w, command, lane_id) in enumerate(scenes):
         kin = (float(yaw_rate[k]), float(speed[k]), float(accel[k]), actions[k])
         added += _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, statics[k], e, vid, pose,
-                             rel, dist, cand, parts, path_w, command, lane_id, order, slots, yaw_now,
+                             rel, dist, sels[k], all_hists[k], parts, path_w, command, lane_id, slots, yaw_now,
                              speed_now, h, dt_hist, view_radius, ctx_range, kin)
     return added
 
 
 def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """States of vehicles (K,) over the ring (oldest first) in the ego frame at t: (K, h, 5)."""
+    """States of vehicles over the ring (oldest first), each in its own ego's frame at t.
+
+    Shapes: slots_sel (K,), order (h,), pose (K, 3) the ego pose of each vehicle's scene -> (K, h, 5)."""
     ix = np.ix_(order, slots_sel)  # gather only the K columns of the ring
     pos = hist.pos[ix]  # (h, K, 2)
     yaw = hist.yaw[ix]
     spd = hist.speed[ix]
-    rel = world_to_ego(pos, pose)
-    theta = wrap_angle(yaw - pose[2])
+    rel = world_to_ego(pos, pose[None])
+    theta = wrap_angle(yaw - pose[None, :, 2])
     vel = spd[..., None] * heading_dir(theta)
     out = np.concatenate([rel, vel, theta[..., None]], axis=-1)  # (h, K, 5)
     return np.ascontiguousarray(out.transpose(1, 0, 2))
 
 
-def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, vid, pose, rel, dist, cand,
-                parts, path_w, command, lane_id, order, slots, yaw_now, speed_now, h, dt_hist,
+def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, vid, pose, rel, dist, sel,
+                agent_hist, parts, path_w, command, lane_id, slots, yaw_now, speed_now, h, dt_hist,
                 view_radius, ctx_range, kin) -> int:
     hist = sim.history
     s = cfg.sampling
     yaw_rate, speed, accel, action = kin
     # agents: ego + candidates (nearest first)
-    max_n = max(p[0] for p in parts)
-    sel = np.concatenate([[e], cand[:max_n]])
-    agent_hist = _agent_hist(hist, slots[sel], order, pose)  # (1+K, h, 5)
     agent_size = np.stack([hist.length[slots[sel]], hist.width[slots[sel]]], 1)
     agent_ids = [sim.current_ids[i] for i in sel]
     # route and path in the ego frame

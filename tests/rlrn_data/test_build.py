@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pyarrow.parquet as pq
 import pytest
@@ -34,8 +35,8 @@ def test_same_seed_same_content(tiny_dataset, tiny_cfg, tmp_path):
     out = tmp_path / "again"
     build_dataset(tiny_cfg, out, workers=1, **QUIET)
     assert _shards(out) == _shards(tiny_dataset)
-    assert (out / "manifest.json").read_text() == (tiny_dataset / "manifest.json").read_text().replace(
-        str(tiny_dataset), str(out)) or _shards(out) == _shards(tiny_dataset)
+    # the manifest holds no time stamps or output paths: it is identical too
+    assert (out / "manifest.json").read_text() == (tiny_dataset / "manifest.json").read_text()
 
 
 def test_content_does_not_depend_on_workers(tiny_dataset, tiny_cfg, tmp_path):
@@ -144,8 +145,7 @@ def test_disk_full_publishes_nothing(tmp_path, tiny_cfg, monkeypatch):
 
 
 def test_free_space_is_checked_before_writing(tmp_path, tiny_cfg, monkeypatch):
-    monkeypatch.setattr(writer.shutil, "disk_usage", lambda p: os.statvfs_result((0,) * 10) and
-                        type("U", (), {"free": 1000})())
+    monkeypatch.setattr(writer.shutil, "disk_usage", lambda p: SimpleNamespace(total=10**9, used=0, free=1000))
     with pytest.raises(DatasetError, match=r"not enough free disk space .* needs about \d+ MB, 0 MB are free"):
         build_dataset(tiny_cfg, tmp_path / "small", workers=1, **QUIET)
     assert not list((tmp_path / "small").glob("split=*"))
