@@ -168,6 +168,46 @@ def _empty_rows() -> Rows:
     return {name: [] for name in COLUMN_NAMES}
 
 
+@dataclass
+class Step:
+    """What every scene of one sample step shares. Shapes over the V vehicles present:
+    slots (V,), pos (V, 2) [m], yaw (V,) [rad], speed (V,) [m/s]."""
+
+    sim: Simulation
+    job: Job
+    cfg: DatasetConfig
+    raster: BevRasterizer
+    network: RoadNetwork
+    rng: np.random.Generator
+    buffers: dict[Partition, Rows]
+    stats: JobStats
+    slots: np.ndarray
+    pos: np.ndarray
+    yaw: np.ndarray
+    speed: np.ndarray
+
+
+@dataclass
+class Scene:
+    """One ego at one step. rel (V, 2) and dist (V,): every vehicle in this ego's frame;
+    agents (1+K,) indices of the ego and its K nearest usable neighbours; hist (1+K, h, 5)."""
+
+    ego: int
+    ego_id: str
+    pose: np.ndarray
+    rel: np.ndarray
+    dist: np.ndarray
+    agents: np.ndarray
+    parts: list[Partition]
+    path_world: np.ndarray
+    command: int
+    lane_id: str
+    hist: np.ndarray | None = None
+    static: np.ndarray | None = None
+    kinematics: tuple[float, float, float] = (0.0, 0.0, 0.0)  # yaw rate [rad/s], speed [m/s], accel [m/s^2]
+    action: np.ndarray | None = None  # (3,) steer, throttle, brake
+
+
 def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRasterizer, network: RoadNetwork,
                  rng: np.random.Generator, need: dict[Partition, int], buffers: dict[Partition, Rows],
                  stats: JobStats, ego_types: set[str], h: int, dt_hist: float) -> int:
@@ -175,29 +215,19 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
     hist = sim.history
     s = cfg.sampling
     ids, slots = sim.current_ids, sim.current_slots
-    order = hist.order()
-    head = hist.head
-    full = hist.full(slots)
-    clean = hist.last_incident[slots] <= sim.record_index - h  # no incident in the window
-    usable = full & clean
-    pos_now = hist.pos[head, slots]  # (V, 2)
-    yaw_now = hist.yaw[head, slots]
-    speed_now = hist.speed[head, slots]
+    usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)  # no incident in the window
+    step = Step(sim, job, cfg, raster, network, rng, buffers, stats, slots,
+                hist.pos[hist.head, slots], hist.yaw[hist.head, slots], hist.speed[hist.head, slots])
     egos = sorted(i for i, vid in enumerate(ids)
                   if usable[i] and sim.vtype(vid) in ego_types and vid not in sim.incident_vehicles)
-    if not egos:
-        return 0
-    view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
-    ctx_range = cfg.ghosts.context_range
     path_len = max(s.obs_range, s.route_points * s.route_spacing) + 10.0
-    scenes = []
+    scenes: list[Scene] = []
     for e in egos:
         open_parts = [p for p, q in need.items() if q > 0]
         if not open_parts:
             break
-        vid = ids[e]
-        pose = np.array([pos_now[e, 0], pos_now[e, 1], yaw_now[e]])
-        rel = world_to_ego(pos_now, pose)  # (V, 2)
+        pose = np.array([step.pos[e, 0], step.pos[e, 1], step.yaw[e]])
+        rel = world_to_ego(step.pos, pose)  # (V, 2)
         dist = np.hypot(rel[:, 0], rel[:, 1])
         dist[e] = np.inf
         cand = np.flatnonzero(usable & (dist <= s.obs_range))
@@ -206,35 +236,32 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
         if not parts:
             stats.skipped_few_neighbours += 1
             continue
-        planned = sim.planned_path(vid, path_len, 0.5 * hist.length[slots[e]])
+        planned = sim.planned_path(ids[e], path_len, 0.5 * hist.length[slots[e]])
         if planned is None:
             continue
-        path_w, command, lane_id = planned
-        scenes.append((e, vid, pose, rel, dist, cand, parts, path_w, command, lane_id))
+        agents = np.concatenate([[e], cand[: max(p[0] for p in parts)]])
+        scenes.append(Scene(e, ids[e], pose, rel, dist, agents, parts, *planned))
         for p in parts:  # reserve now so later egos of this step do not overfill
             need[p] -= 1
     if not scenes:
         return 0
-    statics = raster.static(np.stack([sc[2] for sc in scenes]))
-    # expert actions of every ego of this step at once, from its own kinematics
-    ego_idx = np.array([sc[0] for sc in scenes])
-    prev = (hist.head - 1) % h
-    yaw_rate = wrap_angle(yaw_now[ego_idx] - hist.yaw[prev, slots[ego_idx]]) / dt_hist
-    speed = speed_now[ego_idx]
-    accel = np.array([sim.ls.vehicle.getAcceleration(sc[1]) for sc in scenes])
+    # batched over the scenes of the step: static crops, expert actions, agent histories
+    poses = np.stack([sc.pose for sc in scenes])
+    ego_idx = np.array([sc.ego for sc in scenes])
+    yaw_rate = wrap_angle(step.yaw[ego_idx] - hist.yaw[(hist.head - 1) % h, slots[ego_idx]]) / dt_hist
+    speed = step.speed[ego_idx]
+    accel = np.array([sim.ls.vehicle.getAcceleration(sc.ego_id) for sc in scenes])
     actions = expert_action(yaw_rate, speed, accel, cfg.labels)
-    # histories of every scene's agents (ego + nearest neighbours) in one gather and transform
-    sels = [np.concatenate([[sc[0]], sc[5][: max(p[0] for p in sc[6])]]) for sc in scenes]
-    poses = np.stack([sc[2] for sc in scenes])
-    owner = np.repeat(np.arange(len(scenes)), [len(x) for x in sels])
-    all_hists = np.split(_agent_hist(hist, slots[np.concatenate(sels)], order, poses[owner]),
-                         np.cumsum([len(x) for x in sels])[:-1])
+    counts = [len(sc.agents) for sc in scenes]
+    owner = np.repeat(np.arange(len(scenes)), counts)
+    hists = np.split(_agent_hist(hist, slots[np.concatenate([sc.agents for sc in scenes])], hist.order(),
+                                 poses[owner]), np.cumsum(counts)[:-1])
+    statics = raster.static(poses)
     added = 0
-    for k, (e, vid, pose, rel, dist, _cand, parts, path_w, command, lane_id) in enumerate(scenes):
-        kin = (float(yaw_rate[k]), float(speed[k]), float(accel[k]), actions[k])
-        added += _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, statics[k], e, vid, pose,
-                             rel, dist, sels[k], all_hists[k], parts, path_w, command, lane_id, slots, yaw_now,
-                             speed_now, h, dt_hist, view_radius, ctx_range, kin)
+    for k, sc in enumerate(scenes):
+        sc.hist, sc.static, sc.action = hists[k], statics[k], actions[k]
+        sc.kinematics = (float(yaw_rate[k]), float(speed[k]), float(accel[k]))
+        added += _make_scene(step, sc)
     return added
 
 
@@ -253,74 +280,78 @@ def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray
     return np.ascontiguousarray(out.transpose(1, 0, 2))
 
 
-def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, vid, pose, rel, dist, sel,
-                agent_hist, parts, path_w, command, lane_id, slots, yaw_now, speed_now, h, dt_hist,
-                view_radius, ctx_range, kin) -> int:
-    hist = sim.history
-    s = cfg.sampling
-    yaw_rate, speed, accel, action = kin
-    # agents: ego + candidates (nearest first)
-    agent_size = np.stack([hist.length[slots[sel]], hist.width[slots[sel]]], 1)
-    agent_ids = [sim.current_ids[i] for i in sel]
-    # route and path in the ego frame
-    path = world_to_ego(path_w, pose)
+def _scene_ghosts(step: Step, sc: Scene, path: np.ndarray, agent_size: np.ndarray, n: int) -> Ghosts:
+    """The scene's n ghosts, drawn from the local traffic around the ego (rlrn_data.ghosts)."""
+    cfg, s = step.cfg, step.cfg.sampling
+    h = s.history_len
+    if n == 0:
+        return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
+    in_ctx = sc.dist <= cfg.ghosts.context_range
+    in_ctx[sc.ego] = True
+    mix = draw_mix(n, cfg.ghosts, step.rng)
+    lane_idx = step.network.points_within(sc.pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
+    ctx = SceneContext(
+        ego_speed=sc.kinematics[1],
+        context_heading=wrap_angle(step.yaw[in_ctx] - sc.pose[2]),
+        context_speed=step.speed[in_ctx],
+        neighbour_hist=sc.hist[1:],
+        neighbour_size=agent_size[1:],
+        lane_points=world_to_ego(step.network.lane_points[lane_idx], sc.pose).reshape(-1, 2),
+        lane_heading=wrap_angle(step.network.lane_point_heading[lane_idx] - sc.pose[2]),
+        path=path,
+    )
+    ghosts = sample_ghosts(n, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
+                           (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix)
+    for kd, pl in zip(ghosts.kind, ghosts.placement):
+        step.stats.kinds[kd] = step.stats.kinds.get(kd, 0) + 1
+        step.stats.placements[pl] = step.stats.placements.get(pl, 0) + 1
+    return ghosts
+
+
+def _make_scene(step: Step, sc: Scene) -> int:
+    """Ghosts, BEVs and rows of every partition variant of one scene. Returns the rows added."""
+    sim, job, cfg, raster = step.sim, step.job, step.cfg, step.raster
+    hist, s = sim.history, cfg.sampling
+    length, width = hist.length[step.slots], hist.width[step.slots]
+    agent_size = np.stack([length[sc.agents], width[sc.agents]], 1)
+    path = world_to_ego(sc.path_world, sc.pose)
     route = resample_path(path, s.route_spacing, s.route_points)
-    # ghosts, drawn once per scene
-    max_g = max(p[1] for p in parts)
-    ghosts = Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
-    if max_g > 0:
-        in_ctx = dist <= ctx_range
-        in_ctx[e] = True
-        mix = draw_mix(max_g, cfg.ghosts, rng)
-        lane_idx = network.points_within(pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
-        lane_pts = world_to_ego(network.lane_points[lane_idx], pose) if len(lane_idx) else np.zeros((0, 2))
-        lane_hd = wrap_angle(network.lane_point_heading[lane_idx] - pose[2]) if len(lane_idx) else np.zeros(0)
-        ctx = SceneContext(
-            ego_speed=speed,
-            context_heading=wrap_angle(yaw_now[in_ctx] - pose[2]),
-            context_speed=speed_now[in_ctx],
-            neighbour_hist=agent_hist[1:],
-            neighbour_size=agent_size[1:],
-            lane_points=lane_pts, lane_heading=lane_hd, path=path,
-        )
-        ghosts = sample_ghosts(max_g, ctx, cfg.ghosts, s.obs_range, h, dt_hist,
-                               (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix)
-        for kd, pl in zip(ghosts.kind, ghosts.placement):
-            stats.kinds[kd] = stats.kinds.get(kd, 0) + 1
-            stats.placements[pl] = stats.placements.get(pl, 0) + 1
-    # BEV base: every real vehicle in view (perception sees them all) and the ego
-    in_view = np.flatnonzero((dist <= view_radius))
-    theta_view = wrap_angle(yaw_now[in_view] - pose[2])
-    boxes = np.column_stack([rel[in_view], theta_view, hist.length[slots[in_view]], hist.width[slots[in_view]]])
-    ego_box = np.array([0.0, 0.0, 0.0, hist.length[slots[e]], hist.width[slots[e]]])
-    bases = [raster.draw_base(static, np.vstack([[0.0, 0.0], route]), boxes, ego_box)]  # route from the ego
-    for g in range(max_g):
+    max_g = max(p[1] for p in sc.parts)
+    ghosts = _scene_ghosts(step, sc, path, agent_size, max_g)
+    # BEV base: every real vehicle in view (perception sees them all), the route from the ego, the ego
+    view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
+    in_view = np.flatnonzero(sc.dist <= view_radius)
+    boxes = np.column_stack([sc.rel[in_view], wrap_angle(step.yaw[in_view] - sc.pose[2]),
+                             length[in_view], width[in_view]])
+    ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
+    bases = [raster.draw_base(sc.static, np.vstack([[0.0, 0.0], route]), boxes, ego_box)]
+    for g in range(max_g):  # variant g+1 = variant g plus ghost g; the ego stays on top
         gb = np.array([[*ghosts.hist[g, -1, :2], ghosts.hist[g, -1, 4], *ghosts.size[g]]])
-        bases.append(raster.add_boxes(bases[-1], gb, ego_box))  # the ego stays on top
-    stats.scenes += 1
-    scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{vid}"
-    added = 0
+        bases.append(raster.add_boxes(bases[-1], gb, ego_box))
+    step.stats.scenes += 1
+    scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{sc.ego_id}"
     # every agent of the scene once: ego, neighbours nearest first, then ghosts
-    k_real = len(agent_hist)
-    all_hist = np.concatenate([agent_hist, ghosts.hist]).astype(np.float32)
+    k_real = len(sc.hist)
+    all_hist = np.concatenate([sc.hist, ghosts.hist]).astype(np.float32)
     all_size = np.concatenate([agent_size, ghosts.size]).astype(np.float32)
-    all_ids = agent_ids + [f"ghost{j}" for j in range(len(ghosts.kind))]
+    all_ids = [sim.current_ids[i] for i in sc.agents] + [f"ghost{j}" for j in range(len(ghosts.kind))]
     all_kind = [""] * k_real + list(ghosts.kind)
     all_place = [""] * k_real + list(ghosts.placement)
     route32 = route.astype(np.float32)
-    for (n_normal, n_ghost) in parts:
+    yaw_rate, speed, accel = sc.kinematics
+    added = 0
+    for (n_normal, n_ghost) in sc.parts:
         members = np.concatenate([np.arange(1, n_normal + 1), k_real + np.arange(n_ghost)])
-        order = np.concatenate([[0], members[rng.permutation(len(members))]])
+        order = np.concatenate([[0], members[step.rng.permutation(len(members))]])
         a_hist = all_hist[order]
-        bev = raster.agent_images(bases[n_ghost], a_hist[:, :, :2])
-        rows = buffers[(n_normal, n_ghost)]
+        rows = step.buffers[(n_normal, n_ghost)]
         rows["sample_id"].append(f"{scene_id}/v{n_normal}g{n_ghost}")
         rows["scene_id"].append(scene_id)
         rows["split"].append(job.split)
         rows["seed"].append(job.seed)
         rows["step"].append(sim.step_index)
         rows["sim_time"].append(sim.time)
-        rows["ego_id"].append(vid)
+        rows["ego_id"].append(sc.ego_id)
         rows["n_normal"].append(n_normal)
         rows["n_ghost"].append(n_ghost)
         rows["n_agents"].append(len(order))
@@ -331,15 +362,15 @@ def _make_scene(sim, job, cfg, raster, network, rng, buffers, stats, static, e, 
         rows["agent_ghost_placement"].append([all_place[i] for i in order])
         rows["agent_size"].append(all_size[order])
         rows["route"].append(route32)
-        rows["route_command"].append(command)
-        rows["ego_lane_id"].append(lane_id)
-        rows["steer"].append(float(action[0]))
-        rows["throttle"].append(float(action[1]))
-        rows["brake"].append(float(action[2]))
+        rows["route_command"].append(sc.command)
+        rows["ego_lane_id"].append(sc.lane_id)
+        rows["steer"].append(float(sc.action[0]))
+        rows["throttle"].append(float(sc.action[1]))
+        rows["brake"].append(float(sc.action[2]))
         rows["ego_speed"].append(speed)
         rows["ego_accel"].append(accel)
         rows["ego_yaw_rate"].append(yaw_rate)
-        rows["bev"].append(bev)
+        rows["bev"].append(raster.agent_images(bases[n_ghost], a_hist[:, :, :2]))
         added += 1
-    stats.samples += added
+    step.stats.samples += added
     return added
