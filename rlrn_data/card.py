@@ -39,6 +39,8 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- Collisions seen: {coll}; teleports: {tele} (SUMO `--collision.action warn`).",
         "",
         "## Labels",
+        f"- The action at t is the ego's motion over the next SUMO step (t to t + {cfg.sim.step_length} s): its",
+        "  yaw rate and the acceleration SUMO applied; `ego_speed` is the over-ground speed at t.",
         f"- steer = -atan(yaw_rate * L / v) / delta_max (kinematic bicycle, L = {lab.wheelbase} m, delta_max = "
         f"{lab.max_steer_angle:g} deg), in [-1, 1], **positive turns right** (CARLA's sign); 0 below "
         f"{lab.min_steer_speed:g} m/s.",

@@ -5,7 +5,8 @@ insertion, then every
 ``sampling.sample_interval`` make a *scene* for each ego (vehicles of ``sim.ego_vtypes``, sorted by
 id) that has a full history, is on a normal lane and was never in a collision or teleport. A scene
 is the ego's state at t, its real neighbours within R sorted by distance (each with a full history
-and no incident inside the history window), its planned path, its expert action, and up to
+and no incident inside the history window), its planned path, its expert action (the motion from t
+to t + dt, read after the next SUMO step: see rlrn_data.labels), and up to
 ``max(n_ghost)`` ghosts drawn once per scene. For every (n_normal, n_ghost) partition of the split
 that still needs rows and for which the scene has at least n_normal neighbours, one sample is made:
 the ego, the n_normal nearest neighbours and the first n_ghost ghosts, neighbours and ghosts
@@ -27,7 +28,7 @@ import numpy as np
 
 from .config import DatasetConfig
 from .errors import ScenarioError
-from .geometry import wrap_angle, world_to_ego
+from .geometry import sumo_angle_to_yaw, wrap_angle, world_to_ego
 from .ghosts import Ghosts, SceneContext, draw_mix, heading_dir, sample_ghosts
 from .labels import expert_action
 from .network import RoadNetwork
@@ -101,7 +102,6 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
     stats = JobStats()
     s = cfg.sampling
     h, hs, ss = s.history_len, cfg.history_stride, cfg.sample_stride
-    dt_hist = s.history_interval
     warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
     max_steps = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
     # recording starts early enough to have a full history at the first sample
@@ -112,7 +112,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         step = 0
         checked = False
         settled = False
-        while any(v > 0 for v in need.values()):
+        pending: list[Pending] = []  # scenes of the last sample step, waiting for their expert action
+        while any(v > 0 for v in need.values()) or pending:
             if step >= max_steps:
                 short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
                 raise ScenarioError(
@@ -122,6 +123,15 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
             step += 1
             record = step >= first_record and step % hs == 0
             sim.step(record)
+            if pending:  # the action taken at t is the motion from t to t + dt
+                n_new = _label_pending(sim, cfg, pending, buffers, need)
+                pending = []
+                for part, rows in buffers.items():
+                    if len(rows["sample_id"]) >= cfg.shard_rows:
+                        sink(part, rows)
+                        buffers[part] = _empty_rows()
+                if progress is not None and n_new:
+                    progress(n_new)
             if step < warm_steps or step % ss != 0 or sim.record_index < h - 1:
                 continue
             if not settled:  # warm-up lasts at least sim.warmup and until every vehicle is inserted
@@ -131,14 +141,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
             if not checked:
                 _check_usable(sim, ego_types, scenario.sumocfg)
                 checked = True
-            n_new = _sample_step(sim, job, cfg, raster, network, rng, need, buffers, stats,
-                                 ego_types, h, dt_hist)
-            for part, rows in buffers.items():
-                if len(rows["sample_id"]) >= cfg.shard_rows:
-                    sink(part, rows)
-                    buffers[part] = _empty_rows()
-            if progress is not None and n_new:
-                progress(n_new)
+            pending = _sample_step(sim, job, cfg, raster, network, rng, need, stats, ego_types, h)
         for part, rows in buffers.items():
             if rows["sample_id"]:
                 sink(part, rows)
@@ -179,7 +182,6 @@ class Step:
     raster: BevRasterizer
     network: RoadNetwork
     rng: np.random.Generator
-    buffers: dict[Partition, Rows]
     stats: JobStats
     slots: np.ndarray
     pos: np.ndarray
@@ -204,19 +206,29 @@ class Scene:
     lane_id: str
     hist: np.ndarray | None = None
     static: np.ndarray | None = None
-    kinematics: tuple[float, float, float] = (0.0, 0.0, 0.0)  # yaw rate [rad/s], speed [m/s], accel [m/s^2]
-    action: np.ndarray | None = None  # (3,) steer, throttle, brake
+    speed: float = 0.0  # [m/s] over ground at t
+
+
+@dataclass
+class Pending:
+    """The rows of one scene before its label is known: the action taken at t is the ego's motion
+    from t to t + dt, read after the next SUMO step."""
+
+    ego_id: str
+    yaw: float  # [rad] world yaw at t
+    speed: float  # [m/s] over ground at t
+    rows: list[tuple[Partition, dict]]
 
 
 def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRasterizer, network: RoadNetwork,
-                 rng: np.random.Generator, need: dict[Partition, int], buffers: dict[Partition, Rows],
-                 stats: JobStats, ego_types: set[str], h: int, dt_hist: float) -> int:
-    """Make the scenes of one sample step. Returns the number of samples added."""
+                 rng: np.random.Generator, need: dict[Partition, int], stats: JobStats, ego_types: set[str],
+                 h: int) -> list[Pending]:
+    """Make the scenes of one sample step, each waiting for its label (see :func:`_label_pending`)."""
     hist = sim.history
     s = cfg.sampling
     ids, slots = sim.current_ids, sim.current_slots
     usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)  # no incident in the window
-    step = Step(sim, job, cfg, raster, network, rng, buffers, stats, slots,
+    step = Step(sim, job, cfg, raster, network, rng, stats, slots,
                 hist.pos[hist.head, slots], hist.yaw[hist.head, slots], hist.speed[hist.head, slots])
     egos = sorted(i for i, vid in enumerate(ids)
                   if usable[i] and sim.vtype(vid) in ego_types and vid not in sim.incident_vehicles)
@@ -244,24 +256,56 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
         for p in parts:  # reserve now so later egos of this step do not overfill
             need[p] -= 1
     if not scenes:
-        return 0
-    # batched over the scenes of the step: static crops, expert actions, agent histories
+        return []
+    # batched over the scenes of the step: static crops and agent histories
     poses = np.stack([sc.pose for sc in scenes])
-    ego_idx = np.array([sc.ego for sc in scenes])
-    yaw_rate = wrap_angle(step.yaw[ego_idx] - hist.yaw[(hist.head - 1) % h, slots[ego_idx]]) / dt_hist
-    speed = step.speed[ego_idx]
-    accel = np.array([sim.ls.vehicle.getAcceleration(sc.ego_id) for sc in scenes])
-    actions = expert_action(yaw_rate, speed, accel, cfg.labels)
     counts = [len(sc.agents) for sc in scenes]
     owner = np.repeat(np.arange(len(scenes)), counts)
     hists = np.split(_agent_hist(hist, slots[np.concatenate([sc.agents for sc in scenes])], hist.order(),
                                  poses[owner]), np.cumsum(counts)[:-1])
     statics = raster.static(poses)
-    added = 0
+    pending = []
     for k, sc in enumerate(scenes):
-        sc.hist, sc.static, sc.action = hists[k], statics[k], actions[k]
-        sc.kinematics = (float(yaw_rate[k]), float(speed[k]), float(accel[k]))
-        added += _make_scene(step, sc)
+        sc.hist, sc.static, sc.speed = hists[k], statics[k], float(step.speed[sc.ego])
+        pending.append(Pending(sc.ego_id, float(sc.pose[2]), sc.speed, _make_scene(step, sc)))
+    return pending
+
+
+def _label_pending(sim: Simulation, cfg: DatasetConfig, pending: list[Pending], buffers: dict[Partition, Rows],
+                   need: dict[Partition, int]) -> int:
+    """After the step t -> t + dt: the expert action of each pending scene, then its rows into the buffers.
+
+    The action at t is the motion that follows it: the acceleration SUMO applied over the step
+    (over ground, like the speeds) and the yaw rate from the heading change over the step. A scene
+    whose ego collided, teleported or left during the step is dropped and its rows are made again
+    later. Returns the rows added."""
+    v = sim.ls.vehicle
+    present = set(v.getIDList())
+    keep = [p for p in pending if p.ego_id in present and p.ego_id not in sim.incident_vehicles]
+    for p in pending:
+        if p not in keep:
+            for part, _ in p.rows:
+                need[part] += 1
+    if not keep:
+        return 0
+    dt = cfg.sim.step_length
+    yaw_next = sumo_angle_to_yaw(np.array([v.getAngle(p.ego_id) for p in keep]))
+    ratio = np.array([sim.lane_ratio(v.getLaneID(p.ego_id)) for p in keep])
+    accel = np.array([v.getAcceleration(p.ego_id) for p in keep]) * ratio
+    yaw_rate = wrap_angle(yaw_next - np.array([p.yaw for p in keep])) / dt
+    speed = np.array([p.speed for p in keep])
+    actions = expert_action(yaw_rate, speed, accel, cfg.labels)
+    added = 0
+    for k, p in enumerate(keep):
+        label = {"steer": float(actions[k, 0]), "throttle": float(actions[k, 1]), "brake": float(actions[k, 2]),
+                 "ego_speed": p.speed, "ego_accel": float(accel[k]), "ego_yaw_rate": float(yaw_rate[k])}
+        for part, row in p.rows:
+            rows = buffers[part]
+            for name, value in row.items():
+                rows[name].append(value)
+            for name, value in label.items():
+                rows[name].append(value)
+            added += 1
     return added
 
 
@@ -291,7 +335,7 @@ def _scene_ghosts(step: Step, sc: Scene, path: np.ndarray, agent_size: np.ndarra
     mix = draw_mix(n, cfg.ghosts, step.rng)
     lane_idx = step.network.points_within(sc.pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
     ctx = SceneContext(
-        ego_speed=sc.kinematics[1],
+        ego_speed=sc.speed,
         context_heading=wrap_angle(step.yaw[in_ctx] - sc.pose[2]),
         context_speed=step.speed[in_ctx],
         neighbour_hist=sc.hist[1:],
@@ -308,8 +352,8 @@ def _scene_ghosts(step: Step, sc: Scene, path: np.ndarray, agent_size: np.ndarra
     return ghosts
 
 
-def _make_scene(step: Step, sc: Scene) -> int:
-    """Ghosts, BEVs and rows of every partition variant of one scene. Returns the rows added."""
+def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
+    """Ghosts, BEVs and the rows (all columns but the label's) of every partition variant of one scene."""
     sim, job, cfg, raster = step.sim, step.job, step.cfg, step.raster
     hist, s = sim.history, cfg.sampling
     length, width = hist.length[step.slots], hist.width[step.slots]
@@ -338,39 +382,32 @@ def _make_scene(step: Step, sc: Scene) -> int:
     all_kind = [""] * k_real + list(ghosts.kind)
     all_place = [""] * k_real + list(ghosts.placement)
     route32 = route.astype(np.float32)
-    yaw_rate, speed, accel = sc.kinematics
-    added = 0
+    out = []
     for (n_normal, n_ghost) in sc.parts:
         members = np.concatenate([np.arange(1, n_normal + 1), k_real + np.arange(n_ghost)])
         order = np.concatenate([[0], members[step.rng.permutation(len(members))]])
         a_hist = all_hist[order]
-        rows = step.buffers[(n_normal, n_ghost)]
-        rows["sample_id"].append(f"{scene_id}/v{n_normal}g{n_ghost}")
-        rows["scene_id"].append(scene_id)
-        rows["split"].append(job.split)
-        rows["seed"].append(job.seed)
-        rows["step"].append(sim.step_index)
-        rows["sim_time"].append(sim.time)
-        rows["ego_id"].append(sc.ego_id)
-        rows["n_normal"].append(n_normal)
-        rows["n_ghost"].append(n_ghost)
-        rows["n_agents"].append(len(order))
-        rows["agent_ids"].append([all_ids[i] for i in order])
-        rows["agent_hist"].append(a_hist)
-        rows["agent_is_ghost"].append((order >= k_real).tolist())
-        rows["agent_ghost_kind"].append([all_kind[i] for i in order])
-        rows["agent_ghost_placement"].append([all_place[i] for i in order])
-        rows["agent_size"].append(all_size[order])
-        rows["route"].append(route32)
-        rows["route_command"].append(sc.command)
-        rows["ego_lane_id"].append(sc.lane_id)
-        rows["steer"].append(float(sc.action[0]))
-        rows["throttle"].append(float(sc.action[1]))
-        rows["brake"].append(float(sc.action[2]))
-        rows["ego_speed"].append(speed)
-        rows["ego_accel"].append(accel)
-        rows["ego_yaw_rate"].append(yaw_rate)
-        rows["bev"].append(raster.agent_images(bases[n_ghost], a_hist[:, :, :2]))
-        added += 1
-    step.stats.samples += added
-    return added
+        out.append(((n_normal, n_ghost), {
+            "sample_id": f"{scene_id}/v{n_normal}g{n_ghost}",
+            "scene_id": scene_id,
+            "split": job.split,
+            "seed": job.seed,
+            "step": sim.step_index,
+            "sim_time": sim.time,
+            "ego_id": sc.ego_id,
+            "n_normal": n_normal,
+            "n_ghost": n_ghost,
+            "n_agents": len(order),
+            "agent_ids": [all_ids[i] for i in order],
+            "agent_hist": a_hist,
+            "agent_is_ghost": (order >= k_real).tolist(),
+            "agent_ghost_kind": [all_kind[i] for i in order],
+            "agent_ghost_placement": [all_place[i] for i in order],
+            "agent_size": all_size[order],
+            "route": route32,
+            "route_command": sc.command,
+            "ego_lane_id": sc.lane_id,
+            "bev": raster.agent_images(bases[n_ghost], a_hist[:, :, :2]),
+        }))
+    step.stats.samples += len(out)
+    return out

@@ -29,7 +29,7 @@ from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
-CONTENT_VERSION = 3
+CONTENT_VERSION = 4
 
 PLACEMENTS = ("uniform", "lane", "ahead")
 GHOST_KINDS = ("phantom", "displaced")

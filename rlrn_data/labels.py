@@ -1,7 +1,11 @@
 """Expert labels (steer, throttle, brake) derived from recorded ego kinematics.
 
 SUMO moves vehicles kinematically and has no pedals or steering wheel, so the labels are what a car
-would need to do to follow the recorded motion (the settings are in :class:`LabelConfig`):
+would need to do to follow the recorded motion (the settings are in :class:`LabelConfig`). The
+action at the sample time t is the one that produces the motion from t to t + dt (the next SUMO
+step), as a controller's command at t acts on what follows: its yaw rate is the heading change over
+that step and its acceleration the one SUMO applied in it. A label taken from the motion *before* t
+would be a function of the ego's own recorded history, which a model could simply read off.
 
 * **steer** — kinematic bicycle model: a yaw rate ``omega`` at speed ``v`` needs the front-wheel
   angle ``delta = atan(omega * L / v)``; ``steer = -delta / delta_max`` clipped to [-1, 1].

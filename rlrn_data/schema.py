@@ -69,9 +69,10 @@ def columns(history_len: int, route_points: int) -> list[Column]:
         Column("steer", f32, "-", "[]", "expert steer in [-1, 1], positive turns right (CARLA)"),
         Column("throttle", f32, "-", "[]", "expert throttle in [0, 1]"),
         Column("brake", f32, "-", "[]", "expert brake in [0, 1]"),
-        Column("ego_speed", f32, "m/s", "[]", "ego speed at t"),
-        Column("ego_accel", f32, "m/s^2", "[]", "ego longitudinal acceleration at t"),
-        Column("ego_yaw_rate", f32, "rad/s", "[]", "ego yaw rate at t, positive counter-clockwise"),
+        Column("ego_speed", f32, "m/s", "[]", "ego speed over ground at t"),
+        Column("ego_accel", f32, "m/s^2", "[]", "ego longitudinal acceleration from t to t + dt (the action's)"),
+        Column("ego_yaw_rate", f32, "rad/s", "[]",
+               "ego yaw rate from t to t + dt (the action's), positive counter-clockwise"),
         Column("bev", pa.binary(), "uint8 RGB", "[N, H, W, 3]",
                "c_i: raw C-order uint8 bytes of N ego-centred BEV images, agent i's trajectory in red"),
     ]

@@ -142,3 +142,26 @@ def test_bev_images_differ_only_by_the_red_trajectory(rows):
         same = np.all(bev[i] == bev[0], axis=-1)
         assert (same | red[i] | red[0]).all()
     assert red.reshape(n, -1).any(1).all()
+
+
+def test_label_is_the_motion_after_t(rows, tiny_cfg):
+    """Replay the train job's SUMO run: ego_accel is SUMO's acceleration over the step t -> t + dt."""
+    from rlrn_data.scenario import resolve_scenario
+    from rlrn_data.sim import Simulation
+
+    train = sorted((r for r in rows if r["split"] == "train" and r["n_ghost"] == 0), key=lambda r: r["step"])[:12]
+    want = {(r["step"], r["ego_id"]): r["ego_accel"] for r in train}
+    got_after, got_before = {}, {}
+    with Simulation(resolve_scenario(tiny_cfg.sim.scenario), tiny_cfg, seed=1) as sim:
+        v = sim.ls.vehicle
+        last = max(s for s, _ in want) + 1
+        for step in range(1, last + 1):
+            sim.step(record=False)
+            for (s, ego) in want:
+                if step == s:
+                    got_before[(s, ego)] = v.getAcceleration(ego) * sim.lane_ratio(v.getLaneID(ego))
+                if step == s + 1:  # over ground, like every recorded speed
+                    got_after[(s, ego)] = v.getAcceleration(ego) * sim.lane_ratio(v.getLaneID(ego))
+    for key, a in want.items():
+        assert a == pytest.approx(got_after[key], rel=1e-5, abs=1e-5)
+    assert any(abs(got_after[k] - got_before[k]) > 1e-3 for k in want)  # and not the step before t
