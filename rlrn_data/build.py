@@ -97,7 +97,7 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
                 pq = ctx.Queue()
                 with ctx.Pool(workers, initializer=_init_worker, initargs=(pq,)) as pool:
                     pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
-                    results = _drain(pending, pq, bar)
+                    results = _drain(pending, pq, bar, len(jobs))
                 for status, payload in results:
                     if status == "error":
                         raise RlrnDataError(payload)
@@ -132,37 +132,21 @@ class _ListQueue:
             self.bar.update(n)
 
 
-def _drain(pending, pq, bar):
-    """Collect the pool's results while feeding the progress bar from the workers' queue."""
+def _drain(pending, pq, bar, n: int) -> list:
+    """The pool's ``n`` results, feeding the progress bar from the workers' queue meanwhile."""
     results = []
-    it = iter(pending)
-    import threading
-
-    done = threading.Event()
-    box: list = []
-
-    def consume():
+    while len(results) < n:
         try:
-            for r in it:
-                box.append(r)
-        except BaseException as e:  # surfaced below
-            box.append(("crash", e))
-        done.set()
-
-    t = threading.Thread(target=consume, daemon=True)
-    t.start()
-    while not done.is_set() or not pq.empty():
-        try:
-            n = pq.get(timeout=0.1)
-            if bar is not None:
-                bar.update(n)
-        except queue.Empty:
+            results.append(pending.next(timeout=0.1))
+        except mp.TimeoutError:
             pass
-    t.join()
-    for r in box:
-        if r[0] == "crash":
-            raise r[1]
-        results.append(r)
+        while True:
+            try:
+                k = pq.get_nowait()
+            except queue.Empty:
+                break
+            if bar is not None:
+                bar.update(k)
     return results
 
 
