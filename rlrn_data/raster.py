@@ -44,7 +44,6 @@ The work splits so that the caller can reuse a base image across the ghost varia
 :meth:`BevRasterizer.static` (crops, batched across frames) -> :meth:`~BevRasterizer.draw_base`
 (route + vehicles + ego) -> :meth:`~BevRasterizer.add_boxes` (more vehicles, e.g. ghosts, ego kept
 on top) -> :meth:`~BevRasterizer.agent_images` (N copies, one red line each).
-:meth:`~BevRasterizer.render` does all of it for S samples with the geometry batched in numpy.
 """
 
 from __future__ import annotations
@@ -567,44 +566,6 @@ class BevRasterizer:
         else:
             for i in range(len(out)):
                 self._polyline(out[i], pts[i], None if ok is None else ok[i], TRAJECTORY, thick)
-
-    def render(self, ego_poses: np.ndarray, routes: np.ndarray | None, boxes: np.ndarray | None,
-               trajectories: np.ndarray, ego_boxes: np.ndarray | None = None) -> np.ndarray:
-        """All c_i of S samples; the geometry of every frame, box and line is transformed at once.
-
-        Shapes: ego_poses (S, 3) world [X, Y, yaw]; routes (S, P, 2) ego frame or None; boxes
-        (S, K, 5) or (S, K, 3) ego frame, NaN rows as padding, or None; trajectories (S, N, h, 2)
-        ego frame, NaN points dropped; ego_boxes (S, 5) or None -> (S, N, H, W, 3) uint8.
-        Sample by sample equal to ``agent_images(draw_base(static(pose), route, boxes, ego_box),
-        trajectories)``.
-        """
-        statics = self.static(np.asarray(ego_poses, dtype=np.float64).reshape(-1, 3))
-        n_s = len(statics)
-        traj = np.asarray(trajectories, dtype=np.float64)
-        if traj.ndim != 4 or traj.shape[0] != n_s or traj.shape[-1] != 2:
-            raise ValueError(f"trajectories must have shape (S={n_s}, N, h, 2), got {traj.shape}")
-        n_agents, hist = traj.shape[1], traj.shape[2]
-        if routes is not None:
-            r_fix, r_ok = self._points_fixed(np.asarray(routes, dtype=np.float64).reshape(n_s, -1, 2))
-        if boxes is not None:
-            b = np.asarray(boxes, dtype=np.float64)
-            b_fix, b_ok = self._boxes_fixed(b.reshape(n_s, -1, b.shape[-1]))
-        if ego_boxes is None:
-            e_fix, e_ok = np.broadcast_to(self._default_ego_fixed, (n_s, 1, 4, 2)), None
-        else:
-            e_fix, e_ok = self._boxes_fixed(np.asarray(ego_boxes, dtype=np.float64).reshape(n_s, 1, -1))
-        t_fix, t_ok = self._points_fixed(traj.reshape(n_s * n_agents, hist, 2))
-        out = np.empty((n_s, n_agents) + self.shape, dtype=np.uint8)
-        for i in range(n_s):
-            base = statics[i]  # ours: drawn in place
-            if routes is not None:
-                self._polyline(base, r_fix[i], None if r_ok is None else r_ok[i], ROUTE, ROUTE_THICKNESS)
-            if boxes is not None:
-                self._fill(base, b_fix[i], None if b_ok is None else b_ok[i], VEHICLE)
-            self._fill(base, e_fix[i], None if e_ok is None else e_ok[i], EGO)
-            out[i] = base
-        self._draw_trajectories(out.reshape((n_s * n_agents,) + self.shape), t_fix, t_ok)
-        return out
 
 
 def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:

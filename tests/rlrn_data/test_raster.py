@@ -491,24 +491,17 @@ def _scene(n_frames: int, rng: np.random.Generator):
     return poses, routes, boxes, traj
 
 
-def test_render_equals_split_api(raster):
-    poses, routes, boxes, traj = _scene(5, np.random.default_rng(3))
-    out = raster.render(poses, routes, boxes, traj)
-    assert out.shape == (5, 4, 64, 64, 3) and out.dtype == np.uint8
-    statics = raster.static(poses)
-    assert statics.shape == (5, 64, 64, 3)
-    for s in range(5):
-        valid = np.isfinite(boxes[s]).all(axis=1)
-        base = raster.draw_base(statics[s], routes[s], boxes[s][valid])
-        np.testing.assert_array_equal(out[s], raster.agent_images(base, traj[s]))
-    assert colour_mask(out[0, 0], ROUTE).any() and colour_mask(out[0, 0], VEHICLE).any()
-
-
 def test_deterministic(tmp_path):
     poses, routes, boxes, traj = _scene(6, np.random.default_rng(11))
     a = BevRasterizer(make_net(tmp_path, TWO_EDGES, "a.net.xml"), RasterConfig())
     b = BevRasterizer(make_net(tmp_path, TWO_EDGES, "b.net.xml"), RasterConfig())
     assert a.canvas.tobytes() == b.canvas.tobytes()
-    first = a.render(poses, routes, boxes, traj)
-    assert first.tobytes() == b.render(poses, routes, boxes, traj).tobytes()
-    assert first.tobytes() == a.render(poses, routes, boxes, traj).tobytes()
+
+    def images(r):
+        statics = r.static(poses)
+        return np.stack([r.agent_images(r.draw_base(statics[s], routes[s], boxes[s][np.isfinite(boxes[s]).all(1)]),
+                                        traj[s]) for s in range(len(poses))])
+
+    first = images(a)
+    assert first.tobytes() == images(b).tobytes()
+    assert first.tobytes() == images(a).tobytes()
