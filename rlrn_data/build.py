@@ -23,8 +23,11 @@ from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, pre
                      versions, write_manifest)
 
 
-def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q) -> dict:
-    """Run one job and publish its shards; on any failure publish nothing of it."""
+def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q, build_pid: int | None = None) -> dict:
+    """Run one job and publish its shards; on any failure publish nothing of it.
+
+    ``build_pid``: in a worker process, the pid of the build that holds the lock. A worker whose
+    build was killed (its parent changed) publishes nothing, so that it cannot race a new build."""
     writer = JobWriter(out, cfg, job.name, job.split)
     last = [time.perf_counter(), 0]
 
@@ -40,6 +43,9 @@ def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q) -> dict:
     except BaseException:
         writer.discard()
         raise
+    if build_pid is not None and os.getppid() != build_pid:
+        writer.discard()
+        raise SystemExit(f"rlrn-data: the build (pid {build_pid}) is gone; job {job.name} publishes nothing")
     if progress_q is not None and last[1]:
         progress_q.put(last[1])
     d = asdict(stats)
@@ -49,17 +55,18 @@ def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q) -> dict:
 
 
 _Q = None
+_BUILD_PID: int | None = None
 
 
-def _init_worker(q) -> None:
-    global _Q
-    _Q = q
+def _init_worker(q, build_pid: int) -> None:
+    global _Q, _BUILD_PID
+    _Q, _BUILD_PID = q, build_pid
 
 
 def _pool_job(args):
     job, cfg, out = args
     try:
-        return "ok", _job_main(job, cfg, out, _Q)
+        return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID)
     except RlrnDataError as e:
         return "error", str(e)
 
@@ -95,7 +102,7 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
             else:
                 ctx = mp.get_context("spawn")
                 pq = ctx.Queue()
-                with ctx.Pool(workers, initializer=_init_worker, initargs=(pq,)) as pool:
+                with ctx.Pool(workers, initializer=_init_worker, initargs=(pq, os.getpid())) as pool:
                     pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
                     results = _drain(pending, pq, bar, len(jobs))
                 for status, payload in results:

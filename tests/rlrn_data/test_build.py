@@ -175,3 +175,17 @@ def test_out_of_another_schema_version_is_refused(tiny_copy, tiny_cfg):
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(DatasetError, match="schema version 99"):
         build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
+
+
+def test_orphaned_worker_publishes_nothing(tmp_path, tiny_cfg):
+    """A worker whose build process died (its parent changed) must not race a new build."""
+    from rlrn_data.build import _job_main
+    from rlrn_data.collector import plan_jobs
+
+    out = tmp_path / "orphan"
+    out.mkdir()
+    job = plan_jobs(tiny_cfg)[1]
+    not_my_parent = os.getpid()  # os.getppid() differs from it, as after the build was killed
+    with pytest.raises(SystemExit, match="is gone; job eval-s001001 publishes nothing"):
+        _job_main(job, tiny_cfg, out, None, build_pid=not_my_parent)
+    assert _files(out) == [] and not (out / ".rlrn").exists()
