@@ -2,6 +2,7 @@
 PYTHON     ?= python3
 VENV       ?= .venv
 TORCH_SPEC ?= torch==2.13.0
+TORCH_INDEX ?=
 PRESET     ?= default
 OUT        ?= data/$(PRESET)
 WORKERS    ?=
@@ -26,13 +27,14 @@ help:
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev]"
+	@echo "                               (a GPU build: make install TORCH_SPEC=torch==X TORCH_INDEX=URL)"
 
 install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)"
+	$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	@touch $@
 
