@@ -279,30 +279,26 @@ class DatasetConfig:
         return hashlib.sha256(blob).hexdigest()[:16]
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "DatasetConfig":
-        """A copy with dotted keys replaced, e.g. ``{"sampling.obs_range": 50}``."""
+        """A copy with dotted keys replaced, e.g. ``{"sampling.obs_range": 50}``;
+        ``splits.<name>.<field>`` addresses one split by its name."""
         data = self.to_dict()
         for dotted, value in overrides.items():
             node: Any = data
             parts = dotted.split(".")
-            for i, part in enumerate(parts[:-1]):
-                if part == "splits" and i == 0 and len(parts) >= 3:
-                    # splits.<name>.<field>
-                    matches = [s for s in node["splits"] if s["name"] == parts[1]]
-                    if not matches:
-                        raise ConfigError(f"unknown split {parts[1]!r} in {dotted!r} "
-                                          f"(valid: {', '.join(s['name'] for s in node['splits'])})")
-                    node = matches[0]
-                    parts = ["splits", *parts[2:]]
-                    break
-                if not isinstance(node, dict) or part not in node:
-                    valid = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
-                    raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
-                node = node[part]
-            key = parts[-1]
-            if not isinstance(node, dict) or key not in node:
-                valid = ", ".join(sorted(node)) if isinstance(node, dict) else "none"
-                raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
-            node[key] = value
+            if parts[0] == "splits" and len(parts) >= 3:
+                matches = [sp for sp in data["splits"] if sp["name"] == parts[1]]
+                if not matches:
+                    raise ConfigError(f"unknown split {parts[1]!r} in {dotted!r} "
+                                      f"(valid: {', '.join(sp['name'] for sp in data['splits'])})")
+                node, parts = matches[0], parts[2:]
+            for i, part in enumerate(parts):
+                last = i == len(parts) - 1
+                if part not in node or (not last and not isinstance(node[part], dict)):
+                    raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {', '.join(sorted(node))})")
+                if last:
+                    node[part] = value
+                else:
+                    node = node[part]
         return DatasetConfig.from_dict(data)
 
 

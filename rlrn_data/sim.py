@@ -36,14 +36,6 @@ def import_libsumo():
     return libsumo
 
 
-def sumo_version() -> str:
-    ls = import_libsumo()
-    try:
-        return str(ls.getVersion()[1])
-    except Exception:  # pragma: no cover - libsumo without a running simulation
-        return "unknown"
-
-
 @dataclass
 class HistoryBuffer:
     """Ring of the last ``h`` record steps for up to ``capacity`` vehicle slots.
@@ -64,7 +56,6 @@ class HistoryBuffer:
         self.valid = np.zeros((self.h, self.capacity), dtype=bool)
         self.length = np.zeros(self.capacity)
         self.width = np.zeros(self.capacity)
-        self.ids = np.empty(self.capacity, dtype=object)
         self.free = list(range(self.capacity - 1, -1, -1))
         self.last_incident = np.full(self.capacity, -10**9, dtype=np.int64)  # record index
 
@@ -76,7 +67,6 @@ class HistoryBuffer:
         self.valid = np.concatenate([self.valid, np.zeros((self.h, c), bool)], 1)
         self.length = np.concatenate([self.length, np.zeros(c)])
         self.width = np.concatenate([self.width, np.zeros(c)])
-        self.ids = np.concatenate([self.ids, np.empty(c, dtype=object)])
         self.last_incident = np.concatenate([self.last_incident, np.full(c, -10**9, np.int64)])
         self.free = list(range(2 * c - 1, c - 1, -1)) + self.free
         self.capacity = 2 * c
@@ -90,7 +80,6 @@ class HistoryBuffer:
             s = self.slot_of.pop(vid)
             self.valid[:, s] = False
             self.last_incident[s] = -10**9
-            self.ids[s] = None
             self.free.append(s)
         out = np.empty(len(ids), dtype=np.int64)
         new: list[int] = []
@@ -101,7 +90,6 @@ class HistoryBuffer:
                     self._grow()
                 s = self.free.pop()
                 self.slot_of[vid] = s
-                self.ids[s] = vid
                 new.append(i)
             out[i] = s
         return out, new

@@ -11,6 +11,7 @@ agents).
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,6 @@ import pyarrow.parquet as pq
 from .errors import DatasetError
 from .reader import _binary_block, _flat, open_dataset
 from .schema import check_schema
-from .writer import sha256_file
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
                  "ego_accel", "ego_yaw_rate", "sim_time")
@@ -43,13 +43,14 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
         path = root / s["path"]
         if not path.is_file():
             raise DatasetError(f"{path}: shard listed in the manifest is missing")
-        size = path.stat().st_size
-        if size != s["bytes"]:
-            raise DatasetError(f"{path}: shard is {size} bytes, the manifest says {s['bytes']} (truncated or altered)")
-        if check_hashes and sha256_file(path) != s["sha256"]:
+        data = path.read_bytes()  # one read serves the hash and the Parquet decoding
+        if len(data) != s["bytes"]:
+            raise DatasetError(f"{path}: shard is {len(data)} bytes, the manifest says {s['bytes']} "
+                               f"(truncated or altered)")
+        if check_hashes and hashlib.sha256(data).hexdigest() != s["sha256"]:
             raise DatasetError(f"{path}: sha256 does not match the manifest (altered)")
         try:
-            table = pq.read_table(path)
+            table = pq.read_table(pa.BufferReader(data))
         except (OSError, pa.ArrowInvalid) as e:
             raise DatasetError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0]})") from None
         info = check_schema(table.schema, str(path))

@@ -55,21 +55,18 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
-def write_json_atomic(path: Path, data) -> None:
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to a hidden temporary beside ``path``, fsync it, then rename it into place."""
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, sort_keys=False)
-        fh.write("\n")
+        fh.write(text)
         fh.flush()
         os.fsync(fh.fileno())
     os.replace(tmp, path)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-    os.replace(tmp, path)
+def write_json_atomic(path: Path, data) -> None:
+    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 # -- rows -> Arrow -----------------------------------------------------------------------------
@@ -86,7 +83,7 @@ def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
                 arr = arr.astype(np.uint8, copy=False)
                 per = arr[0].nbytes
                 offsets = np.arange(n + 1, dtype=np.int32) * per
-                a = pa.Array.from_buffers(pa.binary(), n, [None, pa.py_buffer(offsets), pa.py_buffer(arr.tobytes())])
+                a = pa.Array.from_buffers(pa.binary(), n, [None, pa.py_buffer(offsets), pa.py_buffer(arr)])
             else:
                 a = _nested_fixed(arr.astype(np.float32, copy=False), f.type)
         else:

@@ -28,8 +28,8 @@ The per-agent part thus sees the road around the trajectory (spatially aligned, 
 vector) at 1/16 of the pixels. The stem's input c_0 also holds the ego's own red line; it is the
 same for every agent of a sample and acts as a marker of the ego.
 Convolutions use ``channels_last`` (the uint8 (H, W, 3) images are already in that layout) and
-Xavier initialisation (paper V). Measured with ``python -m rlrn_model.bench`` (rlrn-t, quick preset,
-64 x 64 BEVs, N = 6, 2 CPU cores, stage-4 steps with the loader): about 1,270 samples/s.
+Xavier initialisation (paper V). Its training throughput is ``training.train_n6`` of ``make bench``
+(``python -m rlrn_model.bench``: rlrn-t, quick preset, 64 x 64 BEVs, N = 6, loader included).
 """
 
 from __future__ import annotations

@@ -18,6 +18,8 @@ import logging
 import sys
 from typing import Sequence
 
+from rlrn_data.errors import RlrnDataError
+
 from .config import PRESETS, parse_override
 from .errors import RlrnModelError
 from .models import MODELS
@@ -26,10 +28,8 @@ PROG = "rlrn-train"
 
 
 def _open_dataset(path: str):
-    try:
-        from rlrn_data.reader import open_dataset
-    except ImportError as e:
-        raise RlrnModelError(f"cannot read datasets: rlrn_data.reader is not available ({e})") from None
+    from rlrn_data.reader import open_dataset
+
     return open_dataset(path)
 
 
@@ -97,10 +97,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format=f"{PROG}: %(message)s", stream=sys.stderr)
-    try:
-        from rlrn_data.errors import RlrnDataError
-    except ImportError:  # pragma: no cover - rlrn_data ships with the project
-        RlrnDataError = RlrnModelError  # type: ignore[misc,assignment]
     try:
         return args.func(args)
     except (RlrnModelError, RlrnDataError) as e:

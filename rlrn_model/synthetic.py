@@ -1,10 +1,10 @@
 """A synthetic dataset with the interface of ``rlrn_data.reader`` (``open_dataset``'s result), for tests
 and benchmarks that must not depend on SUMO.
 
-It has the reader's keys, dtypes and shapes (see :meth:`SyntheticSampleSet.batches`), scene ids
-shared by the N_g variants of a scene, scene buckets from a stable hash of the scene id, and an
-expert that brakes for a real vehicle close ahead in its lane and ignores ghosts, so the task can be
-learned. Everything is vectorised numpy and deterministic in ``seed``.
+``load`` returns the reader's own :class:`rlrn_data.reader.SampleSet` (same keys, dtypes, shapes and
+batching). Scene ids are shared by the N_g variants of a scene and held out with the reader's scene
+buckets; the expert brakes for a real vehicle close ahead in its lane and ignores ghosts, so the task
+can be learned. Everything is vectorised numpy and deterministic in ``seed``.
 """
 
 from __future__ import annotations
@@ -12,10 +12,12 @@ from __future__ import annotations
 import hashlib
 import pathlib
 from dataclasses import dataclass
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
-import torch
+
+from rlrn_data.errors import DatasetError
+from rlrn_data.reader import SampleSet, scene_bucket
 
 LANE_WIDTH = 3.5  # [m]
 DT = 0.2  # [s] between history states
@@ -31,54 +33,11 @@ class SyntheticInfo:
     bev_width: int
 
 
-def scene_bucket(scene_ids: Sequence[str]) -> np.ndarray:
-    """Stable hash of each scene id, uniform in [0, 1)."""
-    return np.array([int.from_bytes(hashlib.sha1(s.encode()).digest()[:8], "big") / 2.0**64
-                     for s in scene_ids])
-
-
-def _dataset_error(msg: str) -> Exception:
-    try:
-        from rlrn_data.errors import DatasetError
-    except ImportError:  # pragma: no cover - rlrn_data is part of the project
-        return ValueError(msg)
-    return DatasetError(msg)
-
-
 def _select(values: Sequence[int], wanted: int | Sequence[int] | None) -> list[int]:
     if wanted is None:
         return list(values)
     wanted = [wanted] if isinstance(wanted, (int, np.integer)) else list(wanted)
     return [v for v in values if v in wanted]
-
-
-class SyntheticSampleSet:
-    """All rows in memory; ``arrays`` has the keys of a batch (ids as numpy string arrays)."""
-
-    def __init__(self, arrays: dict[str, np.ndarray]) -> None:
-        self.arrays = arrays
-
-    def __len__(self) -> int:
-        return len(self.arrays["action"])
-
-    def batches(self, batch_size: int = 256, shuffle: bool = True, seed: int = 0,
-                drop_last: bool = False) -> Iterator[dict]:
-        """Yields agent_hist f32 (B, N, h, 5), agent_mask bool (B, N), agent_is_ghost bool (B, N),
-        bev uint8 (B, N, H, W, 3), route f32 (B, P, 2), route_command i64 (B,), action f32 (B, 3),
-        n_normal, n_ghost i64 (B,), sample_id, scene_id list[str].
-        """
-        n = len(self)
-        order = np.random.default_rng(seed).permutation(n) if shuffle else np.arange(n)
-        stop = n - n % batch_size if drop_last else n
-        for lo in range(0, stop, batch_size):
-            idx = order[lo:lo + batch_size]
-            if len(idx) == 0:
-                break
-            batch = {}
-            for key, arr in self.arrays.items():
-                part = arr[idx]
-                batch[key] = part.tolist() if part.dtype.kind == "U" else torch.from_numpy(np.ascontiguousarray(part))
-            yield batch
 
 
 class SyntheticDataset:
@@ -100,7 +59,7 @@ class SyntheticDataset:
 
     def _parts(self, split: str, n_normal, n_ghost) -> list[tuple[int, int]]:
         if split not in self.partitions:
-            raise _dataset_error(f"{self.root}: no split {split!r} (has: {', '.join(self.partitions)})")
+            raise DatasetError(f"{self.root}: no split {split!r} (has: {', '.join(self.partitions)})")
         ks = _select(sorted({k for k, _ in self.partitions[split]}), n_normal)
         gs = _select(sorted({g for _, g in self.partitions[split]}), n_ghost)
         return [(k, g) for k, g in self.partitions[split] if k in ks and g in gs]
@@ -109,18 +68,24 @@ class SyntheticDataset:
         return self.samples * len(self._parts(split, n_normal, n_ghost))
 
     def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None
-             ) -> SyntheticSampleSet:
+             ) -> SampleSet:
         parts = [self._partition(split, k, g) for k, g in self._parts(split, n_normal, n_ghost)]
         if scenes is not None:
             parts = [_take(p, (scene_bucket(p["scene_id"]) >= scenes[0]) & (scene_bucket(p["scene_id"]) < scenes[1]))
                      for p in parts]
         parts = [p for p in parts if len(p["action"])]
         if not parts:
-            raise _dataset_error(f"{self.root}: split {split!r} has no rows for n_normal={n_normal}, "
+            raise DatasetError(f"{self.root}: split {split!r} has no rows for n_normal={n_normal}, "
                                  f"n_ghost={n_ghost}, scenes={scenes}")
         n_max = max(p["agent_mask"].shape[1] for p in parts)
-        return SyntheticSampleSet({key: np.concatenate([_pad(p[key], n_max) if key in _AGENT_KEYS else p[key]
-                                                        for p in parts]) for key in parts[0]})
+        rows = {key: np.concatenate([_pad(p[key], n_max) if key in _AGENT_KEYS else p[key] for p in parts])
+                for key in parts[0]}
+        for key in ("sample_id", "scene_id"):
+            rows[key] = rows[key].astype(object)
+        heavy = {key: rows.pop(key) for key in SampleSet.HEAVY}
+        n = len(rows["action"])
+        # the reader's own SampleSet, as if all rows came from one shard
+        return SampleSet(rows, [heavy], np.zeros(n, np.int32), np.arange(n), n_max)
 
     # -- generation -----------------------------------------------------------------------------
     def _partition(self, split: str, k: int, g: int) -> dict[str, np.ndarray]:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from rlrn_model import cli
-from rlrn_model.errors import RlrnModelError
 
 
 @pytest.fixture()
@@ -46,14 +45,6 @@ def test_fit_then_predict(fake_reader, tmp_path, capsys):
 def test_bad_input_is_one_line_and_exit_2(fake_reader, tmp_path, capsys, argv, match):
     assert cli.main(["-q", *argv]) == 2
     _one_line_error(capsys, match)
-
-
-def test_missing_reader_is_a_clean_error(monkeypatch, capsys):
-    def unavailable(path):
-        raise RlrnModelError("cannot read datasets: rlrn_data.reader is not available")
-    monkeypatch.setattr(cli, "_open_dataset", unavailable)
-    assert cli.main(["fit", "--model", "rlrn-t", "--data", "d"]) == 2
-    _one_line_error(capsys, "rlrn_data.reader")
 
 
 def test_models_lists_the_registry(capsys):
