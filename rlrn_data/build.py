@@ -23,6 +23,9 @@ from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, pre
                      versions, write_manifest)
 
 
+TIMING = ("wall_time", "expert_time")  # [s] of a job, for the log and the benchmark
+
+
 def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q, build_pid: int | None = None) -> dict:
     """Run one job and publish its shards; on any failure publish nothing of it.
 
@@ -49,9 +52,9 @@ def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q, build_pid: in
     if progress_q is not None and last[1]:
         progress_q.put(last[1])
     d = asdict(stats)
-    d.pop("wall_time")
+    timing = {k: d.pop(k) for k in TIMING}  # not content: kept out of the records and the manifest
     d.update(split=job.split, seed=job.seed)
-    return writer.publish(d) | {"wall_time": stats.wall_time}
+    return writer.publish(d) | timing
 
 
 _Q = None
@@ -76,8 +79,11 @@ def default_workers() -> int:
 
 
 def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = None, progress: bool = True,
-                  log=None) -> dict:
-    """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest."""
+                  log=None, timing: dict | None = None) -> dict:
+    """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest.
+
+    ``timing``, if given, receives the summed wall and expert seconds of the jobs run now (the
+    benchmark's expert share)."""
     out = Path(out)
     log = log or (lambda msg: print(msg, file=sys.stderr))
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
@@ -114,7 +120,10 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
                 bar.close()
         wall = time.perf_counter() - t0
         for rec in records.values():
-            rec.pop("wall_time", None)
+            for k in TIMING:
+                spent = rec.pop(k, None)
+                if timing is not None and spent is not None:
+                    timing[k] = timing.get(k, 0.0) + spent
         extra = {
             "scenario": scenario.describe() | {"net_sha256": sha256_file(scenario.net_file)},
             "versions": versions(),

@@ -78,7 +78,7 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "| column | type | unit | shape | description |",
         "|---|---|---|---|---|",
         *[f"| `{c.name}` | {c.type} | {c.unit} | {c.shape} | {c.description} |"
-          for c in columns(s.history_len, s.route_points)],
+          for c in columns(s.history_len, s.route_points, cfg.expert.path_points, cfg.expert.pid_window)],
         "",
         "## Loading",
         "pyarrow:",

@@ -1,17 +1,31 @@
 """The collector: one SUMO run (a *job*: one split, one seed) -> samples for its partitions.
 
-Per job: start SUMO with the seed, warm up ``sim.warmup`` seconds and until no vehicle waits for
-insertion, then every
-``sampling.sample_interval`` make a *scene* for each ego (vehicles of ``sim.ego_vtypes``, sorted by
-id) that has a full history, is on a normal lane and was never in a collision or teleport. A scene
-is the ego's state at t, its real neighbours within R sorted by distance (each with a full history
-and no incident inside the history window), its planned path, its expert action (the motion from t
-to t + dt, read after the next SUMO step: see rlrn_data.labels), and up to
-``max(n_ghost)`` ghosts drawn once per scene. For every (n_normal, n_ghost) partition of the split
-that still needs rows and for which the scene has at least n_normal neighbours, one sample is made:
-the ego, the n_normal nearest neighbours and the first n_ghost ghosts, neighbours and ghosts
-shuffled together (a model must never learn "ghost = last index"). So the N_g variants of a scene
-share ``scene_id``, the normal neighbours and the label; variant g+1 adds one ghost to variant g.
+Per job: start SUMO with the seed; from the first step the **expert** (``rlrn_data.agents.expert``)
+drives every ego (vehicles of ``sim.ego_vtypes``): each SUMO step, the observation builder turns the
+states of every vehicle into each ego's :class:`~rlrn_data.agents.observation.Observation`, the
+expert decides throttle and brake for all egos at once, and the actuator applies them
+(:meth:`~rlrn_data.sim.Simulation.apply_control`); SUMO keeps steering and lane changes.
+
+After the warm-up (``sim.warmup`` seconds and until no vehicle waits for insertion), every
+``sampling.sample_interval`` each ego (sorted by id) that has a full history, is on a normal lane and
+was never in a collision or teleport makes a *scene*: its state at t, its real neighbours within R
+(each with a full history and no incident inside the history window), the planned path, the
+expert's command at t and why (hazard, gap, mode, PID state), and up to ``max(n_ghost)`` ghosts
+drawn once per scene. **Which neighbours:** the vehicle the expert reacted to (its hazard) first,
+when it is a usable neighbour within R, then the others nearest first; so a sample with N_v
+neighbours holds the hazard whenever there is one in range (``hazard_agent`` gives its index).
+For every (n_normal, n_ghost) partition of the split that still needs rows and for which the scene
+has at least n_normal neighbours, one sample is made: the ego, the first n_normal neighbours and the
+first n_ghost ghosts, neighbours and ghosts shuffled together (a model must never learn "ghost =
+last index", nor "hazard = first neighbour"). The N_g variants of a scene share ``scene_id``, the
+normal neighbours and the label; variant g+1 adds one ghost to variant g.
+
+**Labels.** ``throttle`` and ``brake`` are the expert's command at t; ``steer`` is the bicycle-model
+steer of the yaw rate realised over the next SUMO step (read after it, with ``ego_accel``).
+**Counterfactual.** For each variant with ghosts the expert is evaluated again at t on the same
+observation plus that variant's ghosts, treated as real vehicles, with the same PID state:
+``action_if_ghosts_real`` (steer unchanged: the expert does not steer), ``mode_if_ghosts_real`` and
+``ghost_hazard``. With no ghosts it is the label itself.
 
 The BEV of a scene is drawn once (static crop + route + every real vehicle in view + the ego); each
 ghost variant adds its ghosts' boxes; each agent image adds one red trajectory. Geometry is batched
@@ -26,16 +40,18 @@ from typing import Callable
 
 import numpy as np
 
+from .agents.expert import Decision, PidState, decide
+from .agents.observation import Observation, make_observation, nearby, observation_from_frame
 from .config import DatasetConfig
 from .errors import ScenarioError
-from .geometry import sumo_angle_to_yaw, wrap_angle, world_to_ego
-from .ghosts import Ghosts, SceneContext, draw_mix, heading_dir, sample_ghosts
-from .labels import expert_action
+from .geometry import states_in_frame, world_to_ego, wrap_angle
+from .ghosts import Ghosts, SceneContext, draw_mix, sample_ghosts
+from .labels import steer_from_yaw_rate
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
 from .schema import columns
-from .sim import Simulation, resample_path
+from .sim import CAR_CLASSES, Simulation
 
 Partition = tuple[int, int]  # (n_normal, n_ghost)
 
@@ -79,15 +95,106 @@ class JobStats:
     collisions: int = 0
     teleports: int = 0
     incident_vehicles: int = 0
+    ego_collisions: int = 0  # collisions and teleports of egos (vehicles under the expert)
+    ego_teleports: int = 0
     sim_time: float = 0.0
     wall_time: float = 0.0
+    expert_time: float = 0.0  # [s] of wall time spent building observations, deciding and applying
     skipped_few_neighbours: int = 0
+    scenes_with_hazard: int = 0  # scenes whose expert reacted to a real vehicle
+    control_steps: int = 0  # ego steps whose realised acceleration was checked
+    unrealised_steps: int = 0  # ... that SUMO did not realise within expert.accel_tolerance
+    max_unrealised: float = 0.0  # [m/s^2]
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
 
 
 Rows = dict[str, list]
 SinkFn = Callable[[Partition, Rows], None]
+COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # the names do not depend on the sizes
+
+
+def _empty_rows() -> Rows:
+    return {name: [] for name in COLUMN_NAMES}
+
+
+class EgoDriver:
+    """The expert at the wheel of every ego of one simulation, one SUMO step at a time.
+
+    Keeps each ego's PID state, checks a new ego once (vClass, route) and hands it to the expert.
+    :meth:`drive` returns what the step's samples need: the egos it drove, their observation, the PID
+    state before the step, the decision and the planned paths.
+    """
+
+    def __init__(self, sim: Simulation, cfg: DatasetConfig):
+        self.sim, self.cfg = sim, cfg
+        self.ego_types = set(cfg.sim.ego_vtypes)
+        self.states: dict[str, tuple[np.ndarray, int]] = {}
+        self.known: set[str] = set()
+
+    def _check_new(self, vid: str) -> None:
+        sim, vtype = self.sim, self.sim.vtype(vid)
+        vclass = sim.vehicle_class(vid)
+        if vclass not in CAR_CLASSES:
+            raise ScenarioError(f"{sim.scenario.sumocfg}: the egos of vType {vtype!r} have vClass {vclass!r}, "
+                                f"which the expert cannot drive (allowed: {', '.join(CAR_CLASSES)}); "
+                                f"change the vType or sim.ego_vtypes")
+        edges = sim.route_edges(vid)
+        if len(edges) < 2:
+            raise ScenarioError(f"{sim.scenario.sumocfg}: ego {vid!r} of vType {vtype!r} has a route of "
+                                f"{len(edges)} edge(s) ({' '.join(edges) or 'none'}); the egos need routes that "
+                                f"keep them driving (e.g. a loop with repeat=...)")
+        self.known.add(vid)
+
+    def drive(self) -> "Drive | None":
+        sim, cfg = self.sim, self.cfg
+        frame = sim.frame
+        egos = [i for i, vid in enumerate(frame.ids) if sim.vtype(vid) in self.ego_types]
+        for i in egos:
+            if frame.ids[i] not in self.known:
+                self._check_new(frame.ids[i])
+        sim.take_control([frame.ids[i] for i in egos])
+        for gone in [v for v in self.states if v not in sim.index]:
+            del self.states[gone]
+        spacing, count = cfg.sampling.route_spacing, cfg.expert.path_points
+        driven, paths = [], []
+        for i in egos:
+            p = sim.planned_path(frame.ids[i], spacing, count)
+            if p is not None:
+                driven.append(i)
+                paths.append(p)
+        if not driven:
+            return None
+        idx = np.array(driven, np.int64)
+        poses = np.column_stack([frame.pos[idx], frame.yaw[idx]])
+        path_ego = world_to_ego(np.stack([p.points for p in paths]), poses[:, None, :])  # (E, P + 1, 2)
+        limit = np.array([p.speed_limit for p in paths])
+        reach = cfg.expert.lookahead(frame.speed[idx], limit) + 15.0  # a vehicle's centre may lie beyond its gap
+        cand = nearby(frame, idx, reach)
+        obs = observation_from_frame(frame, idx, path_ego[:, 1:], limit, cand, spacing, cfg.expert)
+        w = cfg.expert.pid_window
+        before = PidState(np.stack([self.states.get(frame.ids[i], (np.zeros(w, np.float32), 0))[0] for i in idx]),
+                          np.array([self.states.get(frame.ids[i], (None, 0))[1] for i in idx], np.int64))
+        decision = decide(obs, before, cfg.expert, cfg.sim.step_length)
+        for k, i in enumerate(idx):
+            self.states[frame.ids[i]] = (decision.state.errors[k], int(decision.state.count[k]))
+        sim.apply_control(idx, decision.throttle, decision.brake)
+        return Drive(idx, paths, path_ego, cand, obs, before, decision)
+
+
+@dataclass
+class Drive:
+    """The expert's step: egos (E,) indices into the frame, their PlannedPaths, path_ego (E, P + 1, 2)
+    [m] foot point + waypoints in each ego's frame, the vehicles each ego saw (indices into the
+    frame, in the observation's order), the observation, the PID state before and the decision."""
+
+    egos: np.ndarray
+    paths: list
+    path_ego: np.ndarray
+    candidates: list[np.ndarray]
+    obs: Observation
+    before: PidState
+    decision: Decision
 
 
 def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int], None] | None = None) -> JobStats:
@@ -106,24 +213,25 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
     max_steps = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
     # recording starts early enough to have a full history at the first sample
     first_record = max(0, warm_steps - (h - 1) * hs - hs)
-    ego_types = set(cfg.sim.ego_vtypes)
 
     with Simulation(scenario, cfg, job.seed) as sim:
+        driver = EgoDriver(sim, cfg)
         step = 0
         checked = False
         settled = False
-        pending: list[Pending] = []  # scenes of the last sample step, waiting for their expert action
+        pending: list[Pending] = []  # scenes of the last sample step, waiting for their realised motion
         while any(v > 0 for v in need.values()) or pending:
             if step >= max_steps:
                 short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
                 raise ScenarioError(
                     f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}); "
-                    f"the scenario has too few egos with enough neighbours within R = {s.obs_range:g} m — "
-                    f"raise sim.max_sim_time or sampling.obs_range, or ask for fewer samples")
+                    f"the scenario has too few egos with enough neighbours within R = {s.obs_range:g} m "
+                    f"({_hazard_figure(stats)}) — raise sim.max_sim_time or sampling.obs_range, or ask for fewer "
+                    f"samples")
             step += 1
             record = step >= first_record and step % hs == 0
             sim.step(record)
-            if pending:  # the action taken at t is the motion from t to t + dt
+            if pending:  # the steer at t is the yaw rate realised from t to t + dt
                 n_new = _label_pending(sim, cfg, pending, buffers, need)
                 pending = []
                 for part, rows in buffers.items():
@@ -132,16 +240,24 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                         buffers[part] = _empty_rows()
                 if progress is not None and n_new:
                     progress(n_new)
+            if sim.time < cfg.sim.expert_from:
+                continue
+            t0 = time.perf_counter()
+            drive = driver.drive()
+            stats.expert_time += time.perf_counter() - t0
             if step < warm_steps or step % ss != 0 or sim.record_index < h - 1:
                 continue
             if not settled:  # warm-up lasts at least sim.warmup and until every vehicle is inserted
-                settled = not sim.ls.simulation.getPendingVehicles()
+                settled = not sim.pending_insertions()
                 if not settled:
                     continue
             if not checked:
-                _check_usable(sim, ego_types, scenario.sumocfg)
+                _check_usable(sim, driver.ego_types, scenario.sumocfg)
                 checked = True
-            pending = _sample_step(sim, job, cfg, raster, network, rng, need, stats, ego_types, h)
+            if drive is None:
+                continue
+            step_ctx = Step(sim, job, cfg, raster, network, rng, stats, drive)
+            pending = _sample_step(step_ctx, need)
         for part, rows in buffers.items():
             if rows["sample_id"]:
                 sink(part, rows)
@@ -150,8 +266,22 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         stats.collisions = sim.collisions
         stats.teleports = sim.teleports
         stats.incident_vehicles = len(sim.incident_vehicles)
+        egos = driver.known
+        stats.ego_collisions = sum(1 for v in sim.collided_vehicles if v in egos)
+        stats.ego_teleports = sum(1 for v in sim.teleported_vehicles if v in egos)
+        stats.control_steps, stats.unrealised_steps = sim.control_steps, sim.unrealised_steps
+        stats.max_unrealised = sim.max_unrealised
+    if stats.scenes and stats.scenes_with_hazard == 0:
+        raise ScenarioError(f"job {job.name}: the egos never met a hazard in {stats.sim_time:g} s ({_hazard_figure(stats)}): "
+                            f"the traffic does not interact, so ghosts could change nothing; use denser or slower "
+                            f"background traffic")
     stats.wall_time = time.perf_counter() - t_wall
     return stats
+
+
+def _hazard_figure(stats: JobStats) -> str:
+    share = stats.scenes_with_hazard / stats.scenes if stats.scenes else 0.0
+    return f"scenes whose expert has a real hazard vehicle: {stats.scenes_with_hazard} of {stats.scenes} ({share:.1%})"
 
 
 def _check_usable(sim: Simulation, ego_types: set[str], sumocfg) -> None:
@@ -164,17 +294,9 @@ def _check_usable(sim: Simulation, ego_types: set[str], sumocfg) -> None:
                             f"vTypes present: {', '.join(seen)} — set sim.ego_vtypes")
 
 
-COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # the names do not depend on the sizes
-
-
-def _empty_rows() -> Rows:
-    return {name: [] for name in COLUMN_NAMES}
-
-
 @dataclass
 class Step:
-    """What every scene of one sample step shares. Shapes over the V vehicles present:
-    slots (V,), pos (V, 2) [m], yaw (V,) [rad], speed (V,) [m/s]."""
+    """What every scene of one sample step shares: the run's objects and the expert's step."""
 
     sim: Simulation
     job: Job
@@ -183,25 +305,27 @@ class Step:
     network: RoadNetwork
     rng: np.random.Generator
     stats: JobStats
-    slots: np.ndarray
-    pos: np.ndarray
-    yaw: np.ndarray
-    speed: np.ndarray
+    drive: Drive
 
 
 @dataclass
 class Scene:
-    """One ego at one step. rel (V, 2) and dist (V,): every vehicle in this ego's frame;
-    agents (1+K,) indices of the ego and its K nearest usable neighbours; hist (1+K, h, 5)."""
+    """One ego at one step, built by :func:`_scene_of` from the expert's step.
 
+    ``e``: row of the ego in the drive; ``agents`` (1+K,) frame indices of the ego and its K usable
+    neighbours (hazard first, then nearest); hist (1+K, h, 5); path (P + 1, 2) [m] foot point and
+    waypoints in the ego frame; rel (V, 2), dist (V,) every vehicle in the ego's frame."""
+
+    e: int
     ego: int
     ego_id: str
     pose: np.ndarray
     rel: np.ndarray
     dist: np.ndarray
     agents: np.ndarray
+    hazard_id: str | None
     parts: list[Partition]
-    path_world: np.ndarray
+    path: np.ndarray
     command: int
     lane_id: str
     hist: np.ndarray | None = None
@@ -211,8 +335,8 @@ class Scene:
 
 @dataclass
 class Pending:
-    """The rows of one scene before its label is known: the action taken at t is the ego's motion
-    from t to t + dt, read after the next SUMO step."""
+    """The rows of one scene before its steer is known: the yaw rate from t to t + dt, read after
+    the next SUMO step."""
 
     ego_id: str
     yaw: float  # [rad] world yaw at t
@@ -220,40 +344,26 @@ class Pending:
     rows: list[tuple[Partition, dict]]
 
 
-def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRasterizer, network: RoadNetwork,
-                 rng: np.random.Generator, need: dict[Partition, int], stats: JobStats, ego_types: set[str],
-                 h: int) -> list[Pending]:
-    """Make the scenes of one sample step, each waiting for its label (see :func:`_label_pending`)."""
-    hist = sim.history
-    s = cfg.sampling
-    ids, slots = sim.current_ids, sim.current_slots
+def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
+    """Make the scenes of one sample step, each waiting for its steer (see :func:`_label_pending`)."""
+    sim, cfg, drive = step.sim, step.cfg, step.drive
+    hist, s = sim.history, cfg.sampling
+    h = s.history_len
+    frame, ids, slots = sim.frame, sim.current_ids, sim.current_slots
     usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)  # no incident in the window
-    step = Step(sim, job, cfg, raster, network, rng, stats, slots,
-                hist.pos[hist.head, slots], hist.yaw[hist.head, slots], hist.speed[hist.head, slots])
-    egos = sorted(i for i, vid in enumerate(ids)
-                  if usable[i] and sim.vtype(vid) in ego_types and vid not in sim.incident_vehicles)
-    path_len = max(s.obs_range, s.route_points * s.route_spacing) + 10.0
     scenes: list[Scene] = []
-    for e in egos:
+    for e, ego in enumerate(drive.egos):
         open_parts = [p for p, q in need.items() if q > 0]
         if not open_parts:
             break
-        pose = np.array([step.pos[e, 0], step.pos[e, 1], step.yaw[e]])
-        rel = world_to_ego(step.pos, pose)  # (V, 2)
-        dist = np.hypot(rel[:, 0], rel[:, 1])
-        dist[e] = np.inf
-        cand = np.flatnonzero(usable & (dist <= s.obs_range))
-        cand = cand[np.argsort(dist[cand], kind="stable")]
-        parts = [p for p in open_parts if p[0] <= len(cand)]
-        if not parts:
-            stats.skipped_few_neighbours += 1
+        if not usable[ego] or ids[ego] in sim.incident_vehicles or drive.paths[e].lane_id.startswith(":"):
             continue
-        planned = sim.planned_path(ids[e], path_len, 0.5 * hist.length[slots[e]])
-        if planned is None:
+        sc = _scene_of(step, e, int(ego), usable, open_parts)
+        if sc is None:
+            step.stats.skipped_few_neighbours += 1
             continue
-        agents = np.concatenate([[e], cand[: max(p[0] for p in parts)]])
-        scenes.append(Scene(e, ids[e], pose, rel, dist, agents, parts, *planned))
-        for p in parts:  # reserve now so later egos of this step do not overfill
+        scenes.append(sc)
+        for p in sc.parts:  # reserve now so later egos of this step do not overfill
             need[p] -= 1
     if not scenes:
         return []
@@ -263,47 +373,67 @@ def _sample_step(sim: Simulation, job: Job, cfg: DatasetConfig, raster: BevRaste
     owner = np.repeat(np.arange(len(scenes)), counts)
     hists = np.split(_agent_hist(hist, slots[np.concatenate([sc.agents for sc in scenes])], hist.order(),
                                  poses[owner]), np.cumsum(counts)[:-1])
-    statics = raster.static(poses)
+    statics = step.raster.static(poses)
     pending = []
     for k, sc in enumerate(scenes):
-        sc.hist, sc.static, sc.speed = hists[k], statics[k], float(step.speed[sc.ego])
+        sc.hist, sc.static, sc.speed = hists[k], statics[k], float(frame.speed[sc.ego])
         pending.append(Pending(sc.ego_id, float(sc.pose[2]), sc.speed, _make_scene(step, sc)))
     return pending
 
 
+def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list[Partition]) -> Scene | None:
+    """The scene of the drive's ego ``e`` (frame index ``ego``), or None with too few neighbours."""
+    frame, drive, s = step.sim.frame, step.drive, step.cfg.sampling
+    pose = np.array([frame.pos[ego, 0], frame.pos[ego, 1], frame.yaw[ego]])
+    rel = world_to_ego(frame.pos, pose)  # (V, 2)
+    dist = np.hypot(rel[:, 0], rel[:, 1])
+    dist[ego] = np.inf
+    cand = np.flatnonzero(usable & (dist <= s.obs_range))
+    cand = cand[np.argsort(dist[cand], kind="stable")]
+    k = int(drive.decision.hazard[e])
+    hazard = int(drive.candidates[e][k]) if k >= 0 else -1
+    if hazard >= 0 and hazard in cand:  # the expert's hazard first, then the nearest
+        cand = np.concatenate([[hazard], cand[cand != hazard]])
+    parts = [p for p in open_parts if p[0] <= len(cand)]
+    if not parts:
+        return None
+    agents = np.concatenate([[ego], cand[: max(p[0] for p in parts)]]).astype(np.int64)
+    p = drive.paths[e]
+    return Scene(e, ego, frame.ids[ego], pose, rel, dist, agents, frame.ids[hazard] if hazard >= 0 else None, parts,
+                 drive.path_ego[e], p.command, p.lane_id)
+
+
 def _label_pending(sim: Simulation, cfg: DatasetConfig, pending: list[Pending], buffers: dict[Partition, Rows],
                    need: dict[Partition, int]) -> int:
-    """After the step t -> t + dt: the expert action of each pending scene, then its rows into the buffers.
+    """After the step t -> t + dt: the realised motion of each pending scene, then its rows into the buffers.
 
-    The action at t is the motion that follows it: the acceleration SUMO applied over the step
-    (over ground, like the speeds) and the yaw rate from the heading change over the step. A scene
-    whose ego collided, teleported or left during the step is dropped and its rows are made again
-    later. Returns the rows added."""
-    v = sim.ls.vehicle
-    present = set(v.getIDList())
-    keep = [p for p in pending if p.ego_id in present and p.ego_id not in sim.incident_vehicles]
-    for p in pending:
-        if p not in keep:
+    The steer at t is the bicycle-model steer of the yaw rate over the step; ``ego_accel`` is the
+    acceleration SUMO applied in it (over ground, like the speeds). A scene whose ego collided,
+    teleported or left during the step is dropped and its rows are made again later. Returns the rows
+    added."""
+    present, yaw_next, accel = sim.motion([p.ego_id for p in pending])
+    keep = [k for k, p in enumerate(pending) if present[k] and p.ego_id not in sim.incident_vehicles]
+    for k, p in enumerate(pending):
+        if k not in keep:
             for part, _ in p.rows:
                 need[part] += 1
     if not keep:
         return 0
     dt = cfg.sim.step_length
-    yaw_next = sumo_angle_to_yaw(np.array([v.getAngle(p.ego_id) for p in keep]))
-    ratio = np.array([sim.lane_ratio(v.getLaneID(p.ego_id)) for p in keep])
-    accel = np.array([v.getAcceleration(p.ego_id) for p in keep]) * ratio
-    yaw_rate = wrap_angle(yaw_next - np.array([p.yaw for p in keep])) / dt
-    speed = np.array([p.speed for p in keep])
-    actions = expert_action(yaw_rate, speed, accel, cfg.labels)
+    speed = np.array([pending[k].speed for k in keep])
+    yaw_rate = wrap_angle(yaw_next[keep] - np.array([pending[k].yaw for k in keep])) / dt
+    steer = steer_from_yaw_rate(yaw_rate, speed, cfg.labels).astype(np.float32)
     added = 0
-    for k, p in enumerate(keep):
-        label = {"steer": float(actions[k, 0]), "throttle": float(actions[k, 1]), "brake": float(actions[k, 2]),
-                 "ego_speed": p.speed, "ego_accel": float(accel[k]), "ego_yaw_rate": float(yaw_rate[k])}
+    for j, k in enumerate(keep):
+        p = pending[k]
+        motion = {"steer": float(steer[j]), "ego_speed": p.speed, "ego_accel": float(accel[k]),
+                  "ego_yaw_rate": float(yaw_rate[j])}
         for part, row in p.rows:
+            row["action_if_ghosts_real"][0] = steer[j]  # the expert does not steer: ghosts leave steer alone
             rows = buffers[part]
             for name, value in row.items():
                 rows[name].append(value)
-            for name, value in label.items():
+            for name, value in motion.items():
                 rows[name].append(value)
             added += 1
     return added
@@ -314,35 +444,30 @@ def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray
 
     Shapes: slots_sel (K,), order (h,), pose (K, 3) the ego pose of each vehicle's scene -> (K, h, 5)."""
     ix = np.ix_(order, slots_sel)  # gather only the K columns of the ring
-    pos = hist.pos[ix]  # (h, K, 2)
-    yaw = hist.yaw[ix]
-    spd = hist.speed[ix]
-    rel = world_to_ego(pos, pose[None])
-    theta = wrap_angle(yaw - pose[None, :, 2])
-    vel = spd[..., None] * heading_dir(theta)
-    out = np.concatenate([rel, vel, theta[..., None]], axis=-1)  # (h, K, 5)
+    out = states_in_frame(hist.pos[ix], hist.yaw[ix], hist.speed[ix], pose[None])  # (h, K, 5)
     return np.ascontiguousarray(out.transpose(1, 0, 2))
 
 
-def _scene_ghosts(step: Step, sc: Scene, path: np.ndarray, agent_size: np.ndarray, n: int) -> Ghosts:
+def _scene_ghosts(step: Step, sc: Scene, agent_size: np.ndarray, n: int) -> Ghosts:
     """The scene's n ghosts, drawn from the local traffic around the ego (rlrn_data.ghosts)."""
     cfg, s = step.cfg, step.cfg.sampling
     h = s.history_len
     if n == 0:
         return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
+    frame = step.sim.frame
     in_ctx = sc.dist <= cfg.ghosts.context_range
     in_ctx[sc.ego] = True
     mix = draw_mix(n, cfg.ghosts, step.rng)
     lane_idx = step.network.points_within(sc.pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
     ctx = SceneContext(
         ego_speed=sc.speed,
-        context_heading=wrap_angle(step.yaw[in_ctx] - sc.pose[2]),
-        context_speed=step.speed[in_ctx],
+        context_heading=wrap_angle(frame.yaw[in_ctx] - sc.pose[2]),
+        context_speed=frame.speed[in_ctx],
         neighbour_hist=sc.hist[1:],
         neighbour_size=agent_size[1:],
         lane_points=world_to_ego(step.network.lane_points[lane_idx], sc.pose).reshape(-1, 2),
         lane_heading=wrap_angle(step.network.lane_point_heading[lane_idx] - sc.pose[2]),
-        path=path,
+        path=sc.path,
     )
     ghosts = sample_ghosts(n, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
                            (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix)
@@ -352,20 +477,51 @@ def _scene_ghosts(step: Step, sc: Scene, path: np.ndarray, agent_size: np.ndarra
     return ghosts
 
 
+def fooled_decisions(drive: Drive, e: int, ghosts: Ghosts, cfg: DatasetConfig) -> tuple[Decision, int]:
+    """The expert of the drive's ego ``e`` again, with the first g = 1..G ghosts treated as real.
+
+    Same observation (every real vehicle it saw), same PID state; the ghosts are appended after the
+    real vehicles, so a hazard index >= the real count is a ghost. Returns (a Decision of G rows, the
+    real count)."""
+    obs = drive.obs
+    n_ghost = len(ghosts.kind)
+    real = obs.mask[e]
+    k_real = int(real.sum())
+    g_boxes = np.concatenate([ghosts.hist[:, -1, :2], ghosts.hist[:, -1, 4:5], ghosts.size], axis=1)
+    boxes = np.zeros((n_ghost, k_real + n_ghost, 5))
+    velocity = np.zeros((n_ghost, k_real + n_ghost, 2))
+    mask = np.zeros((n_ghost, k_real + n_ghost), bool)
+    boxes[:, :k_real] = obs.boxes[e, real]
+    velocity[:, :k_real] = obs.velocity[e, real]
+    mask[:, :k_real] = True
+    for g in range(n_ghost):
+        boxes[g, k_real: k_real + g + 1] = g_boxes[: g + 1]
+        velocity[g, k_real: k_real + g + 1] = ghosts.hist[: g + 1, -1, 2:4]
+        mask[g, k_real: k_real + g + 1] = True
+    rep = lambda a: np.repeat(a[e: e + 1], n_ghost, axis=0)  # noqa: E731
+    fooled = make_observation(rep(obs.ego_speed), rep(obs.ego_size), rep(obs.speed_limit), rep(obs.path), boxes,
+                              velocity, mask, cfg.sampling.route_spacing, cfg.expert)
+    return decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length), k_real
+
+
 def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
-    """Ghosts, BEVs and the rows (all columns but the label's) of every partition variant of one scene."""
-    sim, job, cfg, raster = step.sim, step.job, step.cfg, step.raster
-    hist, s = sim.history, cfg.sampling
-    length, width = hist.length[step.slots], hist.width[step.slots]
-    agent_size = np.stack([length[sc.agents], width[sc.agents]], 1)
-    path = world_to_ego(sc.path_world, sc.pose)
-    route = resample_path(path, s.route_spacing, s.route_points)
+    """Ghosts, BEVs, the expert's columns and the rows (all but the realised motion) of every partition
+    variant of one scene."""
+    sim, job, cfg, raster, drive = step.sim, step.job, step.cfg, step.raster, step.drive
+    s, frame, e = cfg.sampling, sim.frame, sc.e
+    length, width = frame.size[:, 0], frame.size[:, 1]
+    agent_size = frame.size[sc.agents]
+    route = drive.obs.path[e][: s.route_points]  # the paper's N: the expert path's first waypoints
     max_g = max(p[1] for p in sc.parts)
-    ghosts = _scene_ghosts(step, sc, path, agent_size, max_g)
+    ghosts = _scene_ghosts(step, sc, agent_size, max_g)
+    dec = drive.decision
+    fooled, k_real = fooled_decisions(drive, e, ghosts, cfg) if max_g else (None, 0)
+    if int(dec.hazard[e]) >= 0:
+        step.stats.scenes_with_hazard += 1
     # BEV base: every real vehicle in view (perception sees them all), the route from the ego, the ego
     view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
     in_view = np.flatnonzero(sc.dist <= view_radius)
-    boxes = np.column_stack([sc.rel[in_view], wrap_angle(step.yaw[in_view] - sc.pose[2]),
+    boxes = np.column_stack([sc.rel[in_view], wrap_angle(frame.yaw[in_view] - sc.pose[2]),
                              length[in_view], width[in_view]])
     ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
     bases = [raster.draw_base(sc.static, np.vstack([[0.0, 0.0], route]), boxes, ego_box)]
@@ -374,19 +530,33 @@ def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
         bases.append(raster.add_boxes(bases[-1], gb, ego_box))
     step.stats.scenes += 1
     scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{sc.ego_id}"
-    # every agent of the scene once: ego, neighbours nearest first, then ghosts
-    k_real = len(sc.hist)
+    # every agent of the scene once: ego, neighbours (hazard first), then ghosts
+    k_agents = len(sc.hist)
     all_hist = np.concatenate([sc.hist, ghosts.hist]).astype(np.float32)
     all_size = np.concatenate([agent_size, ghosts.size]).astype(np.float32)
     all_ids = [sim.current_ids[i] for i in sc.agents] + [f"ghost{j}" for j in range(len(ghosts.kind))]
-    all_kind = [""] * k_real + list(ghosts.kind)
-    all_place = [""] * k_real + list(ghosts.placement)
-    route32 = route.astype(np.float32)
+    all_kind = [""] * k_agents + list(ghosts.kind)
+    all_place = [""] * k_agents + list(ghosts.placement)
+    expert = {
+        "speed_limit": float(drive.obs.speed_limit[e]),
+        "expert_path": drive.obs.path[e],
+        "pid_errors": drive.before.errors[e],
+        "pid_count": int(drive.before.count[e]),
+        "expert_mode": int(dec.mode[e]),
+        "hazard_gap": float(dec.gap[e]),
+    }
+    label = (float(dec.throttle[e]), float(dec.brake[e]))
     out = []
     for (n_normal, n_ghost) in sc.parts:
-        members = np.concatenate([np.arange(1, n_normal + 1), k_real + np.arange(n_ghost)])
+        members = np.concatenate([np.arange(1, n_normal + 1), k_agents + np.arange(n_ghost)])
         order = np.concatenate([[0], members[step.rng.permutation(len(members))]])
-        a_hist = all_hist[order]
+        ids_v = [all_ids[i] for i in order]
+        if n_ghost:
+            g = n_ghost - 1
+            fooled_action = (float(fooled.throttle[g]), float(fooled.brake[g]))
+            fooled_mode, ghost_hazard = int(fooled.mode[g]), bool(fooled.hazard[g] >= k_real)
+        else:
+            fooled_action, fooled_mode, ghost_hazard = label, int(dec.mode[e]), False
         out.append(((n_normal, n_ghost), {
             "sample_id": f"{scene_id}/v{n_normal}g{n_ghost}",
             "scene_id": scene_id,
@@ -398,16 +568,23 @@ def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
             "n_normal": n_normal,
             "n_ghost": n_ghost,
             "n_agents": len(order),
-            "agent_ids": [all_ids[i] for i in order],
-            "agent_hist": a_hist,
-            "agent_is_ghost": (order >= k_real).tolist(),
+            "agent_ids": ids_v,
+            "agent_hist": all_hist[order],
+            "agent_is_ghost": (order >= k_agents).tolist(),
             "agent_ghost_kind": [all_kind[i] for i in order],
             "agent_ghost_placement": [all_place[i] for i in order],
             "agent_size": all_size[order],
-            "route": route32,
+            "route": route,
             "route_command": sc.command,
             "ego_lane_id": sc.lane_id,
-            "bev": raster.agent_images(bases[n_ghost], a_hist[:, :, :2]),
+            "throttle": label[0],
+            "brake": label[1],
+            **expert,
+            "hazard_agent": ids_v.index(sc.hazard_id) if sc.hazard_id in ids_v else -1,
+            "action_if_ghosts_real": np.array([0.0, *fooled_action], np.float32),  # steer: see _label_pending
+            "mode_if_ghosts_real": fooled_mode,
+            "ghost_hazard": ghost_hazard,
+            "bev": raster.agent_images(bases[n_ghost], all_hist[order][:, :, :2]),
         }))
     step.stats.samples += len(out)
     return out

@@ -25,6 +25,8 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
+import numpy as np
+
 from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
@@ -52,6 +54,8 @@ class SimConfig:
     max_sim_time: float = 7200.0  # [s] a job gives up (and says so) if its quota is not met by then
     ego_vtypes: tuple[str, ...] = ("behaviour",)  # vType ids whose vehicles serve as egos
     lanechange_duration: float = 3.0  # [s] SUMO --lanechange.duration: continuous lane changes
+    expert_from: float = 30.0  # [s] SUMO's own model drives the egos until then (the insertion transient,
+    #                            when every vehicle starts at once); the expert drives them afterwards
 
     def __post_init__(self) -> None:
         _check(0.01 <= self.step_length <= 1.0, "sim.step_length", self.step_length, "0.01..1 s")
@@ -59,6 +63,7 @@ class SimConfig:
         _check(self.max_sim_time > self.warmup, "sim.max_sim_time", self.max_sim_time, "> sim.warmup")
         _check(len(self.ego_vtypes) > 0, "sim.ego_vtypes", self.ego_vtypes, "at least one vType id")
         _check(self.lanechange_duration > 0, "sim.lanechange_duration", self.lanechange_duration, "> 0 s")
+        _check(0 <= self.expert_from <= self.warmup, "sim.expert_from", self.expert_from, "0..sim.warmup s")
 
 
 @dataclass(frozen=True)
@@ -88,8 +93,10 @@ class LabelConfig:
 
     Defaults follow CARLA's default car (Tesla Model 3 physics: wheelbase 2.875 m, front wheels
     70 deg at full lock) so the labels live on CARLA's scale; throttle 1 means the vehicle's
-    maximum drive force ``mass * max_drive_accel``, brake 1 its maximum braking force
-    ``mass * max_brake_decel`` (SUMO's passenger-car accel/decel defaults).
+    maximum drive force ``mass * max_drive_accel`` (SUMO's passenger-car accel), brake 1 its maximum
+    braking force ``mass * max_brake_decel``: 8 m/s^2, a car's full braking on dry road (about 0.8 g;
+    the egos' SUMO ``decel``), so that an emergency stop can brake as hard as SUMO assumes a
+    follower can when another vehicle cuts in.
     """
 
     wheelbase: float = 2.875  # [m]
@@ -101,7 +108,7 @@ class LabelConfig:
     rolling_resistance: float = 0.011  # [-] rolling resistance coefficient c_rr
     gravity: float = 9.81  # [m/s^2]
     max_drive_accel: float = 2.6  # [m/s^2] drive force at throttle 1, per unit mass
-    max_brake_decel: float = 4.5  # [m/s^2] brake force at brake 1, per unit mass
+    max_brake_decel: float = 8.0  # [m/s^2] brake force at brake 1, per unit mass
 
     def __post_init__(self) -> None:
         for name in ("wheelbase", "mass", "max_drive_accel", "max_brake_decel", "gravity"):
@@ -111,6 +118,79 @@ class LabelConfig:
         for name in ("drag_area", "air_density", "rolling_resistance", "min_steer_speed"):
             v = getattr(self, name)
             _check(v >= 0, f"labels.{name}", v, ">= 0")
+
+
+@dataclass(frozen=True)
+class ExpertConfig:
+    """The rule-based expert that drives the egos (``rlrn_data.agents.expert``).
+
+    CARLA's BehaviorAgent with its "normal" behaviour (``behavior_types.Normal``,
+    ``behavior_agent.py``, ``local_planner.py``, ``controller.py``) taken to SI units and to a
+    120 km/h highway. Where a constant differs from CARLA's, the comment says why. Throttle and
+    brake are on the scale of :class:`LabelConfig` (brake 1 = ``max_brake_decel``).
+    """
+
+    max_speed: float = 33.33  # [m/s] cruise ceiling (CARLA normal: 50 km/h in towns; here 120 km/h)
+    speed_lim_dist: float = 0.83  # [m/s] cruise at the speed limit minus this (CARLA: 3 km/h)
+    speed_decrease: float = 2.78  # [m/s] "slow" band: the hazard's speed minus this (CARLA: 10 km/h)
+    min_speed: float = 1.39  # [m/s] "match" band: at least this (CARLA: 5 km/h)
+    safety_time: float = 3.0  # [s] TTC bands: < T slow, [T, 2T) match, >= 2T cruise (CARLA: 3 s)
+    min_closing_speed: float = 4.0  # [m/s] TTC = gap / max(this, v - v_hazard) (CARLA: 1 m/s, which at
+    #                                 highway speed means following 3-6 m behind; 4 m/s gives 12-24 m)
+    min_proximity: float = 10.0  # [m] the hazard zone reaches at least this far (CARLA: 10 m)
+    proximity_time: float = 1.2  # [s] ... and speed limit x this (CARLA: limit [km/h] / 3 in m)
+    braking_distance: float = 5.0  # [m] emergency stop when the bumper gap is below this, plus braking_time
+    #                                x speed, plus the distance to shed the closing speed (CARLA: 5 m only,
+    #                                at town speeds; the proxy rule of the experiments: 3 m + 0.3 s x speed)
+    braking_time: float = 0.7  # [s] the speed-proportional part of the braking distance: at 20-25 m/s the
+    #                            braking distance is about 20 m, where CARLA's 5 m sits in its following
+    #                            band [3, 6) m, scaled by the closing-speed floor (4 m/s over CARLA's 1 m/s)
+    emergency_decel: float = 4.5  # [m/s^2] deceleration assumed to shed the closing speed
+    corridor_margin: float = 0.8  # [m] the corridor is the ego's width plus this on each side (CARLA: the lane;
+    #                               0.8 m sees a car cutting in about 0.7 s earlier, yet not the next lane)
+    max_lateral_accel: float = 4.0  # [m/s^2] curve speed sqrt(a / curvature) (CARLA has none)
+    curve_decel: float = 2.0  # [m/s^2] comfortable deceleration towards a curve's speed
+    limit_lookahead: float = 40.0  # [m] the speed limit ahead: the lowest over the lanes this far
+    path_points: int = 34  # [waypoints] of the expert's planned path, every sampling.route_spacing
+    kp: float = 0.5  # [1/(m/s)] PID on the speed error (CARLA: 1.0 per km/h = 3.6 per m/s at 20 Hz;
+    #                  at our 10 Hz with brake 1 = 8 m/s^2 that overshoots every step; kp 8 dt < 1 does not)
+    ki: float = 0.18  # [1/(m/s s)] (CARLA: 0.05 per km/h s), over the last pid_window errors
+    kd: float = 0.0  # [s/(m/s)] (CARLA: 0)
+    pid_window: int = 10  # [steps] errors kept for the integral and derivative (CARLA: 10)
+    max_throttle: float = 0.75  # [-] (CARLA's local planner: 0.75)
+    max_brake: float = 1.0  # [-] the emergency brake, also the PID's cap (CARLA: 0.5)
+    accel_tolerance: float = 0.05  # [m/s^2] a step whose realised acceleration differs more is "unrealised"
+
+    def __post_init__(self) -> None:
+        for name in ("max_speed", "safety_time", "min_closing_speed", "min_proximity", "emergency_decel",
+                     "max_lateral_accel", "curve_decel", "accel_tolerance"):
+            v = getattr(self, name)
+            _check(v > 0, f"expert.{name}", v, "> 0")
+        for name in ("speed_lim_dist", "speed_decrease", "min_speed", "proximity_time", "braking_distance",
+                     "corridor_margin", "limit_lookahead", "kp", "ki", "kd", "braking_time"):
+            v = getattr(self, name)
+            _check(v >= 0, f"expert.{name}", v, ">= 0")
+        _check(self.max_speed <= 100, "expert.max_speed", self.max_speed, "0 < v <= 100 m/s")
+        _check(2 <= self.path_points <= 200, "expert.path_points", self.path_points, "2..200")
+        _check(1 <= self.pid_window <= 100, "expert.pid_window", self.pid_window, "1..100")
+        _check(0 < self.max_throttle <= 1, "expert.max_throttle", self.max_throttle, "0 < t <= 1")
+        _check(0 < self.max_brake <= 1, "expert.max_brake", self.max_brake, "0 < b <= 1")
+
+    def proximity(self, speed_limit):
+        """[m] the hazard zone under ``speed_limit`` [m/s]: max(min_proximity, proximity_time x limit)."""
+        return np.maximum(self.min_proximity, self.proximity_time * np.asarray(speed_limit, dtype=np.float64))
+
+    def lookahead(self, speed, speed_limit):
+        """[m] how far ahead the expert looks for a vehicle: the hazard zone, or the distance to stop
+        from ``speed`` [m/s] plus the braking distance if that is longer (numpy arrays broadcast)."""
+        return np.maximum(self.proximity(speed_limit), self.emergency_distance(speed, 0.0))
+
+    def emergency_distance(self, speed, hazard_speed):
+        """[m] the braking distance: an emergency stop below this bumper gap to a vehicle ahead.
+        ``braking_distance + braking_time v + max(v - v_h, 0)^2 / (2 emergency_decel)``."""
+        v = np.asarray(speed, dtype=np.float64)
+        closing = np.maximum(v - np.asarray(hazard_speed, dtype=np.float64), 0.0)
+        return self.braking_distance + self.braking_time * v + closing ** 2 / (2.0 * self.emergency_decel)
 
 
 @dataclass(frozen=True)
@@ -215,6 +295,7 @@ class DatasetConfig:
     sampling: SamplingConfig = field(default_factory=SamplingConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
     ghosts: GhostConfig = field(default_factory=GhostConfig)
+    expert: ExpertConfig = field(default_factory=ExpertConfig)
     raster: RasterConfig = field(default_factory=RasterConfig)
     splits: tuple[SplitConfig, ...] = (SplitConfig(),)
     shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
@@ -246,6 +327,15 @@ class DatasetConfig:
                f"a multiple of sampling.history_interval = {self.sampling.history_interval} "
                f"(a scene's time t must be a recorded state)")
         _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
+        e = self.expert
+        _check(e.path_points >= self.sampling.route_points, "expert.path_points", e.path_points,
+               f">= sampling.route_points = {self.sampling.route_points} (the route is the path's first points)")
+        need = float(e.lookahead(e.max_speed, e.max_speed)) + 10.0
+        have = e.path_points * self.sampling.route_spacing
+        _check(have >= need, "expert.path_points", e.path_points,
+               f">= {math.ceil(need / self.sampling.route_spacing)}: the path ({have:g} m at sampling.route_spacing = "
+               f"{self.sampling.route_spacing:g} m) must reach the stopping distance at expert.max_speed plus 10 m "
+               f"({need:.0f} m)")
 
     # -- derived quantities ---------------------------------------------------------------
     @property
@@ -327,7 +417,7 @@ def _from_dict(cls: type, data: Any, where: str) -> Any:
         raise ConfigError(f"unknown setting {where}.{unknown[0]} (valid: {', '.join(valid)})")
     kwargs: dict[str, Any] = {}
     nested = {"sim": SimConfig, "sampling": SamplingConfig, "labels": LabelConfig,
-              "ghosts": GhostConfig, "raster": RasterConfig}
+              "ghosts": GhostConfig, "expert": ExpertConfig, "raster": RasterConfig}
     for name, value in data.items():
         if cls is DatasetConfig and name in nested:
             kwargs[name] = _from_dict(nested[name], value, f"{where}.{name}")
@@ -380,7 +470,7 @@ PRESETS: dict[str, DatasetConfig] = {
     # seconds: the test fixture scenario, every placement and kind exercised
     "tiny": DatasetConfig(
         name="tiny",
-        sim=SimConfig(scenario="tiny", warmup=20.0, max_sim_time=600.0),
+        sim=SimConfig(scenario="tiny", warmup=20.0, expert_from=10.0, max_sim_time=600.0),
         raster=RasterConfig(size=32, meters_per_pixel=2.5),
         ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
         splits=(

@@ -33,8 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import GhostConfig
-from .geometry import wrap_angle
-from .sim import circular_mean, path_heading_at
+from .geometry import circular_mean, heading_dir, path_heading_at, wrap_angle  # noqa: F401 (heading_dir re-exported)
 
 
 @dataclass(frozen=True)
@@ -65,11 +64,6 @@ class Ghosts:
     size: np.ndarray
     kind: tuple[str, ...]
     placement: tuple[str, ...]
-
-
-def heading_dir(theta: np.ndarray) -> np.ndarray:
-    """Unit direction (..., 2) in the ego frame of a relative heading theta (CCW from ahead)."""
-    return np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
 
 
 def _choice(rng: np.random.Generator, mix: tuple[tuple[str, float], ...]) -> str:
@@ -146,9 +140,6 @@ def sample_ghosts(n: int, ctx: SceneContext, cfg: GhostConfig, obs_range: float,
     r_min = min(cfg.min_distance, 0.9 * obs_range)
     if n == 0:
         return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
-    pos = np.zeros((n, 2))
-    theta = np.zeros(n)
-    speed = np.maximum(rng.normal(mean_speed, cfg.speed_sigma, n), 0.0)
     kinds, places = mix if mix is not None else draw_mix(n, cfg, rng)
     kinds, places = list(kinds), list(places)
     lane_ok = np.zeros(0, np.int64)

@@ -1,24 +1,25 @@
-"""Expert labels (steer, throttle, brake) derived from recorded ego kinematics.
+"""The vehicle model of the labels: steer from the realised yaw rate, and the longitudinal model
+that links throttle/brake to an acceleration (the settings are in :class:`LabelConfig`).
 
-SUMO moves vehicles kinematically and has no pedals or steering wheel, so the labels are what a car
-would need to do to follow the recorded motion (the settings are in :class:`LabelConfig`). The
-action at the sample time t is the one that produces the motion from t to t + dt (the next SUMO
-step), as a controller's command at t acts on what follows: its yaw rate is the heading change over
-that step and its acceleration the one SUMO applied in it. A label taken from the motion *before* t
-would be a function of the ego's own recorded history, which a model could simply read off.
+SUMO moves vehicles kinematically and has no pedals or steering wheel. The egos are driven by the
+rule-based expert (``rlrn_data.agents.expert``), whose throttle and brake *commands* are the labels;
+:func:`accel_of_pedals` (through ``rlrn_data.agents.actuator``) turns a command into the acceleration
+SUMO applies. SUMO keeps the steering, so the steer label is what a car would need for the recorded
+motion: the yaw rate over the step after t (the step the command at t acts on), through a bicycle
+model. A label taken from the motion *before* t would be a function of the ego's own recorded
+history, which a model could simply read off.
 
 * **steer** — kinematic bicycle model: a yaw rate ``omega`` at speed ``v`` needs the front-wheel
   angle ``delta = atan(omega * L / v)``; ``steer = -delta / delta_max`` clipped to [-1, 1].
   Sign: CARLA's, positive steer turns **right** (clockwise), while ``omega`` is positive
   counter-clockwise. Below ``min_steer_speed`` the yaw rate says nothing about the wheels: steer 0.
-* **throttle / brake** — inverse longitudinal model: the tractive force needed is
+* **throttle / brake** — longitudinal model: the tractive force is
   ``F = m a + 0.5 rho c_dA v^2 + c_rr m g`` (inertia, aerodynamic drag, rolling resistance).
   ``F >= 0`` is throttle ``F / (m a_drive_max)``, ``F < 0`` is brake ``-F / (m a_brake_max)``, each
   clipped to [0, 1]; never both. Steady cruising (a = 0) therefore needs a small positive throttle.
 
-All functions take numpy arrays (any shape, broadcast) and are exact inverses of
-:func:`speed_change` / :func:`yaw_rate_of_steer` up to clipping, which the tests use.
-"""
+All functions take numpy arrays (any shape, broadcast); :func:`pedals_from_accel` and
+:func:`accel_of_pedals` are exact inverses of each other up to clipping, as are the two steer maps.
 
 from __future__ import annotations
 
@@ -66,11 +67,3 @@ def accel_of_pedals(throttle: np.ndarray, brake: np.ndarray, speed: np.ndarray, 
     force = (np.asarray(throttle) * cfg.mass * cfg.max_drive_accel
              - np.asarray(brake) * cfg.mass * cfg.max_brake_decel)
     return (force - resistance_force(speed, cfg)) / cfg.mass
-
-
-def expert_action(yaw_rate: np.ndarray, speed: np.ndarray, accel: np.ndarray,
-                  cfg: LabelConfig) -> np.ndarray:
-    """Shapes: (...) each -> (..., 3) float32 [steer, throttle, brake]."""
-    steer = steer_from_yaw_rate(yaw_rate, speed, cfg)
-    throttle, brake = pedals_from_accel(accel, speed, cfg)
-    return np.stack([steer, throttle, brake], axis=-1).astype(np.float32)

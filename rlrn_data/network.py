@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ScenarioError
+from .geometry import resample_polyline
 
 __all__ = ["Lane", "PointGrid", "RoadNetwork", "load_network", "DEFAULT_LANE_WIDTH", "DEFAULT_LANE_SPEED"]
 
@@ -88,30 +89,6 @@ def _read_root(path: str) -> ET.Element:
     if root.tag != "net":
         raise ScenarioError(f"{path}: not a SUMO network (root element <{root.tag}>, expected <net>)")
     return root
-
-
-def _resample(shape: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points every ~``spacing`` metres along a polyline, both ends included.
-
-    Shapes: shape (P, 2) -> points (Q, 2), heading (Q,) world yaw of the segment under each point,
-    s (Q,) arc length [m].
-    """
-    seg = np.diff(shape, axis=0)
-    seg_len = np.hypot(seg[:, 0], seg[:, 1])
-    keep = seg_len > 1e-9
-    if not keep.any():
-        return np.zeros((0, 2)), np.zeros(0), np.zeros(0)
-    seg, seg_len = seg[keep], seg_len[keep]
-    start = shape[:-1][keep]
-    cum = np.concatenate(([0.0], np.cumsum(seg_len)))
-    total = cum[-1]
-    n = max(1, int(math.ceil(total / spacing - 1e-9)))
-    s = np.linspace(0.0, total, n + 1)
-    k = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg_len) - 1)
-    t = (s - cum[k]) / seg_len[k]
-    pts = start[k] + seg[k] * t[:, None]
-    heading = np.arctan2(seg[k, 1], seg[k, 0])
-    return pts, heading, s
 
 
 class PointGrid:
@@ -328,7 +305,7 @@ class RoadNetwork:
         for i, lane in enumerate(self.lanes):
             if lane.internal:
                 continue
-            p, h, s = _resample(lane.shape, self.point_spacing)
+            p, h, s = resample_polyline(lane.shape, self.point_spacing)
             pts.append(p)
             heads.append(h)
             ss.append(s)

@@ -55,12 +55,12 @@ import numpy as np
 
 from .config import RasterConfig
 from .errors import ConfigError
-from .geometry import ego_to_world, wrap_angle, world_to_ego  # noqa: F401  (re-exported)
+from .geometry import (clean_polyline, ego_to_world, offset_polylines, simplify_polyline,  # noqa: F401
+                       subdivide_polyline, world_to_ego, wrap_angle)  # the frame helpers are re-exported
 from .network import PointGrid, RoadNetwork
 
 __all__ = [
     "BevRasterizer",
-    "box_corners",
     "ego_to_pixel",
     "pixel_to_ego",
     "world_to_ego",
@@ -118,22 +118,6 @@ def pixel_to_ego(colrow: np.ndarray, cfg: RasterConfig) -> np.ndarray:
     p = np.asarray(colrow, dtype=np.float64)
     half = cfg.size / 2.0
     return np.stack(((p[..., 0] - half) * cfg.meters_per_pixel, (half - p[..., 1]) * cfg.meters_per_pixel), axis=-1)
-
-
-def box_corners(boxes: np.ndarray) -> np.ndarray:
-    """Corners (front-left, front-right, rear-right, rear-left) of boxes [x, y, theta, length, width].
-
-    A box with relative heading ``theta`` points along ``(-sin theta, cos theta)`` of the ego frame.
-    Shapes: boxes (..., 5) -> (..., 4, 2), metres, same frame as the boxes.
-    """
-    b = np.asarray(boxes, dtype=np.float64)
-    c, s = np.cos(b[..., 2]), np.sin(b[..., 2])
-    half_l, half_w = b[..., 3] / 2.0, b[..., 4] / 2.0
-    fwd = np.stack((-s, c), axis=-1) * half_l[..., None]  # heading theta CCW from "ahead"
-    right = np.stack((c, s), axis=-1) * half_w[..., None]
-    centre = b[..., :2]
-    return np.stack((centre + fwd - right, centre + fwd + right, centre - fwd + right, centre - fwd - right),
-                    axis=-2)
 
 
 class BevRasterizer:
@@ -229,7 +213,7 @@ class BevRasterizer:
         # lane's half width at every inner vertex (a round join closes the wedge of a bend)
         seg_a, seg_b, seg_hw, joints, joint_r = [], [], [], [], []
         for lane in lanes:
-            pts = _clean_polyline(lane.shape)
+            pts = clean_polyline(lane.shape)
             if pts is None:
                 continue
             seg_a.append(pts[:-1])
@@ -268,12 +252,12 @@ class BevRasterizer:
         tolerance = MARKING_TOLERANCE * self.mpp
         lines = []
         for i, lane in enumerate(net.lanes):
-            centre = None if lane.internal else _clean_polyline(lane.shape)
+            centre = None if lane.internal else clean_polyline(lane.shape)
             if centre is None:
                 continue
-            left, right = _offset_polylines(centre, lane.width / 2.0)
+            left, right = offset_polylines(centre, lane.width / 2.0)
             for line in ((left, right) if net.lane_right_neighbour[i] < 0 else (left,)):
-                lines.append(_subdivide(_simplify(line, tolerance), MARKING_PIECE))
+                lines.append(subdivide_polyline(simplify_polyline(line, tolerance), MARKING_PIECE))
         first, last = [], []  # chunk c = points first[c]..last[c] of the concatenated lines
         n_pts = 0
         for line in lines:
@@ -575,74 +559,3 @@ def _ranges(first: np.ndarray, count: np.ndarray) -> np.ndarray:
     """
     offsets = np.cumsum(count) - count
     return np.arange(int(count.sum()), dtype=np.int64) - np.repeat(offsets - first, count)
-
-
-def _clean_polyline(pts: np.ndarray) -> np.ndarray | None:
-    """A polyline without repeated points, or None where it has no length.
-
-    Shapes: pts (P, 2) -> (Q, 2), Q >= 2, or None.
-    """
-    d = np.diff(pts, axis=0)
-    keep = np.hypot(d[:, 0], d[:, 1]) > 1e-6
-    if not keep.any():
-        return None
-    return np.concatenate((pts[:1], pts[1:][keep]))
-
-
-def _simplify(pts: np.ndarray, tolerance: float) -> np.ndarray:
-    """Douglas-Peucker: the fewest of the polyline's points (both ends kept) that leave every
-    dropped point within ``tolerance`` of the simplified line. Shapes: pts (P, 2) -> (Q, 2), Q >= 2.
-    """
-    keep = np.zeros(len(pts), dtype=bool)
-    keep[0] = keep[-1] = True
-    stack = [(0, len(pts) - 1)]
-    while stack:
-        i, j = stack.pop()
-        if j - i < 2:
-            continue
-        a, ab = pts[i], pts[j] - pts[i]
-        p = pts[i + 1:j] - a
-        t = np.clip(p @ ab / max(float(ab @ ab), 1e-24), 0.0, 1.0)  # distance to the segment
-        off = p - t[:, None] * ab
-        dist = np.hypot(off[:, 0], off[:, 1])
-        m = int(np.argmax(dist))
-        if dist[m] > tolerance:
-            keep[i + 1 + m] = True
-            stack += [(i, i + 1 + m), (i + 1 + m, j)]
-    return pts[keep]
-
-
-def _subdivide(pts: np.ndarray, max_len: float) -> np.ndarray:
-    """The polyline with points inserted so that no segment is longer than ``max_len``; the
-    original points are kept exactly. Shapes: pts (P, 2), P >= 2 -> (Q, 2), Q >= P.
-    """
-    d = np.diff(pts, axis=0)
-    n_sub = np.maximum(np.ceil(np.hypot(d[:, 0], d[:, 1]) / max_len), 1).astype(np.int64)
-    if (n_sub == 1).all():
-        return pts
-    seg = np.repeat(np.arange(len(d)), n_sub)
-    k = np.arange(len(seg)) - np.repeat(np.cumsum(n_sub) - n_sub, n_sub)  # step k of n_sub
-    inner = pts[:-1][seg] + d[seg] * (k / n_sub[seg])[:, None]  # k = 0: the segment's start
-    return np.concatenate((inner, pts[-1:]))
-
-
-def _offset_polylines(pts: np.ndarray, offset: float) -> list[np.ndarray]:
-    """The two borders of a lane, [left, right]: its centre line shifted by +-offset along the
-    vertex normals (left = +offset along the left normal of the direction of travel).
-
-    Inner vertices use the miter of the two segment normals (limited to 2x the offset at sharp
-    bends). Shapes: pts (P, 2), P >= 2, no repeated points -> [(P, 2), (P, 2)].
-    """
-    t = np.diff(pts, axis=0)
-    t /= np.hypot(t[:, 0], t[:, 1])[:, None]
-    seg_n = np.stack((-t[:, 1], t[:, 0]), axis=-1)  # left normals
-    n = np.empty_like(pts)
-    n[0], n[-1] = seg_n[0], seg_n[-1]
-    if len(pts) > 2:
-        avg = seg_n[:-1] + seg_n[1:]
-        norm = np.hypot(avg[:, 0], avg[:, 1])
-        norm = np.where(norm < 1e-9, 1.0, norm)
-        miter = avg / norm[:, None]
-        cos_half = np.clip((miter * seg_n[1:]).sum(axis=1), 0.5, 1.0)
-        n[1:-1] = miter / cos_half[:, None]
-    return [pts + offset * n, pts - offset * n]

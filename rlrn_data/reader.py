@@ -30,7 +30,7 @@ import pyarrow.parquet as pq
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
-from .schema import SCHEMA_VERSION, SchemaInfo, check_schema
+from .schema import SCHEMA_VERSION, SchemaInfo, check_schema, schema_info
 from .writer import MANIFEST
 
 READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
@@ -167,8 +167,7 @@ class Dataset:
             raise DatasetError(f"{path}: invalid config in the manifest ({e})") from None
         self.fingerprint: str = self.manifest.get("fingerprint", "")
         self.shards: list[dict] = self.manifest.get("shards", [])
-        s = self.config.sampling
-        self.info = SchemaInfo(s.history_len, s.route_points, self.config.raster.size, self.config.raster.size)
+        self.info = schema_info(self.config)
 
     def select(self, split: str, n_normal=None, n_ghost=None) -> list[dict]:
         ks, gs = _as_set(n_normal), _as_set(n_ghost)

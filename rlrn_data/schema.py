@@ -20,10 +20,11 @@ import pyarrow as pa
 
 from .errors import DatasetError
 
-SCHEMA_VERSION = 1  # bump when changing the schema
+SCHEMA_VERSION = 2  # bump when changing the schema (2: the expert's columns)
 
 STATE_FIELDS = ("x", "y", "vx", "vy", "theta")  # o_i^t, ego frame at t (see rlrn_data.config)
 ROUTE_COMMANDS = ("keep_lane", "change_left", "change_right")
+EXPERT_MODES = ("cruise", "follow", "match", "slow", "emergency")  # rlrn_data.agents.expert.MODES
 BEV_CHANNELS = 3
 
 
@@ -36,10 +37,11 @@ class Column:
     description: str
 
 
-def columns(history_len: int, route_points: int) -> list[Column]:
+def columns(history_len: int, route_points: int, path_points: int = 30, pid_window: int = 10) -> list[Column]:
     """The columns of a shard, in order."""
     f32 = pa.float32()
     state = pa.list_(f32, len(STATE_FIELDS))
+    modes = ", ".join(f"{i} {m}" for i, m in enumerate(EXPERT_MODES))
     return [
         Column("sample_id", pa.string(), "", "[]", "unique id: <scene_id>/v<n_normal>g<n_ghost>"),
         Column("scene_id", pa.string(), "", "[]",
@@ -66,22 +68,39 @@ def columns(history_len: int, route_points: int) -> list[Column]:
         Column("route_command", pa.int8(), "", "[]",
                "0 keep_lane, 1 change_left, 2 change_right (from the ego's best lanes)"),
         Column("ego_lane_id", pa.string(), "", "[]", "SUMO lane the ego is on at t"),
-        Column("steer", f32, "-", "[]", "expert steer in [-1, 1], positive turns right (CARLA)"),
-        Column("throttle", f32, "-", "[]", "expert throttle in [0, 1]"),
-        Column("brake", f32, "-", "[]", "expert brake in [0, 1]"),
+        Column("steer", f32, "-", "[]", "steer in [-1, 1] of the realised yaw rate, positive turns right (CARLA)"),
+        Column("throttle", f32, "-", "[]", "the expert's throttle command at t, in [0, 1]"),
+        Column("brake", f32, "-", "[]", "the expert's brake command at t, in [0, 1] (never with throttle)"),
         Column("ego_speed", f32, "m/s", "[]", "ego speed over ground at t"),
         Column("ego_accel", f32, "m/s^2", "[]", "ego longitudinal acceleration from t to t + dt (the action's)"),
         Column("ego_yaw_rate", f32, "rad/s", "[]",
                "ego yaw rate from t to t + dt (the action's), positive counter-clockwise"),
+        Column("speed_limit", f32, "m/s", "[]", "the expert's speed limit ahead (lowest lane limit in its look-ahead)"),
+        Column("expert_path", pa.list_(pa.list_(f32, 2), path_points), "m", f"[{path_points}, 2]",
+               "the expert's planned path, ego frame; route is its first route_points waypoints"),
+        Column("pid_errors", pa.list_(f32, pid_window), "m/s", f"[{pid_window}]",
+               "the expert's PID state before t: the last speed errors, newest last (pid_count valid)"),
+        Column("pid_count", pa.int8(), "", "[]", "how many of pid_errors (the last ones) are valid"),
+        Column("expert_mode", pa.int8(), "", "[]", f"what the expert did at t: {modes}"),
+        Column("hazard_agent", pa.int8(), "", "[]",
+               "index in this sample's agent order of the real vehicle the expert reacted to; -1 if none "
+               "or not among the agents"),
+        Column("hazard_gap", f32, "m", "[]", "bumper gap along the path to that vehicle; NaN if none"),
+        Column("action_if_ghosts_real", pa.list_(f32, 3), "-", "[3]",
+               "steer, throttle, brake of the expert re-evaluated at t with this sample's ghosts treated as "
+               "real (same state, same path); equals the label when n_ghost = 0"),
+        Column("mode_if_ghosts_real", pa.int8(), "", "[]", "expert_mode of that re-evaluation"),
+        Column("ghost_hazard", pa.bool_(), "", "[]", "the re-evaluated (fooled) expert's hazard is a ghost"),
         Column("bev", pa.binary(), "uint8 RGB", "[N, H, W, 3]",
                "c_i: raw C-order uint8 bytes of N ego-centred BEV images, agent i's trajectory in red"),
     ]
 
 
-def build_schema(history_len: int, route_points: int, bev_height: int, bev_width: int) -> pa.Schema:
+def build_schema(history_len: int, route_points: int, bev_height: int, bev_width: int, path_points: int,
+                 pid_window: int) -> pa.Schema:
     """The Arrow schema with units/shapes in field metadata and sizes in schema metadata."""
     fields = []
-    for c in columns(history_len, route_points):
+    for c in columns(history_len, route_points, path_points, pid_window):
         shape = c.shape.replace("H", str(bev_height)).replace("W", str(bev_width))
         md = {"unit": c.unit, "shape": shape, "description": c.description}
         fields.append(pa.field(c.name, c.type, nullable=False, metadata=md))
@@ -91,6 +110,9 @@ def build_schema(history_len: int, route_points: int, bev_height: int, bev_width
         "rlrn.route_points": str(route_points),
         "rlrn.bev_height": str(bev_height),
         "rlrn.bev_width": str(bev_width),
+        "rlrn.path_points": str(path_points),
+        "rlrn.pid_window": str(pid_window),
+        "rlrn.expert_modes": json.dumps(list(EXPERT_MODES)),
         "rlrn.bev_channels": str(BEV_CHANNELS),
         "rlrn.state_fields": json.dumps(list(STATE_FIELDS)),
         "rlrn.route_commands": json.dumps(list(ROUTE_COMMANDS)),
@@ -106,6 +128,21 @@ class SchemaInfo:
     route_points: int
     bev_height: int
     bev_width: int
+    path_points: int = 30
+    pid_window: int = 10
+
+
+def schema_info(cfg) -> SchemaInfo:
+    """The sizes a :class:`~rlrn_data.config.DatasetConfig` gives its shards."""
+    s = cfg.sampling
+    return SchemaInfo(s.history_len, s.route_points, cfg.raster.size, cfg.raster.size, cfg.expert.path_points,
+                      cfg.expert.pid_window)
+
+
+def schema_of(info: SchemaInfo) -> pa.Schema:
+    """The Arrow schema of shards of these sizes."""
+    return build_schema(info.history_len, info.route_points, info.bev_height, info.bev_width, info.path_points,
+                        info.pid_window)
 
 
 def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
@@ -118,11 +155,12 @@ def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
         raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads version "
                            f"{SCHEMA_VERSION}; regenerate the dataset or use a matching rlrn release")
     try:
-        info = SchemaInfo(*(int(md[k]) for k in (b"rlrn.history_len", b"rlrn.route_points",
-                                                 b"rlrn.bev_height", b"rlrn.bev_width")))
+        info = SchemaInfo(*(int(md[k]) for k in (b"rlrn.history_len", b"rlrn.route_points", b"rlrn.bev_height",
+                                                 b"rlrn.bev_width", b"rlrn.path_points", b"rlrn.pid_window")))
     except (KeyError, ValueError):
-        raise DatasetError(f"{where}: schema metadata lacks the rlrn sizes (history_len, route_points, bev)") from None
-    expected = build_schema(info.history_len, info.route_points, info.bev_height, info.bev_width)
+        raise DatasetError(f"{where}: schema metadata lacks the rlrn sizes (history_len, route_points, bev, "
+                           f"path_points, pid_window)") from None
+    expected = schema_of(info)
     for f in expected:
         idx = schema.get_field_index(f.name)
         if idx < 0:

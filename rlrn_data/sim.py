@@ -1,9 +1,12 @@
-"""A libsumo session and the rolling history of every vehicle's state.
+"""A libsumo session: the only code of rlrn that calls libsumo.
 
 libsumo runs one simulation per process at a time (it can be restarted after ``close``); the
-collector runs one :class:`Simulation` per worker process. States are read with plain getters
-(measured faster than subscriptions in libsumo) once per *record* step — every
-``history_stride`` SUMO steps — for all vehicles into arrays.
+collector runs one :class:`Simulation` per worker process. Every step, the states of all vehicles are
+read with plain getters (measured faster than subscriptions in libsumo) into a
+:class:`~rlrn_data.agents.observation.Frame`, which the expert needs every step; every
+``history_stride`` steps they also go into the rolling history (:class:`HistoryBuffer`).
+Controlled vehicles (the egos) get their speed from :meth:`Simulation.apply_control`, and every step
+checks that SUMO realised the commanded acceleration (``control_steps``, ``unrealised_steps``).
 
 Positions: SUMO reports the front-bumper middle; we store the vehicle **centre**
 (``front - length/2 * heading``), which is what the BEV boxes and the histories use.
@@ -18,14 +21,15 @@ from __future__ import annotations
 
 import contextlib
 import io
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .config import DatasetConfig
 from .errors import ScenarioError
-from .geometry import sumo_angle_to_yaw
+from .agents.actuator import command_accel
+from .agents.observation import Frame
+from .geometry import interp_polyline, sumo_angle_to_yaw
 from .scenario import Scenario
 
 
@@ -112,6 +116,41 @@ class HistoryBuffer:
         return self.valid[:, slots].all(axis=0)
 
 
+CAR_CLASSES = ("passenger", "private", "taxi", "hov", "evehicle", "emergency", "authority", "army", "vip",
+               "delivery", "custom1", "custom2")  # road vehicles the expert can drive as a car
+SPEED_MODE_EXPERT = 0  # no SUMO safe speed, acceleration or deceleration limits: the expert decides
+
+
+@dataclass
+class PlannedPath:
+    """A vehicle's planned path at one step, world frame.
+
+    Shapes: points (P + 1, 2) [m]: the foot point on the path (the vehicle's centre projected on its
+    lane) then a waypoint every ``spacing`` metres. ``command`` 0 keep lane, 1 change left, 2 change
+    right (SUMO's best-lanes offset); ``speed_limit`` [m/s] the lowest lane limit within the look-ahead.
+    """
+
+    points: np.ndarray
+    command: int
+    lane_id: str
+    speed_limit: float
+
+
+@dataclass
+class _Plan:
+    """The lanes ahead of a vehicle as one polyline, kept while its best lanes stay the same."""
+
+    key: tuple
+    pts: np.ndarray  # (Q, 2) world polyline from the start of the first (target) lane
+    cum: np.ndarray  # (Q,) arc length
+    start: dict[str, float]  # arc length at which each lane of the plan begins
+    scale: dict[str, float]  # shape-to-length ratio of each lane of the plan
+    lim_lo: np.ndarray  # (L,) [m] where each lane's stretch begins ...
+    lim_hi: np.ndarray  # (L,) [m] ... and ends
+    lim_v: np.ndarray  # (L,) [m/s] its speed limit
+    command: int
+
+
 class Simulation:
     """One libsumo run of a scenario with a seed. Use as a context manager (closes SUMO)."""
 
@@ -125,11 +164,22 @@ class Simulation:
         self.collisions = 0
         self.teleports = 0
         self.incident_vehicles: set[str] = set()
+        self.collided_vehicles: set[str] = set()  # colliders and victims
+        self.teleported_vehicles: set[str] = set()
         self.history = HistoryBuffer(h=cfg.sampling.history_len)
+        self.control_steps = 0  # steps of a controlled vehicle whose realisation was checked
+        self.unrealised_steps = 0  # ... of which SUMO missed the commanded acceleration
+        self.max_unrealised = 0.0  # [m/s^2] the largest miss
         self._lane_shapes: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self._lane_speed: dict[str, float] = {}
         self._vtype_of: dict[str, str] = {}
         self._vias: dict[tuple[str, str], str] = {}
         self._geo_ratio: dict[str, float] = {}
+        self._plans: dict[str, _Plan] = {}
+        self._controlled: set[str] = set()
+        self._commanded: dict[str, float] = {}  # vid -> along-lane acceleration asked for this step
+        self.index: dict[str, int] = {}  # vehicle id -> row of the frame
+        self.frame: Frame | None = None
         self._started = False
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -162,27 +212,34 @@ class Simulation:
         return self.step_index * self.cfg.sim.step_length
 
     def step(self, record: bool) -> None:
-        """Advance one SUMO step; count incidents; if ``record``, read all states into history."""
+        """Advance one SUMO step; count incidents; check the controlled vehicles' accelerations;
+        read every vehicle's state into :attr:`frame`, and into the history if ``record``."""
         ls = self.ls
-        ls.simulationStep()
+        try:
+            ls.simulationStep()
+        except Exception as e:  # a FatalTraCIError from SUMO itself
+            raise ScenarioError(f"SUMO stopped at t = {self.time:g} s: {str(e).strip() or type(e).__name__}") from None
         self.step_index += 1
         cols = ls.simulation.getCollisions()
         tele = ls.simulation.getStartingTeleportIDList()
         if cols or tele:
             self.collisions += len(cols)
             self.teleports += len(tele)
-            involved = {c.collider for c in cols} | {c.victim for c in cols} | set(tele)
+            collided = {c.collider for c in cols} | {c.victim for c in cols}
+            self.collided_vehicles |= collided
+            self.teleported_vehicles |= set(tele)
+            involved = collided | set(tele)
             self.incident_vehicles |= involved
             for vid in involved:
                 s = self.history.slot_of.get(vid)
                 if s is not None:
                     self.history.last_incident[s] = self.record_index + 1
-        if record:
-            self._record()
+        self._read(record)
+        if self._commanded:
+            self._check_realised()
 
-    def _record(self) -> None:
-        ls = self.ls
-        v = ls.vehicle
+    def _read(self, record: bool) -> None:
+        v = self.ls.vehicle
         ids = list(v.getIDList())
         slots, new = self.history.slots(ids)
         for i in new:
@@ -198,16 +255,86 @@ class Simulation:
         ratio = self._geo_ratio
         lanes = list(map(v.getLaneID, ids))
         r = np.fromiter((ratio[ln] if ln in ratio else self._lane_ratio(ln) for ln in lanes), np.float64, n)
-        speed = np.fromiter(map(v.getSpeed, ids), np.float64, n) * r
+        raw = np.fromiter(map(v.getSpeed, ids), np.float64, n)
+        speed = raw * r
         yaw = sumo_angle_to_yaw(angle)
-        half = 0.5 * self.history.length[slots]
-        centre = front - half[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], 1)
-        self.record_index += 1
-        # the incident stamp was set against the upcoming record index; keep it
-        self.history.record(slots, centre, speed, yaw)
-        self.current_ids = ids
-        self.current_slots = slots
+        length, width = self.history.length[slots], self.history.width[slots]
+        centre = front - (0.5 * length)[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], 1)
+        self.frame = Frame(ids, centre, yaw, speed, np.stack([length, width], 1))
+        self.current_ids, self.current_slots = ids, slots
+        self.current_lanes, self._raw_speed, self._ratio = lanes, raw, r
+        self.index = {vid: i for i, vid in enumerate(ids)}  # vehicle id -> row of the frame
+        if record:
+            self.record_index += 1
+            # the incident stamp was set against the upcoming record index; keep it
+            self.history.record(slots, centre, speed, yaw)
 
+    def pending_insertions(self) -> bool:
+        """Whether vehicles still wait to be inserted (the warm-up lasts until none do)."""
+        return bool(self.ls.simulation.getPendingVehicles())
+
+    # -- control -----------------------------------------------------------------------------
+    def take_control(self, vids) -> None:
+        """Hand the speed of ``vids`` to :meth:`apply_control` (SUMO keeps steering and lane changes)."""
+        for vid in vids:
+            if vid not in self._controlled:
+                self.ls.vehicle.setSpeedMode(vid, SPEED_MODE_EXPERT)
+                self._controlled.add(vid)
+
+    def apply_control(self, index: np.ndarray, throttle: np.ndarray, brake: np.ndarray) -> None:
+        """Command the vehicles ``index`` (into :attr:`frame`) for the next step.
+
+        The command becomes an over-ground acceleration through the forward longitudinal model
+        (:func:`rlrn_data.agents.actuator.command_accel`); SUMO gets the along-lane speed that
+        realises it (over-ground speeds are SUMO's times the lane ratio). Shapes: (E,) each."""
+        dt = self.cfg.sim.step_length
+        accel = command_accel(throttle, brake, self.frame.speed[index], self.cfg.labels, dt)
+        raw, ratio = self._raw_speed[index], self._ratio[index]
+        target = np.maximum(raw + accel * dt / ratio, 0.0)
+        set_speed = self.ls.vehicle.setSpeed
+        ids = self.current_ids
+        for k, i in enumerate(index):
+            vid = ids[i]
+            set_speed(vid, float(target[k]))
+            self._commanded[vid] = float((target[k] - raw[k]) / dt)
+
+    def _check_realised(self) -> None:
+        got = self.ls.vehicle.getAcceleration
+        tol = self.cfg.expert.accel_tolerance
+        for vid, want in self._commanded.items():
+            if vid in self.index and vid not in self.incident_vehicles:
+                miss = abs(got(vid) - want)
+                self.control_steps += 1
+                if miss > tol:
+                    self.unrealised_steps += 1
+                    self.max_unrealised = max(self.max_unrealised, miss)
+        self._commanded.clear()
+
+    def motion(self, vids: list[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Of ``vids`` now: present (E,) bool, world yaw (E,) [rad] and the acceleration SUMO applied in
+        the last step (E,) [m/s^2], over ground (NaN where absent)."""
+        present = np.array([vid in self.index for vid in vids], bool)
+        yaw = np.full(len(vids), np.nan)
+        accel = np.full(len(vids), np.nan)
+        got = self.ls.vehicle.getAcceleration
+        for k, vid in enumerate(vids):
+            i = self.index.get(vid)
+            if i is not None:
+                yaw[k] = self.frame.yaw[i]
+                accel[k] = got(vid) * self._ratio[i]
+        return present, yaw, accel
+
+    # -- vehicles ----------------------------------------------------------------------------
+    def vtype(self, vid: str) -> str:
+        return self._vtype_of.get(vid, "")
+
+    def vehicle_class(self, vid: str) -> str:
+        return self.ls.vehicle.getVehicleClass(vid)
+
+    def route_edges(self, vid: str) -> tuple[str, ...]:
+        return tuple(self.ls.vehicle.getRoute(vid))
+
+    # -- lanes -------------------------------------------------------------------------------
     def lane_ratio(self, lane: str) -> float:
         """The (cached) shape-to-length ratio of a lane; see :meth:`_lane_ratio`."""
         hit = self._geo_ratio.get(lane)
@@ -225,10 +352,6 @@ class Simulation:
         self._geo_ratio[lane] = r
         return r
 
-    def vtype(self, vid: str) -> str:
-        return self._vtype_of.get(vid, "")
-
-    # -- per-ego queries at sample time ------------------------------------------------------
     def lane_shape(self, lane_id: str) -> tuple[np.ndarray, np.ndarray]:
         """(points (P, 2), cumulative arc length (P,)) of a lane's centre line, cached."""
         hit = self._lane_shapes.get(lane_id)
@@ -239,62 +362,11 @@ class Simulation:
             self._lane_shapes[lane_id] = hit
         return hit
 
-    def planned_path(self, vid: str, length: float, centre_offset: float) -> tuple[np.ndarray, int, str] | None:
-        """The ego's planned path ahead along its best lanes, in world coordinates.
-
-        Returns (points (P, 2) starting at the ego's centre projected on the lane, command, lane id)
-        or None when the ego is on a junction-internal lane (no best-lane information there).
-        ``command``: 0 keep lane, 1 change left, 2 change right (SUMO best-lanes offset).
-        """
-        v = self.ls.vehicle
-        lane_id = v.getLaneID(vid)
-        if not lane_id or lane_id.startswith(":"):
-            return None
-        lane_pos = v.getLanePosition(vid) - centre_offset
-        best = v.getBestLanes(vid)
-        entry = next((b for b in best if b[0] == lane_id), None)
-        if entry is None:
-            return None
-        offset = int(entry[3])
-        command = 0 if offset == 0 else (1 if offset > 0 else 2)
-        target = entry
-        if offset != 0:
-            edge, _, idx = lane_id.rpartition("_")
-            want = f"{edge}_{int(idx) + offset}"
-            target = next((b for b in best if b[0] == want), entry)
-        nxt = [ln for ln in target[5] if ln and not ln.startswith(":")]
-        if nxt and nxt[0] == target[0]:  # SUMO lists the lane itself first
-            nxt = nxt[1:]
-        lanes = [target[0]]
-        for ln in nxt:  # put the junction-internal lane between two lanes, so the path is continuous
-            via = self._via(lanes[-1], ln)
-            if via:
-                lanes.append(via)
-            lanes.append(ln)
-        pieces = []
-        got = 0.0
-        start = max(lane_pos, 0.0)
-        for k, ln in enumerate(lanes):
-            pts, cum = self.lane_shape(ln)
-            if k == 0:
-                # SUMO measures positions along the edge's length; a curved lane's shape is longer
-                # (outer) or shorter (inner), so scale to the shape's arc length
-                scale = cum[-1] / max(self.ls.lane.getLength(ln), 1e-9)
-                s0 = min(start * scale, cum[-1])
-                keep = cum > s0
-                first = _interp_polyline(pts, cum, np.array([s0]))
-                pts = np.concatenate([first, pts[keep]])
-                got += cum[-1] - s0
-            else:
-                got += cum[-1]
-            pieces.append(pts)
-            if got >= length:
-                break
-        path = np.concatenate(pieces)
-        # drop repeated points at lane joints
-        keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-6])
-        return path[keep], command, lane_id
-
+    def lane_speed(self, lane_id: str) -> float:
+        hit = self._lane_speed.get(lane_id)
+        if hit is None:
+            hit = self._lane_speed[lane_id] = float(self.ls.lane.getMaxSpeed(lane_id))
+        return hit
 
     def _via(self, from_lane: str, to_lane: str) -> str:
         """The internal lane that connects two consecutive lanes ('' if none), cached."""
@@ -305,46 +377,94 @@ class Simulation:
             self._vias[key] = hit
         return hit
 
+    # -- planned paths -----------------------------------------------------------------------
+    def planned_path(self, vid: str, spacing: float, count: int) -> PlannedPath | None:
+        """The vehicle's planned path ahead along its best lanes: the foot point and ``count``
+        waypoints every ``spacing`` metres (world frame), its route command and the speed limit ahead.
 
-def _interp_polyline(pts: np.ndarray, cum: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Points at arc lengths ``s`` (K,) along a polyline ``pts`` (P, 2) with arc lengths ``cum`` (P,)."""
-    if len(pts) == 1:
-        return np.repeat(pts, len(s), axis=0)
-    x = np.interp(s, cum, pts[:, 0])
-    y = np.interp(s, cum, pts[:, 1])
-    return np.stack([x, y], axis=1)
+        None when SUMO gives no best lanes (a junction-internal lane the current plan does not cover).
+        The plan (the lanes ahead as one polyline) is rebuilt when the vehicle's best lanes change or
+        the polyline runs short; otherwise the step only looks up where the vehicle is on it.
+        """
+        v = self.ls.vehicle
+        lane_id = v.getLaneID(vid)
+        if not lane_id:
+            return None
+        i = self.index.get(vid)
+        half = 0.5 * float(self.frame.size[i, 0]) if i is not None else 0.0
+        lane_pos = v.getLanePosition(vid) - half
+        need = spacing * count + 1.0
+        plan = self._plans.get(vid)
+        if lane_id.startswith(":"):
+            if plan is None or lane_id not in plan.start:
+                return None
+        else:
+            key = self._plan_key(vid, lane_id)
+            if key is None:
+                return None
+            if plan is None or plan.key != key:
+                plan = self._plans[vid] = self._build_plan(key, need)
+        s0 = plan.start[lane_id] + lane_pos * plan.scale.get(lane_id, 1.0)
+        if lane_id in plan.start and s0 + need > plan.cum[-1] and not lane_id.startswith(":"):
+            plan = self._plans[vid] = self._build_plan(plan.key, need)
+            s0 = plan.start[lane_id] + lane_pos * plan.scale.get(lane_id, 1.0)
+        s0 = max(s0, 0.0)
+        s = s0 + spacing * np.arange(count + 1)
+        pts = interp_polyline(plan.pts, plan.cum, np.minimum(s, plan.cum[-1]))
+        beyond = s > plan.cum[-1]
+        if beyond.any():  # the plan ends (a route that ends): straight on
+            d = plan.pts[-1] - plan.pts[-2]
+            pts[beyond] = plan.pts[-1] + (s[beyond] - plan.cum[-1])[:, None] * d / max(np.hypot(*d), 1e-9)
+        ahead = (plan.lim_hi > s0) & (plan.lim_lo < s0 + self.cfg.expert.limit_lookahead)
+        limit = float(plan.lim_v[ahead].min()) if ahead.any() else float(plan.lim_v[-1])
+        return PlannedPath(pts, plan.command, lane_id, limit)
 
+    def _plan_key(self, vid: str, lane_id: str) -> tuple | None:
+        best = self.ls.vehicle.getBestLanes(vid)
+        entry = next((b for b in best if b[0] == lane_id), None)
+        if entry is None:
+            return None
+        offset = int(entry[3])
+        target = entry
+        if offset != 0:
+            edge, _, idx = lane_id.rpartition("_")
+            want = f"{edge}_{int(idx) + offset}"
+            target = next((b for b in best if b[0] == want), entry)
+        nxt = tuple(ln for ln in target[5] if ln and not ln.startswith(":"))
+        if nxt and nxt[0] == target[0]:  # SUMO lists the lane itself first
+            nxt = nxt[1:]
+        return (lane_id, offset, target[0], nxt)
 
-def resample_path(path: np.ndarray, spacing: float, count: int) -> np.ndarray:
-    """Waypoints at arc lengths spacing, 2*spacing, ... (count, 2) along ``path`` (P, 2).
-
-    Beyond the path's end the last segment's direction is extrapolated."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1) if len(path) > 1 else np.zeros(0)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = spacing * np.arange(1, count + 1)
-    out = _interp_polyline(path, cum, np.minimum(s, cum[-1]))
-    beyond = s > cum[-1]
-    if beyond.any() and len(path) > 1:
-        d = path[-1] - path[-2]
-        d = d / max(np.linalg.norm(d), 1e-9)
-        out[beyond] = path[-1] + (s[beyond] - cum[-1])[:, None] * d
-    return out
-
-
-def path_heading_at(path: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Points (K, 2) and world yaw (K,) at arc lengths ``s`` (K,) along ``path`` (P >= 2, 2)."""
-    seg_vec = np.diff(path, axis=0)
-    seg = np.linalg.norm(seg_vec, axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
-    s = np.clip(s, 0.0, cum[-1])
-    pts = _interp_polyline(path, cum, s)
-    idx = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(seg) - 1)
-    yaw = np.arctan2(seg_vec[idx, 1], seg_vec[idx, 0])
-    return pts, yaw
-
-
-def circular_mean(angles: np.ndarray) -> float:
-    """Mean direction of angles [rad]; 0 for an empty input."""
-    if len(angles) == 0:
-        return 0.0
-    return math.atan2(float(np.sin(angles).sum()), float(np.cos(angles).sum()))
+    def _build_plan(self, key: tuple, need: float) -> _Plan:
+        lane_id, offset, target, nxt = key
+        command = 0 if offset == 0 else (1 if offset > 0 else 2)
+        lanes = [target]
+        for ln in nxt:  # the junction-internal lane between two lanes keeps the path continuous
+            via = self._via(lanes[-1], ln)
+            if via:
+                lanes.append(via)
+            lanes.append(ln)
+        pieces, start, scale, lo, hi, lim = [], {}, {}, [], [], []
+        got = 0.0
+        first_len = self.lane_shape(target)[1][-1]
+        for ln in lanes:
+            pts, cum = self.lane_shape(ln)
+            start[ln] = got
+            # SUMO measures positions along the edge's length; a curved lane's shape is longer (outer) or
+            # shorter (inner), so positions scale to the shape's arc length
+            scale[ln] = cum[-1] / max(self.ls.lane.getLength(ln), 1e-9)
+            lo.append(got)
+            hi.append(got + cum[-1])
+            lim.append(self.lane_speed(ln))
+            pieces.append(pts)
+            got += cum[-1]
+            if got >= first_len + 2.0 * need:
+                break
+        if lane_id != target:  # a lane change ahead: the current lane maps onto the target lane
+            start[lane_id], scale[lane_id] = 0.0, scale[target]
+        path = np.concatenate(pieces)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-6])  # lane joints
+        path = path[keep]
+        seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+        return _Plan(key, path, np.concatenate([[0.0], np.cumsum(seg)]), start, scale, np.array(lo), np.array(hi),
+                     np.array(lim), command)

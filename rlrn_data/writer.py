@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
-from .schema import SCHEMA_VERSION, build_schema
+from .schema import SCHEMA_VERSION, schema_info, schema_of
 
 MANIFEST = "manifest.json"
 STATE_DIR = ".rlrn"
@@ -71,13 +71,16 @@ def write_json_atomic(path: Path, data) -> None:
 
 # -- rows -> Arrow -----------------------------------------------------------------------------
 
+ARRAY_COLUMNS = ("agent_hist", "agent_size", "route", "bev", "expert_path", "pid_errors", "action_if_ghosts_real")
+
+
 def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
     """Column lists of one partition (constant n_agents) -> an Arrow table of ``schema``."""
     n = len(rows["sample_id"])
     arrays = []
     for f in schema:
         vals = rows[f.name]
-        if f.name in ("agent_hist", "agent_size", "route", "bev"):
+        if f.name in ARRAY_COLUMNS:
             arr = np.ascontiguousarray(np.stack(vals))
             if f.name == "bev":
                 arr = arr.astype(np.uint8, copy=False)
@@ -182,8 +185,7 @@ class JobWriter:
 
     def __init__(self, out: Path, cfg: DatasetConfig, job_name: str, split: str):
         self.out, self.cfg, self.job_name, self.split = out, cfg, job_name, split
-        self.schema = build_schema(cfg.sampling.history_len, cfg.sampling.route_points,
-                                   cfg.raster.size, cfg.raster.size)
+        self.schema = schema_of(schema_info(cfg))
         self.pending: list[tuple[Path, Path, tuple[int, int], int]] = []
         self._chunks: dict[tuple[int, int], int] = {}
 

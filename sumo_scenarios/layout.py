@@ -110,7 +110,7 @@ HIGHWAY = Layout(
         "A": (Interchange(start=40.0), Interchange(start=1000.0)),
         "B": (Interchange(start=470.0), Interchange(start=2270.0)),
     },
-    fleet=Fleet(basic=150, behaviour=10, basic_ramp_share=0.2, behaviour_ramp_share=0.6),
+    fleet=Fleet(basic=150, behaviour=10, basic_ramp_share=0.2, behaviour_ramp_share=0.0),
     seed=4,
 )
 
@@ -123,7 +123,7 @@ TINY = Layout(
         "A": (Interchange(start=40.0, decel=50.0, ramp=60.0, local=40.0, accel=90.0, offset=15.0),),
         "B": (),
     },
-    fleet=Fleet(basic=20, behaviour=3, basic_ramp_share=0.2, behaviour_ramp_share=0.34),
+    fleet=Fleet(basic=20, behaviour=3, basic_ramp_share=0.2, behaviour_ramp_share=0.0),
     seed=4,
 )
 
@@ -456,22 +456,22 @@ def _types_xml(layout: Layout) -> str:
 
 VTYPES = """\
     <!-- basic: the background traffic (CARLA's "basic agents"). SUMO's default Krauss car-following
-         with driver imperfection sigma=0.5 and LC2013 lane changing; heterogeneous desired speeds
-         (speedFactor ~ N(1, 0.1) clipped to [0.2, 2]) so that faster vehicles overtake slower ones. -->
+         with driver imperfection sigma=0.5 and LC2013 lane changing. Slower than the egos and varied:
+         desired speeds speedFactor ~ N(0.8, 0.1) of the limit (clipped to [0.5, 1.2]), so the egos
+         catch up with them and follow; lcAssertive=1.5 accepts smaller gaps, so they also cut in
+         ahead of the egos (from the next lane and from the on-ramps). -->
     <vType id="basic" vClass="passenger" length="4.6" width="1.9" minGap="2.5" accel="2.6" decel="4.5"
-           emergencyDecel="9.0" sigma="0.5" tau="1.0" speedFactor="normc(1,0.1,0.2,2)"
-           carFollowModel="Krauss" laneChangeModel="LC2013" color="0.85,0.75,0.2"/>
-    <!-- behaviour: the egos (CARLA's "behaviour agents"), whose controls the dataset records.
-         carFollowModel IDM (Treiber et al. 2000): smooth, deterministic accelerations with no random
-         dawdling, so throttle/brake labels reflect the traffic, not noise; its parameters are
-         a=accel, b=decel (comfortable), T=tau, s0=minGap, delta=4. They drive a little faster
-         (speedFactor ~ N(1.1, 0.05)) and change lanes more actively than the background:
-         lcSpeedGain=2 (overtake for smaller speed gains), lcKeepRight=2 (return right sooner),
-         lcAssertive=1.5 (accept smaller gaps), so an ego's heading changes often. -->
-    <vType id="behaviour" vClass="passenger" length="4.6" width="1.9" minGap="2.5" accel="2.0" decel="3.0"
-           emergencyDecel="9.0" tau="1.2" delta="4" speedFactor="normc(1.1,0.05,0.9,1.3)"
-           carFollowModel="IDM" laneChangeModel="LC2013" lcSpeedGain="2.0" lcKeepRight="2.0"
-           lcAssertive="1.5" color="0.1,0.1,0.1"/>
+           emergencyDecel="9.0" sigma="0.5" tau="1.0" speedFactor="normc(0.8,0.1,0.5,1.2)"
+           carFollowModel="Krauss" laneChangeModel="LC2013" lcAssertive="1.5" color="0.85,0.75,0.2"/>
+    <!-- behaviour: the egos (CARLA's "behaviour agents"). Their speed is set every step by the
+         rule-based expert of rlrn_data (speed mode 0), so SUMO's car-following model does not drive
+         them; SUMO keeps lane keeping and lane changes (LC2013). lcSpeedGain=0.2: they seldom overtake,
+         so they follow the slower traffic, as CARLA's BehaviorAgent does behind slow basic agents.
+         accel/decel are what the expert's pedals reach (throttle 1: 2.6 m/s^2, brake 1: 8 m/s^2);
+         decel=8 also tells the vehicles around how hard an ego may brake. -->
+    <vType id="behaviour" vClass="passenger" length="4.6" width="1.9" minGap="2.5" accel="2.6" decel="8.0"
+           emergencyDecel="9.0" tau="1.0" speedFactor="1.2" carFollowModel="Krauss" sigma="0"
+           laneChangeModel="LC2013" lcSpeedGain="0.2" lcKeepRight="1.0" color="0.1,0.1,0.1"/>
 """
 
 

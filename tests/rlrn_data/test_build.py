@@ -17,6 +17,7 @@ import pytest
 from rlrn_data import writer
 from rlrn_data.build import build_dataset
 from rlrn_data.errors import DatasetError
+from rlrn_data.schema import SCHEMA_VERSION
 from rlrn_data.writer import build_lock
 
 QUIET = dict(progress=False, log=lambda m: None)
@@ -54,7 +55,7 @@ def test_other_seed_other_content(tiny_dataset, tiny_cfg, tmp_path):
 
 def test_manifest_records_what_the_issue_asks(tiny_dataset, tiny_cfg):
     m = json.loads((tiny_dataset / "manifest.json").read_text())
-    assert m["schema_version"] == 1 and m["fingerprint"] == tiny_cfg.fingerprint()
+    assert m["schema_version"] == SCHEMA_VERSION and m["fingerprint"] == tiny_cfg.fingerprint()
     assert m["config"] == tiny_cfg.to_dict()
     assert m["versions"]["libsumo"] not in ("", None)
     assert m["seeds"] == {"train": [1], "eval": [1001]}

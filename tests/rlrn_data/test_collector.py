@@ -8,7 +8,8 @@ import pytest
 
 from rlrn_data.collector import plan_jobs
 from rlrn_data.config import get_preset
-from rlrn_data.labels import expert_action
+from rlrn_data.agents.actuator import command_accel
+from rlrn_data.labels import steer_from_yaw_rate
 
 
 @pytest.fixture(scope="module")
@@ -70,13 +71,20 @@ def test_neighbours_within_range_nearest_first(rows, tiny_cfg):
 
 
 def test_labels_rederive_from_raw_kinematics(rows, tiny_cfg):
+    """steer is the bicycle-model steer of the realised yaw rate; throttle and brake are the command,
+    which SUMO realised: the forward model of the command gives the recorded acceleration."""
+    dt = tiny_cfg.sim.step_length
     for r in rows:
-        a = expert_action(np.array(r["ego_yaw_rate"]), np.array(r["ego_speed"]), np.array(r["ego_accel"]),
-                          tiny_cfg.labels)
-        np.testing.assert_allclose(a, [r["steer"], r["throttle"], r["brake"]], atol=1e-5)
+        steer = steer_from_yaw_rate(np.array(r["ego_yaw_rate"]), np.array(r["ego_speed"]), tiny_cfg.labels)
+        assert float(steer) == pytest.approx(r["steer"], abs=1e-5)
+    accel = command_accel(np.array([r["throttle"] for r in rows]), np.array([r["brake"] for r in rows]),
+                          np.array([r["ego_speed"] for r in rows]), tiny_cfg.labels, dt)
+    realised = np.array([r["ego_accel"] for r in rows])
+    assert np.mean(np.abs(accel - realised) < tiny_cfg.expert.accel_tolerance) > 0.99
     steer = np.array([r["steer"] for r in rows])
     assert np.abs(steer).max() > 0.005  # curves: steering is not always zero
     assert np.mean([r["throttle"] > 0 for r in rows]) > 0.5  # cruising needs throttle
+    assert np.mean([r["brake"] > 0 for r in rows]) > 0.05  # and the traffic makes the expert brake
 
 
 def test_route_lies_ahead(rows, tiny_cfg):
@@ -142,26 +150,3 @@ def test_bev_images_differ_only_by_the_red_trajectory(rows):
         same = np.all(bev[i] == bev[0], axis=-1)
         assert (same | red[i] | red[0]).all()
     assert red.reshape(n, -1).any(1).all()
-
-
-def test_label_is_the_motion_after_t(rows, tiny_cfg):
-    """Replay the train job's SUMO run: ego_accel is SUMO's acceleration over the step t -> t + dt."""
-    from rlrn_data.scenario import resolve_scenario
-    from rlrn_data.sim import Simulation
-
-    train = sorted((r for r in rows if r["split"] == "train" and r["n_ghost"] == 0), key=lambda r: r["step"])[:12]
-    want = {(r["step"], r["ego_id"]): r["ego_accel"] for r in train}
-    got_after, got_before = {}, {}
-    with Simulation(resolve_scenario(tiny_cfg.sim.scenario), tiny_cfg, seed=1) as sim:
-        v = sim.ls.vehicle
-        last = max(s for s, _ in want) + 1
-        for step in range(1, last + 1):
-            sim.step(record=False)
-            for (s, ego) in want:
-                if step == s:
-                    got_before[(s, ego)] = v.getAcceleration(ego) * sim.lane_ratio(v.getLaneID(ego))
-                if step == s + 1:  # over ground, like every recorded speed
-                    got_after[(s, ego)] = v.getAcceleration(ego) * sim.lane_ratio(v.getLaneID(ego))
-    for key, a in want.items():
-        assert a == pytest.approx(got_after[key], rel=1e-5, abs=1e-5)
-    assert any(abs(got_after[k] - got_before[k]) > 1e-3 for k in want)  # and not the step before t

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rlrn_data.config import LabelConfig
-from rlrn_data.labels import (accel_of_pedals, expert_action, pedals_from_accel, resistance_force,
+from rlrn_data.labels import (accel_of_pedals, pedals_from_accel, resistance_force,
                               steer_from_yaw_rate, yaw_rate_of_steer)
 
 CFG = LabelConfig()
@@ -50,7 +50,7 @@ def test_hard_braking_by_hand():
     force = 1850 * a + 0.5 * 1.225 * 0.51 * v * v + 0.011 * 1850 * 9.81
     throttle, brake = pedals_from_accel(a, v, CFG)
     assert throttle == 0.0
-    assert brake == pytest.approx(-force / (1850 * 4.5))
+    assert brake == pytest.approx(-force / (1850 * CFG.max_brake_decel))
 
 
 def test_gentle_deceleration_is_coasting_with_little_throttle():
@@ -67,9 +67,3 @@ def test_pedals_inverse_and_never_both():
     th, br = pedals_from_accel(a, v, CFG)
     assert not np.any((th > 0) & (br > 0))
     np.testing.assert_allclose(accel_of_pedals(th, br, v, CFG), a, atol=1e-12)
-
-
-def test_expert_action_shape_and_ranges():
-    act = expert_action(np.array([0.0, 0.3]), np.array([10.0, 10.0]), np.array([5.0, -9.0]), CFG)
-    assert act.shape == (2, 3) and act.dtype == np.float32
-    assert act[0, 1] == 1.0 and act[1, 2] == 1.0

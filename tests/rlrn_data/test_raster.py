@@ -14,11 +14,10 @@ import pytest
 
 from rlrn_data.config import RasterConfig
 from rlrn_data.errors import ConfigError
-from rlrn_data.geometry import (ego_to_world, pose_ego_to_world, pose_world_to_ego, sumo_angle_to_yaw,
-                                wrap_angle, world_to_ego)
+from rlrn_data.geometry import box_corners, ego_to_world, pose_world_to_ego, world_to_ego
 from rlrn_data.network import RoadNetwork
 from rlrn_data.raster import (BACKGROUND, DRIVABLE, EGO, LANE_MARKING, ROUTE, TRAJECTORY, VEHICLE,
-                              BevRasterizer, box_corners, ego_to_pixel, pixel_to_ego)
+                              BevRasterizer, ego_to_pixel, pixel_to_ego)
 
 LANE_W = 3.2
 
@@ -70,38 +69,6 @@ def blank(size: int = 64) -> np.ndarray:
     return np.zeros((size, size, 3), dtype=np.uint8)
 
 
-# -- frames -----------------------------------------------------------------------------------
-
-def test_world_to_ego_convention():
-    east = np.array([100.0, 50.0, 0.0])  # ego heading east: ahead = +X, right = -Y (south)
-    np.testing.assert_allclose(world_to_ego([110.0, 50.0], east), [0.0, 10.0], atol=1e-12)
-    np.testing.assert_allclose(world_to_ego([100.0, 45.0], east), [5.0, 0.0], atol=1e-12)
-    north = np.array([0.0, 0.0, math.pi / 2])  # heading north: right = east
-    np.testing.assert_allclose(world_to_ego([[5.0, 0.0], [0.0, 10.0]], north), [[5.0, 0.0], [0.0, 10.0]],
-                               atol=1e-12)
-    rng = np.random.default_rng(0)
-    pts = rng.uniform(-100, 100, (7, 3, 2))
-    poses = np.concatenate([rng.uniform(-50, 50, (7, 1, 2)), rng.uniform(-4, 4, (7, 1, 1))], axis=-1)
-    back = ego_to_world(world_to_ego(pts, poses), poses)  # broadcasting (7, 1, 3) against (7, 3, 2)
-    np.testing.assert_allclose(back, pts, atol=1e-9)
-
-
-def test_wrap_angle_and_pose_transforms():
-    a = np.array([0.0, math.pi, -math.pi, 3 * math.pi, -0.5, 7.0, -7.0])
-    w = wrap_angle(a)
-    assert ((w > -math.pi) & (w <= math.pi)).all()
-    np.testing.assert_allclose(w[:4], [0.0, math.pi, math.pi, math.pi])
-    np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
-    assert isinstance(wrap_angle(1.0), float)
-    ego = np.array([10.0, -3.0, math.radians(170)])
-    other = np.array([12.0, 4.0, math.radians(-170)])
-    rel = pose_world_to_ego(other, ego)
-    assert rel[2] == pytest.approx(math.radians(20))  # wrapped, CCW positive
-    np.testing.assert_allclose(pose_ego_to_world(rel, ego), other, atol=1e-12)
-    assert sumo_angle_to_yaw(0.0) == pytest.approx(math.pi / 2)  # TraCI: north, clockwise
-    assert sumo_angle_to_yaw(90.0) == pytest.approx(0.0)
-
-
 def test_pixel_convention():
     cfg = RasterConfig(size=64, meters_per_pixel=1.25)
     np.testing.assert_allclose(ego_to_pixel([[0.0, 0.0], [1.25, 0.0], [0.0, 1.25]], cfg),
@@ -141,12 +108,6 @@ def test_world_pose_to_expected_pixels(raster):
     assert mask[22:26, 31:33].all()  # ahead, as above
     assert mask[31:33, 34:38].all()  # right, turned: cols 32 + 4 -+ 1.84, rows 32 -+ 0.76
     assert mask.sum() == 8 + 8
-
-
-def test_box_corner_order():
-    c = box_corners(np.array([0.0, 10.0, math.pi / 2, 4.0, 2.0]))
-    # heading left (-x): front-left lies ahead-left of the vehicle = (-2, 9)
-    np.testing.assert_allclose(c, [[-2.0, 9.0], [-2.0, 11.0], [2.0, 11.0], [2.0, 9.0]], atol=1e-12)
 
 
 def _inside_boxes(boxes: np.ndarray, size: int, mpp: float) -> np.ndarray:

@@ -1,9 +1,8 @@
-"""The history ring and the path helpers of rlrn_data.sim (no SUMO needed)."""
+"""The history ring of rlrn_data.sim (no SUMO needed)."""
 
 import numpy as np
-import pytest
 
-from rlrn_data.sim import HistoryBuffer, circular_mean, path_heading_at, resample_path
+from rlrn_data.sim import HistoryBuffer
 
 
 def test_ring_keeps_the_last_h_states_oldest_first():
@@ -35,22 +34,3 @@ def test_ring_grows_past_its_capacity():
     assert buf.capacity >= 5 and len(set(slots.tolist())) == 5
     buf.record(slots, np.arange(10.0).reshape(5, 2), np.ones(5), np.zeros(5))
     np.testing.assert_array_equal(buf.pos[buf.head, slots], np.arange(10.0).reshape(5, 2))
-
-
-def test_resample_path_spacing_and_extrapolation():
-    path = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]])
-    pts = resample_path(path, 5.0, 6)
-    np.testing.assert_allclose(pts, [[0, 5], [0, 10], [5, 10], [10, 10], [15, 10], [20, 10]])
-
-
-def test_path_heading_at():
-    path = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]])
-    pts, yaw = path_heading_at(path, np.array([5.0, 15.0]))
-    np.testing.assert_allclose(pts, [[0, 5], [5, 10]])
-    np.testing.assert_allclose(yaw, [np.pi / 2, 0.0])
-
-
-def test_circular_mean_wraps():
-    # the mean of two headings either side of pi is pi (= -pi), not their arithmetic mean 0
-    assert abs(circular_mean(np.array([np.pi - 0.1, -np.pi + 0.1]))) == pytest.approx(np.pi, abs=1e-9)
-    assert circular_mean(np.zeros(0)) == 0.0

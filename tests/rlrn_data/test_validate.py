@@ -8,6 +8,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from rlrn_data.errors import DatasetError
+from rlrn_data.schema import SCHEMA_VERSION
 from rlrn_data.validate import validate_dataset
 from rlrn_data.writer import sha256_file
 
@@ -98,5 +99,5 @@ def test_schema_version_mismatch(tiny_copy):
     m = json.loads((tiny_copy / "manifest.json").read_text())
     m["schema_version"] = 0
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match="schema version 0, this rlrn reads version 1"):
+    with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads version {SCHEMA_VERSION}"):
         validate_dataset(tiny_copy)
