@@ -20,6 +20,7 @@ history, which a model could simply read off.
 
 All functions take numpy arrays (any shape, broadcast); :func:`pedals_from_accel` and
 :func:`accel_of_pedals` are exact inverses of each other up to clipping, as are the two steer maps.
+"""
 
 from __future__ import annotations
 
