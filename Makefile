@@ -10,7 +10,7 @@ MODEL      ?= rlrn-t
 DATA       ?= data/default
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
-MODELS     := baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
+MODELS     := ego-history baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
 
 BIN   := $(VENV)/bin
 STAMP := $(VENV)/.install-stamp

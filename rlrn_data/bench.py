@@ -1,21 +1,27 @@
-"""``make bench`` (data side): performance figures of the collector, raster, shards and reader.
+"""``make bench`` (data side): performance figures of the collector, the expert, raster, shards and reader.
 
 Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figures, all on the
 ``highway`` scenario with 64 px BEVs unless said otherwise:
 
-* ``sumo_steps_per_s`` — libsumo stepping alone, and stepping plus our per-record-step getters;
-* ``collector_samples_per_s`` — a whole build (SUMO start, warm-up, sampling, raster, Parquet
-  writing) of the paper's train mix (N_v = 3, N_g in {0, 1, 2}) with 1 worker and with all cores,
-  and of the 1 + 3 + 2 partition alone;
+* ``sumo_steps_per_s`` — libsumo stepping alone, and stepping plus our per-step getters;
+* ``collector`` — whole builds (SUMO start, warm-up, expert, sampling, raster, Parquet writing) of
+  the train mix (N_v = 3, N_g in {0, 1, 2}) with the ``default`` preset's ghosts and with the
+  ``paper`` preset's, each with 1 worker and with all cores (samples/s, per core), the expert's
+  share of the collector's wall time, and the 1 + 3 + 2 partition alone;
+* ``what_moves_it`` — the same 1-worker build of the default mix with one thing changed, as a ratio
+  of samples/s to the unchanged build of this run: 40 egos per SUMO run instead of 20 (same 320
+  vehicles), no collision checks inside junctions, instant lane changes, a 0.2 s SUMO step; and
+  the expert's decision for 20 egos batched in one call against one call per ego;
 * ``raster_us_per_image`` — static crop + base + ghost boxes + agent images, per output image;
 * ``bytes_per_sample`` — shard bytes on disk per row, overall and for 1 + 3 + 2 agents;
 * ``reader_samples_per_s`` — ``open_dataset().load()`` (Parquet -> memory), one shuffled epoch of
   ``batches(256)`` into tensors, and both together (best of 3, one process);
 * ``collector_overhead`` — the collector's wall time over a bare ``sumo`` run of the same
-  scenario, seed and number of steps.
+  scenario, seed and number of steps (the bare run has no expert: SUMO drives the egos).
 
-This is a benchmark, not a test: it asserts nothing. Targets on a 2-core machine: collector
->= 1,000 samples/s per core, reader >= 20,000 samples/s per core, <= 5 KB per sample.
+This is a benchmark, not a test: it asserts nothing. Figures on this shared machine vary by up to 2x
+from run to run; compare the ratios of one run. Targets on a 2-core machine: collector >= 1,000
+samples/s per core, reader >= 20,000 samples/s per core, <= 5 KB per sample.
 """
 
 from __future__ import annotations
@@ -40,10 +46,12 @@ from .scenario import resolve_scenario
 from .sim import Simulation
 
 
-def _bench_config(seeds: tuple[int, ...], n_ghost: tuple[int, ...], per_partition: int) -> DatasetConfig:
-    base = get_preset("default")
+def _bench_config(seeds: tuple[int, ...], n_ghost: tuple[int, ...], per_partition: int, preset: str = "default",
+                  **sim) -> DatasetConfig:
+    base = get_preset(preset)
     split = SplitConfig("train", seeds=seeds, n_normal=(3,), n_ghost=n_ghost, samples_per_partition=per_partition)
-    return dataclasses.replace(base, name="bench", splits=(split,))
+    cfg = dataclasses.replace(get_preset("default"), name="bench", ghosts=base.ghosts, splits=(split,))
+    return dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, **sim)) if sim else cfg
 
 
 def bench_sumo(cfg: DatasetConfig, steps: int) -> dict:
@@ -61,12 +69,63 @@ def bench_sumo(cfg: DatasetConfig, steps: int) -> dict:
     return out
 
 
-def bench_build(cfg: DatasetConfig, root: Path, workers: int) -> tuple[float, dict]:
+def bench_build(cfg: DatasetConfig, root: Path, workers: int) -> tuple[float, dict, dict]:
+    """(wall seconds, manifest, summed job timings) of a fresh build."""
     if root.exists():
         shutil.rmtree(root)
+    timing: dict = {}
     t = time.perf_counter()
-    manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None)
-    return time.perf_counter() - t, manifest
+    manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None, timing=timing)
+    return time.perf_counter() - t, manifest, timing
+
+
+def more_egos_scenario(folder: Path, egos_per_carriageway: int) -> Path:
+    """A copy of the highway with more of its 320 vehicles as egos (same network), written into ``folder``."""
+    from sumo_scenarios import SCENARIO_ROOT
+    from sumo_scenarios.layout import HIGHWAY, write_sources
+
+    fleet = HIGHWAY.fleet
+    total = fleet.basic + fleet.behaviour
+    layout = dataclasses.replace(HIGHWAY, fleet=dataclasses.replace(fleet, behaviour=egos_per_carriageway,
+                                                                    basic=total - egos_per_carriageway))
+    write_sources(layout, folder)
+    for name in ("highway.net.xml", "highway.sumocfg"):
+        shutil.copy(SCENARIO_ROOT / "highway" / name, folder / name)
+    return folder
+
+
+def bench_decide(egos: int = 20, vehicles: int = 25, repeats: int = 200) -> dict:
+    """The expert's decision for ``egos`` egos seeing ``vehicles`` vehicles each: one batched call
+    against one call per ego (us per SUMO step)."""
+    from .agents.expert import PidState, decide
+    from .agents.observation import make_observation
+
+    cfg = get_preset("default")
+    e, spacing = cfg.expert, cfg.sampling.route_spacing
+    rng = np.random.default_rng(0)
+    path = np.column_stack([np.zeros(e.path_points), spacing * np.arange(1, e.path_points + 1)])
+    boxes = np.column_stack([rng.normal(0, 3, egos * vehicles), rng.uniform(-10, 120, egos * vehicles),
+                             rng.normal(0, 0.05, egos * vehicles), np.full(egos * vehicles, 4.6),
+                             np.full(egos * vehicles, 1.9)]).reshape(egos, vehicles, 5)
+    vel = np.stack([np.zeros((egos, vehicles)), rng.uniform(15, 30, (egos, vehicles))], -1)
+    obs = make_observation(rng.uniform(15, 30, egos), np.tile([4.6, 1.9], (egos, 1)), np.full(egos, 33.33),
+                           np.repeat(path[None], egos, 0), boxes, vel, np.ones((egos, vehicles), bool), spacing, e)
+    state = PidState.fresh(egos, e.pid_window)
+    singles = [make_observation(obs.ego_speed[i:i + 1], obs.ego_size[i:i + 1], obs.speed_limit[i:i + 1],
+                                obs.path[i:i + 1], obs.boxes[i:i + 1], obs.velocity[i:i + 1], obs.mask[i:i + 1],
+                                spacing, e) for i in range(egos)]
+    one = PidState.fresh(1, e.pid_window)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        decide(obs, state, e, 0.1)
+    batched = (time.perf_counter() - t) / repeats
+    t = time.perf_counter()
+    for _ in range(repeats):
+        for o in singles:
+            decide(o, one, e, 0.1)
+    looped = (time.perf_counter() - t) / repeats
+    return {"egos": egos, "vehicles_each": vehicles, "batched_us_per_step": batched * 1e6,
+            "per_ego_us_per_step": looped * 1e6, "speedup_batched": looped / batched}
 
 
 def bench_raster(cfg: DatasetConfig, frames: int = 256, boxes: int = 10, agents: int = 6, ghosts: int = 2) -> float:
@@ -127,37 +186,58 @@ def run(out: Path, per_partition: int = 1000) -> dict:
     results["sumo_steps_per_s"] = bench_sumo(mix, 1000)
     tmp = Path(tempfile.mkdtemp(prefix="rlrn-bench-"))
     try:
-        print("collector, 1 worker ...", file=sys.stderr)
-        wall1, m1 = bench_build(mix, tmp / "one", 1)
-        steps = m1["jobs"][0]["steps"]
-        multi = _bench_config(tuple(range(1, cores + 1)), (0, 1, 2), per_partition * cores)
-        print(f"collector, {cores} workers ...", file=sys.stderr)
-        wall_n, m_n = bench_build(multi, tmp / "all", cores)
+        collector: dict = {}
+        for preset in ("default", "paper"):
+            one = _bench_config((1,), (0, 1, 2), per_partition, preset)
+            allc = _bench_config(tuple(range(1, cores + 1)), (0, 1, 2), per_partition * cores, preset)
+            print(f"collector, {preset} mix, 1 worker and {cores} workers ...", file=sys.stderr)
+            wall1, m1, t1 = bench_build(one, tmp / f"{preset}-one", 1)
+            wall_n, m_n, _ = bench_build(allc, tmp / f"{preset}-all", cores)
+            collector[f"{preset}_mix"] = {
+                "1_worker": m1["total_rows"] / wall1,
+                f"{cores}_workers": m_n["total_rows"] / wall_n,
+                f"{cores}_workers_per_core": m_n["total_rows"] / wall_n / cores,
+                "expert_share_of_collector_time": t1["expert_time"] / t1["wall_time"],
+                "rows_per_1_worker_run": m1["total_rows"],
+            }
+            if preset == "default":
+                ref_wall, ref_manifest = wall1, m1
         only = _bench_config((1,), (2,), per_partition)
         print("collector, 1 + 3 + 2 agents only ...", file=sys.stderr)
-        wall_g2, m_g2 = bench_build(only, tmp / "g2", 1)
-        results["collector_samples_per_s"] = {
-            "train_mix_1_worker": m1["total_rows"] / wall1,
-            f"train_mix_{cores}_workers": m_n["total_rows"] / wall_n,
-            f"train_mix_{cores}_workers_per_core": m_n["total_rows"] / wall_n / cores,
-            "agents_1_3_2_only_1_worker": m_g2["total_rows"] / wall_g2,
-            "rows_per_run": m1["total_rows"],
+        wall_g2, m_g2, _ = bench_build(only, tmp / "g2", 1)
+        collector["agents_1_3_2_only_1_worker"] = m_g2["total_rows"] / wall_g2
+        results["collector_samples_per_s"] = collector
+        ref = ref_manifest["total_rows"] / ref_wall
+        moves: dict = {"reference_samples_per_s": ref}
+        variants = {
+            "40_egos_per_run": {"scenario": str(more_egos_scenario(tmp / "egos40", 20))},
+            "no_junction_collision_check": {"check_junction_collisions": False},
+            "instant_lane_changes": {"lanechange_duration": 0.0},
+            "step_length_0.2_s": {"step_length": 0.2},
         }
-        shards = m1["shards"]
+        for name, change in variants.items():
+            print(f"collector, {name} ...", file=sys.stderr)
+            wall, m, _ = bench_build(_bench_config((1,), (0, 1, 2), per_partition, **change), tmp / name, 1)
+            moves[name] = {"samples_per_s": m["total_rows"] / wall, "ratio": m["total_rows"] / wall / ref,
+                           "collisions": m["collisions"]}
+        moves["expert_batched_over_per_ego"] = bench_decide()
+        results["what_moves_it"] = moves
+        shards = ref_manifest["shards"]
         g2 = [s for s in shards if s["n_ghost"] == 2]
         results["bytes_per_sample"] = {
             "train_mix": sum(s["bytes"] for s in shards) / sum(s["rows"] for s in shards),
             "agents_1_3_2": sum(s["bytes"] for s in g2) / sum(s["rows"] for s in g2),
         }
         print("reader ...", file=sys.stderr)
-        results["reader_samples_per_s"] = bench_reader(tmp / "all")
+        results["reader_samples_per_s"] = bench_reader(tmp / "default-all")
         print("raster ...", file=sys.stderr)
         results["raster_us_per_image"] = bench_raster(mix)
         print("bare sumo ...", file=sys.stderr)
+        steps = ref_manifest["jobs"][0]["steps"]
         bare = bench_bare_sumo(mix, steps, seed=1)
         results["collector_overhead"] = {
-            "steps": steps, "collector_wall_s": wall1, "bare_sumo_wall_s": bare,
-            "ratio": (wall1 / bare) if bare else None,
+            "steps": steps, "collector_wall_s": ref_wall, "bare_sumo_wall_s": bare,
+            "ratio": (ref_wall / bare) if bare else None,
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

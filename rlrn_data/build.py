@@ -14,10 +14,13 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
+import pyarrow.parquet as pq
+
 from .card import write_card
 from .collector import Job, plan_jobs, run_job
 from .config import DatasetConfig
 from .errors import RlrnDataError
+from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
 from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, prepare_resume, sha256_file,
                      versions, write_manifest)
@@ -107,10 +110,10 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
                     records[job.name] = rec
             else:
                 ctx = mp.get_context("spawn")
-                pq = ctx.Queue()
-                with ctx.Pool(workers, initializer=_init_worker, initargs=(pq, os.getpid())) as pool:
+                progress_q = ctx.Queue()
+                with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q, os.getpid())) as pool:
                     pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
-                    results = _drain(pending, pq, bar, len(jobs))
+                    results = _drain(pending, progress_q, bar, len(jobs))
                 for status, payload in results:
                     if status == "error":
                         raise RlrnDataError(payload)
@@ -124,17 +127,42 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
                 spent = rec.pop(k, None)
                 if timing is not None and spent is not None:
                     timing[k] = timing.get(k, 0.0) + spent
+        ordered = [records[j.name] for j in plan_jobs(cfg)]
         extra = {
             "scenario": scenario.describe() | {"net_sha256": sha256_file(scenario.net_file)},
             "versions": versions(),
+            "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
+                            for sp in cfg.splits},
         }
-        ordered = [records[j.name] for j in plan_jobs(cfg)]
         write_card(out, cfg, ordered, extra)
         manifest = write_manifest(out, cfg, ordered, extra)
         if total:
             log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, "
                 f"{workers} worker(s)) -> {out}")
+        for warning in incident_warnings(manifest):
+            log(f"rlrn-data: WARNING: {warning}")
         return manifest
+
+
+def split_figures(out: Path, records: list[dict]) -> dict:
+    """The interaction figures (rlrn_data.interaction) of one split's shards."""
+    tables = [pq.read_table(out / s["path"], columns=COLUMNS) for r in records for s in r["shards"]]
+    return interaction_figures(tables)
+
+
+def incident_warnings(manifest: dict) -> list[str]:
+    """What a user must hear about a build: collisions, teleports, commands SUMO did not realise."""
+    out = []
+    if manifest["collisions"] or manifest["teleports"]:
+        out.append(f"SUMO reported {manifest['collisions']} collision(s) ({manifest['ego_collisions']} of egos) and "
+                   f"{manifest['teleports']} teleport(s) ({manifest['ego_teleports']} of egos); the vehicles involved "
+                   f"are left out of every sample after the incident, but the traffic around them was disturbed "
+                   f"(see manifest.json, jobs)")
+    share = manifest["unrealised_share"]
+    if share > 0.01:
+        out.append(f"SUMO did not realise the expert's acceleration in {share:.2%} of the ego steps (more than 1 %): "
+                   f"those labels do not match the motion that followed")
+    return out
 
 
 class _ListQueue:
@@ -148,7 +176,7 @@ class _ListQueue:
             self.bar.update(n)
 
 
-def _drain(pending, pq, bar, n: int) -> list:
+def _drain(pending, progress_q, bar, n: int) -> list:
     """The pool's ``n`` results, feeding the progress bar from the workers' queue meanwhile."""
     results = []
     while len(results) < n:
@@ -158,7 +186,7 @@ def _drain(pending, pq, bar, n: int) -> list:
             pass
         while True:
             try:
-                k = pq.get_nowait()
+                k = progress_q.get_nowait()
             except queue.Empty:
                 break
             if bar is not None:

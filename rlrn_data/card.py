@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from .config import DatasetConfig
+from .interaction import format_figures
 from .schema import SCHEMA_VERSION, columns
-from .writer import write_text_atomic
+from .writer import unrealised_share, write_text_atomic
 
 
 def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
@@ -16,8 +17,11 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         for sh in rec["shards"]:
             key = (sh["split"], sh["n_normal"], sh["n_ghost"])
             rows[key] = rows.get(key, 0) + sh["rows"]
-    coll = sum(rec["stats"]["collisions"] for rec in records)
-    tele = sum(rec["stats"]["teleports"] for rec in records)
+    jobs = [rec["stats"] for rec in records]
+    coll, tele = sum(j["collisions"] for j in jobs), sum(j["teleports"] for j in jobs)
+    ego_coll, ego_tele = sum(j["ego_collisions"] for j in jobs), sum(j["ego_teleports"] for j in jobs)
+    unrealised = unrealised_share(jobs)
+    e = cfg.expert
     lines = [
         f"# rlrn dataset `{cfg.name}` (fingerprint `{cfg.fingerprint()}`, schema version {SCHEMA_VERSION})",
         "",
@@ -26,28 +30,61 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "Robust Navigation* (RLRN), with SUMO in place of CARLA. Made by `rlrn-data build`; the exact",
         "settings are in `manifest.json` (`config`), with versions, seeds, incidents and every shard's sha256.",
         "",
+        *_warnings(coll, tele, ego_coll, ego_tele, unrealised),
         "## How it was made",
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
-        f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}; a scene every {s.sample_interval:g} s per ego.",
-        f"- Neighbours: the N_v nearest real vehicles within R = {s.obs_range:g} m with a full history;",
+        f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "
+        f"t = {cfg.sim.expert_from:g} s (SUMO's own model before, while every vehicle is inserted); SUMO keeps",
+        f"  lane keeping and lane changes. A scene every {s.sample_interval:g} s per ego.",
+        f"- Neighbours: real vehicles within R = {s.obs_range:g} m with a full history; **the vehicle the expert",
+        "  reacted to (its hazard) first, when it is one of them, then the nearest**, so every sample holds the",
+        "  hazard when it is in range (`hazard_agent` gives its index in the shuffled agent order).",
         f"  h = {s.history_len} states every {s.history_interval:g} s (oldest first), ego frame at t: x lateral",
         "  (+right), y longitudinal (+ahead), vx, vy the ground velocity in that frame, theta relative heading",
         "  (+counter-clockwise). Egos or neighbours in a collision or teleport are not used.",
-        f"- Route: {s.route_points} waypoints every {s.route_spacing:g} m along the ego's best lanes;",
-        "  `route_command` 0 keep lane, 1 change left, 2 change right.",
-        f"- Collisions seen: {coll}; teleports: {tele} (SUMO `--collision.action warn`).",
+        f"- Route: {s.route_points} waypoints every {s.route_spacing:g} m along the ego's best lanes (the first of",
+        f"  the expert's {e.path_points}-point planned path `expert_path`); `route_command` 0 keep lane, 1 change",
+        "  left, 2 change right.",
+        f"- Collisions seen: {coll} ({ego_coll} of egos); teleports: {tele} ({ego_tele} of egos) (SUMO",
+        "  `--collision.action warn`, counted once per step while they last).",
+        f"- Ego steps whose acceleration SUMO did not realise within {e.accel_tolerance:g} m/s^2 of the command: "
+        f"{unrealised:.3%}.",
+        "",
+        "## The expert (labels)",
+        "CARLA's BehaviorAgent with its *normal* behaviour, in SI units (`rlrn_data/agents/expert.py`; every",
+        "constant is `expert.*` in `manifest.json`):",
+        f"- **Hazard**: the nearest vehicle whose box overlaps the ego's corridor (its planned path, ego width / 2 "
+        f"+ {e.corridor_margin:g} m each side) ahead, within the hazard zone max({e.min_proximity:g} m, "
+        f"{e.proximity_time:g} s x speed limit) or, if longer, the stopping distance.",
+        f"- **Emergency stop** (brake {e.max_brake:g}) when the bumper gap < {e.braking_distance:g} m + "
+        f"{e.braking_time:g} s x v + max(v - v_hazard, 0)^2 / (2 x {e.emergency_decel:g} m/s^2).",
+        f"- **Car following** inside the zone: TTC = gap / max({e.min_closing_speed:g} m/s, v - v_hazard); TTC < "
+        f"{e.safety_time:g} s: target v_hazard - {e.speed_decrease:g} m/s; TTC < {2 * e.safety_time:g} s: target "
+        f"max({e.min_speed:g} m/s, v_hazard); else cruise.",
+        f"- **Cruise**: min({e.max_speed:g} m/s, speed limit - {e.speed_lim_dist:g} m/s, curve speed "
+        f"sqrt({e.max_lateral_accel:g} m/s^2 / curvature), reachable at {e.curve_decel:g} m/s^2).",
+        f"- **PID** to the pedals: u = {e.kp:g} e + {e.kd:g} de/dt + {e.ki:g} sum(e) dt over the last "
+        f"{e.pid_window} speed errors; throttle min(u, {e.max_throttle:g}), brake min(-u, {e.max_brake:g}), never",
+        "  both. Its state before t is in `pid_errors` / `pid_count`, so the expert can be re-run on a row.",
         "",
         "## Labels",
-        f"- The action at t is the ego's motion over the next SUMO step (t to t + {cfg.sim.step_length} s): its",
-        "  yaw rate and the acceleration SUMO applied; `ego_speed` is the over-ground speed at t.",
-        f"- steer = -atan(yaw_rate * L / v) / delta_max (kinematic bicycle, L = {lab.wheelbase} m, delta_max = "
+        "- `throttle`, `brake`: the expert's command at t. SUMO realises it (speed mode 0, `setSpeed`) through",
+        f"  the longitudinal model F = m a + 0.5 rho cdA v^2 + c_rr m g (m = {lab.mass:g} kg, cdA = {lab.drag_area} "
+        f"m^2, c_rr = {lab.rolling_resistance}); throttle 1 = {lab.max_drive_accel} m/s^2, brake 1 = "
+        f"{lab.max_brake_decel} m/s^2 of force per mass.",
+        f"- `steer` = -atan(yaw_rate * L / v) / delta_max of the yaw rate realised over the next SUMO step "
+        f"(t to t + {cfg.sim.step_length} s; kinematic bicycle, L = {lab.wheelbase} m, delta_max = "
         f"{lab.max_steer_angle:g} deg), in [-1, 1], **positive turns right** (CARLA's sign); 0 below "
         f"{lab.min_steer_speed:g} m/s.",
-        f"- F = m a + 0.5 rho cdA v^2 + c_rr m g (m = {lab.mass:g} kg, cdA = {lab.drag_area} m^2, c_rr = "
-        f"{lab.rolling_resistance}); throttle = F / (m * {lab.max_drive_accel}) if F >= 0, brake = -F / "
-        f"(m * {lab.max_brake_decel}) otherwise, both clipped to [0, 1].",
-        "- `ego_speed`, `ego_accel` and `ego_yaw_rate` are kept so the labels can be re-derived.",
+        "- `ego_speed`, `ego_accel` (realised over the next step) and `ego_yaw_rate` are kept.",
+        "- **Counterfactual**: `action_if_ghosts_real` is the expert re-evaluated at t with the sample's ghosts",
+        "  treated as real vehicles (same state, same path; steer unchanged); it equals the label when",
+        "  `n_ghost` = 0. A ghost sample is *ghost-relevant* when the two differ by more than 0.2 (summed over",
+        "  steer, throttle, brake), the smallest mAcc threshold of the paper.",
+        "",
+        "## Does it carry the phenomenon?",
+        *_figures(extra.get("interaction", {})),
         "",
         "## Ghosts",
         f"- Up to {g.max_ghosts} per scene; speed ~ N(local mean, {g.speed_sigma} m/s), heading ~ N(local circular "
@@ -110,6 +147,27 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _warnings(coll: int, tele: int, ego_coll: int, ego_tele: int, unrealised: float) -> list[str]:
+    out = []
+    if coll or tele:
+        out += [f"> **Warning:** SUMO reported {coll} collision(s) ({ego_coll} of egos) and {tele} teleport(s) "
+                f"({ego_tele} of egos) while making this dataset; see `manifest.json`, `jobs`.", ""]
+    if unrealised > 0.01:
+        out += [f"> **Warning:** SUMO did not realise the expert's acceleration in {unrealised:.2%} of the ego steps.",
+                ""]
+    return out
+
+
+def _figures(figures: dict) -> list[str]:
+    if not figures:
+        return ["(not computed)"]
+    out = []
+    for split, fig in figures.items():
+        out += [f"{split} split{' (targets: see rlrn_data/interaction.py)' if split == 'train' else ''}:", "```",
+                *format_figures(fig, indent="", targets=split == "train"), "```"]
+    return out
 
 
 def write_card(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> None:

@@ -54,6 +54,7 @@ from .schema import columns
 from .sim import CAR_CLASSES, Simulation
 
 Partition = tuple[int, int]  # (n_normal, n_ghost)
+SEEN_BEHIND = 10.0  # [m] the expert sees vehicles this far behind it (alongside, cutting in), and all ahead
 
 
 @dataclass(frozen=True)
@@ -146,13 +147,20 @@ class EgoDriver:
                                 f"keep them driving (e.g. a loop with repeat=...)")
         self.known.add(vid)
 
+    def egos(self) -> list[int]:
+        """Rows of the frame that are egos, in the frame's order; a new ego is checked once (its vClass
+        and route)."""
+        sim = self.sim
+        ids, index = sim.frame.ids, sim.index
+        for vid in sim.new_vehicles:
+            if sim.vtype(vid) in self.ego_types and vid not in self.known:
+                self._check_new(vid)
+        return sorted(index[v] for v in self.known if v in index)
+
     def drive(self) -> "Drive | None":
         sim, cfg = self.sim, self.cfg
         frame = sim.frame
-        egos = [i for i, vid in enumerate(frame.ids) if sim.vtype(vid) in self.ego_types]
-        for i in egos:
-            if frame.ids[i] not in self.known:
-                self._check_new(frame.ids[i])
+        egos = self.egos()
         sim.take_control([frame.ids[i] for i in egos])
         for gone in [v for v in self.states if v not in sim.index]:
             del self.states[gone]
@@ -170,7 +178,7 @@ class EgoDriver:
         path_ego = world_to_ego(np.stack([p.points for p in paths]), poses[:, None, :])  # (E, P + 1, 2)
         limit = np.array([p.speed_limit for p in paths])
         reach = cfg.expert.lookahead(frame.speed[idx], limit) + 15.0  # a vehicle's centre may lie beyond its gap
-        cand = nearby(frame, idx, reach)
+        cand = nearby(frame, idx, reach, behind=SEEN_BEHIND)
         obs = observation_from_frame(frame, idx, path_ego[:, 1:], limit, cand, spacing, cfg.expert)
         w = cfg.expert.pid_window
         before = PidState(np.stack([self.states.get(frame.ids[i], (np.zeros(w, np.float32), 0))[0] for i in idx]),
@@ -241,6 +249,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                 if progress is not None and n_new:
                     progress(n_new)
             if sim.time < cfg.sim.expert_from:
+                driver.egos()  # a scenario whose egos the expert cannot drive fails at once
                 continue
             t0 = time.perf_counter()
             drive = driver.drive()

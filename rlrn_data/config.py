@@ -53,7 +53,8 @@ class SimConfig:
     warmup: float = 60.0  # [s] simulated before the first sample (and until every vehicle is inserted)
     max_sim_time: float = 7200.0  # [s] a job gives up (and says so) if its quota is not met by then
     ego_vtypes: tuple[str, ...] = ("behaviour",)  # vType ids whose vehicles serve as egos
-    lanechange_duration: float = 3.0  # [s] SUMO --lanechange.duration: continuous lane changes
+    lanechange_duration: float = 3.0  # [s] SUMO --lanechange.duration: continuous lane changes (0: instant)
+    check_junction_collisions: bool = True  # SUMO --collision.check-junctions: also inside junctions
     expert_from: float = 30.0  # [s] SUMO's own model drives the egos until then (the insertion transient,
     #                            when every vehicle starts at once); the expert drives them afterwards
 
@@ -62,7 +63,7 @@ class SimConfig:
         _check(self.warmup >= 0, "sim.warmup", self.warmup, ">= 0 s")
         _check(self.max_sim_time > self.warmup, "sim.max_sim_time", self.max_sim_time, "> sim.warmup")
         _check(len(self.ego_vtypes) > 0, "sim.ego_vtypes", self.ego_vtypes, "at least one vType id")
-        _check(self.lanechange_duration > 0, "sim.lanechange_duration", self.lanechange_duration, "> 0 s")
+        _check(self.lanechange_duration >= 0, "sim.lanechange_duration", self.lanechange_duration, ">= 0 s")
         _check(0 <= self.expert_from <= self.warmup, "sim.expert_from", self.expert_from, "0..sim.warmup s")
 
 
@@ -479,12 +480,13 @@ PRESETS: dict[str, DatasetConfig] = {
         ),
         shard_rows=16,
     ),
-    # the demo: thousands of samples, a mix of placements that includes `ahead`
+    # the demo: the paper's 8,000 clean training samples (with 2,000 a clean-trained model barely learns to
+    # use its neighbours, so ghosts cannot fool it), a smaller eval split, a placement mix with `ahead` ghosts
     "default": DatasetConfig(
         name="default",
         ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
         splits=(
-            SplitConfig("train", seeds=(1, 2), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=2000),
+            SplitConfig("train", seeds=(1, 2, 3, 4), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=8000),
             SplitConfig("eval", seeds=(1001,), n_normal=(1, 2, 3, 4, 5, 6), n_ghost=(0, 1, 2),
                         samples_per_partition=200),
         ),

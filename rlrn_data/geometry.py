@@ -316,29 +316,31 @@ def project_on_paths(points: np.ndarray, paths: np.ndarray) -> tuple[np.ndarray,
     -> s (E, K) [m] arc length of the foot point (clamped to the path), d (E, K) [m] signed distance,
     positive to the right of the direction of travel (the ego frame's +x convention), tangent
     (E, K, 2) unit direction of the path at the foot point. Zero-length segments are skipped.
+
+    Point-to-segment distances go through dot products (batched matrix products), so no (E, K, S, 2)
+    array is ever made: ``|p - a|^2 = |p|^2 - 2 p.a + |a|^2`` and ``(p - a).u = p.u - a.u``.
     """
     p = np.asarray(points, dtype=np.float64)
     a = np.asarray(paths, dtype=np.float64)
-    seg = a[:, 1:] - a[:, :-1]  # (E, S, 2)
+    start = a[:, :-1]  # (E, S, 2)
+    seg = a[:, 1:] - start
     length = np.hypot(seg[..., 0], seg[..., 1])  # (E, S)
     ok = length > 1e-9
-    safe = np.where(ok, length, 1.0)
-    u = seg / safe[..., None]
+    u = seg / np.where(ok, length, 1.0)[..., None]
     cum = np.concatenate([np.zeros((len(a), 1)), np.cumsum(length, axis=1)], axis=1)  # (E, P)
-    rel = p[:, :, None, :] - a[:, None, :-1, :]  # (E, K, S, 2)
-    t = np.clip((rel * u[:, None]).sum(-1), 0.0, length[:, None])  # along each segment
-    foot = a[:, None, :-1, :] + t[..., None] * u[:, None]
-    dist2 = ((p[:, :, None, :] - foot) ** 2).sum(-1)
-    dist2 = np.where(ok[:, None], dist2, np.inf)
+    proj = p @ u.transpose(0, 2, 1) - (start * u).sum(-1)[:, None, :]  # (E, K, S) along each segment
+    rel2 = (p * p).sum(-1)[..., None] - 2.0 * (p @ start.transpose(0, 2, 1)) + (start * start).sum(-1)[:, None, :]
+    t = np.clip(proj, 0.0, length[:, None, :])
+    dist2 = np.where(ok[:, None, :], rel2 - 2.0 * t * proj + t * t, np.inf)
     j = np.argmin(dist2, axis=2)  # (E, K) nearest segment
     t_j = np.take_along_axis(t, j[..., None], axis=2)[..., 0]
-    rx = np.take_along_axis(rel[..., 0], j[..., None], axis=2)[..., 0]
-    ry = np.take_along_axis(rel[..., 1], j[..., None], axis=2)[..., 0]
     s = np.take_along_axis(cum[:, :-1], j, axis=1) + t_j
     ux = np.take_along_axis(u[..., 0], j, axis=1)
     uy = np.take_along_axis(u[..., 1], j, axis=1)
-    # right of the tangent (ux, uy) is (uy, -ux); the offset from the foot point is rel - t u
-    d = (rx - t_j * ux) * uy - (ry - t_j * uy) * ux
+    ax = np.take_along_axis(start[..., 0], j, axis=1)
+    ay = np.take_along_axis(start[..., 1], j, axis=1)
+    # right of the tangent (ux, uy) is (uy, -ux), perpendicular to it: the offset is (p - a) . right
+    d = (p[..., 0] - ax) * uy - (p[..., 1] - ay) * ux
     return s, d, np.stack([ux, uy], axis=-1)
 
 

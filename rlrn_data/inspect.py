@@ -6,10 +6,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .errors import DatasetError
+from .interaction import COLUMNS, format_figures, interaction_figures
 from .reader import _flat, open_dataset
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
@@ -26,13 +28,15 @@ def dataset_info(root: str | Path) -> dict:
     stats: dict[str, dict[str, dict[str, float]]] = {}
     ghosts: dict[str, dict[str, int]] = {}
     commands: dict[str, dict[str, int]] = {}
+    interaction: dict[str, dict] = {}
     for split in counts:
         cols = {c: [] for c in LABELS}
         kinds: dict[str, dict[str, int]] = {"kind": {}, "placement": {}}
         cmd: dict[str, int] = {}
+        tables = []
         for s in ds.select(split):
-            t = pq.read_table(ds.root / s["path"], columns=[*LABELS, "agent_ghost_kind",
-                                                            "agent_ghost_placement", "route_command"])
+            t = _read_shard(ds, s, sorted({*LABELS, *COLUMNS, "route_command"}))
+            tables.append(t)
             for c in LABELS:
                 cols[c].append(t.column(c).to_numpy())
             for c, key in (("agent_ghost_kind", "kind"), ("agent_ghost_placement", "placement")):
@@ -50,15 +54,28 @@ def dataset_info(root: str | Path) -> dict:
                                "max": float(v.max()), "nonzero": float((v != 0).mean())}
         ghosts[split] = {k: dict(sorted(v.items())) for k, v in kinds.items()}
         commands[split] = dict(sorted(cmd.items()))
+        interaction[split] = interaction_figures(tables)
     m = ds.manifest
     return {"root": str(ds.root), "fingerprint": ds.fingerprint, "name": ds.config.name,
             "rows": counts, "labels": stats, "ghosts": ghosts,
-            "route_commands": commands, "collisions": m.get("collisions"), "teleports": m.get("teleports")}
+            "route_commands": commands, "interaction": interaction, "collisions": m.get("collisions"),
+            "teleports": m.get("teleports"), "ego_collisions": m.get("ego_collisions"),
+            "ego_teleports": m.get("ego_teleports"), "unrealised_share": m.get("unrealised_share")}
+
+
+def _read_shard(ds, shard: dict, columns: list[str]):
+    path = ds.root / shard["path"]
+    try:
+        return pq.read_table(path, columns=columns)
+    except (OSError, pa.ArrowInvalid) as e:
+        raise DatasetError(f"{path}: cannot read shard ({str(e).splitlines()[0]}); "
+                           f"run `rlrn-data validate {ds.root}`") from None
 
 
 def format_info(info: dict) -> str:
     lines = [f"dataset {info['name']} at {info['root']} (fingerprint {info['fingerprint']})",
-             f"collisions {info['collisions']}, teleports {info['teleports']}"]
+             f"collisions {info['collisions']} ({info['ego_collisions']} of egos), teleports {info['teleports']} "
+             f"({info['ego_teleports']} of egos), commands not realised by SUMO {info['unrealised_share']:.3%}"]
     for split, parts in info["rows"].items():
         lines.append(f"{split}: {sum(parts.values())} rows")
         for key, n in sorted(parts.items()):
@@ -70,6 +87,7 @@ def format_info(info: dict) -> str:
         g = info["ghosts"][split]
         lines.append(f"  ghost kinds: {g['kind']}; placements: {g['placement']}")
         lines.append(f"  route commands: {info['route_commands'][split]}")
+        lines += format_figures(info["interaction"][split], targets=split == "train")
     return "\n".join(lines)
 
 

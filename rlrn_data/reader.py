@@ -13,6 +13,9 @@ Batch keys and shapes (B rows, N agents, h history states, P route points)::
     route           float32 (B, P, 2)
     route_command   int64   (B,)
     action          float32 (B, 3)         steer, throttle, brake
+    action_if_ghosts_real float32 (B, 3)   the expert with the sample's ghosts taken for real
+    hazard_agent    int64   (B,)           agent index of the expert's hazard, -1 if none in the sample
+    expert_mode     int64   (B,)           0 cruise, 1 follow, 2 match, 3 slow, 4 emergency
     n_normal, n_ghost int64 (B,)
     sample_id, scene_id  list[str]
 """
@@ -34,7 +37,8 @@ from .schema import SCHEMA_VERSION, SchemaInfo, check_schema, schema_info
 from .writer import MANIFEST
 
 READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
-                "route", "route_command", "steer", "throttle", "brake", "bev"]
+                "route", "route_command", "steer", "throttle", "brake", "action_if_ghosts_real", "hazard_agent",
+                "expert_mode", "bev"]
 
 
 def scene_bucket(scene_ids: Sequence[str]) -> np.ndarray:
@@ -219,6 +223,9 @@ def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> Sam
         "route": np.empty((total, p, 2), np.float32),
         "route_command": np.empty(total, np.int64),
         "action": np.empty((total, 3), np.float32),
+        "action_if_ghosts_real": np.empty((total, 3), np.float32),
+        "hazard_agent": np.empty(total, np.int64),
+        "expert_mode": np.empty(total, np.int64),
         "n_normal": np.empty(total, np.int64),
         "n_ghost": np.empty(total, np.int64),
         "sample_id": np.empty(total, object),
@@ -240,6 +247,9 @@ def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> Sam
         light["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
         light["route_command"][sl] = col["route_command"].to_numpy()
         light["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
+        light["action_if_ghosts_real"][sl] = _flat(col["action_if_ghosts_real"]).to_numpy().reshape(n, 3)
+        light["hazard_agent"][sl] = col["hazard_agent"].to_numpy()
+        light["expert_mode"][sl] = col["expert_mode"].to_numpy()
         light["n_normal"][sl] = col["n_normal"].to_numpy()
         light["n_ghost"][sl] = col["n_ghost"].to_numpy()
         light["sample_id"][sl] = col["sample_id"].to_pylist()

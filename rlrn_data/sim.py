@@ -179,6 +179,7 @@ class Simulation:
         self._controlled: set[str] = set()
         self._commanded: dict[str, float] = {}  # vid -> along-lane acceleration asked for this step
         self.index: dict[str, int] = {}  # vehicle id -> row of the frame
+        self.new_vehicles: list[str] = []
         self.frame: Frame | None = None
         self._started = False
 
@@ -187,7 +188,8 @@ class Simulation:
         s = self.cfg.sim
         return ["sumo", "-c", str(self.scenario.sumocfg), "--seed", str(self.seed),
                 "--step-length", repr(s.step_length), "--collision.action", "warn",
-                "--collision.check-junctions", "true", "--lanechange.duration", repr(s.lanechange_duration),
+                "--collision.check-junctions", str(s.check_junction_collisions).lower(),
+                "--lanechange.duration", repr(s.lanechange_duration),
                 "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
                 "--verbose", "false"]
 
@@ -242,6 +244,7 @@ class Simulation:
         v = self.ls.vehicle
         ids = list(v.getIDList())
         slots, new = self.history.slots(ids)
+        self.new_vehicles = [ids[i] for i in new]  # inserted since the last step
         for i in new:
             vid = ids[i]
             s = slots[i]
@@ -383,8 +386,9 @@ class Simulation:
         waypoints every ``spacing`` metres (world frame), its route command and the speed limit ahead.
 
         None when SUMO gives no best lanes (a junction-internal lane the current plan does not cover).
-        The plan (the lanes ahead as one polyline) is rebuilt when the vehicle's best lanes change or
-        the polyline runs short; otherwise the step only looks up where the vehicle is on it.
+        The plan (the lanes ahead as one polyline) is made when the vehicle enters a lane whose best
+        lanes differ from the plan's, or when the polyline runs short; otherwise the step only looks up
+        where the vehicle is on it.
         """
         v = self.ls.vehicle
         lane_id = v.getLaneID(vid)
@@ -398,7 +402,7 @@ class Simulation:
         if lane_id.startswith(":"):
             if plan is None or lane_id not in plan.start:
                 return None
-        else:
+        elif plan is None or plan.key[0] != lane_id:  # SUMO's best lanes are per lane: ask on a new lane only
             key = self._plan_key(vid, lane_id)
             if key is None:
                 return None

@@ -4,6 +4,9 @@ Checks, stopping at the first problem with a message naming the shard (and row/c
 manifest and schema version; every listed shard present, of the recorded size and sha256, readable,
 of the expected schema and row count; no extra shards; partition counts as configured; the values:
 no NaN/inf, labels in range and never throttle and brake at once, list lengths equal ``n_agents``,
+the expert's columns (modes and indices in range; ``action_if_ghosts_real`` equal to the label without
+ghosts, with the label's steer; a ``hazard_gap`` exactly when the expert reacted to a real vehicle,
+and that vehicle neither the ego nor a ghost; ``route`` the first waypoints of ``expert_path``),
 ``is_ghost`` counts equal ``n_ghost``, agent 0 the ego at the origin, BEV byte sizes, partition
 columns equal to the folder names; and the pairing of the N_g variants of a scene (same normal
 agents).
@@ -21,10 +24,11 @@ import pyarrow.parquet as pq
 
 from .errors import DatasetError
 from .reader import _binary_block, _flat, open_dataset
-from .schema import check_schema
+from .schema import EXPERT_MODES, check_schema, schema_info
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
-                 "ego_accel", "ego_yaw_rate", "sim_time")
+                 "ego_accel", "ego_yaw_rate", "sim_time", "speed_limit", "expert_path", "pid_errors",
+                 "action_if_ghosts_real")  # hazard_gap is NaN when there is no hazard
 
 
 def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
@@ -54,8 +58,7 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
         except (OSError, pa.ArrowInvalid) as e:
             raise DatasetError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0]})") from None
         info = check_schema(table.schema, str(path))
-        if (info.history_len, info.route_points, info.bev_height) != (
-                cfg.sampling.history_len, cfg.sampling.route_points, cfg.raster.size):
+        if info != schema_info(cfg):
             raise DatasetError(f"{path}: sizes {info} differ from the manifest's config")
         if table.num_rows != s["rows"]:
             raise DatasetError(f"{path}: {table.num_rows} rows, the manifest says {s['rows']}")
@@ -75,6 +78,55 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
 def _fail(path: Path, table: pa.Table, row: int, msg: str) -> None:
     sid = table.column("sample_id")[row].as_py() if table.num_rows > row else "?"
     raise DatasetError(f"{path}: row {row} ({sid}): {msg}")
+
+
+def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None:
+    """The expert's columns: modes and indices in range, the counterfactual equal to the label without
+    ghosts, a hazard gap exactly when the expert reacted to a vehicle, the route inside the path."""
+    n = t.num_rows
+    label = np.stack([t.column(c).to_numpy() for c in ("steer", "throttle", "brake")], 1)
+    fooled = _flat(t.column("action_if_ghosts_real").combine_chunks()).to_numpy().reshape(n, 3)
+    for name, hi in (("expert_mode", len(EXPERT_MODES) - 1), ("mode_if_ghosts_real", len(EXPERT_MODES) - 1),
+                     ("pid_count", info.pid_window), ("hazard_agent", n_agents - 1)):
+        v = t.column(name).to_numpy()
+        lo = -1 if name == "hazard_agent" else 0
+        bad = np.flatnonzero((v < lo) | (v > hi))
+        if len(bad):
+            _fail(path, t, int(bad[0]), f"column {name} = {v[bad[0]]} is out of range [{lo}, {hi}]")
+    if s["n_ghost"] == 0:
+        bad = np.flatnonzero((fooled != label).any(1) | t.column("ghost_hazard").to_numpy(zero_copy_only=False)
+                             | (t.column("mode_if_ghosts_real").to_numpy() != t.column("expert_mode").to_numpy()))
+        if len(bad):
+            _fail(path, t, int(bad[0]), "action_if_ghosts_real differs from the label, or a ghost hazard, in a "
+                                        "sample without ghosts")
+    bad = np.flatnonzero(fooled[:, 0] != label[:, 0])
+    if len(bad):
+        _fail(path, t, int(bad[0]), "action_if_ghosts_real has another steer than the label (the expert does "
+                                    "not steer)")
+    for name, (lo, hi) in (("action_if_ghosts_real", (0.0, 1.0)),):
+        v = fooled[:, 1:]
+        bad = np.flatnonzero(((v < lo) | (v > hi)).any(1) | ((v[:, 0] > 0) & (v[:, 1] > 0)))
+        if len(bad):
+            _fail(path, t, int(bad[0]), f"column {name}: throttle, brake out of [0, 1] or both positive")
+    gap = t.column("hazard_gap").to_numpy()
+    mode = t.column("expert_mode").to_numpy()
+    bad = np.flatnonzero(np.isfinite(gap) != (mode != EXPERT_MODES.index("cruise")))
+    if len(bad):
+        _fail(path, t, int(bad[0]), f"hazard_gap = {gap[bad[0]]} does not fit expert_mode = {mode[bad[0]]} (a gap "
+                                    f"exactly when the expert reacted to a vehicle)")
+    bad = np.flatnonzero(np.isfinite(gap) & (gap < 0))
+    if len(bad):
+        _fail(path, t, int(bad[0]), f"hazard_gap = {gap[bad[0]]} is negative")
+    route = _flat(t.column("route").combine_chunks()).to_numpy().reshape(n, info.route_points, 2)
+    path_ = _flat(t.column("expert_path").combine_chunks()).to_numpy().reshape(n, info.path_points, 2)
+    bad = np.flatnonzero((route != path_[:, : info.route_points]).any((1, 2)))
+    if len(bad):
+        _fail(path, t, int(bad[0]), "route is not the first waypoints of expert_path")
+    ghost_at = _flat(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, n_agents)
+    h = t.column("hazard_agent").to_numpy().astype(np.int64)
+    bad = np.flatnonzero((h >= 0) & ghost_at[np.arange(n), np.maximum(h, 0)] | (h == 0))
+    if len(bad):
+        _fail(path, t, int(bad[0]), f"hazard_agent = {h[bad[0]]} points at the ego or at a ghost")
 
 
 def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
@@ -108,6 +160,7 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     both = np.flatnonzero((t.column("throttle").to_numpy() > 0) & (t.column("brake").to_numpy() > 0))
     if len(both):
         _fail(path, t, int(both[0]), "throttle and brake are both positive")
+    _check_expert(path, t, s, N, info)
     speed = t.column("ego_speed").to_numpy()
     if (speed < 0).any():
         _fail(path, t, int(np.flatnonzero(speed < 0)[0]), "column ego_speed is negative")

@@ -300,6 +300,9 @@ def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: di
         "seeds": {s.name: list(s.seeds) for s in cfg.splits},
         "collisions": sum(j["collisions"] for j in jobs),
         "teleports": sum(j["teleports"] for j in jobs),
+        "ego_collisions": sum(j["ego_collisions"] for j in jobs),
+        "ego_teleports": sum(j["ego_teleports"] for j in jobs),
+        "unrealised_share": unrealised_share(jobs),
         "rows": counts,
         "total_rows": sum(s["rows"] for s in shards),
         "jobs": jobs,
@@ -307,6 +310,12 @@ def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: di
     }
     write_json_atomic(out / MANIFEST, manifest)
     return manifest
+
+
+def unrealised_share(jobs: list[dict]) -> float:
+    """Share of the ego steps whose realised acceleration missed the expert's command."""
+    steps = sum(j["control_steps"] for j in jobs)
+    return sum(j["unrealised_steps"] for j in jobs) / steps if steps else 0.0
 
 
 def versions() -> dict[str, str]:

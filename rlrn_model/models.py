@@ -10,6 +10,8 @@ cil-net     conditional imitation from z_0, one branch per route command  N_v = 
 rlrn-wo-c   no confidence module: p_i = [z_i, v_i]                        as rlrn-t
 rlrn-wo-r   no residual v_i: p_i = k_i                                    as rlrn-t
 rlrn-f      confidence path (BEV CNN, z-MLP, GAT) frozen after stage 3    as rlrn-t
+ego-history null model: the ego's v_0 and the route r_n only (no BEV,       as baseline
+            no neighbours)
 ========== ============================================================= =============================
 
 Every model takes a batch of the reader (a dict) and returns a dict with ``action`` (B, 3) and,
@@ -27,7 +29,7 @@ from typing import Callable, Mapping
 import torch
 from torch import nn
 
-from .behaviour import BehaviourFeatures, mlp
+from .behaviour import BehaviourFeatures, TrajectoryAutoEncoder, mlp
 from .confidence import ConfidenceGraph, current_positions
 from .config import ModelConfig
 from .errors import ConfigError
@@ -158,6 +160,39 @@ class CILNet(nn.Module):
         return list(self.pretrained_parts().values())
 
 
+class EgoHistory(nn.Module):
+    """The null model: RLRN's policy input without the map and the neighbours, r = [v_0, r_n].
+
+    v_0 comes from the same pre-trained, frozen LSTM auto-encoder as in RLRN (stage 1, shared through
+    the cache), r_n from the route MLP, and the action head is RLRN's. Whatever ``baseline`` scores
+    above it is what the BEV and the other vehicles add; if that is nothing, the data does not make
+    the neighbours matter.
+    """
+
+    has_confidence = False
+
+    def __init__(self, cfg: ModelConfig) -> None:
+        super().__init__()
+        self.trajectory = TrajectoryAutoEncoder(cfg)
+        self.route_encoder = RouteEncoder(cfg)
+        self.policy = ActionHead(cfg.trajectory_dim + cfg.route_dim, cfg.policy_hidden)
+
+    def forward(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """Shapes: agent_hist (B, N, h, 5), agent_mask (B, N), route (B, P, 2) -> action (B, 3).
+        Only agent 0 (the ego) and the route are read."""
+        v0 = self.trajectory(batch["agent_hist"][:, :1], batch["agent_mask"][:, :1])[:, 0]
+        return {"action": self.policy(torch.cat([v0, self.route_encoder(batch["route"])], dim=1))}
+
+    def pretrained_parts(self) -> dict[str, nn.Module]:
+        return {"trajectory_ae": self.trajectory}
+
+    def confidence_parts(self) -> list[nn.Module]:
+        return []
+
+    def frozen_in_imitation(self) -> list[nn.Module]:
+        return list(self.pretrained_parts().values())
+
+
 @dataclass(frozen=True)
 class ModelSpec:
     """A registered model: how to build it and which train partitions it learns from."""
@@ -183,6 +218,8 @@ MODELS: dict[str, ModelSpec] = {s.name: s for s in (
               lambda c: RLRN(c, residual=False)),
     ModelSpec("rlrn-f", "RLRN with the confidence path frozen after pre-training", (3,), _ALL_GHOSTS,
               lambda c: RLRN(c, freeze_confidence=True)),
+    ModelSpec("ego-history", "null model: the ego's history and the route only, clean data", (3,), (0,),
+              lambda c: EgoHistory(c)),
 )}
 
 

@@ -95,15 +95,21 @@ class Frame:
     size: np.ndarray
 
 
-def nearby(frame: Frame, egos: np.ndarray, radius: np.ndarray) -> list[np.ndarray]:
-    """Indices of the other vehicles within ``radius`` of each ego, nearest first.
+def nearby(frame: Frame, egos: np.ndarray, ahead: np.ndarray, behind: float) -> list[np.ndarray]:
+    """Indices of the other vehicles each ego sees: within ``ahead[e]`` metres of it, and no further
+    than ``behind`` metres back along its heading (a vehicle behind can never be a hazard; the few
+    metres let a car cutting in alongside count). Nearest first.
 
-    Shapes: egos (E,) indices into the frame, radius (E,) [m] -> E arrays of indices."""
-    d = np.hypot(frame.pos[None, :, 0] - frame.pos[egos, None, 0], frame.pos[None, :, 1] - frame.pos[egos, None, 1])
+    Shapes: egos (E,) indices into the frame, ahead (E,) [m] -> E arrays of indices."""
+    dx = frame.pos[None, :, 0] - frame.pos[egos, None, 0]  # (E, V)
+    dy = frame.pos[None, :, 1] - frame.pos[egos, None, 1]
+    d = np.hypot(dx, dy)
+    along = dx * np.cos(frame.yaw[egos])[:, None] + dy * np.sin(frame.yaw[egos])[:, None]
     d[np.arange(len(egos)), egos] = np.inf
+    keep = (d <= np.asarray(ahead)[:, None]) & (along >= -behind)
     out = []
     for e in range(len(egos)):
-        idx = np.flatnonzero(d[e] <= radius[e])
+        idx = np.flatnonzero(keep[e])
         out.append(idx[np.argsort(d[e, idx], kind="stable")])
     return out
 

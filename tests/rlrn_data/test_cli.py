@@ -47,20 +47,50 @@ def test_out_is_a_file(tmp_path, capsys):
     assert code == 2 and f"OUT {f} is a file" in err
 
 
-def test_scenario_without_egos(tmp_path, capsys):
+def _tiny_variant(tmp_path, name, edit):
+    """A copy of the tiny scenario whose route file went through ``edit`` (text -> text)."""
     import sumo_scenarios
 
     src = sumo_scenarios.sumocfg("tiny").parent
-    dst = tmp_path / "noegos"
+    dst = tmp_path / name
     dst.mkdir()
     for p in src.iterdir():
         text = p.read_text()
-        if p.name.endswith(".rou.xml"):
-            text = text.replace('type="behaviour"', 'type="basic"')
-        (dst / p.name).write_text(text)
+        (dst / p.name).write_text(edit(text) if p.name.endswith(".rou.xml") else text)
+    return dst
+
+
+def test_scenario_without_egos(tmp_path, capsys):
+    dst = _tiny_variant(tmp_path, "noegos", lambda t: t.replace('type="behaviour"', 'type="basic"'))
     code, err = _run(["build", "--preset", "tiny", "--scenario", str(dst), "--out", str(tmp_path / "o"),
                       "--no-progress"], capsys)
     assert code == 2 and "no vehicle of vType ['behaviour'] (the egos)" in err
+    assert not list((tmp_path / "o").glob("split=*/**/*.parquet"))
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t.replace('<vType id="behaviour" vClass="passenger"', '<vType id="behaviour" vClass="truck"'),
+     "the egos of vType 'behaviour' have vClass 'truck', which the expert cannot drive"),
+    (lambda t: t.replace('<route id="B_main"', '<route id="B_one" edges="B1"/>\n    <route id="B_main"').replace(
+        '<vehicle id="ego.5" type="behaviour" route="B_main" depart="0.00" departEdge="1"',
+        '<vehicle id="ego.5" type="behaviour" route="B_one" depart="0.00" departEdge="0"'),
+     "ego 'ego.5' of vType 'behaviour' has a route of 1 edge(s) (B1)"),
+])
+def test_egos_the_expert_cannot_drive(tmp_path, capsys, edit, match):
+    dst = _tiny_variant(tmp_path, "bad", edit)
+    code, err = _run(["build", "--preset", "tiny", "--scenario", str(dst), "--out", str(tmp_path / "o"),
+                      "--no-progress"], capsys)
+    assert code == 2 and match in err and "\n" not in err
+
+
+def test_egos_that_never_meet_a_hazard(tmp_path, capsys):
+    """A hazard zone of a millimetre: no ego ever reacts to anything, and the build says so."""
+    code, err = _run(["build", "--preset", "tiny", "--out", str(tmp_path / "o"), "--no-progress",
+                      "--set", "expert.min_proximity=0.001", "--set", "expert.proximity_time=0",
+                      "--set", "expert.braking_distance=0", "--set", "expert.braking_time=0",
+                      "--set", "expert.emergency_decel=1e9"], capsys)
+    assert code == 2 and "the egos never met a hazard" in err
+    assert "scenes whose expert has a real hazard vehicle: 0 of" in err
     assert not list((tmp_path / "o").glob("split=*/**/*.parquet"))
 
 

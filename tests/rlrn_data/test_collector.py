@@ -150,3 +150,92 @@ def test_bev_images_differ_only_by_the_red_trajectory(rows):
         same = np.all(bev[i] == bev[0], axis=-1)
         assert (same | red[i] | red[0]).all()
     assert red.reshape(n, -1).any(1).all()
+
+
+# -- the expert's columns -------------------------------------------------------------------------
+
+
+def _replay(rows, cfg, with_ghosts: bool):
+    """The expert re-run on the recorded observations of ``rows`` (one batch per n_agents)."""
+    from rlrn_data.agents.expert import PidState, decide
+    from rlrn_data.agents.observation import observation_from_samples
+
+    out = {}
+    by_n = defaultdict(list)
+    for r in rows:
+        by_n[r["n_agents"]].append(r)
+    for group in by_n.values():
+        hist = np.array([r["agent_hist"] for r in group], np.float32)
+        use = np.array([[i > 0 and (with_ghosts or not g) for i, g in enumerate(r["agent_is_ghost"])]
+                        for r in group])
+        obs = observation_from_samples(np.array([r["ego_speed"] for r in group], np.float32),
+                                       np.array([r["speed_limit"] for r in group], np.float32),
+                                       np.array([r["expert_path"] for r in group], np.float32), hist[:, :, -1],
+                                       np.array([r["agent_size"] for r in group], np.float32), use,
+                                       cfg.sampling.route_spacing, cfg.expert)
+        state = PidState(np.array([r["pid_errors"] for r in group], np.float32),
+                         np.array([r["pid_count"] for r in group], np.int64))
+        d = decide(obs, state, cfg.expert, cfg.sim.step_length)
+        for k, r in enumerate(group):
+            out[r["sample_id"]] = (float(d.throttle[k]), float(d.brake[k]), int(d.mode[k]), int(d.hazard[k]))
+    return out
+
+
+def test_replaying_the_expert_on_a_recorded_row_gives_its_label(rows, tiny_cfg):
+    """A row holds the expert's whole observation of its agents: re-running decide() on it gives the
+    label exactly, whenever the vehicle it reacted to is among the agents (or there was none)."""
+    replay = _replay(rows, tiny_cfg, with_ghosts=False)
+    checked = 0
+    for r in rows:
+        if r["hazard_agent"] >= 0 or np.isnan(r["hazard_gap"]):
+            throttle, brake, mode, hazard = replay[r["sample_id"]]
+            assert (throttle, brake, mode) == (r["throttle"], r["brake"], r["expert_mode"]), r["sample_id"]
+            if r["hazard_agent"] >= 0:
+                assert hazard + 1 == r["hazard_agent"]  # the observation's vehicles are agents 1..N-1
+            checked += 1
+    assert checked >= 0.9 * len(rows)
+    assert sum(r["hazard_agent"] >= 0 for r in rows) >= 0.3 * len(rows)
+
+
+def test_replaying_with_the_ghosts_gives_action_if_ghosts_real(rows, tiny_cfg):
+    replay = _replay(rows, tiny_cfg, with_ghosts=True)
+    checked = 0
+    for r in rows:
+        if r["n_ghost"] and (r["ghost_hazard"] or r["hazard_agent"] >= 0 or np.isnan(r["hazard_gap"])):
+            throttle, brake, mode, _ = replay[r["sample_id"]]
+            assert (throttle, brake, mode) == (*r["action_if_ghosts_real"][1:], r["mode_if_ghosts_real"])
+            checked += 1
+    assert checked > 20
+
+
+def test_action_if_ghosts_real_is_the_label_without_ghosts(rows):
+    clean = [r for r in rows if r["n_ghost"] == 0]
+    assert clean and all(r["action_if_ghosts_real"] == [r["steer"], r["throttle"], r["brake"]] for r in clean)
+    assert not any(r["ghost_hazard"] for r in clean)
+    ghosts = [r for r in rows if r["n_ghost"] > 0]
+    assert all(r["action_if_ghosts_real"][0] == r["steer"] for r in ghosts)  # ghosts do not steer the expert
+    changed = [r for r in ghosts if r["action_if_ghosts_real"][1:] != [r["throttle"], r["brake"]]]
+    assert len(changed) >= 0.1 * len(ghosts)  # the ghosts do change decisions
+    assert any(r["ghost_hazard"] for r in changed)
+
+
+def test_the_hazard_comes_first_among_the_neighbours(rows, tiny_cfg):
+    """Every sample holds the expert's hazard when it is a neighbour within R, even with N_v = 1."""
+    near = [r for r in rows if np.isfinite(r["hazard_gap"]) and r["hazard_gap"] < 30.0]
+    assert len(near) > 10
+    assert np.mean([r["hazard_agent"] >= 0 for r in near]) > 0.9
+    one = [r for r in near if r["n_normal"] == 1]
+    assert len(one) >= 3 and np.mean([r["hazard_agent"] >= 0 for r in one]) > 0.9
+    for r in rows:
+        if r["hazard_agent"] >= 0:
+            assert not r["agent_is_ghost"][r["hazard_agent"]] and r["hazard_agent"] > 0
+
+
+def test_build_reports_no_collisions_teleports_or_unrealised_commands(tiny_dataset):
+    import json
+
+    m = json.loads((tiny_dataset / "manifest.json").read_text())
+    assert (m["collisions"], m["teleports"], m["ego_collisions"], m["ego_teleports"]) == (0, 0, 0, 0)
+    assert m["unrealised_share"] == 0.0
+    assert all(j["control_steps"] > 100 for j in m["jobs"])
+    assert m["interaction"]["train"]["hazard"] > 0.2

@@ -13,8 +13,9 @@ ALL = list(MODELS)
 
 
 def test_registry_names_and_training_data():
-    assert ALL == ["baseline", "rlrn-s", "rlrn-t", "cil-net", "rlrn-wo-c", "rlrn-wo-r", "rlrn-f"]
+    assert ALL == ["baseline", "rlrn-s", "rlrn-t", "cil-net", "rlrn-wo-c", "rlrn-wo-r", "rlrn-f", "ego-history"]
     assert (get_spec("baseline").n_normal, get_spec("baseline").n_ghost) == ((3,), (0,))
+    assert (get_spec("ego-history").n_normal, get_spec("ego-history").n_ghost) == ((3,), (0,))
     assert get_spec("rlrn-s").n_ghost == (1,)
     for name in ("rlrn-t", "cil-net", "rlrn-wo-c", "rlrn-wo-r", "rlrn-f"):
         assert (get_spec(name).n_normal, get_spec(name).n_ghost) == ((3,), (0, 1, 2))
@@ -83,3 +84,19 @@ def test_cil_net_branch_follows_the_command(batch, tiny_model_cfg):
     mixed = model(batch)["action"].detach()
     for i, c in enumerate(batch["route_command"].tolist()):
         assert torch.allclose(mixed[i], outs[c][i])
+
+
+def test_ego_history_reads_only_the_ego_and_the_route(tiny_model_cfg):
+    """The null model's action does not move when the neighbours or any BEV change."""
+    torch.manual_seed(0)
+    model = get_model("ego-history", tiny_model_cfg).eval()
+    b, n, c = 4, 3, tiny_model_cfg
+    batch = {"agent_hist": torch.randn(b, n, c.history_len, 5), "agent_mask": torch.ones(b, n, dtype=torch.bool),
+             "bev": torch.randint(0, 255, (b, n, c.bev_height, c.bev_width, 3), dtype=torch.uint8),
+             "route": torch.randn(b, c.route_points, 2), "route_command": torch.zeros(b, dtype=torch.int64)}
+    before = model(batch)["action"]
+    other = dict(batch, bev=torch.zeros_like(batch["bev"]), agent_hist=batch["agent_hist"].clone())
+    other["agent_hist"][:, 1:] += 5.0
+    torch.testing.assert_close(model(other)["action"], before)
+    moved = dict(batch, route=batch["route"] + 1.0)
+    assert not torch.allclose(model(moved)["action"], before)
