@@ -31,7 +31,7 @@ from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
-CONTENT_VERSION = 4
+CONTENT_VERSION = 5  # 5: the expert drives the egos
 
 PLACEMENTS = ("uniform", "lane", "ahead")
 GHOST_KINDS = ("phantom", "displaced")

@@ -1,4 +1,6 @@
-"""``rlrn-data info`` (counts and label statistics) and ``rlrn-data show`` (one sample as a PNG)."""
+"""``rlrn-data info`` (counts, label statistics, interaction figures) and ``rlrn-data show`` (one sample as a
+PNG: its c_i images, the histories, the expert's decision with its hazard, and what it would do if the
+ghosts were real)."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import pyarrow.parquet as pq
 from .errors import DatasetError
 from .interaction import COLUMNS, format_figures, interaction_figures
 from .reader import _flat, open_dataset
+from .schema import EXPERT_MODES
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
 
@@ -123,7 +126,7 @@ def render_sample(row: dict, size: int, scale: int | None = None) -> np.ndarray:
         grid[y0:y0 + tile, x0:x0 + tile] = img
         label = "0: ego " + row["agent_ids"][0] if i == 0 else (
             f"{i}: GHOST {row['agent_ghost_kind'][i]}/{row['agent_ghost_placement'][i]}"
-            if is_ghost[i] else f"{i}: {row['agent_ids'][i]}")
+            if is_ghost[i] else f"{i}: {row['agent_ids'][i]}" + (" HAZARD" if i == row["hazard_agent"] else ""))
         color = (220, 0, 0) if is_ghost[i] else (0, 0, 0)
         cv2.putText(grid, label[:28], (x0, y0 - 5), cv2.FONT_HERSHEY_SIMPLEX, 0.38, color, 1, cv2.LINE_AA)
         if is_ghost[i]:
@@ -136,7 +139,7 @@ def _history_plot(row: dict, height: int) -> np.ndarray:
     """Top-down plot of every agent's history in the ego frame, +y up, ghosts in red."""
     hist = np.asarray(row["agent_hist"], dtype=np.float64)  # (N, h, 5)
     route = np.asarray(row["route"], dtype=np.float64)
-    w = max(height, 320)
+    w = max(height, 470)
     img = np.full((height, w, 3), 255, np.uint8)
     pts = np.concatenate([hist[:, :, :2].reshape(-1, 2), route, [[0.0, 0.0]]])
     extent = max(float(np.abs(pts).max()) * 1.1, 10.0)
@@ -158,9 +161,15 @@ def _history_plot(row: dict, height: int) -> np.ndarray:
         cv2.putText(img, str(i), tuple(p[-1] + 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, color, 1, cv2.LINE_AA)
     cv2.putText(img, f"histories, ego frame ({extent:.0f} m); red = ghost", (8, 16), cv2.FONT_HERSHEY_SIMPLEX,
                 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, f"steer {row['steer']:+.3f} throttle {row['throttle']:.3f} brake {row['brake']:.3f} "
-                f"v {row['ego_speed']:.1f} m/s", (8, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+    fooled = row["action_if_ghosts_real"]
+    gap = row["hazard_gap"]
+    cv2.putText(img, f"expert {EXPERT_MODES[row['expert_mode']]}" + ("" if gap != gap else f", gap {gap:.1f} m")
+                + f": steer {row['steer']:+.3f} throttle {row['throttle']:.3f} brake {row['brake']:.3f}, "
+                f"v {row['ego_speed']:.1f} m/s", (8, height - 24), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
                 cv2.LINE_AA)
+    cv2.putText(img, f"if the ghosts were real: {EXPERT_MODES[row['mode_if_ghosts_real']]}, throttle "
+                f"{fooled[1]:.3f} brake {fooled[2]:.3f}", (8, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                (220, 0, 0) if row["n_ghost"] else (0, 0, 0), 1, cv2.LINE_AA)
     return img
 
 

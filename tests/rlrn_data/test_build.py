@@ -190,3 +190,18 @@ def test_orphaned_worker_publishes_nothing(tmp_path, tiny_cfg):
     with pytest.raises(SystemExit, match="is gone; job eval-s001001 publishes nothing"):
         _job_main(job, tiny_cfg, out, None, build_pid=not_my_parent)
     assert _files(out) == [] and not (out / ".rlrn").exists()
+
+
+def test_incidents_and_unrealised_commands_end_the_build_with_a_warning(tiny_dataset, tiny_cfg):
+    from rlrn_data.build import incident_warnings
+    from rlrn_data.card import render_card
+
+    m = json.loads((tiny_dataset / "manifest.json").read_text())
+    assert incident_warnings(m) == []
+    bad = dict(m, collisions=3, ego_collisions=1, unrealised_share=0.02)
+    warnings = incident_warnings(bad)
+    assert len(warnings) == 2 and "3 collision(s) (1 of egos)" in warnings[0] and "2.00% of the ego steps" in warnings[1]
+    records = [{"shards": [], "stats": dict(j, collisions=j["collisions"] + 2, ego_collisions=1)} for j in m["jobs"]]
+    card = render_card(tiny_cfg, records, {k: m[k] for k in ("scenario", "versions", "interaction")})
+    assert "> **Warning:** SUMO reported 4 collision(s) (2 of egos)" in card
+    assert "**Warning**" not in (tiny_dataset / "README.md").read_text()
