@@ -3,7 +3,7 @@
 Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figures, all on the
 ``highway`` scenario with 64 px BEVs unless said otherwise:
 
-* ``sumo_steps_per_s`` — libsumo stepping alone, and stepping plus our per-step getters;
+* ``sumo_steps_per_s`` — libsumo stepping alone, and stepping plus reading every vehicle's state;
 * ``collector`` — whole builds (SUMO start, warm-up, expert, sampling, raster, Parquet writing) of
   the train mix (N_v = 3, N_g in {0, 1, 2}) with the ``default`` preset's ghosts and with the
   ``paper`` preset's, each with 1 worker and with all cores (samples/s, per core), the expert's
@@ -55,17 +55,19 @@ def _bench_config(seeds: tuple[int, ...], n_ghost: tuple[int, ...], per_partitio
 
 
 def bench_sumo(cfg: DatasetConfig, steps: int) -> dict:
+    """Steps/s of SUMO alone, and with our reading of every vehicle's state each step (the frame the
+    expert needs; every history_stride-th step also into the history)."""
     scenario = resolve_scenario(cfg.sim.scenario)
     out = {}
-    for label, record in (("bare_step", False), ("step_and_getters", True)):
+    for label, read in (("bare_step", False), ("step_and_getters", True)):
         with Simulation(scenario, cfg, seed=1) as sim:
             for _ in range(200):
                 sim.step(record=False)
             t = time.perf_counter()
             for i in range(steps):
-                sim.step(record=record and i % cfg.history_stride == 0)
+                sim.step(record=i % cfg.history_stride == 0, read=read)
             out[label] = steps / (time.perf_counter() - t)
-            out["vehicles"] = len(sim.ls.vehicle.getIDList())
+            out["vehicles"] = len(sim.frame.ids)
     return out
 
 

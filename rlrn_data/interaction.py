@@ -13,8 +13,9 @@ Per split, over its rows:
   same share among the samples holding at least one ghost of each placement and of each kind.
 
 :data:`TARGETS` are the ranges the generator is tuned to reach on the train split of the ``default``
-and ``paper`` presets (the ghost-relevant target on ``default`` only: the paper's uniform phantoms seldom
-land where the expert looks). A dataset outside them is not wrong, but its ghosts may change little.
+and ``paper`` presets; the ghost-relevant targets hold for a placement mix with ``ahead`` ghosts, as in
+``default`` (the paper's uniform phantoms seldom land where the expert looks), and are not applied to
+data without them. A dataset outside them is not wrong, but its ghosts may change little.
 """
 
 from __future__ import annotations
@@ -93,8 +94,11 @@ def figure_checks(fig: dict) -> list[tuple[str, float | None, tuple[float, float
               "ghost_relevant_2": rel.get("share"),
               "ghost_relevant_2_ahead": rel.get("placement", {}).get("ahead", {}).get("share")}
     out = []
+    ahead = "ahead" in rel.get("placement", {})
     for key, target in TARGETS.items():
         v = values[key]
+        if key.startswith("ghost_relevant") and not ahead:
+            target = (0.0, 1.0, target[2])  # the targets are for a placement mix with `ahead` ghosts
         out.append((key, v, target, v is not None and target[0] <= v <= target[1]))
     return out
 
@@ -107,7 +111,7 @@ def format_figures(fig: dict, indent: str = "  ", targets: bool = True) -> list[
     for key, v, (lo, hi, what), met in figure_checks(fig):
         if v is None:
             continue
-        rng = f">= {lo:.0%}" if hi >= 1.0 else f"{lo:.0%}..{hi:.0%}"
+        rng = ("-" if lo == 0.0 else f">= {lo:.0%}") if hi >= 1.0 else f"{lo:.0%}..{hi:.0%}"
         lines.append(f"{indent}{what:<62}{v:7.1%}" + (f"  {rng}{'' if met else '  (not met)'}" if targets else ""))
     lines.append(f"{indent}{'samples whose hazard vehicle is among the agents':<62}{fig['hazard_in_sample']:7.1%}")
     lines.append(f"{indent}expert modes: " + ", ".join(f"{m} {s:.1%}" for m, s in fig["modes"].items()))

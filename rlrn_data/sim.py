@@ -213,9 +213,10 @@ class Simulation:
     def time(self) -> float:
         return self.step_index * self.cfg.sim.step_length
 
-    def step(self, record: bool) -> None:
+    def step(self, record: bool, read: bool = True) -> None:
         """Advance one SUMO step; count incidents; check the controlled vehicles' accelerations;
-        read every vehicle's state into :attr:`frame`, and into the history if ``record``."""
+        read every vehicle's state into :attr:`frame`, and into the history if ``record``
+        (``read=False``: SUMO's step alone, for the benchmark; the frame goes stale)."""
         ls = self.ls
         try:
             ls.simulationStep()
@@ -236,7 +237,8 @@ class Simulation:
                 s = self.history.slot_of.get(vid)
                 if s is not None:
                     self.history.last_incident[s] = self.record_index + 1
-        self._read(record)
+        if read:
+            self._read(record)
         if self._commanded:
             self._check_realised()
 

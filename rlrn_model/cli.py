@@ -4,6 +4,7 @@
     rlrn-train fit --model NAME --data DIR [--preset quick] [--resume] [--out runs] [--cache cache]
                    [--seed N] [--device auto] [--run-id ID] [--set KEY=VALUE ...]
     rlrn-train predict --run RUN --data DIR [--split eval] --out preds.parquet [--device auto]
+    rlrn-train ghost-effect PREDS.parquet [PREDS.parquet ...] [--n-normal 3] [--json]
     rlrn-train models
 
 Bad input (a missing dataset, an unknown model, preset or setting, a checkpoint that does not fit)
@@ -54,6 +55,14 @@ def cmd_predict(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ghost_effect(args: argparse.Namespace) -> int:
+    from .evaluation import format_ghost_effect, ghost_effect, load_predictions
+
+    rows = [ghost_effect(load_predictions(p), n_normal=args.n_normal) for p in args.preds]
+    print(json.dumps(rows, indent=2) if args.json else format_ghost_effect(rows))
+    return 0
+
+
 def cmd_models(args: argparse.Namespace) -> int:
     for spec in MODELS.values():
         print(f"{spec.name:10s} N_v={list(spec.n_normal)} N_g={list(spec.n_ghost)}  {spec.summary}")
@@ -87,6 +96,17 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--batch-size", type=int, default=256)
     r.add_argument("--device", default="auto")
     r.set_defaults(func=cmd_predict)
+
+    e = sub.add_parser("ghost-effect", help="how much ghosts move each model: mAcc and mB per N_g, on "
+                                            "ghost-relevant scenes, and the paired change of its actions",
+                       description="Read prediction files of `rlrn-train predict` and print, per model at one "
+                                   "N_v, mAcc and mB per N_g, mAcc on the ghost-relevant scenes with and without "
+                                   "their ghosts, and the mean change of each action between the N_g = 0 and "
+                                   "N_g = 2 variants of the same scenes (see rlrn_model/evaluation.py).")
+    e.add_argument("preds", nargs="+", help="prediction files (Parquet) of rlrn-train predict")
+    e.add_argument("--n-normal", type=int, default=3, help="N_v of the samples to score (default: 3, the paper's)")
+    e.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    e.set_defaults(func=cmd_ghost_effect)
 
     m = sub.add_parser("models", help="list the registered models and their training data")
     m.set_defaults(func=cmd_models)

@@ -1,7 +1,9 @@
 """Predictions of a trained run on a split, one Parquet row per sample (the input of the evaluation).
 
 Columns: ``sample_id``, ``scene_id``, ``n_normal``, ``n_ghost``, ``pred_steer``, ``pred_throttle``,
-``pred_brake``, the expert ``steer``, ``throttle``, ``brake``, and per real agent (ego first, the
+``pred_brake``, the expert ``steer``, ``throttle``, ``brake``, the expert with the sample's ghosts taken
+for real ``fooled_steer``, ``fooled_throttle``, ``fooled_brake`` (the dataset's
+``action_if_ghosts_real``: what makes a sample ghost-relevant), and per real agent (ego first, the
 dataset's agent order) ``ghost_score`` (the stage-3 classifier's probability that the agent is a
 ghost; null for models without a confidence module or whose stage 3 was skipped) and
 ``agent_is_ghost`` (the label, so the scores can be scored without the dataset).
@@ -42,6 +44,7 @@ PREDICTION_SCHEMA = pa.schema([
     ("sample_id", pa.string()), ("scene_id", pa.string()), ("n_normal", pa.int32()), ("n_ghost", pa.int32()),
     ("pred_steer", pa.float32()), ("pred_throttle", pa.float32()), ("pred_brake", pa.float32()),
     ("steer", pa.float32()), ("throttle", pa.float32()), ("brake", pa.float32()),
+    ("fooled_steer", pa.float32()), ("fooled_throttle", pa.float32()), ("fooled_brake", pa.float32()),
     ("ghost_score", pa.list_(pa.float32())), ("agent_is_ghost", pa.list_(pa.bool_())),
 ])
 
@@ -110,6 +113,7 @@ def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out:
             action = out_["action"].cpu().numpy()
             mask = batch["agent_mask"].numpy()
             expert = batch["action"].numpy()
+            fooled = batch["action_if_ghosts_real"].numpy()
             columns["sample_id"] += list(batch["sample_id"])
             columns["scene_id"] += list(batch["scene_id"])
             columns["n_normal"] += batch["n_normal"].tolist()
@@ -117,6 +121,7 @@ def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out:
             for i, name in enumerate(("steer", "throttle", "brake")):
                 columns[f"pred_{name}"] += action[:, i].tolist()
                 columns[name] += expert[:, i].tolist()
+                columns[f"fooled_{name}"] += fooled[:, i].tolist()
             ghost = batch["agent_is_ghost"].numpy()
             columns["agent_is_ghost"] += [g[m].tolist() for g, m in zip(ghost, mask)]
             if has_scores:

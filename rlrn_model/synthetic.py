@@ -4,7 +4,7 @@ and benchmarks that must not depend on SUMO.
 ``load`` returns the reader's own :class:`rlrn_data.reader.SampleSet` (same keys, dtypes, shapes and
 batching). Scene ids are shared by the N_g variants of a scene and held out with the reader's scene
 buckets; the expert brakes for a real vehicle close ahead in its lane and ignores ghosts, so the task
-can be learned. Everything is vectorised numpy and deterministic in ``seed``.
+can be learned (``action_if_ghosts_real`` is the same rule with the ghosts taken for real). Everything is vectorised numpy and deterministic in ``seed``.
 """
 
 from __future__ import annotations
@@ -144,11 +144,14 @@ def make_partition(split: str, k: int, g: int, samples: int, info: SyntheticInfo
     ahead = 5.0 * np.arange(1, info.route_points + 1)
     route = np.stack([lateral[:, None] * np.minimum(1.0, ahead / 20.0)[None], np.broadcast_to(ahead, (s, len(ahead)))],
                      -1).astype(np.float32)
-    lead = (np.abs(pos[:, 1:1 + k, 0]) < 1.5) & (pos[:, 1:1 + k, 1] > 0) & (pos[:, 1:1 + k, 1] < 15.0)
+    ahead_of_ego = (np.abs(pos[:, 1:, 0]) < 1.5) & (pos[:, 1:, 1] > 0) & (pos[:, 1:, 1] < 15.0)  # (S, N - 1)
+    lead = ahead_of_ego[:, :k]
     brake = np.where(lead.any(1), 0.6, 0.0)
     throttle = np.where(brake > 0, 0.0, np.clip((20.0 - speed) / 15.0, 0.0, 1.0))
     steer = np.clip(route[:, 3, 0] / 10.0 + rng.normal(0, 0.02, s), -1.0, 1.0)
     action = np.stack([steer, throttle, brake], 1).astype(np.float32)
+    fooled_brake = np.where(ahead_of_ego.any(1), 0.6, 0.0)  # the same rule, ghosts taken for real
+    fooled = np.stack([steer, np.where(fooled_brake > 0, 0.0, throttle), fooled_brake], 1).astype(np.float32)
 
     is_ghost = np.zeros((s, n), bool)
     is_ghost[:, 1 + k:] = True
@@ -161,6 +164,9 @@ def make_partition(split: str, k: int, g: int, samples: int, info: SyntheticInfo
         "route": route,
         "route_command": command.astype(np.int64),
         "action": action,
+        "action_if_ghosts_real": fooled,
+        "hazard_agent": np.where(lead.any(1), 1 + np.argmax(lead, 1), -1).astype(np.int64),
+        "expert_mode": np.where(brake > 0, 3, 0).astype(np.int64),
         "n_normal": np.full(s, k, np.int64),
         "n_ghost": np.full(s, g, np.int64),
         "sample_id": np.array([f"{sid}/v{k}g{g}" for sid in scene_id]),

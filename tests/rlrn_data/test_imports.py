@@ -9,7 +9,7 @@ import rlrn_data
 def test_rlrn_data_never_imports_rlrn_model():
     root = Path(rlrn_data.__file__).parent
     offenders = []
-    for path in sorted(root.glob("*.py")):
+    for path in sorted(root.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
             names = []
             if isinstance(node, ast.Import):
@@ -17,4 +17,22 @@ def test_rlrn_data_never_imports_rlrn_model():
             elif isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]
             offenders += [f"{path.name}: {n}" for n in names if n.split(".")[0] == "rlrn_model"]
+    assert offenders == []
+
+
+def test_only_the_simulation_calls_libsumo():
+    """Simulation is the simulator's one door: no other module imports libsumo or reaches through
+    ``Simulation.ls``."""
+    root = Path(rlrn_data.__file__).parent
+    offenders = []
+    for path in sorted(root.rglob("*.py")):
+        if path.name == "sim.py":
+            continue
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = [a.name for a in node.names] + ([node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+                offenders += [f"{path.name}: import {n}" for n in names if n and n.split(".")[0] == "libsumo"]
+            if isinstance(node, ast.Attribute) and node.attr == "ls":
+                offenders.append(f"{path.name}:{node.lineno}: .ls")
     assert offenders == []

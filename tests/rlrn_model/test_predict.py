@@ -36,6 +36,8 @@ def test_predictions_have_one_row_per_sample(trained, synthetic_dataset, tmp_pat
     for n_n, n_g, scores, labels in zip(df["n_normal"], df["n_ghost"], df["ghost_score"], df["agent_is_ghost"]):
         assert len(scores) == len(labels) == 1 + n_n + n_g and sum(labels) == n_g
     assert table.schema.metadata[b"rlrn.model_name"] == b"rlrn-t"
+    clean = [i for i, g in enumerate(df["n_ghost"]) if g == 0]  # the fooled expert is the expert without ghosts
+    assert clean and all(df[f"fooled_{a}"][i] == df[a][i] for i in clean for a in ("steer", "throttle", "brake"))
 
 
 def test_models_without_confidence_write_null_scores(trained, synthetic_dataset, tmp_path):

@@ -1,0 +1,64 @@
+"""rlrn_model/evaluation.py on hand-made predictions whose figures are known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from rlrn_model.cli import main
+from rlrn_model.errors import ConfigError
+from rlrn_model.evaluation import ghost_effect, load_predictions
+from rlrn_model.predict import PREDICTION_SCHEMA
+
+
+def write_preds(path, rows, model="baseline"):
+    """rows: (scene, n_normal, n_ghost, pred (3,), label (3,), fooled (3,))."""
+    cols = {n: [] for n in PREDICTION_SCHEMA.names}
+    for scene, k, g, pred, label, fooled in rows:
+        cols["sample_id"].append(f"{scene}/v{k}g{g}")
+        cols["scene_id"].append(scene)
+        cols["n_normal"].append(k)
+        cols["n_ghost"].append(g)
+        for i, a in enumerate(("steer", "throttle", "brake")):
+            cols[f"pred_{a}"].append(pred[i])
+            cols[a].append(label[i])
+            cols[f"fooled_{a}"].append(fooled[i])
+        cols["ghost_score"].append(None)
+        cols["agent_is_ghost"].append([False] * (1 + k) + [True] * g)
+    pq.write_table(pa.table(cols, schema=PREDICTION_SCHEMA.with_metadata({"rlrn.model_name": model})), path)
+    return path
+
+
+LABEL = (0.0, 0.3, 0.0)
+GOOD = (0.0, 0.3, 0.0)
+FOOLED = (0.0, 0.0, 1.0)  # what the expert would do if the ghost were real
+
+
+def test_known_figures(tmp_path):
+    # scene a: its ghost matters, and the model falls for it; scene b: its ghost changes nothing
+    rows = [("a", 3, 0, GOOD, LABEL, LABEL), ("a", 3, 2, FOOLED, LABEL, FOOLED),
+            ("b", 3, 0, GOOD, LABEL, LABEL), ("b", 3, 2, GOOD, LABEL, LABEL),
+            ("c", 1, 0, FOOLED, LABEL, LABEL)]  # another N_v: not scored
+    r = ghost_effect(load_predictions(write_preds(tmp_path / "p.parquet", rows)))
+    assert r["by_n_ghost"][0]["mAcc"] == 1.0  # every error 0 < 0.2
+    # error of the fooled sample: 0.3 + 1.0 = 1.3: below 1.6 only -> acc 1/4; mean over 2 samples
+    assert r["by_n_ghost"][2]["mAcc"] == pytest.approx((1.0 + 0.25) / 2)
+    assert r["by_n_ghost"][2]["mB"] == pytest.approx(0.5) and r["by_n_ghost"][0]["mB"] == 0.0
+    assert r["relevant"] == {"ghosts": 2, "scenes": 1, "mAcc_clean": 1.0, "mAcc_ghosts": 0.25}
+    assert r["paired_scenes"] == 2
+    assert r["paired_mean_abs_change"] == pytest.approx({"steer": 0.0, "throttle": 0.15, "brake": 0.5})
+
+
+def test_cli_table_and_bad_files(tmp_path, capsys):
+    p = write_preds(tmp_path / "p.parquet", [("a", 3, 0, GOOD, LABEL, LABEL), ("a", 3, 2, FOOLED, LABEL, FOOLED)])
+    assert main(["ghost-effect", str(p)]) == 0
+    out = capsys.readouterr().out
+    assert "baseline" in out and "1.000 -> 0.250 (1)" in out
+    pq.write_table(pa.table({"x": [1]}), tmp_path / "other.parquet")
+    assert main(["ghost-effect", str(tmp_path / "other.parquet")]) == 2
+    assert "not a predictions file of rlrn-train predict (no column 'sample_id'" in capsys.readouterr().err
+    assert main(["ghost-effect", str(tmp_path / "none.parquet")]) == 2
+    with pytest.raises(ConfigError, match="no samples with n_normal = 6"):
+        ghost_effect(load_predictions(p), n_normal=6)
