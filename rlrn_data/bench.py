@@ -9,7 +9,8 @@ Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figu
   ``paper`` preset's, each with 1 worker and with all cores (samples/s, per core), the expert's
   share of the collector's wall time, and the 1 + 3 + 2 partition alone;
 * ``what_moves_it`` — the same 1-worker build of the default mix with one thing changed, as a ratio
-  of samples/s to the unchanged build of this run: 40 egos per SUMO run instead of 20 (same 320
+  of samples/s to the unchanged build of this run (the mean of one before and one after the
+  variants; a warm-up build runs first, and every 1-worker figure is the best of two builds): 40 egos per SUMO run instead of 20 (same 320
   vehicles), no collision checks inside junctions, instant lane changes, a 0.2 s SUMO step; and
   the expert's decision for 20 egos batched in one call against one call per ego;
 * ``raster_us_per_image`` — static crop + base + ghost boxes + agent images, per output image;
@@ -71,14 +72,19 @@ def bench_sumo(cfg: DatasetConfig, steps: int) -> dict:
     return out
 
 
-def bench_build(cfg: DatasetConfig, root: Path, workers: int) -> tuple[float, dict, dict]:
-    """(wall seconds, manifest, summed job timings) of a fresh build."""
-    if root.exists():
-        shutil.rmtree(root)
-    timing: dict = {}
-    t = time.perf_counter()
-    manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None, timing=timing)
-    return time.perf_counter() - t, manifest, timing
+def bench_build(cfg: DatasetConfig, root: Path, workers: int, repeats: int = 1) -> tuple[float, dict, dict]:
+    """(wall seconds, manifest, summed job timings) of the fastest of ``repeats`` fresh builds."""
+    best = None
+    for _ in range(repeats):
+        if root.exists():
+            shutil.rmtree(root)
+        timing: dict = {}
+        t = time.perf_counter()
+        manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None, timing=timing)
+        wall = time.perf_counter() - t
+        if best is None or wall < best[0]:
+            best = (wall, manifest, timing)
+    return best
 
 
 def more_egos_scenario(folder: Path, egos_per_carriageway: int) -> Path:
@@ -188,12 +194,14 @@ def run(out: Path, per_partition: int = 1000) -> dict:
     results["sumo_steps_per_s"] = bench_sumo(mix, 1000)
     tmp = Path(tempfile.mkdtemp(prefix="rlrn-bench-"))
     try:
+        print("warm-up build (imports, first SUMO start; not measured) ...", file=sys.stderr)
+        bench_build(_bench_config((1,), (0,), 50), tmp / "warm-up", 1)
         collector: dict = {}
         for preset in ("default", "paper"):
             one = _bench_config((1,), (0, 1, 2), per_partition, preset)
             allc = _bench_config(tuple(range(1, cores + 1)), (0, 1, 2), per_partition * cores, preset)
             print(f"collector, {preset} mix, 1 worker and {cores} workers ...", file=sys.stderr)
-            wall1, m1, t1 = bench_build(one, tmp / f"{preset}-one", 1)
+            wall1, m1, t1 = bench_build(one, tmp / f"{preset}-one", 1, repeats=2)
             wall_n, m_n, _ = bench_build(allc, tmp / f"{preset}-all", cores)
             collector[f"{preset}_mix"] = {
                 "1_worker": m1["total_rows"] / wall1,
@@ -219,9 +227,15 @@ def run(out: Path, per_partition: int = 1000) -> dict:
         }
         for name, change in variants.items():
             print(f"collector, {name} ...", file=sys.stderr)
-            wall, m, _ = bench_build(_bench_config((1,), (0, 1, 2), per_partition, **change), tmp / name, 1)
-            moves[name] = {"samples_per_s": m["total_rows"] / wall, "ratio": m["total_rows"] / wall / ref,
-                           "collisions": m["collisions"]}
+            wall, m, _ = bench_build(_bench_config((1,), (0, 1, 2), per_partition, **change), tmp / name, 1,
+                                     repeats=2)
+            moves[name] = {"samples_per_s": m["total_rows"] / wall, "collisions": m["collisions"]}
+        print("collector, the unchanged build again ...", file=sys.stderr)
+        again, m_again, _ = bench_build(_bench_config((1,), (0, 1, 2), per_partition), tmp / "again", 1, repeats=2)
+        ref = 0.5 * (ref + m_again["total_rows"] / again)  # before and after the variants: drift cancels
+        moves["reference_samples_per_s"] = ref
+        for name in variants:
+            moves[name]["ratio"] = moves[name]["samples_per_s"] / ref
         moves["expert_batched_over_per_ego"] = bench_decide()
         results["what_moves_it"] = moves
         shards = ref_manifest["shards"]
