@@ -154,8 +154,8 @@ def incident_warnings(manifest: dict) -> list[str]:
     """What a user must hear about a build: collisions, teleports, commands SUMO did not realise."""
     out = []
     if manifest["collisions"] or manifest["teleports"]:
-        out.append(f"SUMO reported {manifest['collisions']} collision(s) ({manifest['ego_collisions']} of egos) and "
-                   f"{manifest['teleports']} teleport(s) ({manifest['ego_teleports']} of egos); the vehicles involved "
+        out.append(f"SUMO reported {manifest['collisions']} collision(s) (egos involved: {manifest['ego_collisions']}) "
+                   f"and {manifest['teleports']} teleport(s) (egos: {manifest['ego_teleports']}); the vehicles involved "
                    f"are left out of every sample after the incident, but the traffic around them was disturbed "
                    f"(see manifest.json, jobs)")
     share = manifest["unrealised_share"]

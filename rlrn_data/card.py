@@ -46,8 +46,8 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- Route: {s.route_points} waypoints every {s.route_spacing:g} m along the ego's best lanes (the first of",
         f"  the expert's {e.path_points}-point planned path `expert_path`); `route_command` 0 keep lane, 1 change",
         "  left, 2 change right.",
-        f"- Collisions seen: {coll} ({ego_coll} of egos); teleports: {tele} ({ego_tele} of egos) (SUMO",
-        "  `--collision.action warn`, counted once per step while they last).",
+        f"- Collisions seen: {coll} (SUMO `--collision.action warn`, counted once per step while they last; "
+        f"egos involved: {ego_coll}); teleports: {tele} (egos: {ego_tele}).",
         f"- Ego steps whose acceleration SUMO did not realise within {e.accel_tolerance:g} m/s^2 of the command: "
         f"{unrealised:.3%}.",
         "",
@@ -152,8 +152,8 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
 def _warnings(coll: int, tele: int, ego_coll: int, ego_tele: int, unrealised: float) -> list[str]:
     out = []
     if coll or tele:
-        out += [f"> **Warning:** SUMO reported {coll} collision(s) ({ego_coll} of egos) and {tele} teleport(s) "
-                f"({ego_tele} of egos) while making this dataset; see `manifest.json`, `jobs`.", ""]
+        out += [f"> **Warning:** SUMO reported {coll} collision(s) (egos involved: {ego_coll}) and {tele} "
+                f"teleport(s) (egos: {ego_tele}) while making this dataset; see `manifest.json`, `jobs`.", ""]
     if unrealised > 0.01:
         out += [f"> **Warning:** SUMO did not realise the expert's acceleration in {unrealised:.2%} of the ego steps.",
                 ""]

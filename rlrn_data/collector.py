@@ -96,8 +96,8 @@ class JobStats:
     collisions: int = 0
     teleports: int = 0
     incident_vehicles: int = 0
-    ego_collisions: int = 0  # collisions and teleports of egos (vehicles under the expert)
-    ego_teleports: int = 0
+    ego_collisions: int = 0  # egos (vehicles under the expert) that were in a collision
+    ego_teleports: int = 0  # ... that were teleported
     sim_time: float = 0.0
     wall_time: float = 0.0
     expert_time: float = 0.0  # [s] of wall time spent building observations, deciding and applying

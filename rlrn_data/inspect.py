@@ -77,8 +77,9 @@ def _read_shard(ds, shard: dict, columns: list[str]):
 
 def format_info(info: dict) -> str:
     lines = [f"dataset {info['name']} at {info['root']} (fingerprint {info['fingerprint']})",
-             f"collisions {info['collisions']} ({info['ego_collisions']} of egos), teleports {info['teleports']} "
-             f"({info['ego_teleports']} of egos), commands not realised by SUMO {info['unrealised_share']:.3%}"]
+             f"collisions {info['collisions']} (egos involved: {info['ego_collisions']}), teleports "
+             f"{info['teleports']} (egos: {info['ego_teleports']}), commands not realised by SUMO "
+             f"{info['unrealised_share']:.3%}"]
     for split, parts in info["rows"].items():
         lines.append(f"{split}: {sum(parts.values())} rows")
         for key, n in sorted(parts.items()):

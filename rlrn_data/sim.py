@@ -267,7 +267,7 @@ class Simulation:
         centre = front - (0.5 * length)[:, None] * np.stack([np.cos(yaw), np.sin(yaw)], 1)
         self.frame = Frame(ids, centre, yaw, speed, np.stack([length, width], 1))
         self.current_ids, self.current_slots = ids, slots
-        self.current_lanes, self._raw_speed, self._ratio = lanes, raw, r
+        self._raw_speed, self._ratio = raw, r
         self.index = {vid: i for i, vid in enumerate(ids)}  # vehicle id -> row of the frame
         if record:
             self.record_index += 1

@@ -200,8 +200,8 @@ def test_incidents_and_unrealised_commands_end_the_build_with_a_warning(tiny_dat
     assert incident_warnings(m) == []
     bad = dict(m, collisions=3, ego_collisions=1, unrealised_share=0.02)
     warnings = incident_warnings(bad)
-    assert len(warnings) == 2 and "3 collision(s) (1 of egos)" in warnings[0] and "2.00% of the ego steps" in warnings[1]
+    assert len(warnings) == 2 and "3 collision(s) (egos involved: 1)" in warnings[0] and "2.00% of the ego steps" in warnings[1]
     records = [{"shards": [], "stats": dict(j, collisions=j["collisions"] + 2, ego_collisions=1)} for j in m["jobs"]]
     card = render_card(tiny_cfg, records, {k: m[k] for k in ("scenario", "versions", "interaction")})
-    assert "> **Warning:** SUMO reported 4 collision(s) (2 of egos)" in card
+    assert "> **Warning:** SUMO reported 4 collision(s) (egos involved: 2)" in card
     assert "**Warning**" not in (tiny_dataset / "README.md").read_text()
