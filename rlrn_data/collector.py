@@ -14,11 +14,13 @@ expert's command at t and why (hazard, gap, mode, PID state), and up to ``max(n_
 drawn once per scene. **Which neighbours:** the vehicle the expert reacted to (its hazard) first,
 when it is a usable neighbour within R, then the others nearest first; so a sample with N_v
 neighbours holds the hazard whenever there is one in range (``hazard_agent`` gives its index).
-For every (n_normal, n_ghost) partition of the split that still needs rows and for which the scene
-has at least n_normal neighbours, one sample is made: the ego, the first n_normal neighbours and the
-first n_ghost ghosts, neighbours and ghosts shuffled together (a model must never learn "ghost =
-last index", nor "hazard = first neighbour"). The N_g variants of a scene share ``scene_id``, the
-normal neighbours and the label; variant g+1 adds one ghost to variant g.
+A scene serves one N_v (:func:`scene_partitions`: of those it has enough neighbours for and that still
+need rows, the one with the most rows missing), so a split's scenes spread over the run instead of
+filling every N_v from the same few seconds. For every N_g of that N_v that still needs rows, one
+sample is made: the ego, the first n_normal neighbours and the first n_ghost ghosts, neighbours and
+ghosts shuffled together (a model must never learn "ghost = last index", nor "hazard = first
+neighbour"). The N_g variants of a scene share ``scene_id``, the normal neighbours and the label;
+variant g+1 adds one ghost to variant g.
 
 **Labels.** ``throttle`` and ``brake`` are the expert's command at t; ``steer`` is the bicycle-model
 steer of the yaw rate realised over the next SUMO step (read after it, with ``ego_accel``).
@@ -367,7 +369,7 @@ def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
             break
         if not usable[ego] or ids[ego] in sim.incident_vehicles or drive.paths[e].lane_id.startswith(":"):
             continue
-        sc = _scene_of(step, e, int(ego), usable, open_parts)
+        sc = _scene_of(step, e, int(ego), usable, open_parts, need)
         if sc is None:
             step.stats.skipped_few_neighbours += 1
             continue
@@ -390,7 +392,25 @@ def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
     return pending
 
 
-def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list[Partition]) -> Scene | None:
+def scene_partitions(open_parts: list[Partition], neighbours: int, need: dict[Partition, int]) -> list[Partition]:
+    """The partitions one scene fills: one N_v, every N_g of it that still needs rows.
+
+    Of the N_v values the scene can serve (at least N_v usable neighbours) and that still need rows, the
+    one with the most rows missing (ties: the smallest). One N_v per scene spreads a split over time,
+    rather than filling every N_v from the same few seconds of traffic, and keeps the N_g variants of a
+    scene together (the paired comparisons need them)."""
+    fits = [p for p in open_parts if p[0] <= neighbours]
+    if not fits:
+        return []
+    missing: dict[int, int] = {}
+    for k, g in fits:
+        missing[k] = missing.get(k, 0) + need[(k, g)]
+    best = min(missing, key=lambda k: (-missing[k], k))
+    return [p for p in fits if p[0] == best]
+
+
+def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list[Partition],
+              need: dict[Partition, int]) -> Scene | None:
     """The scene of the drive's ego ``e`` (frame index ``ego``), or None with too few neighbours."""
     frame, drive, s = step.sim.frame, step.drive, step.cfg.sampling
     pose = np.array([frame.pos[ego, 0], frame.pos[ego, 1], frame.yaw[ego]])
@@ -403,7 +423,7 @@ def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list
     hazard = int(drive.candidates[e][k]) if k >= 0 else -1
     if hazard >= 0 and hazard in cand:  # the expert's hazard first, then the nearest
         cand = np.concatenate([[hazard], cand[cand != hazard]])
-    parts = [p for p in open_parts if p[0] <= len(cand)]
+    parts = scene_partitions(open_parts, len(cand), need)
     if not parts:
         return None
     agents = np.concatenate([[ego], cand[: max(p[0] for p in parts)]]).astype(np.int64)

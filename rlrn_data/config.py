@@ -31,7 +31,7 @@ from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
-CONTENT_VERSION = 5  # 5: the expert drives the egos
+CONTENT_VERSION = 6  # 5: the expert drives the egos; 6: a scene serves one N_v
 
 PLACEMENTS = ("uniform", "lane", "ahead")
 GHOST_KINDS = ("phantom", "displaced")
@@ -487,7 +487,7 @@ PRESETS: dict[str, DatasetConfig] = {
         ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
         splits=(
             SplitConfig("train", seeds=(1, 2, 3, 4), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=8000),
-            SplitConfig("eval", seeds=(1001,), n_normal=(1, 2, 3, 4, 5, 6), n_ghost=(0, 1, 2),
+            SplitConfig("eval", seeds=(1001, 1002), n_normal=(1, 2, 3, 4, 5, 6), n_ghost=(0, 1, 2),
                         samples_per_partition=200),
         ),
     ),

@@ -239,3 +239,23 @@ def test_build_reports_no_collisions_teleports_or_unrealised_commands(tiny_datas
     assert m["unrealised_share"] == 0.0
     assert all(j["control_steps"] > 100 for j in m["jobs"])
     assert m["interaction"]["train"]["hazard"] > 0.2
+
+
+def test_a_scene_serves_one_n_normal_with_all_its_n_ghost():
+    from rlrn_data.collector import scene_partitions
+
+    need = {(1, 0): 5, (1, 1): 5, (3, 0): 9, (3, 1): 9, (6, 0): 20}
+    parts = sorted(need)
+    assert scene_partitions(parts, 4, need) == [(3, 0), (3, 1)]  # 6 needs more neighbours; 3 misses most
+    assert scene_partitions(parts, 6, need) == [(6, 0)]
+    assert scene_partitions(parts, 0, need) == []
+    assert scene_partitions([(1, 0), (3, 0)], 5, {(1, 0): 4, (3, 0): 4}) == [(1, 0)]  # ties: the smallest
+
+
+def test_eval_scenes_spread_over_time(rows):
+    """Each scene of the eval split holds one N_v only."""
+    by_scene = defaultdict(set)
+    for r in rows:
+        if r["split"] == "eval":
+            by_scene[r["scene_id"]].add(r["n_normal"])
+    assert by_scene and all(len(v) == 1 for v in by_scene.values())
