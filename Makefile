@@ -8,6 +8,9 @@ OUT        ?= data/$(PRESET)
 WORKERS    ?=
 MODEL      ?= rlrn-t
 DATA       ?= data/default
+RUNS       ?= runs
+SEEDS      ?= 1
+REPORT_MODELS ?= ego-history baseline cil-net rlrn-s rlrn-t
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
 MODELS     := ego-history baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
@@ -16,14 +19,16 @@ BIN   := $(VENV)/bin
 STAMP := $(VENV)/.install-stamp
 WORKERS_ARG := $(if $(WORKERS),--workers $(WORKERS),)
 
-.PHONY: help install test dataset demo bench scenarios train train-all clean-venv
+.PHONY: help install test dataset demo reproduce report bench scenarios train train-all clean-venv
 
 help:
-	@echo "make demo                      build, validate and show the default dataset (installs first)"
+	@echo "make demo                      default dataset, 5 models (quick), the report (installs first; ~20 min)"
+	@echo "make report [DATA=...] [RUNS=runs] [SEEDS=3]   tables, claims, ghost diagnostics -> reports/<data>/"
+	@echo "make reproduce                 the paper presets: all models, 3 seeds, the report (hours on a CPU)"
 	@echo "make test                      run the test suite (installs first)"
 	@echo "make dataset PRESET=tiny|default|paper OUT=data/NAME [WORKERS=N]"
 	@echo "make train MODEL=rlrn-s [DATA=data/default] [PRESET=tiny|quick|paper]   (default preset: quick)"
-	@echo "make train-all [DATA=...] [PRESET=...]   the seven models of the paper and its ablations"
+	@echo "make train-all [DATA=...] [PRESET=...]   the paper's seven models and the ego-history null model"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev]"
@@ -45,10 +50,16 @@ dataset: $(STAMP)
 	$(BIN)/rlrn-data build --preset $(PRESET) --out $(OUT) $(WORKERS_ARG)
 
 demo: $(STAMP)
-	$(BIN)/rlrn-data build --preset default --out data/default $(WORKERS_ARG)
-	$(BIN)/rlrn-data validate data/default
-	$(BIN)/rlrn-data info data/default
-	$(BIN)/rlrn-data show data/default --out data/default-sample.png
+	$(BIN)/python -m rlrn_model.demo
+
+reproduce: $(STAMP)
+	$(BIN)/python -m rlrn_model.demo --data-preset paper --train-preset paper --models all --seeds 3
+
+report: $(STAMP)
+	@if [ "$(SEEDS)" -gt 1 ]; then for s in $$(seq 0 $$(($(SEEDS) - 1))); do for m in $(REPORT_MODELS); do \
+	  $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) --seed $$s --resume --out $(RUNS) \
+	  || exit $$?; done; done; fi
+	$(BIN)/rlrn-train report --data $(DATA) --runs $(RUNS)
 
 bench: $(STAMP)
 	$(BIN)/python -m rlrn_data.bench --out bench/results.json

@@ -184,6 +184,26 @@ class Dataset:
     def partitions(self, split: str) -> list[tuple[int, int]]:
         return sorted({(s["n_normal"], s["n_ghost"]) for s in self.shards if s["split"] == split})
 
+    def columns(self, split: str, names: Sequence[str], n_normal=None, n_ghost=None) -> pa.Table:
+        """Some columns of the selected rows as one Arrow table (no BEVs unless asked for), e.g. the
+        ghosts' placements for an evaluation. Raises DatasetError if no rows or a column is unknown."""
+        shards = self.select(split, n_normal, n_ghost)
+        if not shards:
+            raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost}")
+        tables = []
+        for s in shards:
+            path = self.root / s["path"]
+            try:
+                pf = pq.ParquetFile(path)
+            except (OSError, pa.ArrowInvalid) as e:
+                raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
+            check_schema(pf.schema_arrow, str(path))
+            unknown = [n for n in names if n not in pf.schema_arrow.names]
+            if unknown:
+                raise DatasetError(f"{path}: no column {unknown[0]!r}")
+            tables.append(pf.read(columns=list(names)))
+        return pa.concat_tables(tables)
+
     def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None) -> SampleSet:
         """Read the selected rows into a :class:`SampleSet` (raises DatasetError if none)."""
         shards = self.select(split, n_normal, n_ghost)

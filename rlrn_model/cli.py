@@ -41,8 +41,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
     record = fit(args.model, _open_dataset(args.data), args.preset, out=args.out, cache=args.cache, seed=args.seed,
                  device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides)
     best = record.get("best", {})
+    auc = record.get("stages", {}).get("confidence", {}).get("val_ghost_auroc")
     print(f"{record['run_dir']}: best epoch {best.get('epoch')}, val loss {best.get('val_loss'):.4g}, "
-          f"val mAcc {best.get('val_mAcc'):.3f}")
+          f"val mAcc {best.get('val_mAcc'):.3f}" + ("" if auc is None else f", ghost AUROC {auc:.3f} (stage 3)"))
     return 0
 
 
@@ -60,6 +61,14 @@ def cmd_ghost_effect(args: argparse.Namespace) -> int:
 
     rows = [ghost_effect(load_predictions(p), n_normal=args.n_normal) for p in args.preds]
     print(json.dumps(rows, indent=2) if args.json else format_ghost_effect(rows))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from .report import build_report
+
+    path = build_report(_open_dataset(args.data), runs_root=args.runs, out_root=args.out, device=args.device)
+    print(f"wrote {path}")
     return 0
 
 
@@ -107,6 +116,18 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--n-normal", type=int, default=3, help="N_v of the samples to score (default: 3, the paper's)")
     e.add_argument("--json", action="store_true", help="print JSON instead of a table")
     e.set_defaults(func=cmd_ghost_effect)
+
+    rp = sub.add_parser("report", help="the paper's tables, its claims checked, and the ghost diagnostics, "
+                                       "for every model trained on a dataset",
+                        description="Evaluate every finished run under RUNS that was trained on DATA (the latest per "
+                                    "model; other seeds and rlrn-t's other D as spread and sensitivity) on its eval "
+                                    "split, and write OUT/<data folder>/REPORT.md with results.json, CSVs, figures "
+                                    "and the predictions used (reused when the run and data are unchanged).")
+    rp.add_argument("--data", required=True, help="dataset folder")
+    rp.add_argument("--runs", default="runs", help="folder of the runs (default: runs)")
+    rp.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
+    rp.add_argument("--device", default="auto")
+    rp.set_defaults(func=cmd_report)
 
     m = sub.add_parser("models", help="list the registered models and their training data")
     m.set_defaults(func=cmd_models)

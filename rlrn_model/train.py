@@ -44,11 +44,12 @@ from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, s
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
-from .plots import draw_loss_curve
+from .figures import training_curves
 
 logger = logging.getLogger("rlrn_model")
 CACHE_VERSION = 1  # bump when stage 1-2 training changes meaning
 STAGES = ("init", "trajectory_ae", "scene_vae", "confidence", "imitation")
+STAGE_NUMBER = {"trajectory_ae": 1, "scene_vae": 2, "confidence": 3, "imitation": 4}
 RESUMABLE_CHANGES = ("train.imitation.epochs", "train.progress")  # may differ when resuming
 MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")
 
@@ -215,7 +216,8 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: 
         if found is not None:
             part.load_state_dict(found[0]["module"])
             report[stage] = {**found[1]["report"], "cached": True, "cache": str(folder / name)}
-            logger.info("%s: stage %s loaded from the cache %s", spec.name, stage, folder / name)
+            logger.info("%s: stage %s (%s) loaded from the cache %s", spec.name, STAGE_NUMBER[stage], stage,
+                        folder / name)
         else:
             seed_everything(stage_seed(cfg.train.seed, stage))
             fresh = type(part)(cfg.model).to(device)
@@ -236,6 +238,8 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: 
             ckpt.save_checkpoint(folder, name, {"module": fresh.state_dict()},
                                  {"stage": stage, "key": key, "settings": payload, "report": rep})
             report[stage] = {**rep, "cached": False, "cache": str(folder / name)}
+            logger.info("%s: stage %s (%s): %d epochs on %d samples, loss %s", spec.name, STAGE_NUMBER[stage], stage,
+                        len(losses), len(train_set), " -> ".join(f"{x:.4g}" for x in losses[:1] + losses[-1:]))
     _freeze(model.pretrained_parts().values())
     return report
 
@@ -413,9 +417,19 @@ def save_checkpoint(run: RunDir, state: dict[str, Any], meta: dict[str, Any], ke
     return path
 
 
+METRIC_COLUMNS = ("epoch", "train_loss", "val_loss", "val_mAcc", "samples_per_s", "loader_share", "seconds")
+
+
 def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], title: str) -> None:
+    """metrics.jsonl and metrics.csv (one row per imitation epoch; CSV rather than TensorBoard event files:
+    any spreadsheet or pandas reads it, and it needs no extra dependency), the curves of every stage, and
+    the run record."""
     ckpt.write_atomic(run.metrics, "".join(json.dumps(r) + "\n" for r in state["history"]).encode())
-    draw_loss_curve(state["history"], run.curve, title=title)
+    rows = [",".join(METRIC_COLUMNS)] + [",".join("" if r.get(c) is None else f"{r[c]:.6g}" for c in METRIC_COLUMNS)
+                                         for r in state["history"]]
+    ckpt.write_atomic(run.root / "metrics.csv", ("\n".join(rows) + "\n").encode())
+    stages = {k: v.get("epoch_losses", []) for k, v in state["stages"].items() if isinstance(v, dict)}
+    training_curves(state["history"], stages, run.curve, title=title)
     _write_json(run.record, record)
 
 
@@ -432,7 +446,16 @@ def prepare(spec: ModelSpec, cfg: Preset, dataset: Any, train_set: Any, val_set:
     if found is None:
         stages = pretrain_frozen(model, spec, dataset, train_set, cfg, cache, device)
         has_ghosts = dataset.count("train", spec.n_normal, [g for g in spec.n_ghost if g > 0]) > 0
-        stages["confidence"] = pretrain_confidence(model, train_set, val_set, cfg.train, device, has_ghosts)
+        stages["confidence"] = c = pretrain_confidence(model, train_set, val_set, cfg.train, device, has_ghosts)
+        if "skipped" in c:
+            logger.info("%s: stage 3 (confidence) skipped: %s", spec.name, c["skipped"])
+        else:
+            auc = c["val_ghost_auroc"]
+            logger.info("%s: stage 3 (confidence): %d epochs, loss %.4g -> %.4g, ghost AUROC %s on %d validation "
+                        "agents (%d ghosts)", spec.name, len(c["epoch_losses"]), c["epoch_losses"][0],
+                        c["epoch_losses"][-1], "n/a" if auc is None else f"{auc:.3f}", c["val_agents"], c["val_ghosts"])
+        logger.info("%s: stage 4 (imitation): %d epochs on %d samples, validation on %d", spec.name,
+                    cfg.train.imitation.epochs, len(train_set), len(val_set))
     _freeze(model.frozen_in_imitation())
     optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
     if found is None:

@@ -55,3 +55,18 @@ def test_auroc_by_hand():
     # positives 0.8, 0.4; negatives 0.6, 0.4 (a tie): pairs 1 + 1 + 0 + 0.5 over 4
     assert auroc([0.8, 0.4, 0.6, 0.4], [1, 1, 0, 0]) == pytest.approx(0.625)
     assert auroc([0.5, 0.6], [0, 0]) is None
+
+
+def _auroc_reference(scores, labels):
+    """The definition, brute force: P(score of a positive > score of a negative), ties counting one half."""
+    s, y = np.asarray(scores, float), np.asarray(labels, bool)
+    pos, neg = s[y][:, None], s[~y][None, :]
+    return float(((pos > neg) + 0.5 * (pos == neg)).mean())
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_auroc_matches_the_reference(seed):
+    rng = np.random.default_rng(seed)
+    y = rng.random(300) < 0.3
+    s = np.round(rng.normal(y * 0.7, 1.0), 1)  # rounded: many ties
+    assert auroc(s, y) == pytest.approx(_auroc_reference(s, y), abs=1e-12)

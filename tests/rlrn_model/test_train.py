@@ -36,8 +36,11 @@ def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
     rec = _fit(synthetic_dataset, tmp_path)
     run = tmp_path / "runs" / "rlrn-t" / f"tiny-seed0-{synthetic_dataset.fingerprint[:8]}"
     assert rec["run_dir"] == str(run) and rec["status"] == "finished" and rec["epochs_done"] == 2
-    for name in ("config.json", "run.json", "metrics.jsonl", "loss_curve.png", "best.json", "best.safetensors"):
+    for name in ("config.json", "run.json", "metrics.jsonl", "metrics.csv", "loss_curve.png", "best.json",
+                 "best.safetensors"):
         assert (run / name).is_file(), name
+    csv_rows = (run / "metrics.csv").read_text().splitlines()
+    assert csv_rows[0].startswith("epoch,train_loss,val_loss,val_mAcc") and len(csv_rows) == 1 + rec["epochs_done"]
     lines = (run / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(x)["epoch"] for x in lines] == [1, 2]
     assert {"train_loss", "val_loss", "val_mAcc", "samples_per_s", "loader_share"} <= set(json.loads(lines[0]))

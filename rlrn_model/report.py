@@ -1,0 +1,403 @@
+"""``rlrn-train report``: one page that says whether RLRN's robustness to ghosts holds on a dataset.
+
+Inputs: the runs under ``RUNS`` (``runs/<model>/<run-id>/``) that finished training on this dataset
+(their ``run.json`` names its fingerprint), evaluated on its eval split. Per model the *main* run is the
+latest finished one with the preset's D; runs that differ from it only in ``train.seed`` are its
+*seeds*, and ``rlrn-t`` runs that differ only in D (``model.confidence_range`` = ``relation_range``)
+make the sensitivity to D. Predictions are made with ``rlrn-train predict``'s code, or reused when
+their run, checkpoint epoch and dataset fingerprint match.
+
+Outputs, in ``OUT/<dataset folder name>/`` (default ``reports/``):
+
+* ``results.json``: every number, with the run ids, the dataset fingerprint and the git commit;
+* one CSV per table, the predictions used (``preds/``), ``REPORT.md`` with its PNG figures.
+
+The numbers are computed by :mod:`rlrn_model.tables`; nothing in the report is written by hand. The
+same predictions give the same report, byte for byte (no time stamps; seeded bootstrap; PNGs without
+metadata).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import pathlib
+import subprocess
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import tables as T
+from .checkpoint import write_atomic
+from .errors import ConfigError
+from .evaluation import load_predictions
+
+logger = logging.getLogger("rlrn_model")
+D_KEYS = ("confidence_range", "relation_range")
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished run: ``runs/<model>/<run_id>/`` and what its record says."""
+
+    model: str
+    run_id: str
+    path: pathlib.Path
+    seed: int
+    distance: float  # D [m] of the confidence graph
+    config: dict
+    epoch: int | None
+    mtime: float
+
+    @property
+    def key(self) -> str:
+        return f"{self.model}/{self.run_id}"
+
+
+def discover_runs(runs_root: str | pathlib.Path, fingerprint: str) -> dict[str, list[Run]]:
+    """Finished runs trained on the dataset of ``fingerprint``, per model (newest first)."""
+    root = pathlib.Path(runs_root)
+    if not root.is_dir():
+        raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
+    found: dict[str, list[Run]] = {}
+    for record in sorted(root.glob("*/*/run.json")):
+        try:
+            rec = json.loads(record.read_text())
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            logger.warning("skipping %s: unreadable run record", record)
+            continue
+        if rec.get("status") != "finished" or rec.get("dataset", {}).get("fingerprint") != fingerprint:
+            continue
+        cfg = rec.get("config", {})
+        run = Run(str(rec.get("model_name")), record.parent.name, record.parent, int(cfg.get("train", {}).get("seed", 0)),
+                  float(cfg.get("model", {}).get("confidence_range", 10.0)), cfg, rec.get("best", {}).get("epoch"),
+                  record.stat().st_mtime)
+        found.setdefault(run.model, []).append(run)
+    for runs in found.values():
+        runs.sort(key=lambda r: (-r.mtime, r.run_id))
+    return found
+
+
+def _without(cfg: dict, *paths: tuple[str, str]) -> str:
+    c = json.loads(json.dumps(cfg))
+    for section, key in paths:
+        c.get(section, {}).pop(key, None)
+    c.get("train", {}).pop("progress", None)
+    return json.dumps(c, sort_keys=True)
+
+
+def group_runs(found: dict[str, list[Run]], default_distance: float = 10.0) -> dict[str, Any]:
+    """main run per model, its seeds, and rlrn-t's D variants (see the module docstring)."""
+    main, seeds, distances = {}, {}, {}
+    for model, runs in found.items():
+        at_d = [r for r in runs if r.distance == default_distance] or runs
+        m = at_d[0]
+        main[model] = m
+        same = _without(m.config, ("train", "seed"))
+        seeds[model] = sorted((r for r in runs if _without(r.config, ("train", "seed")) == same),
+                              key=lambda r: r.seed)
+        if model == "rlrn-t":
+            base = _without(m.config, *(("model", k) for k in D_KEYS))
+            by_d: dict[float, Run] = {}
+            for r in runs:  # newest first: keep the newest of each D
+                if _without(r.config, *(("model", k) for k in D_KEYS)) == base and r.distance not in by_d:
+                    by_d[r.distance] = r
+            distances = dict(sorted(by_d.items()))
+    return {"main": main, "seeds": seeds, "distances": distances}
+
+
+def ensure_predictions(run: Run, dataset: Any, folder: pathlib.Path, device: str) -> pathlib.Path:
+    """``folder/<model>__<run-id>.parquet``: reused when its run, epoch and dataset fingerprint match."""
+    import pyarrow.parquet as pq
+
+    from .predict import predict
+
+    out = folder / f"{run.model}__{run.run_id}.parquet"
+    if out.is_file():
+        try:
+            md = pq.read_schema(out).metadata or {}
+            if (md.get(b"rlrn.run", b"").decode() == str(run.path)
+                    and md.get(b"rlrn.dataset_fingerprint", b"").decode() == dataset.fingerprint
+                    and md.get(b"rlrn.checkpoint_epoch", b"").decode() == str(run.epoch)
+                    and "fooled_brake" in pq.read_schema(out).names):
+                return out
+        except Exception:  # a damaged file is simply made again
+            pass
+    logger.info("report: predicting %s on %s", run.key, dataset.root)
+    predict(run.path, dataset, "eval", out, device=device)
+    return out
+
+
+def _scored(path: pathlib.Path, agents: dict) -> T.Scored:
+    import pyarrow.parquet as pq
+
+    p = load_predictions(path)
+    t = pq.read_table(path, columns=["ghost_score", "agent_is_ghost"])
+    missing = [s for s in p.sample_id[:1] if s not in agents]
+    if missing:
+        raise ConfigError(f"{path}: sample {missing[0]!r} is not in the dataset's eval split (predictions of "
+                          f"another dataset?)")
+    place = [agents[s][0] for s in p.sample_id]
+    kind = [agents[s][1] for s in p.sample_id]
+    return T.score(p, place, kind, t.column("ghost_score").to_pylist(), t.column("agent_is_ghost").to_pylist())
+
+
+def git_commit() -> str:
+    """The commit of this code ("-dirty" when it has uncommitted changes), or "unknown" outside git."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], capture_output=True,
+                             text=True, timeout=10, cwd=pathlib.Path(__file__).resolve().parent)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def build_report(dataset: Any, runs_root: str | pathlib.Path = "runs", out_root: str | pathlib.Path = "reports",
+                 device: str = "auto") -> pathlib.Path:
+    """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md."""
+    found = discover_runs(runs_root, dataset.fingerprint)
+    if not found:
+        raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (fingerprint "
+                          f"{dataset.fingerprint}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
+    groups = group_runs(found)
+    folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
+    preds_dir = folder / "preds"
+    preds_dir.mkdir(parents=True, exist_ok=True)
+    t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
+    agents = dict(zip(t.column("sample_id").to_pylist(),
+                      zip(t.column("agent_ghost_placement").to_pylist(), t.column("agent_ghost_kind").to_pylist())))
+    needed = {r.key: r for r in groups["main"].values()}
+    needed.update({r.key: r for runs in groups["seeds"].values() for r in runs})
+    needed.update({r.key: r for r in groups["distances"].values()})
+    scored = {key: _scored(ensure_predictions(r, dataset, preds_dir, device), agents)
+              for key, r in sorted(needed.items())}
+    main = {m: scored[r.key] for m, r in _ordered(groups["main"]).items()}
+    results = compute(main, {m: [scored[r.key] for r in rs] for m, rs in groups["seeds"].items()},
+                      {d: scored[r.key] for d, r in groups["distances"].items()})
+    results["provenance"] = {
+        "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint},
+        "git_commit": git_commit(),
+        "runs": {m: {"run_id": r.run_id, "epoch": r.epoch, "seed": r.seed, "D": r.distance,
+                     "predictions": str((preds_dir / f"{r.model}__{r.run_id}.parquet").relative_to(folder))}
+                 for m, r in _ordered(groups["main"]).items()},
+        "seeds": {m: [r.run_id for r in rs] for m, rs in groups["seeds"].items() if len(rs) > 1},
+        "distances": {str(d): r.run_id for d, r in groups["distances"].items()},
+    }
+    write_outputs(folder, results, score_distributions(main))
+    return folder / "REPORT.md"
+
+
+def score_distributions(main: dict[str, T.Scored]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """model -> (ghost scores, is_ghost) of every real non-ego agent and ghost, for the figure."""
+    out = {}
+    for m, s in main.items():
+        if not s.ghost_score or all(x is None for x in s.ghost_score):
+            continue
+        sc = [v for row in s.ghost_score if row is not None for v in row[1:]]
+        gh = [v for row, sr in zip(s.is_ghost, s.ghost_score) if sr is not None for v in row[1:]]
+        out[m] = (np.asarray(sc, np.float64), np.asarray(gh, bool))
+    return out
+
+
+_ORDER = (T.NULL_MODEL, *T.MAIN_MODELS, *T.ABLATIONS)
+
+
+def _ordered(d: dict) -> dict:
+    return {k: d[k] for k in sorted(d, key=lambda m: (_ORDER.index(m) if m in _ORDER else len(_ORDER), m))}
+
+
+def compute(main: dict[str, T.Scored], seeds: dict[str, list[T.Scored]], distances: dict[float, T.Scored]) -> dict:
+    """Every number of the report from scored predictions (pure: used by the tests on synthetic data)."""
+    t1 = T.table1(main)
+    t3 = T.table3(main)
+    paired1 = {m: T.paired(s, 3, 1, f"{m}/3/1") for m, s in main.items()}
+    abl_models = {m: main[m] for m in ("rlrn-t", *T.ABLATIONS) if m in main}
+    out = {
+        "table1": t1, "table1_relevant": T.table1(main, "relevant"),
+        "table2": T.table2(main), "table3": t3, "table3_relevant": T.table3(main, "relevant"),
+        "table4": T.table4(main), "ablation": {m: t1[m] for m in abl_models},
+        "paired_effect": {m: {g: T.paired(s, 3, g, f"{m}/3/{g}") for g in (1, 2)} for m, s in main.items()},
+        "phantom_brakes": {m: T.phantom_brakes(s) for m, s in main.items()},
+        "ghost_detection": {m: d for m, s in main.items() if (d := T.ghost_detection(s)) is not None},
+        "claims": T.claims(t1, t3, paired1, {m: t1[m] for m in abl_models}),
+    }
+    out["seeds"] = {}
+    for m, runs in seeds.items():
+        if len(runs) > 1:
+            clean = [float(s.score[T._at(s, 3, 0)].mean()) for s in runs if T._at(s, 3, 0).any()]
+            ghost = [float(s.score[T._at(s, 3, (1, 2))].mean()) for s in runs if T._at(s, 3, (1, 2)).any()]
+            out["seeds"][m] = {"runs": len(runs), "mAcc_clean_nv3": _spread(clean), "mAcc_ghosts_nv3": _spread(ghost)}
+    out["distance"] = {str(d): {"mAcc_clean_nv3": T.cell(s, T._at(s, 3, 0), f"D/{d}/0")["mAcc"],
+                                "mAcc_ghosts_nv3": T.cell(s, T._at(s, 3, (1, 2)), f"D/{d}/12")["mAcc"],
+                                "ghost_auroc": (T.ghost_detection(s) or {}).get("auroc")}
+                       for d, s in distances.items()}
+    return out
+
+
+def _spread(values: list[float]) -> dict:
+    return {"mean": float(np.mean(values)), "std": float(np.std(values)), "min": float(np.min(values)),
+            "max": float(np.max(values))} if values else {}
+
+
+# -- output -----------------------------------------------------------------------------------------------
+
+
+def _fmt(c: dict | None, paper: float | None = None) -> str:
+    if not c or c.get("mAcc") is None:
+        return "-"
+    lo, hi = c["ci"]
+    text = f"{c['mAcc']:.3f} [{lo:.3f}, {hi:.3f}] n={c['n']}"
+    return text + (f" ({paper:.3f})" if paper is not None else "")
+
+
+def _csv(rows: list[list]) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerows(rows)
+    return buf.getvalue().encode()
+
+
+def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + "---|" * len(head),
+            *["| " + " | ".join(r) + " |" for r in rows], ""]
+
+
+def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> None:
+    """results.json, the CSVs, the figures and REPORT.md (each written atomically); ``scores``: the ghost
+    score distributions of :func:`score_distributions`, for their figure."""
+    from .figures import ablation_figure, ghost_score_figure
+
+    folder.mkdir(parents=True, exist_ok=True)
+    write_atomic(folder / "results.json", (json.dumps(r, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
+    md: list[str] = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
+                     f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}`, git commit "
+                     f"`{r['provenance']['git_commit']}`. Every number below is computed by `rlrn-train report` "
+                     f"(`rlrn_model/tables.py`) from the predictions in `preds/`; all of them are in `results.json`.",
+                     "mAcc cells read `value [95 % bootstrap interval by scene] n=samples (the paper's value)`.", "",
+                     "## Runs", *_md_table(["model", "run", "epoch", "seed", "D [m]"], [
+                         [m, v["run_id"], str(v["epoch"]), str(v["seed"]), f"{v['D']:g}"]
+                         for m, v in r["provenance"]["runs"].items()])]
+    md += ["## The paper's claims", *_md_table(["claim", "on this data", "numbers"], [
+        [c["claim"], {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]], c["numbers"]]
+        for c in r["claims"]])]
+    for key, title, paper in (("table1", "Table I: mAcc on ghost data (N_g in {1, 2}) per N_v", T.PAPER_TABLE1),
+                              ("table1_relevant", "Table I on ghost-relevant samples only", None)):
+        nvs = sorted({k for row in r[key].values() for k in row})
+        rows = [[m] + [_fmt(row.get(k), paper[m][k - 1] if paper and m in paper and 1 <= k <= 6 else None)
+                       for k in nvs] for m, row in r[key].items()]
+        md += [f"## {title}", *_md_table(["model", *[f"N_v={k}" for k in nvs]], rows)]
+        write_atomic(folder / f"{key}.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high", "n"]] + [
+            [m, k, c["mAcc"], *(c["ci"] or [None, None]), c["n"]] for m, row in r[key].items() for k, c in row.items()]))
+    if r["table2"]:
+        nvs = sorted({k for row in r["table2"].values() for k in row["mCE"]})
+        rows = []
+        for m, row in r["table2"].items():
+            paper = T.PAPER_TABLE2_MCE.get(m)
+            cells = [f"{row['mAcc_nv3']:.3f}" if row["mAcc_nv3"] is not None else "-"]
+            for k in nvs:
+                v = row["mCE"].get(k)
+                pv = paper[[1, 2, 4, 5, 6].index(k)] if paper and k in (1, 2, 4, 5, 6) else None
+                cells.append("-" if v is None else f"{v:.3f}" + (f" ({pv:.3f})" if pv is not None else ""))
+            rows.append([m, *cells])
+        md += ["## Table II: mAcc at N_v = 3 and mCE relative to Baseline (N_g in {1, 2})",
+               *_md_table(["model", "mAcc N_v=3", *[f"mCE N_v={k}" for k in nvs]], rows)]
+        write_atomic(folder / "table2.csv", _csv([["model", "n_normal", "mCE"]] + [
+            [m, k, v] for m, row in r["table2"].items() for k, v in row["mCE"].items()]))
+    for key, title in (("table3", "Table III: mAcc for N_v in {3, 4} x N_g in {0, 1, 2}"),
+                       ("table3_relevant", "Table III on the ghost-relevant scenes (with and without their ghosts)")):
+        cols = ["3/0", "3/1", "3/2", "4/0", "4/1", "4/2"]
+        rows = [[m] + [_fmt(row.get(c), T.PAPER_TABLE3[m][i] if key == "table3" and m in T.PAPER_TABLE3 else None)
+                       for i, c in enumerate(cols)] for m, row in r[key].items()]
+        md += [f"## {title}", *_md_table(["model", *[f"N_v={c[0]}, N_g={c[2]}" for c in cols]], rows)]
+        write_atomic(folder / f"{key}.csv", _csv([["model", "n_normal", "n_ghost", "mAcc", "ci_low", "ci_high", "n"]] + [
+            [m, c[0], c[2], v["mAcc"], *(v["ci"] or [None, None]), v["n"]] for m, row in r[key].items()
+            for c, v in row.items()]))
+    rows = []
+    for m, row in r["table4"].items():
+        paper = T.PAPER_TABLE4.get(m)
+        cells = []
+        for g in (0, 1):
+            v = row.get(g)
+            for j, key in enumerate(("mA", "mB")):
+                cells.append("-" if v is None else f"{v[key]:.3f}" + (f" ({paper[g][j]:.3f})" if paper else ""))
+        rows.append([m, *cells])
+    expert = next((row for row in r["table4"].values() if 0 in row), {})
+    rows.append(["(expert)", *[f"{expert[g][f'expert_{k}']:.3f}" if g in expert else "-" for g in (0, 1)
+                               for k in ("mA", "mB")]])
+    md += ["## Table IV: mean throttle (mA) and brake (mB) at N_v = 3",
+           *_md_table(["model", "mA N_g=0", "mB N_g=0", "mA N_g=1", "mB N_g=1"], rows)]
+    write_atomic(folder / "table4.csv", _csv([["model", "n_ghost", "mA", "mB", "expert_mA", "expert_mB", "n"]] + [
+        [m, g, v["mA"], v["mB"], v["expert_mA"], v["expert_mB"], v["n"]] for m, row in r["table4"].items()
+        for g, v in row.items()]))
+    if r["ablation"]:
+        ablation_figure(r["ablation"], folder / "ablation.png")
+        md += ["## Ablations: mAcc on ghost data against N_v", "![ablation](ablation.png)", ""]
+        write_atomic(folder / "ablation.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high"]] + [
+            [m, k, c["mAcc"], *(c["ci"] or [None, None])] for m, row in r["ablation"].items() for k, c in row.items()]))
+    md += ["## Beyond the paper", "",
+           "**Paired ghost effect** (N_v = 3): the same scenes with no ghost and with N_g ghosts; the mean change of "
+           "each predicted action, and of the brake with its 95 % interval. Per placement and kind: the N_g = 1 "
+           "variants, whose single ghost has that placement or kind.", ""]
+    rows, csv_rows = [], [["model", "n_ghost", "group", "scenes", "abs_d_steer", "abs_d_throttle", "abs_d_brake",
+                           "d_brake", "d_brake_ci_low", "d_brake_ci_high"]]
+    for m, per_g in r["paired_effect"].items():
+        for g, e in per_g.items():
+            if not e.get("scenes"):
+                continue
+            groups = [("all", e)] + ([(f"{k}={n}", v) for k in ("placement", "kind") for n, v in e[k].items()]
+                                     if g == 1 else [])
+            for name, v in groups:
+                rows.append([m, str(g), name, str(v["scenes"]), f"{v['abs_d_steer']:.3f}", f"{v['abs_d_throttle']:.3f}",
+                             f"{v['abs_d_brake']:.3f}", f"{v['d_brake']:+.3f} [{v['d_brake_ci'][0]:+.3f}, "
+                             f"{v['d_brake_ci'][1]:+.3f}]"])
+                csv_rows.append([m, g, name, v["scenes"], v["abs_d_steer"], v["abs_d_throttle"], v["abs_d_brake"],
+                                 v["d_brake"], *v["d_brake_ci"]])
+    md += _md_table(["model", "N_g", "ghosts", "scenes", "mean abs d steer", "d throttle", "d brake",
+                     "mean d brake [95 %]"], rows)
+    write_atomic(folder / "paired_effect.csv", _csv(csv_rows))
+    gs = sorted({g for v in r["phantom_brakes"].values() for g in v})
+    md += ["**Phantom brakes** (N_v = 3): the share of samples where the model brakes (> 0.5) and the expert "
+           "does not (< 0.1).", "", *_md_table(["model", *[f"N_g={g}" for g in gs]], [
+               [m, *[f"{v[g]['rate']:.3f} (n={v[g]['n']})" if g in v else "-" for g in gs]]
+               for m, v in r["phantom_brakes"].items()])]
+    write_atomic(folder / "phantom_brakes.csv", _csv([["model", "n_ghost", "rate", "n"]] + [
+        [m, g, x["rate"], x["n"]] for m, v in r["phantom_brakes"].items() for g, x in v.items()]))
+    if r["ghost_detection"]:
+        names = sorted({f"{k}={n}" for v in r["ghost_detection"].values() for k in ("placement", "kind") for n in v[k]})
+        rows = [[m, "-" if v["auroc"] is None else f"{v['auroc']:.3f}",
+                 *[next((f"{x['auroc']:.3f}" for k in ("placement", "kind") for n, x in v[k].items()
+                         if f"{k}={n}" == name and x["auroc"] is not None), "-") for name in names]]
+                for m, v in r["ghost_detection"].items()]
+        md += ["**Ghost detection by the confidence module**: per-agent AUROC of the stage-3 classifier's score "
+               "(`ghost_score`), ghosts against the real non-ego agents of the eval split; per placement and kind, "
+               "the ghosts of that placement or kind against every real agent.", "",
+               *_md_table(["model", "AUROC", *names], rows)]
+        write_atomic(folder / "ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts"]] + [
+            [m, "all", v["auroc"], v["ghosts"]] for m, v in r["ghost_detection"].items()] + [
+            [m, f"{k}={n}", x["auroc"], x["ghosts"]] for m, v in r["ghost_detection"].items()
+            for k in ("placement", "kind") for n, x in v[k].items()]))
+        if scores:
+            ghost_score_figure(scores, folder / "ghost_scores.png")
+            md += ["![ghost scores](ghost_scores.png)", ""]
+    if r["distance"]:
+        md += ["**Sensitivity to D** (RLRN-T; D is the range of both graphs, the paper's 10 m): mAcc at N_v = 3.", "",
+               *_md_table(["D [m]", "mAcc N_g=0", "mAcc N_g in {1, 2}", "ghost AUROC"], [
+                   [d, f"{v['mAcc_clean_nv3']:.3f}", f"{v['mAcc_ghosts_nv3']:.3f}",
+                    "-" if v["ghost_auroc"] is None else f"{v['ghost_auroc']:.3f}"] for d, v in r["distance"].items()])]
+        write_atomic(folder / "distance.csv", _csv([["D", "mAcc_clean_nv3", "mAcc_ghosts_nv3", "ghost_auroc"]] + [
+            [d, v["mAcc_clean_nv3"], v["mAcc_ghosts_nv3"], v["ghost_auroc"]] for d, v in r["distance"].items()]))
+    if r["seeds"]:
+        md += ["**Spread across seeds** (N_v = 3): mean ± standard deviation [min, max] of the seeds' mAcc.", "",
+               *_md_table(["model", "seeds", "mAcc N_g=0", "mAcc N_g in {1, 2}"], [
+                   [m, str(v["runs"]), *[f"{x['mean']:.3f} ± {x['std']:.3f} [{x['min']:.3f}, {x['max']:.3f}]"
+                                         if x else "-" for x in (v["mAcc_clean_nv3"], v["mAcc_ghosts_nv3"])]]
+                   for m, v in r["seeds"].items()])]
+    write_atomic(folder / "REPORT.md", ("\n".join(md) + "\n").encode())
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    raise TypeError(f"not JSON: {type(x).__name__}")

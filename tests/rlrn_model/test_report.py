@@ -1,0 +1,65 @@
+"""rlrn-train report end to end on the tiny dataset: complete, reproducible byte for byte, and honest about
+what it could not check."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rlrn_data.reader import open_dataset
+from rlrn_model.cli import main
+from rlrn_model.errors import ConfigError
+from rlrn_model.report import build_report, discover_runs
+from rlrn_model.train import fit
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_dataset, tmp_path_factory):
+    root = tmp_path_factory.mktemp("report")
+    ds = open_dataset(tiny_dataset)
+    for name in ("baseline", "rlrn-t", "rlrn-wo-c"):
+        fit(name, ds, "tiny", out=root / "runs", cache=root / "cache", device="cpu")
+    fit("rlrn-t", ds, "tiny", out=root / "runs", cache=root / "cache", device="cpu", run_id="d30",
+        overrides={"model.confidence_range": 30.0, "model.relation_range": 30.0})
+    fit("baseline", ds, "tiny", out=root / "runs", cache=root / "cache", device="cpu", seed=1)
+    return ds, root
+
+
+def test_report_is_complete_and_reproducible(trained, tmp_path):
+    ds, root = trained
+    md = build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    folder = md.parent
+    text = md.read_text()
+    for section in ("## The paper's claims", "## Table I", "## Table II", "## Table III", "## Table IV",
+                    "## Ablations", "**Paired ghost effect**", "**Phantom brakes**", "**Ghost detection",
+                    "**Sensitivity to D**", "**Spread across seeds**"):
+        assert section in text, section
+    assert "not trained: cil-net, rlrn-s" in text  # the claims say what they could not compare
+    r = json.loads((folder / "results.json").read_text())
+    assert r["provenance"]["dataset"]["fingerprint"] == ds.fingerprint and r["provenance"]["git_commit"]
+    assert set(r["provenance"]["runs"]) == {"baseline", "rlrn-t", "rlrn-wo-c"}
+    assert set(r["distance"]) == {"10.0", "30.0"} and r["seeds"]["baseline"]["runs"] == 2
+    for name in ("table1.csv", "table2.csv", "table3.csv", "table4.csv", "ablation.csv", "ablation.png",
+                 "paired_effect.csv", "phantom_brakes.csv", "ghost_detection.csv", "ghost_scores.png"):
+        assert (folder / name).is_file(), name
+    # the same predictions (reused, not made again) give the same bytes
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    preds = {p.name: p.stat().st_mtime_ns for p in (folder / "preds").iterdir()}
+    build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+    assert {p.name: p.stat().st_mtime_ns for p in (folder / "preds").iterdir()} == preds
+
+
+def test_no_runs_for_this_dataset(tiny_dataset, tmp_path, capsys):
+    (tmp_path / "runs").mkdir()
+    with pytest.raises(ConfigError, match="no finished run under .* was trained on"):
+        build_report(open_dataset(tiny_dataset), tmp_path / "runs", tmp_path / "r")
+    assert main(["report", "--data", str(tiny_dataset), "--runs", str(tmp_path / "none")]) == 2
+    assert "runs folder" in capsys.readouterr().err and not (tmp_path / "r").exists()
+
+
+def test_runs_of_other_datasets_are_left_out(trained):
+    ds, root = trained
+    assert discover_runs(root / "runs", "another-fingerprint") == {}
+    assert {m for m in discover_runs(root / "runs", ds.fingerprint)} == {"baseline", "rlrn-t", "rlrn-wo-c"}
