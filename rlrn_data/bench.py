@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import os
 import shutil
 import subprocess
@@ -39,6 +38,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from rlrn_common.files import write_json_atomic
 
 from .build import build_dataset, default_workers
 from .config import DatasetConfig, SplitConfig, get_preset
@@ -258,7 +259,7 @@ def run(out: Path, per_partition: int = 1000) -> dict:
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(results, indent=2) + "\n")
+    write_json_atomic(out, results)
     return results
 
 

@@ -22,7 +22,9 @@ from .config import DatasetConfig
 from .errors import RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
-from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, prepare_resume, sha256_file,
+from rlrn_common.files import sha256_file
+
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, prepare_resume,
                      versions, write_manifest)
 
 

@@ -7,7 +7,9 @@ from pathlib import Path
 from .config import DatasetConfig
 from .interaction import format_figures
 from .schema import SCHEMA_VERSION, columns
-from .writer import unrealised_share, write_text_atomic
+from rlrn_common.files import write_atomic
+
+from .writer import unrealised_share
 
 
 def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
@@ -171,4 +173,4 @@ def _figures(figures: dict) -> list[str]:
 
 
 def write_card(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> None:
-    write_text_atomic(out / "README.md", render_card(cfg, records, extra))
+    write_atomic(out / "README.md", render_card(cfg, records, extra))

@@ -11,6 +11,8 @@ import json
 import os
 import sys
 
+from rlrn_common import settings
+
 from .errors import RlrnDataError
 
 EPILOG = """examples:
@@ -23,21 +25,9 @@ EPILOG = """examples:
 """
 
 
-def _parse_value(text: str):
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
 def _parse_sets(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise RlrnDataError(f"--set {item!r}: expected KEY=VALUE, e.g. sampling.obs_range=50")
-        out[key.strip()] = _parse_value(value)
-    return out
+    with settings.catching(RlrnDataError):
+        return dict(settings.parse_override(item) for item in items)
 
 
 def make_parser() -> argparse.ArgumentParser:

@@ -153,7 +153,7 @@ class EgoDriver:
         """Rows of the frame that are egos, in the frame's order; a new ego is checked once (its vClass
         and route)."""
         sim = self.sim
-        ids, index = sim.frame.ids, sim.index
+        index = sim.index
         for vid in sim.new_vehicles:
             if sim.vtype(vid) in self.ego_types and vid not in self.known:
                 self._check_new(vid)

@@ -18,14 +18,14 @@ Coordinate conventions used throughout ``rlrn_data`` (the paper's, Section III):
 
 from __future__ import annotations
 
-import dataclasses
-import hashlib
 import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
+
+from rlrn_common import settings
 
 from .errors import ConfigError
 
@@ -355,111 +355,24 @@ class DatasetConfig:
                 return s
         raise ConfigError(f"split {name!r} is not in this dataset (has: {', '.join(s.name for s in self.splits)})")
 
-    # -- (de)serialisation ----------------------------------------------------------------
+    # -- (de)serialisation: the project's one config toolkit (rlrn_common.settings) ---------
     def to_dict(self) -> dict[str, Any]:
-        return _to_jsonable(dataclasses.asdict(self))
+        return settings.to_dict(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "DatasetConfig":
-        return _from_dict(cls, data, "config")
+        with settings.catching(ConfigError):
+            return settings.from_dict(cls, data, "config")
 
     def fingerprint(self) -> str:
         """sha256 (16 hex digits) of every content-changing setting and the generator's version."""
-        data = {"config": self.to_dict(), "content_version": CONTENT_VERSION}
-        blob = json.dumps(data, sort_keys=True, separators=(",", ":")).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        return settings.settings_hash({"config": self.to_dict(), "content_version": CONTENT_VERSION})
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "DatasetConfig":
         """A copy with dotted keys replaced, e.g. ``{"sampling.obs_range": 50}``;
         ``splits.<name>.<field>`` addresses one split by its name."""
-        data = self.to_dict()
-        for dotted, value in overrides.items():
-            node: Any = data
-            parts = dotted.split(".")
-            if parts[0] == "splits" and len(parts) >= 3:
-                matches = [sp for sp in data["splits"] if sp["name"] == parts[1]]
-                if not matches:
-                    raise ConfigError(f"unknown split {parts[1]!r} in {dotted!r} "
-                                      f"(valid: {', '.join(sp['name'] for sp in data['splits'])})")
-                node, parts = matches[0], parts[2:]
-            for i, part in enumerate(parts):
-                last = i == len(parts) - 1
-                if part not in node or (not last and not isinstance(node[part], dict)):
-                    raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {', '.join(sorted(node))})")
-                if last:
-                    node[part] = value
-                else:
-                    node = node[part]
-        return DatasetConfig.from_dict(data)
-
-
-def _to_jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_to_jsonable(v) for v in x]
-    return x
-
-
-def _to_tuple(x: Any) -> Any:
-    if isinstance(x, (list, tuple)):
-        return tuple(_to_tuple(v) for v in x)
-    return x
-
-
-def _from_dict(cls: type, data: Any, where: str) -> Any:
-    if isinstance(data, cls):
-        return data
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where} must be a JSON object, got {type(data).__name__}")
-    valid = {f.name: f for f in fields(cls)}
-    unknown = sorted(set(data) - set(valid))
-    if unknown:
-        raise ConfigError(f"unknown setting {where}.{unknown[0]} (valid: {', '.join(valid)})")
-    kwargs: dict[str, Any] = {}
-    nested = {"sim": SimConfig, "sampling": SamplingConfig, "labels": LabelConfig,
-              "ghosts": GhostConfig, "expert": ExpertConfig, "raster": RasterConfig}
-    for name, value in data.items():
-        if cls is DatasetConfig and name in nested:
-            kwargs[name] = _from_dict(nested[name], value, f"{where}.{name}")
-        elif cls is DatasetConfig and name == "splits":
-            if not isinstance(value, (list, tuple)):
-                raise ConfigError(f"{where}.splits must be a list of split objects")
-            kwargs[name] = tuple(_from_dict(SplitConfig, s, f"{where}.splits[{i}]") for i, s in enumerate(value))
-        else:
-            kwargs[name] = _coerce(valid[name], value, f"{where}.{name}")
-    try:
-        return cls(**kwargs)
-    except TypeError as e:  # pragma: no cover - guarded by the unknown-key check
-        raise ConfigError(f"{where}: {e}") from None
-
-
-def _coerce(f: dataclasses.Field, value: Any, where: str) -> Any:
-    """Check a JSON value against the field's type and turn lists into tuples."""
-    default = f.default if f.default is not dataclasses.MISSING else None
-    if isinstance(default, bool):
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} = {value!r} must be true or false")
-        return value
-    if isinstance(default, int) and not isinstance(default, bool):
-        if isinstance(value, bool) or not isinstance(value, int):
-            if isinstance(value, float) and value.is_integer():
-                return int(value)
-            raise ConfigError(f"{where} = {value!r} must be an integer")
-        return value
-    if isinstance(default, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f"{where} = {value!r} must be a finite number")
-        return float(value)
-    if isinstance(default, str):
-        if not isinstance(value, str):
-            raise ConfigError(f"{where} = {value!r} must be a string")
-        return value
-    if isinstance(default, tuple) or isinstance(value, (list, tuple)):
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where} = {value!r} must be a list")
-        return _to_tuple(value)
-    return value
+        with settings.catching(ConfigError):
+            return settings.with_overrides(self, overrides, "config")
 
 
 # -- presets ----------------------------------------------------------------------------------
@@ -522,23 +435,13 @@ def load_config(preset: str = "default", config_file: str | None = None,
                 data = json.load(fh)
         except OSError as e:
             raise ConfigError(f"{config_file}: cannot read config ({e.strerror})") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{config_file}: not a UTF-8 text file") from None
         except json.JSONDecodeError as e:
             raise ConfigError(f"{config_file}: not valid JSON ({e.msg} at line {e.lineno})") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{config_file}: must hold a JSON object")
-        flat = _flatten(data)
-        cfg = cfg.with_overrides(flat)
+        cfg = cfg.with_overrides(settings.flatten(data))
     if overrides:
         cfg = cfg.with_overrides(overrides)
     return cfg
-
-
-def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in data.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and k != "splits" and not prefix.startswith("splits"):
-            out.update(_flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .config import GhostConfig
-from .geometry import circular_mean, heading_dir, path_heading_at, wrap_angle  # noqa: F401 (heading_dir re-exported)
+from .geometry import circular_mean, path_heading_at, wrap_angle
 
 
 @dataclass(frozen=True)

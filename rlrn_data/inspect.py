@@ -12,6 +12,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from rlrn_common.files import write_atomic
+
 from .errors import DatasetError
 from .interaction import COLUMNS, format_figures, interaction_figures
 from .reader import _flat, open_dataset
@@ -184,8 +186,11 @@ def show_sample(root: str | Path, out: str | Path, sample_id: str | None = None)
         raise DatasetError(f"--out {out}: folder {out.parent} does not exist")
     row = _find_sample(ds, sample_id)
     img = render_sample(row, ds.config.raster.size)
-    tmp = out.with_name(f".{out.name}.tmp.png")
-    if not cv2.imwrite(str(tmp), cv2.cvtColor(img, cv2.COLOR_RGB2BGR)):
-        raise DatasetError(f"--out {out}: cannot write the image")
-    tmp.replace(out)
+    ok, png = cv2.imencode(".png", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise DatasetError(f"--out {out}: cannot encode the image")
+    try:
+        write_atomic(out, png.tobytes())
+    except OSError as e:
+        raise DatasetError(f"--out {out}: cannot write the image ({e.strerror})") from None
     return row["sample_id"]

@@ -25,7 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator, Protocol, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -146,8 +146,27 @@ class SampleSet:
             yield self.batch(order[i: i + batch_size])
 
 
+class DatasetLike(Protocol):
+    """What the model side reads of a dataset: :class:`Dataset`, or any stand-in (the tests' synthetic data).
+
+    ``info`` carries ``history_len``, ``route_points``, ``bev_height`` and ``bev_width``."""
+
+    root: Path
+    fingerprint: str
+    info: SchemaInfo
+
+    def count(self, split: str, n_normal=None, n_ghost=None) -> int: ...
+
+    def partitions(self, split: str) -> list[tuple[int, int]]: ...
+
+    def load(self, split: str, n_normal=None, n_ghost=None,
+             scenes: tuple[float, float] | None = None) -> "SampleSet": ...
+
+    def columns(self, split: str, names: Sequence[str], n_normal=None, n_ghost=None) -> pa.Table: ...
+
+
 class Dataset:
-    """An rlrn dataset folder, checked against its manifest and schema version."""
+    """An rlrn dataset folder, checked against its manifest and schema version (a :class:`DatasetLike`)."""
 
     def __init__(self, root: Path):
         self.root = root

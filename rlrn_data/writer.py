@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import errno
 import fcntl
-import hashlib
 import json
 import os
 import shutil
@@ -32,6 +31,8 @@ from typing import Iterator
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from rlrn_common.files import sha256_file, write_json_atomic
 
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
@@ -45,28 +46,6 @@ PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=[
 
 def partition_dir(split: str, n_normal: int, n_ghost: int) -> str:
     return f"split={split}/n_normal={n_normal}/n_ghost={n_ghost}"
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to a hidden temporary beside ``path``, fsync it, then rename it into place."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def write_json_atomic(path: Path, data) -> None:
-    write_text_atomic(path, json.dumps(data, indent=2) + "\n")
 
 
 # -- rows -> Arrow -----------------------------------------------------------------------------

@@ -132,6 +132,12 @@ class TrajectoryAutoEncoder(nn.Module):
         """Shapes: hist (B, N, h, 5), mask (B, N) -> v (B, N, D), zeros on padding."""
         return scatter_rows(self.encode_rows(hist[mask]), mask)
 
+    PRETRAIN_KEYS = ("agent_hist", "agent_mask")  # what pretrain_loss reads of a batch
+
+    def pretrain_loss(self, batch: dict, train=None) -> torch.Tensor:
+        """Stage 1: the reconstruction loss of every real agent's history (``train`` is not needed)."""
+        return self.reconstruction_loss(batch["agent_hist"], batch["agent_mask"])
+
     def reconstruction_loss(self, hist: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """Mean squared error of b̂_i against b_i over the real agents (normalised units).
 

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import pathlib
+import os
 import platform
 import sys
 import time
@@ -25,9 +25,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from rlrn_data.reader import SampleSet
+
+from rlrn_common.files import write_json_atomic
+
 from .config import for_dataset, get_preset
 from .models import get_spec
-from .train import MODEL_KEYS, imitation_loss, to_device
+from .runs import MODEL_KEYS, imitation_loss, to_device
 
 
 def _model(name: str, preset: str, info: Any, seed: int = 0) -> torch.nn.Module:
@@ -39,7 +43,7 @@ def _model(name: str, preset: str, info: Any, seed: int = 0) -> torch.nn.Module:
     return model
 
 
-def bench_training(sample_set: Any, model: torch.nn.Module, batch_size: int = 256, max_batches: int = 12,
+def bench_training(sample_set: SampleSet, model: torch.nn.Module, batch_size: int = 256, max_batches: int = 12,
                    warmup: int = 2) -> dict[str, float]:
     """Samples/s (loader included) and loader share over up to ``max_batches`` steps after ``warmup``."""
     params = [p for p in model.parameters() if p.requires_grad]
@@ -72,7 +76,7 @@ def bench_training(sample_set: Any, model: torch.nn.Module, batch_size: int = 25
 
 
 @torch.no_grad()
-def bench_inference(sample_set: Any, model: torch.nn.Module, repeats: int = 200) -> dict[str, float]:
+def bench_inference(sample_set: SampleSet, model: torch.nn.Module, repeats: int = 200) -> dict[str, float]:
     """Latency of one sample: median and p95 [ms]."""
     model.eval()
     batch = next(sample_set.batches(1, shuffle=False))
@@ -138,9 +142,7 @@ def main(argv: list[str] | None = None) -> int:
             merged = {}
         merged = merged if isinstance(merged, dict) else {}
         merged["training"] = result
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(json.dumps(merged, indent=2) + "\n")
-        os.replace(tmp, path)
+        write_json_atomic(path, merged)
     return 0
 
 

@@ -10,7 +10,6 @@ checks the hash and reads with ``safetensors.torch.load_file``; ``torch.load`` i
 
 from __future__ import annotations
 
-import hashlib
 import json
 import logging
 import os
@@ -20,6 +19,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
+
+from rlrn_common.files import sha256_file, write_atomic
 
 from .errors import CheckpointError
 
@@ -62,24 +63,6 @@ def unflatten(skeleton: Any, tensors: dict[str, torch.Tensor]) -> Any:
     return skeleton
 
 
-def _sha256(path: pathlib.Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
-def write_atomic(path: pathlib.Path, data: bytes) -> None:
-    """Write ``data`` to a temporary name beside ``path``, then ``os.replace`` it into place."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def save_checkpoint(directory: pathlib.Path, name: str, state: dict[str, Any], meta: dict[str, Any]
                     ) -> pathlib.Path:
     """Write ``NAME.safetensors`` + ``NAME.json`` atomically; returns the JSON path."""
@@ -90,7 +73,7 @@ def save_checkpoint(directory: pathlib.Path, name: str, state: dict[str, Any], m
     tensor_path = directory / f"{name}.safetensors"
     tmp = tensor_path.with_name(f".{tensor_path.name}.tmp")
     save_file(tensors, str(tmp), metadata={"rlrn.checkpoint_format": str(FORMAT_VERSION)})
-    digest = _sha256(tmp)
+    digest = sha256_file(tmp)
     os.replace(tmp, tensor_path)
     doc = {"format_version": FORMAT_VERSION, **meta, "tensor_file": tensor_path.name, "sha256": digest,
            "state": skeleton}
@@ -120,7 +103,7 @@ def load_checkpoint(json_path: pathlib.Path, map_location: str | torch.device = 
     tensor_path = json_path.with_name(meta.get("tensor_file", ""))
     if not tensor_path.is_file():
         raise CheckpointError(f"{json_path}: its tensor file {tensor_path.name} is missing")
-    if _sha256(tensor_path) != meta.get("sha256"):
+    if sha256_file(tensor_path) != meta.get("sha256"):
         raise CheckpointError(f"{tensor_path}: content does not match the hash in {json_path.name} (torn write?)")
     try:
         tensors = load_file(str(tensor_path), device=str(map_location))

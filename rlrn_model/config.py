@@ -12,12 +12,10 @@ The data sizes of :class:`ModelConfig` (``history_len``, ``route_points``, ``bev
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import math
-import typing
 from dataclasses import dataclass, field
 from typing import Any, Mapping
+
+from rlrn_common import settings
 
 from .errors import ConfigError
 
@@ -172,86 +170,30 @@ def for_dataset(cfg: ModelConfig, info: Any) -> ModelConfig:
                                bev_height=int(info.bev_height), bev_width=int(info.bev_width))
 
 
-# -- (de)serialisation ------------------------------------------------------------------------
+# -- (de)serialisation: the project's one config toolkit (rlrn_common.settings) --------------------------
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
     """Plain JSON-able dict (tuples become lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(cfg)))
+    return settings.to_dict(cfg)
 
 
 def from_dict(cls: type, data: Any, where: str = "config") -> Any:
     """Build ``cls`` from a JSON object, rejecting unknown keys and values of the wrong kind."""
-    if isinstance(data, cls):
-        return data
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where} must be a JSON object, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    valid = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(data) - set(valid))
-    if unknown:
-        raise ConfigError(f"unknown setting {where}.{unknown[0]} (valid: {', '.join(valid)})")
-    kwargs = {}
-    for name, value in data.items():
-        kwargs[name] = _coerce(hints[name], value, f"{where}.{name}")
-    return cls(**kwargs)
-
-
-def _coerce(tp: Any, value: Any, where: str) -> Any:
-    if dataclasses.is_dataclass(tp):
-        return from_dict(tp, value, where)
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where} = {value!r} must be true or false")
-        return value
-    if tp is int:
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{where} = {value!r} must be an integer")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ConfigError(f"{where} = {value!r} must be a finite number")
-        return float(value)
-    if typing.get_origin(tp) is tuple:
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{where} = {value!r} must be a list")
-        (item_tp, *_rest) = typing.get_args(tp)
-        return tuple(_coerce(item_tp, v, f"{where}[{i}]") for i, v in enumerate(value))
-    return value
+    with settings.catching(ConfigError):
+        return settings.from_dict(cls, data, where)
 
 
 def with_overrides(preset: Preset, overrides: Mapping[str, Any]) -> Preset:
     """A copy with dotted keys replaced, e.g. ``{"train.imitation.epochs": 3, "model.bev_dim": 16}``."""
-    data = to_dict(preset)
-    for dotted, value in overrides.items():
-        node: Any = data
-        parts = dotted.split(".")
-        for part in parts[:-1]:
-            if not isinstance(node, dict) or part not in node:
-                valid = ", ".join(node) if isinstance(node, dict) else "none"
-                raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
-            node = node[part]
-        if not isinstance(node, dict) or parts[-1] not in node or isinstance(node[parts[-1]], dict):
-            valid = ", ".join(node) if isinstance(node, dict) else "none"
-            raise ConfigError(f"unknown setting {dotted!r} (valid at this level: {valid})")
-        node[parts[-1]] = value
-    return from_dict(Preset, data, "preset")
+    with settings.catching(ConfigError):
+        return settings.with_overrides(preset, overrides, "preset")
 
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``key=value`` with a JSON value (``3``, ``1e-3``, ``[8, 16]``, ``true``); bare words are strings."""
-    if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected KEY=VALUE, e.g. train.imitation.epochs=3")
-    key, raw = text.split("=", 1)
-    try:
-        return key.strip(), json.loads(raw)
-    except json.JSONDecodeError:
-        return key.strip(), raw
+    with settings.catching(ConfigError):
+        return settings.parse_override(text)
 
 
-def settings_hash(payload: Any) -> str:
-    """sha256 (16 hex digits) of the canonical JSON of ``payload``: names caches by content."""
-    blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
+settings_hash = settings.settings_hash  # names caches by content

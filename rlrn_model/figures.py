@@ -14,7 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .checkpoint import write_atomic  # noqa: E402
+from rlrn_common.files import write_atomic  # noqa: E402
 
 _PNG = {"Software": None}  # no version string: byte-identical output
 

@@ -102,6 +102,13 @@ class SceneVAE(nn.Module):
         """Shapes: c0 uint8 (B, H, W, 3) -> r_m (B, Dm), the posterior mean."""
         return self.encode(c0)[0]
 
+    PRETRAIN_KEYS = ("bev",)  # what pretrain_loss reads of a batch
+
+    def pretrain_loss(self, batch: dict, train) -> torch.Tensor:
+        """Stage 2: reconstruction of c_0 plus ``train.vae_kl_weight`` times the KL term."""
+        recon, kl = self.loss(batch["bev"][:, 0])
+        return recon + train.vae_kl_weight * kl
+
     def loss(self, c0: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Stage 2: (reconstruction, KL). Reconstruction = per-pixel BCE against c_0 / 255;
         KL = mean over the batch of KL(q(r_m | c_0) || N(0, I)) summed over latent dims.

@@ -22,9 +22,7 @@ a registered model and fit the dataset's sizes (history length, route points, BE
 from __future__ import annotations
 
 import logging
-import os
 import pathlib
-import re
 from typing import Any
 
 import numpy as np
@@ -32,11 +30,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from . import checkpoint as ckpt
-from .config import DATA_SIZES, Preset, from_dict
-from .errors import CheckpointError
-from .models import get_spec
-from .train import MODEL_KEYS, resolve_device, to_device
+from rlrn_common.files import write_atomic
+from rlrn_data.reader import DatasetLike
+
+from .runs import MODEL_KEYS, load_run_model, resolve_device, to_device
 
 logger = logging.getLogger("rlrn_model")
 
@@ -49,52 +46,8 @@ PREDICTION_SCHEMA = pa.schema([
 ])
 
 
-def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
-                   ) -> tuple[torch.nn.Module, dict[str, Any]]:
-    """The run's best model, checked against the dataset sizes ``info``; (model, checkpoint meta)."""
-    run_dir = pathlib.Path(run_dir)
-    if not run_dir.is_dir():
-        raise CheckpointError(f"{run_dir}: no such run folder")
-    if (run_dir / "best.json").is_file():
-        state, meta = ckpt.load_checkpoint(run_dir / "best.json", device)
-    else:
-        found = ckpt.latest_good(run_dir / "checkpoints", map_location=str(device))
-        if found is None:
-            raise CheckpointError(f"{run_dir}: no checkpoint (is this a run folder of rlrn-train fit?)")
-        state, meta, path = found
-        logger.warning("%s has no best checkpoint yet; using %s", run_dir, path.name)
-    name = meta.get("model_name")
-    spec = get_spec(str(name))
-    cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
-    for key in DATA_SIZES:
-        want, have = getattr(cfg, key), int(getattr(info, key))
-        if want != have:
-            raise CheckpointError(f"{run_dir}: the model was built for {key} = {want} but the dataset has {have}")
-    model = spec.build(cfg).to(device)
-    try:
-        model.load_state_dict(state["model"])
-    except (RuntimeError, KeyError) as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({first})") from None
-    model.eval()
-    return model, meta
-
-
-def _partitions(root: pathlib.Path, split: str) -> list[tuple[int, int]] | None:
-    """(n_normal, n_ghost) folders of ``split`` in a dataset laid out as split=/n_normal=/n_ghost=."""
-    base = pathlib.Path(root) / f"split={split}"
-    if not base.is_dir():
-        return None
-    found = []
-    for d in base.glob("n_normal=*/n_ghost=*"):
-        m = re.fullmatch(r"n_normal=(\d+)", d.parent.name), re.fullmatch(r"n_ghost=(\d+)", d.name)
-        if d.is_dir() and m[0] and m[1]:
-            found.append((int(m[0].group(1)), int(m[1].group(1))))
-    return sorted(found)
-
-
 @torch.no_grad()
-def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out: str | pathlib.Path = "preds.parquet",
+def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eval", out: str | pathlib.Path = "preds.parquet",
             batch_size: int = 256, device: str = "auto") -> dict[str, Any]:
     """Write the predictions of ``run_dir`` on ``split`` of ``dataset`` to ``out``; returns a summary."""
     torch.set_flush_denormal(True)
@@ -102,9 +55,8 @@ def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out:
     model, meta = load_run_model(run_dir, dataset.info, dev)
     stage3 = meta.get("stages", {}).get("confidence", {})
     has_scores = bool(getattr(model, "has_confidence", False)) and "skipped" not in stage3
-    parts = _partitions(dataset.root, split)
-    sets = ([dataset.load(split, n_normal=k, n_ghost=g) for k, g in parts] if parts
-            else [dataset.load(split)])
+    parts = dataset.partitions(split)
+    sets = [dataset.load(split, n_normal=k, n_ghost=g) for k, g in parts]
     columns: dict[str, list] = {name: [] for name in PREDICTION_SCHEMA.names}
     for sample_set in sets:
         for batch in sample_set.batches(batch_size, shuffle=False):
@@ -134,9 +86,9 @@ def predict(run_dir: str | pathlib.Path, dataset: Any, split: str = "eval", out:
         "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.dataset_fingerprint": str(dataset.fingerprint)}))
     out = pathlib.Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, out)
+    buf = pa.BufferOutputStream()
+    pq.write_table(table, buf)
+    write_atomic(out, buf.getvalue().to_pybytes())
     errors = [table[f"pred_{n}"].to_numpy() - table[n].to_numpy() for n in ("steer", "throttle", "brake")]
     return {"rows": table.num_rows, "out": str(out), "model_name": meta.get("model_name"),
             "epoch": meta.get("epoch"), "ghost_scores": has_scores, "partitions": parts if parts else "all",

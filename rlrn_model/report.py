@@ -30,8 +30,10 @@ from typing import Any
 
 import numpy as np
 
+from rlrn_data.reader import DatasetLike
+
 from . import tables as T
-from .checkpoint import write_atomic
+from rlrn_common.files import write_atomic
 from .errors import ConfigError
 from .evaluation import load_predictions
 
@@ -109,7 +111,7 @@ def group_runs(found: dict[str, list[Run]], default_distance: float = 10.0) -> d
     return {"main": main, "seeds": seeds, "distances": distances}
 
 
-def ensure_predictions(run: Run, dataset: Any, folder: pathlib.Path, device: str) -> pathlib.Path:
+def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, device: str) -> pathlib.Path:
     """``folder/<model>__<run-id>.parquet``: reused when its run, epoch and dataset fingerprint match."""
     import pyarrow.parquet as pq
 
@@ -155,7 +157,7 @@ def git_commit() -> str:
         return "unknown"
 
 
-def build_report(dataset: Any, runs_root: str | pathlib.Path = "runs", out_root: str | pathlib.Path = "reports",
+def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", out_root: str | pathlib.Path = "reports",
                  device: str = "auto") -> pathlib.Path:
     """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md."""
     found = discover_runs(runs_root, dataset.fingerprint)

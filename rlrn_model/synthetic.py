@@ -41,28 +41,49 @@ def _select(values: Sequence[int], wanted: int | Sequence[int] | None) -> list[i
 
 
 class SyntheticDataset:
-    """``open_dataset``-like: ``root``, ``fingerprint``, ``info``, ``count``, ``load``."""
+    """An ``rlrn_data.reader.DatasetLike``: ``root``, ``fingerprint``, ``info``, ``count``, ``partitions``,
+    ``load`` and ``columns``; ``layout`` is split -> its (n_normal, n_ghost) partitions."""
 
     def __init__(self, partitions: dict[str, Sequence[tuple[int, int]]] | None = None,
                  samples_per_partition: int = 32, history_len: int = 8, route_points: int = 8,
                  bev_size: int = 32, seed: int = 0, root: str | pathlib.Path = "synthetic") -> None:
-        self.partitions = partitions or {"train": [(3, 0), (3, 1), (3, 2)],
+        self.layout = partitions or {"train": [(3, 0), (3, 1), (3, 2)],
                                          "eval": [(1, 0), (1, 1), (3, 0), (3, 2)]}
         self.samples = samples_per_partition
         self.seed = seed
         self.root = pathlib.Path(root)
         self.info = SyntheticInfo(history_len, route_points, bev_size, bev_size)
-        blob = repr((sorted((k, tuple(v)) for k, v in self.partitions.items()), samples_per_partition,
+        blob = repr((sorted((k, tuple(v)) for k, v in self.layout.items()), samples_per_partition,
                      history_len, route_points, bev_size, seed)).encode()
         self.fingerprint = hashlib.sha256(blob).hexdigest()[:16]
         self._cache: dict[tuple[str, int, int], dict[str, np.ndarray]] = {}
 
     def _parts(self, split: str, n_normal, n_ghost) -> list[tuple[int, int]]:
-        if split not in self.partitions:
-            raise DatasetError(f"{self.root}: no split {split!r} (has: {', '.join(self.partitions)})")
-        ks = _select(sorted({k for k, _ in self.partitions[split]}), n_normal)
-        gs = _select(sorted({g for _, g in self.partitions[split]}), n_ghost)
-        return [(k, g) for k, g in self.partitions[split] if k in ks and g in gs]
+        if split not in self.layout:
+            raise DatasetError(f"{self.root}: no split {split!r} (has: {', '.join(self.layout)})")
+        ks = _select(sorted({k for k, _ in self.layout[split]}), n_normal)
+        gs = _select(sorted({g for _, g in self.layout[split]}), n_ghost)
+        return [(k, g) for k, g in self.layout[split] if k in ks and g in gs]
+
+    def partitions(self, split: str) -> list[tuple[int, int]]:
+        return sorted(self._parts(split, None, None))
+
+    def columns(self, split: str, names, n_normal=None, n_ghost=None):
+        """The few columns the evaluation reads besides the batches: sample ids and the ghosts'
+        placements ('uniform') and kinds ('phantom'), '' for real agents."""
+        import pyarrow as pa
+
+        cols: dict[str, list] = {n: [] for n in names}
+        for k, g in self._parts(split, n_normal, n_ghost):
+            p = self._partition(split, k, g)
+            for i in range(len(p["sample_id"])):
+                row = {"sample_id": str(p["sample_id"][i]), "agent_ghost_placement": [""] * (1 + k) + ["uniform"] * g,
+                       "agent_ghost_kind": [""] * (1 + k) + ["phantom"] * g}
+                for n in names:
+                    if n not in row:
+                        raise DatasetError(f"{self.root}: the synthetic data has no column {n!r}")
+                    cols[n].append(row[n])
+        return pa.table(cols)
 
     def count(self, split: str, n_normal=None, n_ghost=None) -> int:
         return self.samples * len(self._parts(split, n_normal, n_ghost))

@@ -38,12 +38,17 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
+from rlrn_common.files import write_atomic
+from rlrn_data.errors import DatasetError
+from rlrn_data.reader import DatasetLike, SampleSet
+
 from . import checkpoint as ckpt
 from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, settings_hash, to_dict,
                      with_overrides)
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
+from .runs import MODEL_KEYS, imitation_loss, resolve_device, to_device  # noqa: F401 (re-exported)
 from .figures import training_curves
 
 logger = logging.getLogger("rlrn_model")
@@ -51,7 +56,6 @@ CACHE_VERSION = 1  # bump when stage 1-2 training changes meaning
 STAGES = ("init", "trajectory_ae", "scene_vae", "confidence", "imitation")
 STAGE_NUMBER = {"trajectory_ae": 1, "scene_vae": 2, "confidence": 3, "imitation": 4}
 RESUMABLE_CHANGES = ("train.imitation.epochs", "train.progress")  # may differ when resuming
-MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")
 
 
 # -- small helpers ------------------------------------------------------------------------------
@@ -60,31 +64,6 @@ MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")
 def stage_seed(seed: int, stage: str, epoch: int = 0) -> int:
     """A seed for (stage, epoch) derived from the run's seed."""
     return int(np.random.SeedSequence([seed, STAGES.index(stage), epoch]).generate_state(1)[0])
-
-
-def resolve_device(name: str = "auto") -> torch.device:
-    """``auto`` = CUDA when present, else CPU; otherwise any torch device string."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    try:
-        dev = torch.device(name)
-    except (RuntimeError, ValueError):
-        raise ConfigError(f"unknown device {name!r} (use auto, cpu, cuda or cuda:N)") from None
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ConfigError(f"device {name!r} asked for but CUDA is not available (use --device auto or cpu)")
-    return dev
-
-
-def to_device(batch: Mapping[str, Any], device: torch.device, keys: Iterable[str] | None = None) -> dict:
-    """Tensors of ``batch`` (only ``keys`` if given) moved to ``device``; lists pass through."""
-    keys = batch.keys() if keys is None else keys
-    return {k: batch[k].to(device, non_blocking=True) if isinstance(batch[k], torch.Tensor) else batch[k]
-            for k in keys}
-
-
-def imitation_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """The paper's L, averaged over the batch. Shapes: pred (B, 3), target (B, 3) -> scalar."""
-    return ((pred - target) ** 2).sum(dim=1).div(3.0).mean()
 
 
 def _stop_if_not_finite(loss: torch.Tensor, where: str, last_good: str) -> None:
@@ -130,7 +109,7 @@ def _bar(total: int, desc: str, enabled: bool) -> tqdm:
 # -- configuration and data -----------------------------------------------------------------------
 
 
-def resolve_config(preset: str, dataset: Any, seed: int | None = None,
+def resolve_config(preset: str, dataset: DatasetLike, seed: int | None = None,
                    overrides: Mapping[str, Any] | None = None) -> Preset:
     """The preset with overrides, the seed and the dataset's sizes applied."""
     cfg = with_overrides(get_preset(preset), dict(overrides or {}))
@@ -145,15 +124,13 @@ def scene_ranges(train: TrainConfig) -> tuple[tuple[float, float], tuple[float, 
     return (0.0, cut), (cut, 1.0)
 
 
-def load_train_val(dataset: Any, spec: ModelSpec, train: TrainConfig) -> tuple[Any, Any]:
+def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) -> tuple[SampleSet, SampleSet]:
     """The model's train partitions, split by scene into (training part, validation part)."""
     fit_scenes, val_scenes = scene_ranges(train)
     train_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=fit_scenes)
     try:
         val_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=val_scenes)
-    except Exception as e:
-        if type(e).__name__ != "DatasetError":
-            raise
+    except DatasetError:
         raise ConfigError(f"the validation part (scene buckets {val_scenes[0]:g}..1 of the train split) is "
                           f"empty for {spec.name}; raise train.val_fraction or use a larger dataset") from None
     return train_set, val_set
@@ -163,7 +140,7 @@ def load_train_val(dataset: Any, spec: ModelSpec, train: TrainConfig) -> tuple[A
 
 
 def _run_stage(stage: str, params: list[nn.Parameter], loss_of: Callable[[dict], torch.Tensor],
-               sample_set: Any, epochs: int, lr: float, train: TrainConfig, device: torch.device,
+               sample_set: SampleSet, epochs: int, lr: float, train: TrainConfig, device: torch.device,
                keys: tuple[str, ...]) -> list[float]:
     """A plain Adam loop over ``sample_set`` for ``epochs``; the mean loss of each epoch."""
     optimiser = torch.optim.Adam(params, lr=lr)
@@ -197,7 +174,7 @@ def _stage_settings(stage: str, cfg: Preset) -> dict[str, Any]:
     return {"model": model, "stage": to_dict(getattr(t, stage)), "batch_size": t.batch_size, "seed": t.seed, **extra}
 
 
-def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: Any, cfg: Preset,
+def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, train_set: SampleSet, cfg: Preset,
                     cache_dir: pathlib.Path, device: torch.device) -> dict[str, Any]:
     """Stages 1-2: train (or load from the cache) each of ``model.pretrained_parts()``, then freeze it."""
     report: dict[str, Any] = {}
@@ -221,18 +198,10 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: 
         else:
             seed_everything(stage_seed(cfg.train.seed, stage))
             fresh = type(part)(cfg.model).to(device)
-            if stage == "trajectory_ae":
-                losses = _run_stage(stage, list(fresh.parameters()),
-                                    lambda b: fresh.reconstruction_loss(b["agent_hist"], b["agent_mask"]),
-                                    train_set, cfg.train.trajectory_ae.epochs, cfg.train.trajectory_ae.lr,
-                                    cfg.train, device, ("agent_hist", "agent_mask"))
-            else:
-                def vae_loss(b: dict) -> torch.Tensor:
-                    recon, kl = fresh.loss(b["bev"][:, 0])
-                    return recon + cfg.train.vae_kl_weight * kl
-                losses = _run_stage(stage, list(fresh.parameters()), vae_loss, train_set,
-                                    cfg.train.scene_vae.epochs, cfg.train.scene_vae.lr, cfg.train, device,
-                                    ("bev", "agent_mask"))
+            settings = getattr(cfg.train, stage)
+            losses = _run_stage(stage, list(fresh.parameters()), lambda b: fresh.pretrain_loss(b, cfg.train),
+                                train_set, settings.epochs, settings.lr, cfg.train, device,
+                                (*fresh.PRETRAIN_KEYS, "agent_mask"))
             part.load_state_dict(fresh.state_dict())
             rep = {"epoch_losses": losses, "train_samples": len(train_set)}
             ckpt.save_checkpoint(folder, name, {"module": fresh.state_dict()},
@@ -245,7 +214,7 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: Any, train_set: 
 
 
 @torch.no_grad()
-def ghost_scores(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device
+def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Ghost probabilities and labels of every real non-ego agent of ``sample_set`` (flattened)."""
     model.eval()
@@ -260,7 +229,7 @@ def ghost_scores(model: nn.Module, sample_set: Any, batch_size: int, device: tor
     return np.concatenate(scores), np.concatenate(labels)
 
 
-def pretrain_confidence(model: nn.Module, train_set: Any, val_set: Any, train: TrainConfig,
+def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleSet, train: TrainConfig,
                         device: torch.device, has_ghosts: bool) -> dict[str, Any]:
     """Stage 3: the per-agent ghost classifier on p_i (cross-entropy on the real non-ego agents)."""
     if not model.confidence_parts():
@@ -302,7 +271,7 @@ def train_step(model: nn.Module, batch: dict, optimiser: torch.optim.Optimizer, 
 
 
 @torch.no_grad()
-def predict_actions(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device
+def predict_actions(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(predicted, expert) actions of every row, in the set's order. Shapes: (n, 3), (n, 3)."""
     model.eval()
@@ -313,14 +282,14 @@ def predict_actions(model: nn.Module, sample_set: Any, batch_size: int, device: 
     return np.concatenate(preds), np.concatenate(targets)
 
 
-def evaluate(model: nn.Module, sample_set: Any, batch_size: int, device: torch.device) -> dict[str, float]:
+def evaluate(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device) -> dict[str, float]:
     """Imitation loss and mAcc over ``sample_set``."""
     pred, target = predict_actions(model, sample_set, batch_size, device)
     loss = float(((pred - target) ** 2).sum(axis=1).mean() / 3.0)
     return {"loss": loss, "mAcc": mean_accuracy(pred, target)}
 
 
-def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: Any, train: TrainConfig,
+def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: SampleSet, train: TrainConfig,
                 epoch: int, device: torch.device, last_good: str) -> dict[str, float]:
     """One imitation epoch: mean loss, samples/s (loader included) and the loader's share of the time."""
     model.train()
@@ -366,7 +335,7 @@ def default_run_id(preset: str, seed: int, fingerprint: str) -> str:
 
 
 def _write_json(path: pathlib.Path, obj: Any) -> None:
-    ckpt.write_atomic(path, (json.dumps(obj, indent=1) + "\n").encode())
+    write_atomic(path, (json.dumps(obj, indent=1) + "\n").encode())
 
 
 def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
@@ -424,10 +393,10 @@ def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], t
     """metrics.jsonl and metrics.csv (one row per imitation epoch; CSV rather than TensorBoard event files:
     any spreadsheet or pandas reads it, and it needs no extra dependency), the curves of every stage, and
     the run record."""
-    ckpt.write_atomic(run.metrics, "".join(json.dumps(r) + "\n" for r in state["history"]).encode())
+    write_atomic(run.metrics, "".join(json.dumps(r) + "\n" for r in state["history"]).encode())
     rows = [",".join(METRIC_COLUMNS)] + [",".join("" if r.get(c) is None else f"{r[c]:.6g}" for c in METRIC_COLUMNS)
                                          for r in state["history"]]
-    ckpt.write_atomic(run.root / "metrics.csv", ("\n".join(rows) + "\n").encode())
+    write_atomic(run.root / "metrics.csv", ("\n".join(rows) + "\n").encode())
     stages = {k: v.get("epoch_losses", []) for k, v in state["stages"].items() if isinstance(v, dict)}
     training_curves(state["history"], stages, run.curve, title=title)
     _write_json(run.record, record)
@@ -436,7 +405,7 @@ def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], t
 # -- the loop -----------------------------------------------------------------------------------
 
 
-def prepare(spec: ModelSpec, cfg: Preset, dataset: Any, train_set: Any, val_set: Any, run: RunDir,
+def prepare(spec: ModelSpec, cfg: Preset, dataset: DatasetLike, train_set: SampleSet, val_set: SampleSet, run: RunDir,
             meta: dict[str, Any], cache: pathlib.Path, device: torch.device, resume: bool
             ) -> tuple[nn.Module, torch.optim.Optimizer, dict[str, Any], pathlib.Path]:
     """The model and optimiser at the start of stage 4: stages 1-3 run (or cached), or a checkpoint resumed."""
@@ -469,7 +438,7 @@ def prepare(spec: ModelSpec, cfg: Preset, dataset: Any, train_set: Any, val_set:
     return model, optimiser, state, last_good
 
 
-def fit(model_name: str, dataset: Any, preset: str = "quick", *, out: str | pathlib.Path = "runs",
+def fit(model_name: str, dataset: DatasetLike, preset: str = "quick", *, out: str | pathlib.Path = "runs",
         cache: str | pathlib.Path = "cache", seed: int | None = None, device: str = "auto",
         resume: bool = False, run_id: str | None = None, overrides: Mapping[str, Any] | None = None,
         on_epoch_end: Callable[[int, dict], None] | None = None) -> dict[str, Any]:

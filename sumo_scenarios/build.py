@@ -7,7 +7,7 @@ and the configuration, is ignored).
 
 netconvert always runs in a temporary copy of the scenario's inputs, so the configuration recorded
 in the net's header comment holds the same relative paths whatever the destination; the result
-is moved into place with ``os.replace``.
+is written into place atomically (``rlrn_common.files.write_atomic``).
 """
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
+
+from rlrn_common.files import write_atomic
 
 from . import SCENARIO_ROOT, names
 
@@ -100,11 +102,7 @@ def build_net(name: str, out_path: Path | str | None = None, netconvert: Path | 
             raise RuntimeError(f"netconvert failed on {cfg} (exit {proc.returncode}): "
                                f"{detail[-1] if detail else 'no output'}")
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_target = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-        os.close(fd)
-        shutil.copyfile(built, tmp_target)
-        os.chmod(tmp_target, 0o644)
-        os.replace(tmp_target, target)
+        write_atomic(target, built.read_bytes())
     return target
 
 

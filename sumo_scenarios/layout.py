@@ -28,12 +28,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import random
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+
+from rlrn_common.files import write_atomic
 
 from . import SCENARIO_ROOT
 
@@ -557,17 +557,13 @@ def sources(layout: Layout) -> dict[str, str]:
 
 
 def write_sources(layout: Layout, folder: Path | None = None) -> list[Path]:
-    """Write the sources into ``folder`` (default: the scenario's), each via a temp file + os.replace."""
+    """Write the sources into ``folder`` (default: the scenario's), each atomically."""
     folder = folder or SCENARIO_ROOT / layout.name
     folder.mkdir(parents=True, exist_ok=True)
     written = []
     for name, text in sources(layout).items():
         path = folder / name
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{name}.", suffix=".tmp")
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
+        write_atomic(path, text)
         written.append(path)
     return written
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from rlrn_data.config import GhostConfig
-from rlrn_data.ghosts import SceneContext, heading_dir, phantom_history, sample_ghosts
+from rlrn_data.geometry import heading_dir
+from rlrn_data.ghosts import SceneContext, phantom_history, sample_ghosts
 
 H, DT, R = 8, 0.2, 40.0
 

@@ -10,7 +10,7 @@ import pytest
 from rlrn_data.errors import DatasetError
 from rlrn_data.schema import SCHEMA_VERSION
 from rlrn_data.validate import validate_dataset
-from rlrn_data.writer import sha256_file
+from rlrn_common.files import sha256_file
 
 
 def _first_shard(root, pattern="split=train/**/*.parquet"):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from rlrn_common.files import sha256_file
 from rlrn_model import checkpoint as ckpt
 from rlrn_model.errors import CheckpointError
 
@@ -50,7 +51,7 @@ def test_loading_never_unpickles(tmp_path, monkeypatch):
         raise AssertionError("torch.load must not be used")
     monkeypatch.setattr(torch, "load", boom)
     (tmp_path / "evil.safetensors").write_bytes(pickle.dumps({"w": torch.ones(1)}))
-    digest = ckpt._sha256(tmp_path / "evil.safetensors")
+    digest = sha256_file(tmp_path / "evil.safetensors")
     (tmp_path / "evil.json").write_text(json.dumps({"format_version": ckpt.FORMAT_VERSION, "tensor_file":
                                                     "evil.safetensors", "sha256": digest, "state": {}}))
     with pytest.raises(CheckpointError, match="not a readable safetensors file"):

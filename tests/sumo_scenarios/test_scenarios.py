@@ -68,9 +68,9 @@ def test_unknown_scenario_lists_the_known_ones():
 
 def test_package_does_not_import_downstream():
     code = ("import sys, sumo_scenarios, sumo_scenarios.build, sumo_scenarios.layout; "
-            "print(sorted(m for m in sys.modules if m.startswith('rlrn')))")
+            "print(sorted(m for m in sys.modules if m.startswith(('rlrn_data', 'rlrn_model'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]"
+    assert out.stdout.strip() == "[]"  # only rlrn_common, the shared helpers below every package
 
 
 # -- the tiny scenario drives -------------------------------------------------------------------

@@ -1,0 +1,74 @@
+"""What training, prediction, the benchmark and the report share: the batch keys a model reads, the
+device, the paper's loss, and loading a trained run's model (checked against a dataset's sizes)."""
+
+from __future__ import annotations
+
+import logging
+import pathlib
+from typing import Any, Iterable, Mapping
+
+import torch
+
+from . import checkpoint as ckpt
+from .config import DATA_SIZES, Preset, from_dict
+from .errors import CheckpointError, ConfigError
+from .models import get_spec
+
+logger = logging.getLogger("rlrn_model")
+MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")  # what a model reads of a batch
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto`` = CUDA when present, else CPU; otherwise any torch device string."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        dev = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise ConfigError(f"unknown device {name!r} (use auto, cpu, cuda or cuda:N)") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(f"device {name!r} asked for but CUDA is not available (use --device auto or cpu)")
+    return dev
+
+
+def to_device(batch: Mapping[str, Any], device: torch.device, keys: Iterable[str] | None = None) -> dict:
+    """Tensors of ``batch`` (only ``keys`` if given) moved to ``device``; lists pass through."""
+    keys = batch.keys() if keys is None else keys
+    return {k: batch[k].to(device, non_blocking=True) if isinstance(batch[k], torch.Tensor) else batch[k]
+            for k in keys}
+
+
+def imitation_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The paper's L, averaged over the batch. Shapes: pred (B, 3), target (B, 3) -> scalar."""
+    return ((pred - target) ** 2).sum(dim=1).div(3.0).mean()
+
+
+def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
+                   ) -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The run's best model, checked against the dataset sizes ``info``; (model, checkpoint meta)."""
+    run_dir = pathlib.Path(run_dir)
+    if not run_dir.is_dir():
+        raise CheckpointError(f"{run_dir}: no such run folder")
+    if (run_dir / "best.json").is_file():
+        state, meta = ckpt.load_checkpoint(run_dir / "best.json", device)
+    else:
+        found = ckpt.latest_good(run_dir / "checkpoints", map_location=str(device))
+        if found is None:
+            raise CheckpointError(f"{run_dir}: no checkpoint (is this a run folder of rlrn-train fit?)")
+        state, meta, path = found
+        logger.warning("%s has no best checkpoint yet; using %s", run_dir, path.name)
+    name = meta.get("model_name")
+    spec = get_spec(str(name))
+    cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
+    for key in DATA_SIZES:
+        want, have = getattr(cfg, key), int(getattr(info, key))
+        if want != have:
+            raise CheckpointError(f"{run_dir}: the model was built for {key} = {want} but the dataset has {have}")
+    model = spec.build(cfg).to(device)
+    try:
+        model.load_state_dict(state["model"])
+    except (RuntimeError, KeyError) as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({first})") from None
+    model.eval()
+    return model, meta
