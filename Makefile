@@ -10,6 +10,7 @@ MODEL      ?= rlrn-t
 DATA       ?= data/default
 RUNS       ?= runs
 SEEDS      ?= 1
+DISTANCES  ?=
 REPORT_MODELS ?= ego-history baseline cil-net rlrn-s rlrn-t
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
@@ -23,7 +24,8 @@ WORKERS_ARG := $(if $(WORKERS),--workers $(WORKERS),)
 
 help:
 	@echo "make demo                      default dataset, 5 models (quick), the report (installs first; ~20 min)"
-	@echo "make report [DATA=...] [RUNS=runs] [SEEDS=3]   tables, claims, ghost diagnostics -> reports/<data>/"
+	@echo "make report [DATA=...] [RUNS=runs] [SEEDS=3] [DISTANCES=\"30 50\"]   tables, claims, ghost diagnostics"
+	@echo "                               -> reports/<data>/ (SEEDS, DISTANCES: train the missing runs first)"
 	@echo "make reproduce                 the paper presets: all models, 3 seeds, the report (hours on a CPU)"
 	@echo "make test                      run the test suite (installs first)"
 	@echo "make dataset PRESET=tiny|default|paper OUT=data/NAME [WORKERS=N]"
@@ -59,6 +61,9 @@ report: $(STAMP)
 	@if [ "$(SEEDS)" -gt 1 ]; then for s in $$(seq 0 $$(($(SEEDS) - 1))); do for m in $(REPORT_MODELS); do \
 	  $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) --seed $$s --resume --out $(RUNS) \
 	  || exit $$?; done; done; fi
+	@for d in $(DISTANCES); do $(BIN)/rlrn-train fit --model rlrn-t --data $(DATA) --preset $(TRAIN_PRESET) --resume \
+	  --out $(RUNS) --run-id $(TRAIN_PRESET)-D$$d --set model.confidence_range=$$d --set model.relation_range=$$d \
+	  || exit $$?; done
 	$(BIN)/rlrn-train report --data $(DATA) --runs $(RUNS)
 
 bench: $(STAMP)
