@@ -211,17 +211,22 @@ class Dataset:
             raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost}")
         tables = []
         for s in shards:
-            path = self.root / s["path"]
-            try:
-                pf = pq.ParquetFile(path)
-            except (OSError, pa.ArrowInvalid) as e:
-                raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
-            check_schema(pf.schema_arrow, str(path))
+            pf = self._shard(s)
             unknown = [n for n in names if n not in pf.schema_arrow.names]
             if unknown:
-                raise DatasetError(f"{path}: no column {unknown[0]!r}")
+                raise DatasetError(f"{self.root / s['path']}: no column {unknown[0]!r}")
             tables.append(pf.read(columns=list(names)))
         return pa.concat_tables(tables)
+
+    def _shard(self, shard: dict) -> pq.ParquetFile:
+        """A listed shard, opened and checked against the schema (DatasetError naming it otherwise)."""
+        path = self.root / shard["path"]
+        try:
+            pf = pq.ParquetFile(path)
+        except (OSError, pa.ArrowInvalid) as e:
+            raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
+        check_schema(pf.schema_arrow, str(path))
+        return pf
 
     def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None) -> SampleSet:
         """Read the selected rows into a :class:`SampleSet` (raises DatasetError if none)."""
@@ -231,15 +236,7 @@ class Dataset:
                              for k, g in self.partitions(sp)) or "nothing"
             raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost} "
                                f"(has: {have})")
-        tables = []
-        for s in shards:
-            path = self.root / s["path"]
-            try:
-                pf = pq.ParquetFile(path)
-            except (OSError, pa.ArrowInvalid) as e:
-                raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
-            check_schema(pf.schema_arrow, str(path))
-            tables.append((s, pf.read(columns=READ_COLUMNS, use_threads=True)))
+        tables = [(s, self._shard(s).read(columns=READ_COLUMNS, use_threads=True)) for s in shards]
         sample_set = _to_sample_set(tables, self.info)
         if scenes is not None:
             lo, hi = scenes

@@ -57,7 +57,8 @@ def cmd_predict(args: argparse.Namespace) -> int:
 
 
 def cmd_ghost_effect(args: argparse.Namespace) -> int:
-    from .evaluation import format_ghost_effect, ghost_effect, load_predictions
+    from .evaluation import load_predictions
+    from .tables import format_ghost_effect, ghost_effect
 
     rows = [ghost_effect(load_predictions(p), n_normal=args.n_normal) for p in args.preds]
     print(json.dumps(rows, indent=2) if args.json else format_ghost_effect(rows))

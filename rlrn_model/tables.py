@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import ConfigError
 from .evaluation import ACTIONS, Predictions
 from .metrics import THRESHOLDS, auroc
 
@@ -256,6 +257,55 @@ def ghost_detection(s: Scored) -> dict | None:
             sel = ~ghost | (arr == name)
             out[key][name] = {"auroc": auroc(scores[sel], ghost[sel]), "ghosts": int((arr == name).sum())}
     return out
+
+
+# -- rlrn-train ghost-effect: the quick look of one N_v --------------------------------------------------
+
+
+def ghost_effect(p: Predictions, n_normal: int = 3, relevant_ghosts: int = 2) -> dict:
+    """For one model at one N_v: mAcc (with its interval) and mB per N_g; mAcc on the ghost-relevant
+    scenes (whose N_g = ``relevant_ghosts`` variant is relevant) with and without their ghosts; and the
+    paired change of each predicted action between N_g = 0 and N_g = ``relevant_ghosts``. The N_g variants
+    of a scene share its normal agents and its label, so the paired difference is what the ghosts alone did."""
+    s = score(p, [[] for _ in p.sample_id], [[] for _ in p.sample_id])
+    at = p.n_normal == n_normal
+    if not at.any():
+        raise ConfigError(f"{p.path}: no samples with n_normal = {n_normal} (has: "
+                          f"{sorted(set(p.n_normal.tolist()))})")
+    out: dict = {"model": p.model, "n_normal": n_normal, "by_n_ghost": {}}
+    for g in sorted(set(p.n_ghost[at].tolist())):
+        m = _at(s, n_normal, g)
+        out["by_n_ghost"][g] = {**cell(s, m, f"ge/{p.model}/{g}"), "mB": float(p.pred[m, 2].mean()),
+                                "expert_mB": float(p.target[m, 2].mean())}
+    out["relevant"] = {"ghosts": relevant_ghosts,
+                       "clean": cell(s, _at(s, n_normal, 0) & s.scene_relevant, f"ge/{p.model}/rel0"),
+                       "ghosts_in": cell(s, _at(s, n_normal, relevant_ghosts) & s.scene_relevant, f"ge/{p.model}/rel")}
+    out["paired"] = paired(s, n_normal, relevant_ghosts, f"ge/{p.model}")
+    return out
+
+
+def format_ghost_effect(rows: list[dict]) -> str:
+    """A plain-text table of :func:`ghost_effect` results, one line per model."""
+    if not rows:
+        return "(no predictions)"
+    gs = sorted({g for r in rows for g in r["by_n_ghost"]})
+    head = ["model".ljust(12)] + [f"mAcc g={g}" for g in gs] + [f"mB g={g}" for g in gs]
+    head += ["relevant g=0 -> g=2 (scenes)", "paired |d steer| |d throttle| |d brake|"]
+    lines = ["  ".join(head)]
+    for r in rows:
+        cells = [r["model"].ljust(12)]
+        cells += [f"{r['by_n_ghost'][g]['mAcc']:8.3f}" if g in r["by_n_ghost"] else " " * 8 for g in gs]
+        cells += [f"{r['by_n_ghost'][g]['mB']:6.3f}" if g in r["by_n_ghost"] else " " * 6 for g in gs]
+        rel = r["relevant"]
+        cells.append(f"{rel['clean']['mAcc']:.3f} -> {rel['ghosts_in']['mAcc']:.3f} ({rel['clean']['n']})"
+                     if rel["clean"]["n"] else "-")
+        d = r["paired"]
+        cells.append(f"{d['abs_d_steer']:.3f} {d['abs_d_throttle']:.3f} {d['abs_d_brake']:.3f} "
+                     f"({d['scenes']} scenes)" if d.get("scenes") else "-")
+        lines.append("  ".join(cells))
+    expert = rows[0]["by_n_ghost"]
+    lines.append("expert mB: " + ", ".join(f"g={g} {expert[g]['expert_mB']:.3f}" for g in gs if g in expert))
+    return "\n".join(lines)
 
 
 # -- the paper's claims ---------------------------------------------------------------------------------

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from rlrn_model.cli import main
 from rlrn_model.errors import ConfigError
-from rlrn_model.evaluation import ghost_effect, load_predictions
+from rlrn_model.evaluation import load_predictions
+from rlrn_model.tables import ghost_effect
 from rlrn_model.predict import PREDICTION_SCHEMA
 
 
@@ -44,11 +44,13 @@ def test_known_figures(tmp_path):
     r = ghost_effect(load_predictions(write_preds(tmp_path / "p.parquet", rows)))
     assert r["by_n_ghost"][0]["mAcc"] == 1.0  # every error 0 < 0.2
     # error of the fooled sample: 0.3 + 1.0 = 1.3: below 1.6 only -> acc 1/4; mean over 2 samples
-    assert r["by_n_ghost"][2]["mAcc"] == pytest.approx((1.0 + 0.25) / 2)
+    assert r["by_n_ghost"][2]["mAcc"] == pytest.approx((1.0 + 0.25) / 2) and r["by_n_ghost"][2]["n"] == 2
     assert r["by_n_ghost"][2]["mB"] == pytest.approx(0.5) and r["by_n_ghost"][0]["mB"] == 0.0
-    assert r["relevant"] == {"ghosts": 2, "scenes": 1, "mAcc_clean": 1.0, "mAcc_ghosts": 0.25}
-    assert r["paired_scenes"] == 2
-    assert r["paired_mean_abs_change"] == pytest.approx({"steer": 0.0, "throttle": 0.15, "brake": 0.5})
+    rel = r["relevant"]
+    assert (rel["clean"]["mAcc"], rel["clean"]["n"], rel["ghosts_in"]["mAcc"]) == (1.0, 1, 0.25)
+    assert r["paired"]["scenes"] == 2
+    assert (r["paired"]["abs_d_steer"], r["paired"]["abs_d_throttle"], r["paired"]["abs_d_brake"]) == pytest.approx(
+        (0.0, 0.15, 0.5))
 
 
 def test_cli_table_and_bad_files(tmp_path, capsys):
