@@ -41,7 +41,6 @@ __all__ = [
     "box_corners",
     "arc_lengths",
     "interp_polyline",
-    "resample_path",
     "path_heading_at",
     "resample_polyline",
     "clean_polyline",
@@ -185,21 +184,6 @@ def interp_polyline(pts: np.ndarray, cum: np.ndarray, s: np.ndarray) -> np.ndarr
     x = np.interp(s, cum, pts[:, 0])
     y = np.interp(s, cum, pts[:, 1])
     return np.stack([x, y], axis=1)
-
-
-def resample_path(path: np.ndarray, spacing: float, count: int) -> np.ndarray:
-    """Waypoints at arc lengths spacing, 2*spacing, ... (count, 2) along ``path`` (P, 2).
-
-    Beyond the path's end the last segment's direction is extrapolated."""
-    cum = arc_lengths(path)
-    s = spacing * np.arange(1, count + 1)
-    out = interp_polyline(path, cum, np.minimum(s, cum[-1]))
-    beyond = s > cum[-1]
-    if beyond.any() and len(path) > 1:
-        d = path[-1] - path[-2]
-        d = d / max(np.linalg.norm(d), 1e-9)
-        out[beyond] = path[-1] + (s[beyond] - cum[-1])[:, None] * d
-    return out
 
 
 def path_heading_at(path: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -340,11 +340,6 @@ class Simulation:
         return tuple(self.ls.vehicle.getRoute(vid))
 
     # -- lanes -------------------------------------------------------------------------------
-    def lane_ratio(self, lane: str) -> float:
-        """The (cached) shape-to-length ratio of a lane; see :meth:`_lane_ratio`."""
-        hit = self._geo_ratio.get(lane)
-        return self._lane_ratio(lane) if hit is None else hit
-
     def _lane_ratio(self, lane: str) -> float:
         """Shape arc length over SUMO length of a lane: SUMO advances vehicles along the edge's
         length, so on a curved lane the centre moves over ground ``speed * ratio``."""

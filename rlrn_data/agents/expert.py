@@ -66,9 +66,6 @@ class PidState:
     def fresh(cls, n: int, window: int) -> "PidState":
         return cls(np.zeros((n, window), np.float32), np.zeros(n, np.int64))
 
-    def __len__(self) -> int:
-        return len(self.count)
-
     def take(self, index) -> "PidState":
         return PidState(self.errors[index], self.count[index])
 

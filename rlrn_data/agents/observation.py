@@ -46,9 +46,6 @@ class Observation:
     velocity: np.ndarray
     mask: np.ndarray
 
-    def __len__(self) -> int:
-        return len(self.ego_speed)
-
 
 def curve_speed(path: np.ndarray, spacing: float, cfg: ExpertConfig) -> np.ndarray:
     """The highest speed from which every curve of the path can be taken at ``max_lateral_accel``,

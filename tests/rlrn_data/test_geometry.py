@@ -9,7 +9,7 @@ import pytest
 
 from rlrn_data.geometry import (arc_lengths, box_corners, circular_mean, clean_polyline, ego_to_world, heading_dir,
                                 offset_polylines, path_heading_at, pose_ego_to_world, pose_world_to_ego,
-                                project_on_paths, resample_path, resample_polyline, simplify_polyline,
+                                project_on_paths, resample_polyline, simplify_polyline,
                                 states_in_frame, subdivide_polyline, sumo_angle_to_yaw, world_to_ego, wrap_angle)
 
 
@@ -52,12 +52,6 @@ def test_box_corner_order():
     # heading left (-x): front-left lies ahead-left of the vehicle = (-2, 9)
     np.testing.assert_allclose(c, [[-2.0, 9.0], [-2.0, 11.0], [2.0, 11.0], [2.0, 9.0]], atol=1e-12)
 
-
-
-def test_resample_path_spacing_and_extrapolation():
-    path = np.array([[0.0, 0.0], [0.0, 10.0], [10.0, 10.0]])
-    pts = resample_path(path, 5.0, 6)
-    np.testing.assert_allclose(pts, [[0, 5], [0, 10], [5, 10], [10, 10], [15, 10], [20, 10]])
 
 
 def test_path_heading_at():
