@@ -33,7 +33,7 @@ help:
 	@echo "make train-all [DATA=...] [PRESET=...]   the paper's seven models and the ego-history null model"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
-	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev]"
+	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train]"
 	@echo "                               (a GPU build: make install TORCH_SPEC=torch==X TORCH_INDEX=URL)"
 
 install: $(STAMP)
@@ -42,7 +42,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
-	$(BIN)/python -m pip install --quiet -e ".[dev]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,train]"
 	@touch $@
 
 test: $(STAMP)

@@ -2,25 +2,51 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import fcntl
 import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
+
+
+class WriteError(Exception):
+    """A file could not be written (disk full, read-only, a folder in the way): one line naming the file.
+    Both command lines print it as an error and exit with 3 (a problem of the files, not of the command)."""
+
+    exit_code = 3
+
+
+def write_error(path: str | os.PathLike, e: OSError) -> WriteError:
+    """The one-line :class:`WriteError` of ``e`` raised while writing ``path``."""
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return WriteError(f"disk full while writing {path}; nothing of it was kept")
+    return WriteError(f"cannot write {path} ({e.strerror or e})")
+
+
+def _write_file(path: Path, blob: bytes) -> None:
+    """Write and fsync ``blob`` to ``path`` (the one place a test injects a full disk)."""
+    with open(path, "wb") as fh:
+        fh.write(blob)
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     """Write ``data`` (text is UTF-8) to a hidden temporary beside ``path``, fsync it, then ``os.replace``
-    it into place; on any failure the temporary is removed and the error raised, ``path`` untouched."""
+    it into place. On any failure the temporary is removed and ``path`` is untouched; an ``OSError``
+    (disk full, read-only folder) is raised as a one-line :class:`WriteError`."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
     blob = data.encode("utf-8") if isinstance(data, str) else data
     try:
-        with open(tmp, "wb") as fh:
-            fh.write(blob)
-            fh.flush()
-            os.fsync(fh.fileno())
+        _write_file(tmp, blob)
         os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        raise write_error(path, e) from None
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
@@ -38,3 +64,53 @@ def sha256_file(path: str | os.PathLike) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def check_writable_dir(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a folder we can write (created if missing), or a one-line :class:`WriteError` naming
+    ``what`` (e.g. ``"fit --out"``): a file in the way, a folder that cannot be created or written."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise WriteError(f"{what} {path} is a file, not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".rlrn-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise WriteError(f"{what} {path} is not a writable folder ({e.strerror or e})") from None
+    return path
+
+
+class Locked(Exception):
+    """Another process holds the lock; ``holder`` is its pid as it wrote it (or ``?``)."""
+
+    def __init__(self, holder: str):
+        super().__init__(holder)
+        self.holder = holder
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive ``flock`` on ``path`` (created, holding our pid) while the block runs; raise
+    :class:`Locked` at once if another process holds it. The kernel frees it if we are killed."""
+    fh = open(path, "a+")
+    try:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.seek(0)
+        holder = fh.read().strip() or "?"
+        fh.close()
+        raise Locked(holder) from None
+    try:
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        yield
+    finally:
+        if os.path.exists(path):  # the block may have removed the folder of the lock
+            with open(path, "w"):
+                pass
+        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+        fh.close()

@@ -15,8 +15,9 @@ Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figu
   the expert's decision for 20 egos batched in one call against one call per ego;
 * ``raster_us_per_image`` — static crop + base + ghost boxes + agent images, per output image;
 * ``bytes_per_sample`` — shard bytes on disk per row, overall and for 1 + 3 + 2 agents;
-* ``reader_samples_per_s`` — ``open_dataset().load()`` (Parquet -> memory), one shuffled epoch of
-  ``batches(256)`` into tensors, and both together (best of 3, one process);
+* ``reader_samples_per_s`` — ``open_dataset().load()`` (Parquet -> memory, shards checked against
+  their sha256), the same unchecked (``verify=False``) and the check's share of the load time, one
+  shuffled epoch of ``batches(256)`` into tensors, and load + epoch (best of 3, one process);
 * ``collector_overhead`` — the collector's wall time over a bare ``sumo`` run of the same
   scenario, seed and number of steps (the bare run has no expert: SUMO drives the egos).
 
@@ -161,17 +162,36 @@ def bench_raster(cfg: DatasetConfig, frames: int = 256, boxes: int = 10, agents:
 
 
 def bench_reader(root: Path, repeats: int = 3) -> dict:
-    """Best of ``repeats``: Parquet -> memory (``load``), one epoch of ``batches(256)``, and both."""
-    best = {"load": 0.0, "batches": 0.0, "load_and_one_epoch": 0.0}
+    """Best of ``repeats``: Parquet -> memory (``load``, shards checked against their sha256 as ``fit``
+    does), the same without the check, one epoch of ``batches(256)``, and load + epoch, in samples/s;
+    ``verify_share``: the sha256 of the split's shards (timed alone, bytes in memory) over the checked
+    load's time. (Verified and unverified loads differ by less than this machine's noise; the share is
+    the robust figure.)"""
+    import hashlib
+
+    ds = open_dataset(root)
+    blobs = [(root / sh["path"]).read_bytes() for sh in ds.select("train", None, None)]
+    best = {"load": 0.0, "load_unverified": 0.0, "batches": 0.0, "load_and_one_epoch": 0.0}
+    t_hash = float("inf")
     for _ in range(repeats):
+        t = time.perf_counter()
+        for blob in blobs:
+            hashlib.sha256(blob).hexdigest()
+        t_hash = min(t_hash, time.perf_counter() - t)
+        t = time.perf_counter()
+        open_dataset(root, verify=False).load("train")
+        t_plain = time.perf_counter() - t
         t = time.perf_counter()
         s = open_dataset(root).load("train")
         t_load = time.perf_counter() - t
         t = time.perf_counter()
         n = sum(len(b["sample_id"]) for b in s.batches(256, shuffle=True, seed=0))
         t_batch = time.perf_counter() - t
-        for key, dt in (("load", t_load), ("batches", t_batch), ("load_and_one_epoch", t_load + t_batch)):
+        for key, dt in (("load", t_load), ("load_unverified", t_plain), ("batches", t_batch),
+                        ("load_and_one_epoch", t_load + t_batch)):
             best[key] = max(best[key], n / dt)
+    best["verify_share"] = t_hash / (n / best["load"])
+    best["hashed_mb"] = sum(map(len, blobs)) / 1e6
     return best
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue
+import signal
 import sys
 import time
 from dataclasses import asdict
@@ -16,16 +17,17 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from rlrn_common.files import sha256_file
+
 from .card import write_card
 from .collector import Job, plan_jobs, run_job
 from .config import DatasetConfig
 from .errors import RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
-from rlrn_common.files import sha256_file
 
-from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, prepare_resume,
-                     versions, write_manifest)
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, discard_empty_build, prepare_resume,
+                     remove_temporaries, versions, write_manifest)
 
 
 TIMING = ("wall_time", "expert_time")  # [s] of a job, for the log and the benchmark
@@ -69,6 +71,9 @@ _BUILD_PID: int | None = None
 def _init_worker(q, build_pid: int) -> None:
     global _Q, _BUILD_PID
     _Q, _BUILD_PID = q, build_pid
+    # Ctrl-C reaches the whole process group: the build process answers it (it stops the pool and
+    # cleans up); a worker printing its own KeyboardInterrupt traceback would only be noise
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _pool_job(args):
@@ -92,58 +97,68 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
     out = Path(out)
     log = log or (lambda msg: print(msg, file=sys.stderr))
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
-    check_out_dir(out)
+    created = check_out_dir(out)
     with build_lock(out):
-        done = prepare_resume(out, cfg, log)
-        jobs = [j for j in plan_jobs(cfg) if j.name not in done]
-        if done:
-            log(f"rlrn-data: resuming: {len(done)} finished job(s) kept, {len(jobs)} to run")
-        check_disk_space(out, cfg, jobs)
-        workers = max(1, min(workers or default_workers(), max(len(jobs), 1)))
-        records = dict(done)
-        t0 = time.perf_counter()
-        total = sum(j.total for j in jobs)
-        bar = _progress_bar(total, progress)
         try:
-            if workers == 1:
-                q = _ListQueue(bar)
-                for job in jobs:
-                    rec = _job_main(job, cfg, out, q)
-                    records[job.name] = rec
-            else:
-                ctx = mp.get_context("spawn")
-                progress_q = ctx.Queue()
-                with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q, os.getpid())) as pool:
-                    pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
-                    results = _drain(pending, progress_q, bar, len(jobs))
-                for status, payload in results:
-                    if status == "error":
-                        raise RlrnDataError(payload)
-                    records[payload["job"]] = payload
-        finally:
-            if bar is not None:
-                bar.close()
-        wall = time.perf_counter() - t0
-        for rec in records.values():
-            for k in TIMING:
-                spent = rec.pop(k, None)
-                if timing is not None and spent is not None:
-                    timing[k] = timing.get(k, 0.0) + spent
-        ordered = [records[j.name] for j in plan_jobs(cfg)]
-        extra = {
-            "scenario": scenario.describe() | {"net_sha256": sha256_file(scenario.net_file)},
-            "versions": versions(),
-            "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
-                            for sp in cfg.splits},
-        }
-        write_card(out, cfg, ordered, extra)
-        manifest = write_manifest(out, cfg, ordered, extra)
-        if total:
-            log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, "
-                f"{workers} worker(s)) -> {out}")
-        for warning in incident_warnings(manifest):
-            log(f"rlrn-data: WARNING: {warning}")
-        return manifest
+            return _build(cfg, out, scenario, workers, progress, log, timing)
+        except BaseException:
+            remove_temporaries(out)  # of workers stopped mid-write (the pool is terminated by now)
+            discard_empty_build(out, created)  # a corrected rerun must not find a half-made .rlrn/
+            raise
+
+
+def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progress: bool, log, timing) -> dict:
+    """The build itself, under the lock of OUT."""
+    done = prepare_resume(out, cfg, log)
+    jobs = [j for j in plan_jobs(cfg) if j.name not in done]
+    if done:
+        log(f"rlrn-data: resuming: {len(done)} finished job(s) kept, {len(jobs)} to run")
+    check_disk_space(out, cfg, jobs)
+    workers = max(1, min(workers or default_workers(), max(len(jobs), 1)))
+    records = dict(done)
+    t0 = time.perf_counter()
+    total = sum(j.total for j in jobs)
+    bar = _progress_bar(total, progress)
+    try:
+        if workers == 1:
+            q = _ListQueue(bar)
+            for job in jobs:
+                rec = _job_main(job, cfg, out, q)
+                records[job.name] = rec
+        else:
+            ctx = mp.get_context("spawn")
+            progress_q = ctx.Queue()
+            with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q, os.getpid())) as pool:
+                pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
+                results = _drain(pending, progress_q, bar, len(jobs))
+            for status, payload in results:
+                if status == "error":
+                    raise RlrnDataError(payload)
+                records[payload["job"]] = payload
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    for rec in records.values():
+        for k in TIMING:
+            spent = rec.pop(k, None)
+            if timing is not None and spent is not None:
+                timing[k] = timing.get(k, 0.0) + spent
+    ordered = [records[j.name] for j in plan_jobs(cfg)]
+    extra = {
+        "scenario": scenario.describe() | {"net_sha256": sha256_file(scenario.net_file)},
+        "versions": versions(),
+        "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
+                        for sp in cfg.splits},
+    }
+    write_card(out, cfg, ordered, extra)
+    manifest = write_manifest(out, cfg, ordered, extra)
+    if total:
+        log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, "
+            f"{workers} worker(s)) -> {out}")
+    for warning in incident_warnings(manifest):
+        log(f"rlrn-data: WARNING: {warning}")
+    return manifest
 
 
 def split_figures(out: Path, records: list[dict]) -> dict:

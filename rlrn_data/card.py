@@ -1,4 +1,13 @@
-"""The dataset card ``OUT/README.md``: how the data was made and how to read it."""
+"""The dataset card ``OUT/README.md``: how the data was made and how to read it.
+
+It opens with Hugging Face Hub YAML front matter (``configs``/``data_files`` naming the splits ``train``
+and ``eval``, licence, task, tags, size), so that ``datasets.load_dataset(OUT)`` and the Hub read the
+folder as it is; it ends with the paper's citation and the data's licence.
+
+Licence of the data: :data:`DATA_LICENSE`. The rows are simulation output of SUMO (EPL-2.0 covers SUMO,
+the program) run on this project's scenario (MIT, as the code); we release generated data under
+CC BY 4.0, the usual choice for research datasets, and a team that builds its own may relabel it.
+"""
 
 from __future__ import annotations
 
@@ -6,10 +15,43 @@ from pathlib import Path
 
 from .config import DatasetConfig
 from .interaction import format_figures
-from .schema import SCHEMA_VERSION, columns
 from rlrn_common.files import write_atomic
 
+from .schema import DATA_DIR, SCHEMA_VERSION, columns
 from .writer import unrealised_share
+
+DATA_LICENSE = "cc-by-4.0"
+CITATION = """@misc{jin2022conquering,
+  title         = {Conquering Ghosts: Relation Learning for Information Reliability Representation and
+                   End-to-End Robust Navigation},
+  author        = {Jin, Kefan and Han, Xingyao and Zhao, Jiangyuan and Wang, Hongye},
+  year          = {2022},
+  eprint        = {2203.09952},
+  archivePrefix = {arXiv},
+  primaryClass  = {cs.RO},
+  url           = {https://arxiv.org/abs/2203.09952}
+}"""
+
+
+def size_category(rows: int) -> str:
+    """The Hub's ``size_categories`` bucket of a row count."""
+    for bound, name in ((1_000, "n<1K"), (10_000, "1K<n<10K"), (100_000, "10K<n<100K"), (1_000_000, "100K<n<1M"),
+                        (10_000_000, "1M<n<10M")):
+        if rows < bound:
+            return name
+    return "10M<n<100M"
+
+
+def front_matter(cfg: DatasetConfig, total_rows: int) -> list[str]:
+    """The Hub's YAML header: one config whose splits are the dataset's, read from data/<split>/."""
+    lines = ["---", f"pretty_name: \"rlrn ghost-vehicle driving dataset ({cfg.name})\"", f"license: {DATA_LICENSE}",
+             "task_categories:", "- robotics", "tags:", "- autonomous-driving", "- imitation-learning",
+             "- end-to-end-driving", "- false-positive-detection", "- ghost-vehicles", "- sumo", "- bird-eye-view",
+             "size_categories:", f"- {size_category(total_rows)}", "configs:", "- config_name: default",
+             "  data_files:"]
+    for sp in cfg.splits:
+        lines += [f"  - split: {sp.name}", f"    path: {DATA_DIR}/{sp.name}/*/*.parquet"]
+    return lines + ["---", ""]
 
 
 def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
@@ -24,7 +66,9 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
     ego_coll, ego_tele = sum(j["ego_collisions"] for j in jobs), sum(j["ego_teleports"] for j in jobs)
     unrealised = unrealised_share(jobs)
     e = cfg.expert
+    n_agents_max = max(1 + k + g for sp in cfg.splits for k, g in sp.partitions)
     lines = [
+        *front_matter(cfg, sum(rows.values())),
         f"# rlrn dataset `{cfg.name}` (fingerprint `{cfg.fingerprint()}`, schema version {SCHEMA_VERSION})",
         "",
         "Samples for learning end-to-end driving that is robust to *ghosts* (false-positive detections),",
@@ -120,32 +164,44 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
           for c in columns(s.history_len, s.route_points, cfg.expert.path_points, cfg.expert.pid_window)],
         "",
         "## Loading",
-        "pyarrow:",
+        f"The shards lie under `{DATA_DIR}/<split>/n_normal<k>_n_ghost<g>/`; every shard holds its own `split`,",
+        "`n_normal` and `n_ghost` columns (the folder names hold no `key=value`, so no reader adds them twice).",
+        "Each of these reads the whole dataset as written (`OUT` is this folder; add a split for one split,",
+        f"e.g. `OUT/{DATA_DIR}/train`):",
         "```python",
-        "import numpy as np, pyarrow.dataset as ds",
-        "d = ds.dataset('OUT', format='parquet', partitioning='hive',",
-        "               ignore_prefixes=['.', '_', 'manifest.json', 'README.md'])  # skip the non-shard files",
-        "t = d.to_table(filter=(ds.field('split') == 'train') & (ds.field('n_ghost') == 1))",
-        "row = t.slice(0, 1).to_pylist()[0]",
-        f"bev = np.frombuffer(row['bev'], np.uint8).reshape(row['n_agents'], {r.size}, {r.size}, 3)",
+        "import pandas as pd, pyarrow.parquet as pq, polars as pl, duckdb",
+        f"df = pd.read_parquet('OUT/{DATA_DIR}')",
+        f"t = pq.read_table('OUT/{DATA_DIR}', filters=[('split', '=', 'train'), ('n_ghost', '=', 1)])",
+        f"lf = pl.scan_parquet('OUT/{DATA_DIR}').filter(pl.col('n_ghost') == 2)",
+        "duckdb.sql(\"SELECT split, n_normal, n_ghost, count(*), avg(brake) \"",
+        f"           \"FROM read_parquet('OUT/{DATA_DIR}/**/*.parquet', hive_partitioning = true) GROUP BY ALL\")",
         "```",
-        "DuckDB:",
-        "```sql",
-        "SELECT split, n_normal, n_ghost, count(*), avg(throttle), avg(brake)",
-        "FROM read_parquet('OUT/**/*.parquet', hive_partitioning = true) GROUP BY ALL;",
-        "```",
-        "polars:",
-        "```python",
-        "import polars as pl",
-        "df = pl.scan_parquet('OUT/**/*.parquet', hive_partitioning=True).filter(pl.col('n_ghost') == 2).collect()",
-        "```",
-        "Hugging Face `datasets`:",
+        "Hugging Face `datasets` (splits `train` and `eval`, from the YAML header of this card):",
         "```python",
         "from datasets import load_dataset",
-        "ds = load_dataset('parquet', data_files={'train': 'OUT/split=train/**/*.parquet',",
-        "                                          'eval': 'OUT/split=eval/**/*.parquet'})",
+        "ds = load_dataset('OUT')  # or the Hub repository this folder was pushed to",
         "```",
-        "The trainer's reader: `rlrn_data.reader.open_dataset('OUT').load('train', n_normal=3).batches(256)`.",
+        f"**`bev` is raw bytes**: {r.size}x{r.size}x3 uint8 per agent, `n_agents` agents, C order. Decode it with",
+        "`np.frombuffer(row['bev'], np.uint8).reshape(row['n_agents'], H, W, 3)`. Under",
+        "`ds.with_format('numpy')` or `'torch'` the `datasets` library turns it into a numpy byte string,",
+        "which **drops trailing zero bytes** (black pixels): pad it back to its known length, or use the helper:",
+        "```python",
+        "from rlrn_data.hub import decode_bev",
+        "rows = ds['train'].with_format('numpy')[0:8]",
+        f"bevs = [decode_bev(b, n, {r.size}, {r.size}) for b, n in zip(rows['bev'], rows['n_agents'])]  # [n, H, W, 3] each",
+        "# rows of one N at once: decode_bev(rows['bev'], n_agents=rows['n_agents'], ...) -> [B, N, H, W, 3]",
+        "```",
+        f"(Up to {n_agents_max} agents per sample in this dataset; `n_agents` = 1 + `n_normal` + `n_ghost`.)",
+        "The trainer's reader: `rlrn_data.reader.open_dataset('OUT').load('train', n_normal=3).batches(256)`;",
+        "a torch `Dataset` with a collate function: `rlrn_data.torch_dataset.ShardDataset('OUT', 'train')`.",
+        "",
+        "## Licence and citation",
+        f"The data: [CC BY 4.0](https://creativecommons.org/licenses/by/4.0/) (`{DATA_LICENSE}`). It is SUMO",
+        "simulation output of this project's scenario; the rlrn code that made it is MIT-licensed. If you use it,",
+        "cite the paper whose method it serves:",
+        "```bibtex",
+        *CITATION.splitlines(),
+        "```",
         "",
     ]
     return "\n".join(lines)

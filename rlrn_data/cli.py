@@ -1,17 +1,18 @@
 """``rlrn-data``: build, validate, inspect and show rlrn ghost-vehicle datasets.
 
 The CLI only parses arguments, builds objects and calls library functions. Every user error is one
-line on stderr (``rlrn-data: error: ...``) and exit code 2.
+line on stderr (``rlrn-data: error: ...``) and an exit code by kind (:mod:`rlrn_common.cli`): 2 for
+usage and settings, 3 for data and files, 130 for an interruption. This command never imports torch.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 
 from rlrn_common import settings
+from rlrn_common.cli import add_common_options, run_cli
 
 from .errors import RlrnDataError
 
@@ -50,7 +51,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
                        description="Check schema, sha256, counts, value ranges, NaN/inf and ghost labels. "
-                                   "Exit 0 if valid; otherwise one line naming the shard and the problem, exit 2.")
+                                   "Exit 0 if valid; otherwise one line naming the shard and the problem, exit 3.")
     v.add_argument("root", help="dataset folder")
     v.add_argument("--no-hash", action="store_true", help="skip the sha256 check (faster)")
 
@@ -65,6 +66,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     pr = sub.add_parser("presets", help="list the presets, or dump one as JSON")
     pr.add_argument("--dump", metavar="NAME", help="print this preset's full config as JSON")
+    add_common_options(p, (b, v, i, s, pr))
     return p
 
 
@@ -80,8 +82,15 @@ def run(args: argparse.Namespace) -> int:
             overrides["sim.scenario"] = args.scenario
         if args.workers is not None and args.workers < 1:
             raise RlrnDataError(f"--workers {args.workers}: must be >= 1")
+        if not args.out.strip():
+            raise RlrnDataError("--out '': name a folder (the current one is `--out .`)")
         cfg = load_config(args.preset, args.config, overrides)
-        m = build_dataset(cfg, Path(args.out), workers=args.workers, progress=not args.no_progress)
+
+        def log(msg: str) -> None:
+            if not args.quiet or "WARNING" in msg:
+                print(msg, file=sys.stderr)
+        m = build_dataset(cfg, Path(args.out), workers=args.workers, progress=not (args.no_progress or args.quiet),
+                          log=log)
         print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}; "
               f"collisions {m['collisions']}, teleports {m['teleports']}")
     elif args.command == "validate":
@@ -114,20 +123,9 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = make_parser()
-    args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except RlrnDataError as e:
-        print(f"rlrn-data: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("rlrn-data: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # e.g. `rlrn-data info DIR | head`: the reader left, which is not an error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-
+    args = make_parser().parse_args(argv)
+    return run_cli("rlrn-data", lambda: run(args), (RlrnDataError,),
+                   interrupted="interrupted; run the same command again to resume")
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -52,7 +52,7 @@ from .labels import steer_from_yaw_rate
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
-from .schema import columns
+from .schema import COLUMN_NAMES
 from .sim import CAR_CLASSES, Simulation
 
 Partition = tuple[int, int]  # (n_normal, n_ghost)
@@ -114,7 +114,6 @@ class JobStats:
 
 Rows = dict[str, list]
 SinkFn = Callable[[Partition, Rows], None]
-COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # the names do not depend on the sizes
 
 
 def _empty_rows() -> Rows:

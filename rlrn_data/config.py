@@ -37,6 +37,7 @@ PLACEMENTS = ("uniform", "lane", "ahead")
 GHOST_KINDS = ("phantom", "displaced")
 SPLITS = ("train", "eval")
 MAX_AGENTS = 16  # ego + normal + ghosts, a hard cap for the dense attention of the trainer
+MAX_ROUTE_POINTS = 64  # waypoints: 8x the paper's; each one is planned along the lane graph every sample
 
 
 def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
@@ -84,7 +85,8 @@ class SamplingConfig:
         _check(self.history_interval > 0, "sampling.history_interval", self.history_interval, "> 0 s")
         _check(self.sample_interval > 0, "sampling.sample_interval", self.sample_interval, "> 0 s")
         _check(0 < self.obs_range <= 500, "sampling.obs_range", self.obs_range, "0 < R <= 500 m")
-        _check(self.route_points >= 1, "sampling.route_points", self.route_points, ">= 1")
+        _check(1 <= self.route_points <= MAX_ROUTE_POINTS, "sampling.route_points", self.route_points,
+               f"1..{MAX_ROUTE_POINTS}")
         _check(self.route_spacing > 0, "sampling.route_spacing", self.route_spacing, "> 0 m")
 
 
@@ -276,6 +278,10 @@ class SplitConfig:
             _check(isinstance(s, int) and 0 <= s < 2**31, f"splits.{self.name}.seeds", s, "0..2^31-1")
         _check(len(self.n_normal) > 0, f"splits.{self.name}.n_normal", self.n_normal, "non-empty")
         _check(len(self.n_ghost) > 0, f"splits.{self.name}.n_ghost", self.n_ghost, "non-empty")
+        for field_name in ("n_normal", "n_ghost"):
+            values = getattr(self, field_name)
+            _check(len(set(values)) == len(values), f"splits.{self.name}.{field_name}", list(values),
+                   "each value once (a repeated value would be one partition)")
         for k in self.n_normal:
             _check(1 <= k <= 12, f"splits.{self.name}.n_normal", k, "1..12")
         _check(self.samples_per_partition >= 1, f"splits.{self.name}.samples_per_partition",
@@ -303,6 +309,7 @@ class DatasetConfig:
 
     def __post_init__(self) -> None:
         names = [s.name for s in self.splits]
+        _check(len(names) > 0, "splits", names, "at least one split (a dataset of no samples is refused)")
         _check(len(names) == len(set(names)), "splits", names, "each split name once")
         seen: dict[int, str] = {}
         for s in self.splits:

@@ -1,8 +1,8 @@
-"""Errors that the command line turns into one line and exit code 2.
+"""Errors that the command line turns into one line and an exit code (those of :mod:`rlrn_common.cli`).
 
 Every problem a user can cause (bad settings, a bad folder, a damaged shard) raises one of these
-with a message that names the file, column, value and allowed range. Anything else is a bug and is
-allowed to show a traceback.
+with a message that names the file, column, value and allowed range: settings and scenarios exit
+with 2, datasets and output folders with 3. Anything else is a bug and is allowed to show a traceback.
 """
 
 from __future__ import annotations
@@ -10,6 +10,8 @@ from __future__ import annotations
 
 class RlrnDataError(Exception):
     """A user-facing problem: printed as ``rlrn-data: error: <message>``, exit code 2."""
+
+    exit_code = 2
 
 
 class ConfigError(RlrnDataError):
@@ -21,4 +23,6 @@ class ScenarioError(RlrnDataError):
 
 
 class DatasetError(RlrnDataError):
-    """A dataset folder is missing, locked, damaged or of another schema version."""
+    """A dataset or output folder is missing, locked, damaged, not ours, or of another schema version."""
+
+    exit_code = 3

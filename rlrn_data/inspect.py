@@ -8,16 +8,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.parquet as pq
 
 from rlrn_common.files import write_atomic
 
 from .errors import DatasetError
 from .interaction import COLUMNS, format_figures, interaction_figures
 from .reader import _flat, open_dataset
-from .schema import EXPERT_MODES
+from .schema import COLUMN_NAMES, EXPERT_MODES
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
 
@@ -40,7 +38,7 @@ def dataset_info(root: str | Path) -> dict:
         cmd: dict[str, int] = {}
         tables = []
         for s in ds.select(split):
-            t = _read_shard(ds, s, sorted({*LABELS, *COLUMNS, "route_command"}))
+            t = ds._read(s, sorted({*LABELS, *COLUMNS, "route_command"}))  # checked against the manifest
             tables.append(t)
             for c in LABELS:
                 cols[c].append(t.column(c).to_numpy())
@@ -68,15 +66,6 @@ def dataset_info(root: str | Path) -> dict:
             "ego_teleports": m.get("ego_teleports"), "unrealised_share": m.get("unrealised_share")}
 
 
-def _read_shard(ds, shard: dict, columns: list[str]):
-    path = ds.root / shard["path"]
-    try:
-        return pq.read_table(path, columns=columns)
-    except (OSError, pa.ArrowInvalid) as e:
-        raise DatasetError(f"{path}: cannot read shard ({str(e).splitlines()[0]}); "
-                           f"run `rlrn-data validate {ds.root}`") from None
-
-
 def format_info(info: dict) -> str:
     lines = [f"dataset {info['name']} at {info['root']} (fingerprint {info['fingerprint']})",
              f"collisions {info['collisions']} (egos involved: {info['ego_collisions']}), teleports "
@@ -98,15 +87,15 @@ def format_info(info: dict) -> str:
 
 
 def _find_sample(ds, sample_id: str | None) -> dict:
-    """The row of ``sample_id``; by default the first row of the shard with the most ghosts."""
+    """The row of ``sample_id``; by default the first row of the shard with the most ghosts. Shards are
+    read through the dataset, so they are checked against the manifest."""
     if sample_id is None:
         shard = sorted(ds.shards, key=lambda s: (-s["n_ghost"], s["split"], s["path"]))[0]
-        return pq.read_table(ds.root / shard["path"]).slice(0, 1).to_pylist()[0]
+        return ds._read(shard, list(COLUMN_NAMES)).slice(0, 1).to_pylist()[0]
     for s in ds.shards:
-        ids = pq.read_table(ds.root / s["path"], columns=["sample_id"]).column("sample_id")
-        idx = pc.index(ids, sample_id).as_py()
+        idx = pc.index(ds._read(s, ["sample_id"]).column("sample_id"), sample_id).as_py()
         if idx >= 0:
-            return pq.read_table(ds.root / s["path"]).slice(idx, 1).to_pylist()[0]
+            return ds._read(s, list(COLUMN_NAMES)).slice(idx, 1).to_pylist()[0]
     raise DatasetError(f"{ds.root}: no sample with sample_id {sample_id!r}")
 
 

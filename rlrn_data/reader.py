@@ -31,9 +31,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rlrn_common.settings import settings_hash
+
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
-from .schema import SCHEMA_VERSION, SchemaInfo, check_schema, schema_info
+from .schema import COLUMN_NAMES, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .writer import MANIFEST
 
 READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
@@ -106,9 +108,10 @@ class SampleSet:
 
     @property
     def arrays(self) -> dict[str, np.ndarray]:
-        return self._gather(np.arange(len(self)))
+        return self.gather(np.arange(len(self)))
 
-    def _gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
+    def gather(self, index: np.ndarray) -> dict[str, np.ndarray]:
+        """Rows ``index`` (B,) as numpy arrays, agents padded to ``n_max`` (``agent_mask`` marks the real ones)."""
         out = {k: v[index] for k, v in self._light.items()}
         b = len(index)
         part, local = self._part[index], self._local[index]
@@ -130,7 +133,7 @@ class SampleSet:
         import torch
 
         out: dict = {}
-        for k, v in self._gather(np.asarray(index)).items():
+        for k, v in self.gather(np.asarray(index)).items():
             out[k] = v.tolist() if v.dtype == object else torch.from_numpy(np.ascontiguousarray(v))
         return out
 
@@ -152,7 +155,8 @@ class DatasetLike(Protocol):
     ``info`` carries ``history_len``, ``route_points``, ``bev_height`` and ``bev_width``."""
 
     root: Path
-    fingerprint: str
+    fingerprint: str  # of the settings
+    content_id: str  # of the content (what a model was trained on)
     info: SchemaInfo
 
     def count(self, split: str, n_normal=None, n_ghost=None) -> int: ...
@@ -165,11 +169,40 @@ class DatasetLike(Protocol):
     def columns(self, split: str, names: Sequence[str], n_normal=None, n_ghost=None) -> pa.Table: ...
 
 
-class Dataset:
-    """An rlrn dataset folder, checked against its manifest and schema version (a :class:`DatasetLike`)."""
+SHARD_FIELDS = {"path": str, "split": str, "n_normal": int, "n_ghost": int, "rows": int, "bytes": int, "sha256": str}
 
-    def __init__(self, root: Path):
+
+def check_manifest_shards(shards, where: Path) -> list[dict]:
+    """The manifest's shard list, each entry with its fields of the right type and a path that stays
+    inside the dataset (relative, no ``..``); DatasetError naming the entry and the field otherwise."""
+    if not isinstance(shards, list):
+        raise DatasetError(f"{where}: 'shards' must be a list, got {type(shards).__name__}")
+    for i, sh in enumerate(shards):
+        if not isinstance(sh, dict):
+            raise DatasetError(f"{where}: shards[{i}] must be an object, got {type(sh).__name__}")
+        for key, typ in SHARD_FIELDS.items():
+            if key not in sh:
+                raise DatasetError(f"{where}: shards[{i}] has no {key!r}")
+            if not isinstance(sh[key], typ) or isinstance(sh[key], bool):
+                raise DatasetError(f"{where}: shards[{i}].{key} = {sh[key]!r} must be {typ.__name__}")
+        rel = Path(sh["path"])
+        if rel.is_absolute() or ".." in rel.parts or not sh["path"]:
+            raise DatasetError(f"{where}: shards[{i}].path = {sh['path']!r} leaves the dataset folder")
+    return shards
+
+
+class Dataset:
+    """An rlrn dataset folder, checked against its manifest and schema version (a :class:`DatasetLike`).
+
+    Every shard is checked against the manifest before it is used: its size and row count always,
+    and with ``verify`` (the default) its sha256, so that a damaged or edited shard is refused, not
+    trained on. The bytes are read once for the hash and the decoding; the hash costs about 2 % of the
+    load time (``make bench``, ``verify_share``). ``verify=False`` (``--no-verify``) is for a dataset
+    that ``rlrn-data validate`` just passed."""
+
+    def __init__(self, root: Path, verify: bool = True):
         self.root = root
+        self.verify = verify
         path = root / MANIFEST
         if not root.is_dir():
             raise DatasetError(f"dataset {root} does not exist (make it with `rlrn-data build --out {root}`)")
@@ -177,20 +210,31 @@ class Dataset:
             raise DatasetError(f"{root} is not a finished rlrn dataset: {MANIFEST} is missing "
                                f"(an interrupted build resumes with the same `rlrn-data build` command)")
         try:
-            self.manifest = json.loads(path.read_text())
+            self.manifest = json.loads(path.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError:
+            raise DatasetError(f"{path}: not a UTF-8 text file (damaged?); run `rlrn-data validate {root}`") from None
         except (OSError, json.JSONDecodeError) as e:
             raise DatasetError(f"{path}: unreadable manifest ({e})") from None
+        if not isinstance(self.manifest, dict):
+            raise DatasetError(f"{path}: the manifest must be a JSON object, got {type(self.manifest).__name__}")
         version = self.manifest.get("schema_version")
-        if version != SCHEMA_VERSION:
-            raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads version "
-                               f"{SCHEMA_VERSION}; regenerate it or use a matching rlrn release")
+        if version not in READABLE_SCHEMA_VERSIONS:
+            raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads versions "
+                               f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}; regenerate it or use a matching "
+                               f"rlrn release")
         try:
             self.config = DatasetConfig.from_dict(self.manifest["config"])
         except (KeyError, ConfigError) as e:
             raise DatasetError(f"{path}: invalid config in the manifest ({e})") from None
-        self.fingerprint: str = self.manifest.get("fingerprint", "")
-        self.shards: list[dict] = self.manifest.get("shards", [])
+        self.fingerprint: str = str(self.manifest.get("fingerprint", ""))
+        self.shards: list[dict] = check_manifest_shards(self.manifest.get("shards"), path)
         self.info = schema_info(self.config)
+
+    @property
+    def content_id(self) -> str:
+        """A hash of the shards' sha256 (16 hex digits): names what was trained on by its content, where the
+        fingerprint names only the settings."""
+        return settings_hash(sorted((s["path"], s["sha256"]) for s in self.shards))
 
     def select(self, split: str, n_normal=None, n_ghost=None) -> list[dict]:
         ks, gs = _as_set(n_normal), _as_set(n_ghost)
@@ -209,24 +253,44 @@ class Dataset:
         shards = self.select(split, n_normal, n_ghost)
         if not shards:
             raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost}")
-        tables = []
-        for s in shards:
-            pf = self._shard(s)
-            unknown = [n for n in names if n not in pf.schema_arrow.names]
-            if unknown:
-                raise DatasetError(f"{self.root / s['path']}: no column {unknown[0]!r}")
-            tables.append(pf.read(columns=list(names)))
-        return pa.concat_tables(tables)
+        unknown = [n for n in names if n not in COLUMN_NAMES]
+        if unknown:
+            raise DatasetError(f"{self.root}: no column {unknown[0]!r}")
+        return pa.concat_tables([self._read(s, list(names)) for s in shards])
 
     def _shard(self, shard: dict) -> pq.ParquetFile:
-        """A listed shard, opened and checked against the schema (DatasetError naming it otherwise)."""
+        """A listed shard, opened and checked against the manifest (size, sha256, rows; see ``verify``) and
+        the schema: DatasetError naming it, what was expected and what was found, otherwise."""
         path = self.root / shard["path"]
+        hint = f"run `rlrn-data validate {self.root}`"
         try:
-            pf = pq.ParquetFile(path)
+            data = path.read_bytes()  # one read serves the checks and the decoding
+            if len(data) != shard["bytes"]:
+                raise DatasetError(f"{path}: {len(data)} bytes, the manifest says {shard['bytes']} (truncated or "
+                                   f"altered); {hint}")
+            if self.verify:
+                found = hashlib.sha256(data).hexdigest()
+                if found != shard["sha256"]:
+                    raise DatasetError(f"{path}: sha256 {found[:16]}..., the manifest says {shard['sha256'][:16]}... "
+                                       f"(altered); {hint}")
+            pf = pq.ParquetFile(pa.BufferReader(data))
+        except FileNotFoundError:
+            raise DatasetError(f"{path}: shard listed in the manifest is missing; {hint}") from None
         except (OSError, pa.ArrowInvalid) as e:
-            raise DatasetError(f"{path}: cannot read shard ({e}); run `rlrn-data validate {self.root}`") from None
+            raise DatasetError(f"{path}: cannot read shard ({str(e).splitlines()[0]}); {hint}") from None
         check_schema(pf.schema_arrow, str(path))
+        if pf.metadata.num_rows != shard["rows"]:
+            raise DatasetError(f"{path}: {pf.metadata.num_rows} rows, the manifest says {shard['rows']}; {hint}")
         return pf
+
+    def _read(self, shard: dict, columns: list[str]) -> pa.Table:
+        """Columns of a checked shard; a decoding error (damaged pages) is a DatasetError."""
+        pf = self._shard(shard)
+        try:
+            return pf.read(columns=columns, use_threads=True)
+        except (OSError, pa.ArrowInvalid) as e:
+            raise DatasetError(f"{self.root / shard['path']}: cannot decode shard ({str(e).splitlines()[0]}); "
+                               f"run `rlrn-data validate {self.root}`") from None
 
     def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None) -> SampleSet:
         """Read the selected rows into a :class:`SampleSet` (raises DatasetError if none)."""
@@ -236,8 +300,8 @@ class Dataset:
                              for k, g in self.partitions(sp)) or "nothing"
             raise DatasetError(f"{self.root}: no rows for split={split} n_normal={n_normal} n_ghost={n_ghost} "
                                f"(has: {have})")
-        tables = [(s, self._shard(s).read(columns=READ_COLUMNS, use_threads=True)) for s in shards]
-        sample_set = _to_sample_set(tables, self.info)
+        tables = [(s, self._read(s, READ_COLUMNS)) for s in shards]
+        sample_set = _to_sample_set(tables, self.info, self.root)
         if scenes is not None:
             lo, hi = scenes
             b = scene_bucket(sample_set._light["scene_id"])
@@ -248,8 +312,8 @@ class Dataset:
         return sample_set
 
 
-def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> SampleSet:
-    h, p, H, W = info.history_len, info.route_points, info.bev_height, info.bev_width
+def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo, root: Path) -> SampleSet:
+    p = info.route_points
     tables = [(s, t) for s, t in tables if t.num_rows]
     total = sum(t.num_rows for _, t in tables)
     n_max = max(1 + s["n_normal"] + s["n_ghost"] for s, _ in tables)
@@ -271,31 +335,43 @@ def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo) -> Sam
     i = 0
     for g, (s, t) in enumerate(tables):
         n = t.num_rows
-        N = 1 + s["n_normal"] + s["n_ghost"]
-        sl = slice(i, i + n)
-        col = {name: t.column(name).combine_chunks() for name in t.column_names}
-        heavy.append({
-            "agent_hist": _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
-            "bev": _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
-        })
-        light["agent_mask"][sl, :N] = True
-        light["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
-        light["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
-        light["route_command"][sl] = col["route_command"].to_numpy()
-        light["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
-        light["action_if_ghosts_real"][sl] = _flat(col["action_if_ghosts_real"]).to_numpy().reshape(n, 3)
-        light["hazard_agent"][sl] = col["hazard_agent"].to_numpy()
-        light["expert_mode"][sl] = col["expert_mode"].to_numpy()
-        light["n_normal"][sl] = col["n_normal"].to_numpy()
-        light["n_ghost"][sl] = col["n_ghost"].to_numpy()
-        light["sample_id"][sl] = col["sample_id"].to_pylist()
-        light["scene_id"][sl] = col["scene_id"].to_pylist()
+        try:
+            heavy.append(_fill(light, slice(i, i + n), s, t, info))
+        except (ValueError, KeyError, pa.ArrowException, DatasetError) as e:
+            raise DatasetError(f"{root / s['path']}: its content does not fit its partition n_normal="
+                               f"{s['n_normal']} n_ghost={s['n_ghost']} ({' '.join(str(e).split())[:160]}); "
+                               f"run `rlrn-data validate`") from None
         parts.append(np.full(n, g, np.int32))
         locals_.append(np.arange(n, dtype=np.int64))
         i += n
     return SampleSet(light, heavy, np.concatenate(parts), np.concatenate(locals_), n_max, [t for _, t in tables])
 
 
-def open_dataset(root: str | Path) -> Dataset:
-    """Open a finished dataset folder (raises DatasetError with a one-line message)."""
-    return Dataset(Path(root))
+def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: SchemaInfo) -> dict[str, np.ndarray]:
+    """Write one shard's light columns into rows ``sl`` of ``light``; return its heavy columns as views."""
+    h, p, H, W = info.history_len, info.route_points, info.bev_height, info.bev_width
+    n, N = t.num_rows, 1 + s["n_normal"] + s["n_ghost"]
+    col = {name: t.column(name).combine_chunks() for name in t.column_names}
+    heavy = {
+        "agent_hist": _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
+        "bev": _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
+    }
+    light["agent_mask"][sl, :N] = True
+    light["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
+    light["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
+    light["route_command"][sl] = col["route_command"].to_numpy()
+    light["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
+    light["action_if_ghosts_real"][sl] = _flat(col["action_if_ghosts_real"]).to_numpy().reshape(n, 3)
+    light["hazard_agent"][sl] = col["hazard_agent"].to_numpy()
+    light["expert_mode"][sl] = col["expert_mode"].to_numpy()
+    light["n_normal"][sl] = col["n_normal"].to_numpy()
+    light["n_ghost"][sl] = col["n_ghost"].to_numpy()
+    light["sample_id"][sl] = col["sample_id"].to_pylist()
+    light["scene_id"][sl] = col["scene_id"].to_pylist()
+    return heavy
+
+
+def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
+    """Open a finished dataset folder (raises DatasetError with a one-line message); ``verify``: check
+    every shard against the manifest before using it (see :class:`Dataset`)."""
+    return Dataset(Path(root), verify)

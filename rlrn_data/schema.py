@@ -20,7 +20,21 @@ import pyarrow as pa
 
 from .errors import DatasetError
 
-SCHEMA_VERSION = 2  # bump when changing the schema (2: the expert's columns)
+SCHEMA_VERSION = 3  # bump when changing the schema or the layout (2: the expert's columns; 3: shards under data/)
+READABLE_SCHEMA_VERSIONS = (2, 3)  # the reader opens these (2 and 3 differ only in where the shards lie)
+
+# Layout (version 3): OUT/README.md (the card, with Hugging Face YAML front matter), OUT/manifest.json, and the
+# shards under OUT/data/<split>/n_normal<k>_n_ghost<g>/<job>-<chunk>.parquet. The folder names hold no
+# ``key=value``: no reader infers partition columns from them, so `split`, `n_normal` and `n_ghost` come from
+# the files alone, with one type (string, int32, int32), and `pd.read_parquet(OUT/data)` works as it is.
+DATA_DIR = "data"
+SHARD_GLOB = f"{DATA_DIR}/*/*/*.parquet"  # every shard of a version-3 dataset, relative to OUT
+TMP_GLOB = f"{DATA_DIR}/*/*/.*.tmp"  # temporaries of writers that were killed
+
+
+def partition_dir(split: str, n_normal: int, n_ghost: int) -> str:
+    """The folder of one partition's shards, relative to OUT."""
+    return f"{DATA_DIR}/{split}/n_normal{n_normal}_n_ghost{n_ghost}"
 
 STATE_FIELDS = ("x", "y", "vx", "vy", "theta")  # o_i^t, ego frame at t (see rlrn_data.config)
 ROUTE_COMMANDS = ("keep_lane", "change_left", "change_right")
@@ -132,6 +146,9 @@ class SchemaInfo:
     pid_window: int = 10
 
 
+COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # in order; the names do not depend on the sizes
+
+
 def schema_info(cfg) -> SchemaInfo:
     """The sizes a :class:`~rlrn_data.config.DatasetConfig` gives its shards."""
     s = cfg.sampling
@@ -151,9 +168,10 @@ def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
     version = md.get(b"rlrn.schema_version")
     if version is None:
         raise DatasetError(f"{where}: not an rlrn shard (no rlrn.schema_version in the schema metadata)")
-    if version.decode() != str(SCHEMA_VERSION):
-        raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads version "
-                           f"{SCHEMA_VERSION}; regenerate the dataset or use a matching rlrn release")
+    if version.decode() not in {str(v) for v in READABLE_SCHEMA_VERSIONS}:
+        raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads versions "
+                           f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}; regenerate the dataset or use a "
+                           f"matching rlrn release")
     try:
         info = SchemaInfo(*(int(md[k]) for k in (b"rlrn.history_len", b"rlrn.route_points", b"rlrn.bev_height",
                                                  b"rlrn.bev_width", b"rlrn.path_points", b"rlrn.pid_window")))

@@ -37,7 +37,8 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
     root = ds.root
     cfg = ds.config
     listed = {s["path"] for s in ds.shards}
-    on_disk = {p.relative_to(root).as_posix() for p in root.glob("split=*/**/*.parquet")}
+    on_disk = {p.relative_to(root).as_posix() for pattern in ("data/**/*.parquet", "split=*/**/*.parquet")
+               for p in root.glob(pattern)}  # version 3 and version 2 layouts
     for extra in sorted(on_disk - listed):
         raise DatasetError(f"{root / extra}: extra shard not in the manifest")
     pairing: dict[tuple[str, str, int], tuple[int, frozenset]] = {}
@@ -66,6 +67,8 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
         key = (s["split"], s["n_normal"], s["n_ghost"])
         totals[key] = totals.get(key, 0) + table.num_rows
         rows_checked += table.num_rows
+    if rows_checked == 0:
+        raise DatasetError(f"{root}: the dataset holds no samples (its config has no split or no partition)")
     for split in cfg.splits:
         for k, g in split.partitions:
             got = totals.get((split.name, k, g), 0)

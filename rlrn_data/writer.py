@@ -3,8 +3,8 @@
 Layout of ``OUT``::
 
     OUT/manifest.json                       written last: the dataset exists once it does
-    OUT/README.md                           the dataset card
-    OUT/split=train/n_normal=3/n_ghost=1/train-s000001-000.parquet
+    OUT/README.md                           the dataset card (with Hugging Face YAML front matter)
+    OUT/data/train/n_normal3_n_ghost1/train-s000001-000.parquet   (rlrn_data.schema.partition_dir)
     OUT/.rlrn/lock                          flock of a running build
     OUT/.rlrn/build.json                    fingerprint of the build in progress
     OUT/.rlrn/jobs/<split>-s<seed>.json     a finished job: its shards with rows and sha256
@@ -18,8 +18,8 @@ jobs) is removed and made again. A second build on the same OUT while one runs i
 
 from __future__ import annotations
 
+import contextlib
 import errno
-import fcntl
 import json
 import os
 import shutil
@@ -32,11 +32,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rlrn_common.files import sha256_file, write_json_atomic
+from rlrn_common.files import Locked, exclusive_lock, sha256_file, write_json_atomic
 
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
-from .schema import SCHEMA_VERSION, schema_info, schema_of
+from .schema import DATA_DIR, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
 
 MANIFEST = "manifest.json"
 STATE_DIR = ".rlrn"
@@ -44,8 +44,6 @@ PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=[
                        data_page_size=8 << 20, write_statistics=["seed", "step", "sim_time", "n_normal", "n_ghost"])
 
 
-def partition_dir(split: str, n_normal: int, n_ghost: int) -> str:
-    return f"split={split}/n_normal={n_normal}/n_ghost={n_ghost}"
 
 
 # -- rows -> Arrow -----------------------------------------------------------------------------
@@ -98,10 +96,24 @@ def _nested_fixed(arr: np.ndarray, typ: pa.DataType) -> pa.Array:
 
 # -- the build folder --------------------------------------------------------------------------
 
-def check_out_dir(out: Path) -> None:
-    """OUT must be a folder we can write (created if missing), not a file."""
+def check_out_dir(out: Path) -> bool:
+    """OUT must be a folder we can write: missing (then created; returns True), empty, our finished dataset
+    (an rlrn ``manifest.json``) or our build, running or interrupted (``.rlrn/``). A folder holding anything
+    else is refused with the names of what is in it: a build writes ``README.md`` and ``data/`` there, and
+    must never overwrite a user's file."""
     if out.exists() and not out.is_dir():
         raise DatasetError(f"OUT {out} is a file, not a folder")
+    created = not out.exists()
+    if not created:
+        try:
+            entries = sorted(p.name for p in out.iterdir())
+        except OSError as e:
+            raise DatasetError(f"OUT {out} cannot be read ({e.strerror})") from None
+        ours = (out / MANIFEST).is_file() and _is_rlrn_manifest(out / MANIFEST) or (out / STATE_DIR).is_dir()
+        if entries and not ours:
+            shown = ", ".join(entries[:5]) + (f" and {len(entries) - 5} more" if len(entries) > 5 else "")
+            raise DatasetError(f"OUT {out} is not empty and holds no rlrn dataset or build ({shown}); a build writes "
+                               f"README.md, manifest.json and data/ there: choose an empty or a new folder")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -112,6 +124,36 @@ def check_out_dir(out: Path) -> None:
         probe.unlink()
     except OSError as e:
         raise DatasetError(f"OUT {out} is not writable ({e.strerror})") from None
+    return created
+
+
+def _is_rlrn_manifest(path: Path) -> bool:
+    try:
+        m = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(m, dict) and m.get("format") == "rlrn-dataset"
+
+
+def remove_temporaries(out: Path) -> None:
+    """Remove the hidden temporaries of shard writers that were stopped (they are never published)."""
+    for tmp in out.glob(TMP_GLOB):
+        tmp.unlink(missing_ok=True)
+
+
+def discard_empty_build(out: Path, created: bool) -> None:
+    """After a build that failed before publishing any shard: remove its ``.rlrn/`` (and OUT itself when the
+    build created it and nothing else is in it), so that a corrected rerun starts clean."""
+    state = out / STATE_DIR
+    if any(out.glob(SHARD_GLOB)) or any((state / "jobs").glob("*.json")):
+        return
+    shutil.rmtree(state, ignore_errors=True)
+    for folder in sorted(out.glob(f"{DATA_DIR}/**/"), key=lambda p: -len(p.parts)):
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # empty partition folders only
+    if created:
+        with contextlib.suppress(OSError):
+            out.rmdir()
 
 
 @contextmanager
@@ -120,26 +162,12 @@ def build_lock(out: Path) -> Iterator[None]:
     state = out / STATE_DIR
     state.mkdir(exist_ok=True)
     path = state / "lock"
-    fh = open(path, "a+")
     try:
-        fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.seek(0)
-        holder = fh.read().strip() or "?"
-        fh.close()
-        raise DatasetError(f"OUT {out} is being written by another build (pid {holder}, lock {path}); "
+        with exclusive_lock(path):
+            yield
+    except Locked as e:
+        raise DatasetError(f"OUT {out} is being written by another build (pid {e.holder}, lock {path}); "
                            f"wait for it to finish or use another OUT") from None
-    try:
-        fh.seek(0)
-        fh.truncate()
-        fh.write(str(os.getpid()))
-        fh.flush()
-        yield
-    finally:
-        with open(path, "w"):
-            pass
-        fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
-        fh.close()
 
 
 def estimate_bytes_per_sample(cfg: DatasetConfig, n_agents: int) -> float:
@@ -207,57 +235,101 @@ class JobWriter:
 
 
 def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
-    """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records."""
+    """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records.
+
+    A shard that a valid manifest of these settings lists, and that passes its sha256, is never deleted:
+    when OUT holds such a dataset without its ``.rlrn/`` (copied, say), its job records are rebuilt from
+    the manifest (the dataset is *adopted*) and its jobs count as done."""
     fp = cfg.fingerprint()
     manifest = out / MANIFEST
     state = out / STATE_DIR
+    protected: dict[str, dict] = {}
+    m: dict | None = None
     if manifest.exists():
         try:
-            m = json.loads(manifest.read_text())
-        except (OSError, json.JSONDecodeError):
+            m = json.loads(manifest.read_bytes().decode("utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
             raise DatasetError(f"{manifest}: unreadable manifest; remove OUT or choose another") from None
+        if not isinstance(m, dict) or m.get("format") != "rlrn-dataset":
+            raise DatasetError(f"{manifest}: not an rlrn manifest; choose another OUT")
         if m.get("schema_version") != SCHEMA_VERSION:
             raise DatasetError(f"{manifest}: dataset of schema version {m.get('schema_version')}, this rlrn writes "
                                f"version {SCHEMA_VERSION}; choose another OUT")
         if m.get("fingerprint") != fp:
             raise DatasetError(f"OUT {out} holds a dataset made with other settings (fingerprint "
                                f"{m.get('fingerprint')}, these settings {fp}); choose another OUT or remove it")
+        for sh in m.get("shards") or []:
+            if isinstance(sh, dict) and _shard_ok(out, sh):
+                protected[sh["path"]] = sh
     build = state / "build.json"
     if build.exists():
         try:
             old = json.loads(build.read_text()).get("fingerprint")
-        except (OSError, json.JSONDecodeError):
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
             old = None
         if old not in (None, fp):
             raise DatasetError(f"OUT {out} holds an interrupted build with other settings (fingerprint {old}, "
-                               f"these settings {fp}); choose another OUT or remove it")
-    elif any(p.name.startswith("split=") for p in out.iterdir()) and not manifest.exists():
+                               f"these settings {fp}): rerun it with the settings it was started with, or start "
+                               f"over by removing {state} and {out / DATA_DIR} (its partial shards), or choose another OUT")
+    elif (out / DATA_DIR).exists() and m is None:
         raise DatasetError(f"OUT {out} holds shards that no rlrn build recorded; choose another OUT or remove it")
     state.mkdir(exist_ok=True)
     write_json_atomic(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION})
-    # temporaries of killed writers
-    for tmp in out.glob("split=*/n_normal=*/n_ghost=*/.*.tmp"):
-        tmp.unlink()
-    valid: dict[str, dict] = {}
+    remove_temporaries(out)  # of killed writers
     jobs_dir = state / "jobs"
+    if m is not None and protected and not any(jobs_dir.glob("*.json")):
+        adopted = _records_from_manifest(m, protected, fp)
+        if adopted:
+            log(f"rlrn-data: OUT {out} holds a finished dataset of these settings without its build records; "
+                f"adopting its {len(adopted)} job(s), checked against the manifest")
+            jobs_dir.mkdir(parents=True, exist_ok=True)
+            for rec in adopted:
+                write_json_atomic(jobs_dir / f"{rec['job']}.json", rec)
+    valid: dict[str, dict] = {}
     for rec_path in sorted(jobs_dir.glob("*.json")) if jobs_dir.exists() else []:
         try:
             rec = json.loads(rec_path.read_text())
-            ok = rec.get("fingerprint") == fp and all(
-                (out / s["path"]).is_file() and (out / s["path"]).stat().st_size == s["bytes"]
-                and sha256_file(out / s["path"]) == s["sha256"] for s in rec["shards"])
-        except (OSError, json.JSONDecodeError, KeyError, TypeError):
+            ok = rec.get("fingerprint") == fp and all(_shard_ok(out, s) for s in rec["shards"])
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, AttributeError):
             ok = False
         if ok:
             valid[rec["job"]] = rec
         else:
             log(f"rlrn-data: job record {rec_path.name} does not match its shards; that job is made again")
             rec_path.unlink()
-    keep = {s["path"] for rec in valid.values() for s in rec["shards"]}
-    for shard in out.glob("split=*/n_normal=*/n_ghost=*/*.parquet"):
+    keep = {s["path"] for rec in valid.values() for s in rec["shards"]} | set(protected)
+    for shard in out.glob(SHARD_GLOB):
         if shard.relative_to(out).as_posix() not in keep:
             shard.unlink()
     return valid
+
+
+def _shard_ok(out: Path, sh: dict) -> bool:
+    """A shard entry whose file exists inside OUT with the recorded size and sha256."""
+    try:
+        rel = Path(sh["path"])
+        if rel.is_absolute() or ".." in rel.parts:
+            return False
+        path = out / rel
+        return path.is_file() and path.stat().st_size == sh["bytes"] and sha256_file(path) == sh["sha256"]
+    except (KeyError, TypeError, OSError):
+        return False
+
+
+def _records_from_manifest(m: dict, protected: dict[str, dict], fp: str) -> list[dict]:
+    """Job records of a manifest's jobs whose every shard is intact (shards are named ``<job>-<k>.parquet``)."""
+    out = []
+    for job in m.get("jobs") or []:
+        if not isinstance(job, dict) or "job" not in job:
+            continue
+        name = job["job"]
+        shards = [sh for path, sh in sorted(protected.items()) if Path(path).name.rsplit("-", 1)[0] == name]
+        listed = [sh for sh in m.get("shards") or [] if isinstance(sh, dict)
+                  and Path(str(sh.get("path", ""))).name.rsplit("-", 1)[0] == name]
+        if shards and len(shards) == len(listed):
+            out.append({"job": name, "fingerprint": fp, "shards": shards,
+                        "stats": {k: v for k, v in job.items() if k != "job"}})
+    return out
 
 
 def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> dict:

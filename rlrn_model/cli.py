@@ -7,8 +7,9 @@
     rlrn-train ghost-effect PREDS.parquet [PREDS.parquet ...] [--n-normal 3] [--json]
     rlrn-train models
 
-Bad input (a missing dataset, an unknown model, preset or setting, a checkpoint that does not fit)
-prints one line ``rlrn-train: error: ...`` and exits with 2; a NaN/inf loss exits with 1.
+Bad input prints one line ``rlrn-train: error: ...`` and exits by kind (:mod:`rlrn_common.cli`): 2 for an
+unknown model, preset or setting; 3 for a dataset, run or checkpoint that is missing, corrupt or does
+not fit; 1 for a NaN/inf loss; 130 for an interruption (``fit --resume`` continues).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import logging
 import sys
 from typing import Sequence
 
+from rlrn_common.cli import add_common_options, run_cli
 from rlrn_data.errors import RlrnDataError
 
 from .config import PRESETS, parse_override
@@ -26,19 +28,21 @@ from .errors import RlrnModelError
 from .models import MODELS
 
 PROG = "rlrn-train"
+VERIFY_HELP = ("do not check the dataset's shards against their sha256 before reading them (for a dataset "
+               "that `rlrn-data validate` just passed; the hash costs about 2 %% of the load time)")
 
 
-def _open_dataset(path: str):
+def _open_dataset(path: str, verify: bool = True):
     from rlrn_data.reader import open_dataset
 
-    return open_dataset(path)
+    return open_dataset(path, verify=verify)
 
 
 def cmd_fit(args: argparse.Namespace) -> int:
     from .train import fit
 
     overrides = dict(parse_override(s) for s in args.set)
-    record = fit(args.model, _open_dataset(args.data), args.preset, out=args.out, cache=args.cache, seed=args.seed,
+    record = fit(args.model, _open_dataset(args.data, not args.no_verify), args.preset, out=args.out, cache=args.cache, seed=args.seed,
                  device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides)
     best = record.get("best", {})
     auc = record.get("stages", {}).get("confidence", {}).get("val_ghost_auroc")
@@ -48,10 +52,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 
 def cmd_predict(args: argparse.Namespace) -> int:
-    from .predict import predict
+    from .predict import check_predictions_out, predict
 
-    summary = predict(args.run, _open_dataset(args.data), split=args.split, out=args.out,
-                      batch_size=args.batch_size, device=args.device)
+    check_predictions_out(args.out, args.force)  # before the dataset is read and checked
+    summary = predict(args.run, _open_dataset(args.data, not args.no_verify), split=args.split, out=args.out,
+                      batch_size=args.batch_size, device=args.device, force=args.force)
     print(f"{summary['out']}: {summary['rows']} rows from {summary['model_name']} (epoch {summary['epoch']})")
     return 0
 
@@ -68,7 +73,8 @@ def cmd_ghost_effect(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import build_report
 
-    path = build_report(_open_dataset(args.data), runs_root=args.runs, out_root=args.out, device=args.device)
+    path = build_report(_open_dataset(args.data, not args.no_verify), runs_root=args.runs, out_root=args.out,
+                        device=args.device)
     print(f"wrote {path}")
     return 0
 
@@ -81,7 +87,6 @@ def cmd_models(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROG, description="Train and run the RLRN models on rlrn datasets.")
-    p.add_argument("-q", "--quiet", action="store_true", help="log warnings only (no per-epoch lines)")
     sub = p.add_subparsers(dest="command", required=True)
 
     f = sub.add_parser("fit", help="train a model (stages 1-4) into OUT/MODEL/RUN-ID")
@@ -96,15 +101,18 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--run-id", default=None, help="run folder name (default: PRESET-seedN-<dataset hash>)")
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting, e.g. train.imitation.epochs=3 (repeatable)")
+    f.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
     f.set_defaults(func=cmd_fit)
 
     r = sub.add_parser("predict", help="write one row of predictions per sample of a split")
     r.add_argument("--run", required=True, help="run folder (OUT/MODEL/RUN-ID)")
     r.add_argument("--data", required=True, help="dataset folder")
     r.add_argument("--split", default="eval", help="train or eval (default: eval)")
-    r.add_argument("--out", required=True, help="Parquet file to write")
+    r.add_argument("--out", required=True, help="Parquet file to write (.parquet; outside dataset folders)")
+    r.add_argument("--force", action="store_true", help="replace --out even if it is not an earlier predictions file")
     r.add_argument("--batch-size", type=int, default=256)
     r.add_argument("--device", default="auto")
+    r.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
     r.set_defaults(func=cmd_predict)
 
     e = sub.add_parser("ghost-effect", help="how much ghosts move each model: mAcc and mB per N_g, on "
@@ -128,27 +136,21 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--runs", default="runs", help="folder of the runs (default: runs)")
     rp.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
     rp.add_argument("--device", default="auto")
+    rp.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
     rp.set_defaults(func=cmd_report)
 
     m = sub.add_parser("models", help="list the registered models and their training data")
     m.set_defaults(func=cmd_models)
+    add_common_options(p, (f, r, e, rp, m))
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
-                        format=f"{PROG}: %(message)s", stream=sys.stderr)
-    try:
-        return args.func(args)
-    except (RlrnModelError, RlrnDataError) as e:
-        message = " ".join(str(e).split()) or type(e).__name__
-        print(f"{PROG}: error: {message}", file=sys.stderr)
-        return getattr(e, "exit_code", 2)
-    except json.JSONDecodeError as e:  # pragma: no cover - configs are validated before use
-        print(f"{PROG}: error: {e}", file=sys.stderr)
-        return 2
-
+                        format=f"{PROG}: %(message)s", stream=sys.stderr, force=True)
+    return run_cli(PROG, lambda: args.func(args), (RlrnModelError, RlrnDataError),
+                   interrupted="interrupted; what was finished is kept (`fit --resume` continues a run)")
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -1,9 +1,11 @@
 """Errors that ``rlrn-train`` turns into one line (``rlrn-train: error: <message>``).
 
-Everything a user can cause (an unknown model or setting, a checkpoint of another model, a BEV size
-the model was not built for) raises a subclass of :class:`RlrnModelError`, exit code 2. A training
-run that diverges raises :class:`NonFiniteLossError` (exit code 1): not bad input, but a stop with
-a message. Anything else is a bug and may show a traceback.
+Everything a user can cause raises a subclass of :class:`RlrnModelError`: an unknown model, preset or
+setting is a :class:`ConfigError` (exit code 2); a checkpoint or run folder that is missing, damaged,
+locked, of another model or BEV size is a :class:`CheckpointError` (exit code 3, a problem of the files).
+A training run that diverges raises :class:`NonFiniteLossError` (exit code 1): not bad input, but a stop
+with a message. The codes are those of :mod:`rlrn_common.cli`. Anything else is a bug and may show a
+traceback.
 """
 
 from __future__ import annotations
@@ -20,7 +22,9 @@ class ConfigError(RlrnModelError):
 
 
 class CheckpointError(RlrnModelError):
-    """A checkpoint or run folder is missing, damaged, or of another model, schema or BEV size."""
+    """A checkpoint or run folder is missing, damaged, locked, or of another model, schema or BEV size."""
+
+    exit_code = 3
 
 
 class NonFiniteLossError(RlrnModelError):

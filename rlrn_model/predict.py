@@ -15,6 +15,10 @@ the others, stage 4 moves p_i and the stale classifier reads it as a probe of ho
 the end-to-end representation still carries in the stage-3 coordinates (expect a lower AUROC than
 the stage-3 figure in the run record).
 
+``out`` must end in ``.parquet``, lie outside every dataset folder (a folder with an rlrn
+``manifest.json`` above it), and may replace only an earlier predictions file unless ``force``: a
+typo must not overwrite a manifest, a shard or a user's file.
+
 The checkpoint is ``best`` of the run (the latest good one if the run has no best yet). It must be of
 a registered model and fit the dataset's sizes (history length, route points, BEV height and width).
 """
@@ -30,9 +34,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from rlrn_common.files import write_atomic
+from rlrn_common.files import WriteError, check_writable_dir, write_atomic
 from rlrn_data.reader import DatasetLike
 
+from .errors import ConfigError
 from .runs import MODEL_KEYS, load_run_model, resolve_device, to_device
 
 logger = logging.getLogger("rlrn_model")
@@ -46,10 +51,38 @@ PREDICTION_SCHEMA = pa.schema([
 ])
 
 
+def is_predictions_file(path: pathlib.Path) -> bool:
+    """Whether ``path`` is a Parquet file this module wrote (its schema carries ``rlrn.model_name``)."""
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except (OSError, pa.ArrowException):
+        return False
+    return b"rlrn.model_name" in meta and b"rlrn.dataset_content" in meta
+
+
+def check_predictions_out(out: str | pathlib.Path, force: bool = False) -> pathlib.Path:
+    """``out`` if predictions may be written there, else a one-line error (see the module docstring)."""
+    out = pathlib.Path(out)
+    if out.is_dir():
+        raise WriteError(f"predict --out {out} is a folder; name the Parquet file to write, e.g. {out / 'preds.parquet'}")
+    if out.suffix != ".parquet":
+        raise ConfigError(f"predict --out {out}: predictions are written to a .parquet file (e.g. preds.parquet)")
+    for folder in out.resolve().parents:
+        manifest = folder / "manifest.json"
+        if manifest.is_file() and b'"rlrn-dataset"' in manifest.read_bytes()[:4096]:
+            raise WriteError(f"predict --out {out} lies inside the dataset folder {folder}; write predictions "
+                             f"outside it (a dataset holds only what rlrn-data build wrote)")
+    if out.exists() and not force and not is_predictions_file(out):
+        raise WriteError(f"predict --out {out} exists and is not an earlier predictions file; pass --force to "
+                         f"replace it")
+    return out
+
+
 @torch.no_grad()
 def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eval", out: str | pathlib.Path = "preds.parquet",
-            batch_size: int = 256, device: str = "auto") -> dict[str, Any]:
+            batch_size: int = 256, device: str = "auto", force: bool = False) -> dict[str, Any]:
     """Write the predictions of ``run_dir`` on ``split`` of ``dataset`` to ``out``; returns a summary."""
+    out = check_predictions_out(out, force)
     torch.set_flush_denormal(True)
     dev = resolve_device(device)
     model, meta = load_run_model(run_dir, dataset.info, dev)
@@ -83,9 +116,9 @@ def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eva
                 columns["ghost_score"] += [None] * len(mask)
     table = pa.table(columns, schema=PREDICTION_SCHEMA.with_metadata({
         "rlrn.model_name": str(meta.get("model_name")), "rlrn.run": str(run_dir), "rlrn.split": split,
-        "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.dataset_fingerprint": str(dataset.fingerprint)}))
-    out = pathlib.Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+        "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.dataset_fingerprint": str(dataset.fingerprint),
+        "rlrn.dataset_content": str(dataset.content_id)}))
+    check_writable_dir(out.parent, "predict --out: the folder")
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf)
     write_atomic(out, buf.getvalue().to_pybytes())

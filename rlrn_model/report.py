@@ -1,11 +1,11 @@
 """``rlrn-train report``: one page that says whether RLRN's robustness to ghosts holds on a dataset.
 
 Inputs: the runs under ``RUNS`` (``runs/<model>/<run-id>/``) that finished training on this dataset
-(their ``run.json`` names its fingerprint), evaluated on its eval split. Per model the *main* run is the
+(their ``run.json`` names its content id: the hash of its shards), evaluated on its eval split. Per model the *main* run is the
 latest finished one with the preset's D; runs that differ from it only in ``train.seed`` are its
 *seeds*, and ``rlrn-t`` runs that differ only in D (``model.confidence_range`` = ``relation_range``)
 make the sensitivity to D. Predictions are made with ``rlrn-train predict``'s code, or reused when
-their run, checkpoint epoch and dataset fingerprint match.
+their run, checkpoint epoch and dataset content match.
 
 Outputs, in ``OUT/<dataset folder name>/`` (default ``reports/``):
 
@@ -59,8 +59,8 @@ class Run:
         return f"{self.model}/{self.run_id}"
 
 
-def discover_runs(runs_root: str | pathlib.Path, fingerprint: str) -> dict[str, list[Run]]:
-    """Finished runs trained on the dataset of ``fingerprint``, per model (newest first)."""
+def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, list[Run]]:
+    """Finished runs trained on the dataset of ``content_id`` (its shards' hashes), per model, newest first."""
     root = pathlib.Path(runs_root)
     if not root.is_dir():
         raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
@@ -69,9 +69,11 @@ def discover_runs(runs_root: str | pathlib.Path, fingerprint: str) -> dict[str, 
         try:
             rec = json.loads(record.read_text())
         except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+            rec = None
+        if not isinstance(rec, dict) or not isinstance(rec.get("dataset", {}), dict):
             logger.warning("skipping %s: unreadable run record", record)
             continue
-        if rec.get("status") != "finished" or rec.get("dataset", {}).get("fingerprint") != fingerprint:
+        if rec.get("status") != "finished" or rec.get("dataset", {}).get("content") != content_id:
             continue
         cfg = rec.get("config", {})
         run = Run(str(rec.get("model_name")), record.parent.name, record.parent, int(cfg.get("train", {}).get("seed", 0)),
@@ -112,7 +114,7 @@ def group_runs(found: dict[str, list[Run]], default_distance: float = 10.0) -> d
 
 
 def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, device: str) -> pathlib.Path:
-    """``folder/<model>__<run-id>.parquet``: reused when its run, epoch and dataset fingerprint match."""
+    """``folder/<model>__<run-id>.parquet``: reused when its run, epoch and dataset content match."""
     import pyarrow.parquet as pq
 
     from .predict import predict
@@ -122,7 +124,7 @@ def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, dev
         try:
             md = pq.read_schema(out).metadata or {}
             if (md.get(b"rlrn.run", b"").decode() == str(run.path)
-                    and md.get(b"rlrn.dataset_fingerprint", b"").decode() == dataset.fingerprint
+                    and md.get(b"rlrn.dataset_content", b"").decode() == dataset.content_id
                     and md.get(b"rlrn.checkpoint_epoch", b"").decode() == str(run.epoch)
                     and "fooled_brake" in pq.read_schema(out).names):
                 return out
@@ -160,10 +162,10 @@ def git_commit() -> str:
 def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", out_root: str | pathlib.Path = "reports",
                  device: str = "auto") -> pathlib.Path:
     """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md."""
-    found = discover_runs(runs_root, dataset.fingerprint)
+    found = discover_runs(runs_root, dataset.content_id)
     if not found:
-        raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (fingerprint "
-                          f"{dataset.fingerprint}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
+        raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
+                          f"{dataset.content_id}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
     groups = group_runs(found)
     folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
     preds_dir = folder / "preds"
@@ -180,7 +182,7 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
     results = compute(main, {m: [scored[r.key] for r in rs] for m, rs in groups["seeds"].items()},
                       {d: scored[r.key] for d, r in groups["distances"].items()})
     results["provenance"] = {
-        "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint},
+        "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint, "content": dataset.content_id},
         "git_commit": git_commit(),
         "runs": {m: {"run_id": r.run_id, "epoch": r.epoch, "seed": r.seed, "D": r.distance,
                      "predictions": str((preds_dir / f"{r.model}__{r.run_id}.parquet").relative_to(folder))}
@@ -274,7 +276,8 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
     folder.mkdir(parents=True, exist_ok=True)
     write_atomic(folder / "results.json", (json.dumps(r, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
     md: list[str] = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
-                     f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}`, git commit "
+                     f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}` (settings), content "
+                     f"`{r['provenance']['dataset']['content']}` (shards), git commit "
                      f"`{r['provenance']['git_commit']}`. Every number below is computed by `rlrn-train report` "
                      f"(`rlrn_model/tables.py`) from the predictions in `preds/`; all of them are in `results.json`.",
                      "mAcc cells read `value [95 % bootstrap interval by scene] n=samples (the paper's value)`.", "",

@@ -56,6 +56,7 @@ class SyntheticDataset:
         blob = repr((sorted((k, tuple(v)) for k, v in self.layout.items()), samples_per_partition,
                      history_len, route_points, bev_size, seed)).encode()
         self.fingerprint = hashlib.sha256(blob).hexdigest()[:16]
+        self.content_id = self.fingerprint  # generated, not stored: its settings are its content
         self._cache: dict[tuple[str, int, int], dict[str, np.ndarray]] = {}
 
     def _parts(self, split: str, n_normal, n_ghost) -> list[tuple[int, int]]:

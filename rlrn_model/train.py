@@ -29,6 +29,7 @@ import json
 import logging
 import pathlib
 import random
+import shutil
 import time
 from typing import Any, Callable, Iterable, Mapping
 
@@ -38,7 +39,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from rlrn_common.files import write_atomic
+from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, write_atomic
 from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet
 
@@ -179,7 +180,7 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
     """Stages 1-2: train (or load from the cache) each of ``model.pretrained_parts()``, then freeze it."""
     report: dict[str, Any] = {}
     for stage, part in model.pretrained_parts().items():
-        payload = {"version": CACHE_VERSION, "stage": stage, "dataset": dataset.fingerprint,
+        payload = {"version": CACHE_VERSION, "stage": stage, "dataset": dataset.content_id,
                    "n_normal": list(spec.n_normal), "n_ghost": list(spec.n_ghost),
                    "scenes": list(scene_ranges(cfg.train)[0]), "settings": _stage_settings(stage, cfg)}
         key = settings_hash(payload)
@@ -330,8 +331,22 @@ class RunDir:
     best = property(lambda self: self.root / "best.json")
 
 
-def default_run_id(preset: str, seed: int, fingerprint: str) -> str:
-    return f"{preset}-seed{seed}-{fingerprint[:8]}"
+RUN_ID_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
+
+
+def check_run_id(run_id: str) -> str:
+    """A run id is one folder name inside OUT/MODEL: letters, digits, ``.``, ``_``, ``-``; not ``.``/``..``."""
+    bad = sorted(set(run_id) - RUN_ID_CHARS)
+    if not run_id or run_id in (".", "..") or bad:
+        why = f"it holds {''.join(bad)!r}" if bad else "it names no folder"
+        raise ConfigError(f"--run-id {run_id!r}: a run id is one folder name of letters, digits, '.', '_' and '-' "
+                          f"({why}); runs are written to OUT/MODEL/RUN-ID")
+    return run_id
+
+
+def default_run_id(preset: str, seed: int, content_id: str) -> str:
+    """``PRESET-seedN-<first 8 digits of the dataset's content id>``: a rebuilt or edited dataset gets new runs."""
+    return f"{preset}-seed{seed}-{content_id[:8]}"
 
 
 def _write_json(path: pathlib.Path, obj: Any) -> None:
@@ -355,7 +370,14 @@ def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
         raise ConfigError(f"{run.root} already holds a run; pass --resume to continue it or --run-id NAME "
                           f"for a new one")
     if has_ckpt and run.config.is_file():
-        old, new = json.loads(run.config.read_text()), json.loads(json.dumps(resolved))
+        try:
+            old = json.loads(run.config.read_bytes().decode("utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            old = None
+        if not isinstance(old, dict):
+            raise CheckpointError(f"cannot resume {run.root}: its {run.config.name} is not a run config (damaged?); "
+                                  f"start a new run with --run-id NAME")
+        new = json.loads(json.dumps(resolved))
         for key in RESUMABLE_CHANGES:
             section, *rest = key.split(".")
             for cfg in (old, new):
@@ -447,16 +469,35 @@ def fit(model_name: str, dataset: DatasetLike, preset: str = "quick", *, out: st
     torch.set_flush_denormal(True)  # denormals slow CPU matmuls 10-100x late in training
     if dev.type == "cpu":
         torch.use_deterministic_algorithms(True, warn_only=True)
-    run_id = run_id or default_run_id(preset, cfg.train.seed, dataset.fingerprint)
-    run = RunDir(pathlib.Path(out) / model_name / run_id)
+    run_id = check_run_id(run_id) if run_id is not None else default_run_id(preset, cfg.train.seed, dataset.content_id)
+    runs_root = check_writable_dir(out, "fit --out")
+    cache = check_writable_dir(cache, "fit --cache")
+    run = RunDir(runs_root / model_name / run_id)
     resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
-                "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint}}
+                "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint,
+                            "content": dataset.content_id}}
+    created = not run.root.exists()
+    run.root.mkdir(parents=True, exist_ok=True)
+    try:
+        with exclusive_lock(run.root / ".lock"):
+            return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end)
+    except Locked as e:
+        raise CheckpointError(f"{run.root} is being trained by another fit (pid {e.holder}); wait for it to "
+                              f"finish, or pass --run-id NAME for a new run") from None
+    except BaseException:
+        if created and not ckpt.checkpoint_names(run.checkpoints):
+            shutil.rmtree(run.root, ignore_errors=True)  # nothing to resume: leave no half-made run folder
+        raise
+
+
+def _fit(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, run: RunDir, resolved: dict[str, Any],
+         cache: pathlib.Path, resume: bool, model_name: str, on_epoch_end) -> dict[str, Any]:
+    """:func:`fit` under the lock of its run folder."""
     open_run(run, resolved, resume)
     _write_json(run.config, resolved)
     meta = {**resolved, "schema": data_sizes(dataset.info)}
     train_set, val_set = load_train_val(dataset, spec, cfg.train)
-    model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta,
-                                                 pathlib.Path(cache), dev, resume)
+    model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta, cache, dev, resume)
     record = {**resolved, "run_dir": str(run.root), "device": str(dev), "status": "running", "stages": state["stages"],
               "train_samples": len(train_set), "val_samples": len(val_set)}
     try:

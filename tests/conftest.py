@@ -31,3 +31,29 @@ def tiny_copy(tiny_dataset, tmp_path) -> Path:
     dst = tmp_path / "tiny"
     shutil.copytree(tiny_dataset, dst)
     return dst
+
+
+@pytest.fixture
+def disk_full_at(monkeypatch):
+    """``disk_full_at(NAME, ...)``: every atomic write of a file named NAME fails with ENOSPC (the disk
+    fills up exactly there); other writes go through. ``disk_full_at.names.clear()`` frees the disk."""
+    import errno
+
+    from rlrn_common import files
+
+    real = files._write_file
+    names: set[str] = set()
+
+    def write(path, blob):
+        if path.name.removeprefix(".").removesuffix(".tmp") in names:
+            with open(path, "wb") as fh:  # a partial temporary, as a real full disk leaves it
+                fh.write(blob[: len(blob) // 2])
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(path, blob)
+
+    monkeypatch.setattr(files, "_write_file", write)
+
+    def fill(*n: str) -> None:
+        names.update(n)
+    fill.names = names
+    return fill

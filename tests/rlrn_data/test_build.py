@@ -5,6 +5,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -63,7 +64,8 @@ def test_manifest_records_what_the_issue_asks(tiny_dataset, tiny_cfg):
     for s in m["shards"]:
         assert {"path", "rows", "sha256", "bytes"} <= set(s)
         assert pq.ParquetFile(tiny_dataset / s["path"]).metadata.num_rows == s["rows"]
-    assert (tiny_dataset / "README.md").read_text().startswith("# rlrn dataset `tiny`")
+    card = (tiny_dataset / "README.md").read_text()
+    assert card.startswith("---\npretty_name: ") and "\n---\n\n# rlrn dataset `tiny`" in card
 
 
 def test_rerun_of_a_finished_dataset_keeps_it(tiny_copy, tiny_cfg):
@@ -92,7 +94,7 @@ build.build_dataset(get_preset("tiny"), {str(out)!r}, workers=1, progress=False)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "manifest.json").exists()
     # a stray temporary as a killed writer leaves it
-    stray = next(out.glob("split=*/n_normal=*/n_ghost=*")) / ".eval-s001001-000.parquet.tmp"
+    stray = next(out.glob("data/*/*")) / ".eval-s001001-000.parquet.tmp"
     stray.write_bytes(b"half a shard")
     logs = []
     build_dataset(tiny_cfg, out, workers=1, progress=False, log=logs.append)
@@ -103,12 +105,45 @@ build.build_dataset(get_preset("tiny"), {str(out)!r}, workers=1, progress=False)
 
 def test_damaged_job_record_is_redone(tiny_copy, tiny_cfg, tiny_dataset):
     (tiny_copy / "manifest.json").unlink()
-    shard = next(tiny_copy.glob("split=train/**/*.parquet"))
+    shard = next(tiny_copy.glob("data/train/*/*.parquet"))
     shard.write_bytes(shard.read_bytes()[:100])  # truncated by a crash
     logs = []
     build_dataset(tiny_cfg, tiny_copy, workers=1, progress=False, log=logs.append)
     assert any("does not match its shards" in m for m in logs)
     assert _shards(tiny_copy) == _shards(tiny_dataset)
+
+
+def test_copied_dataset_without_build_records_is_adopted_not_rebuilt(tiny_dataset, tiny_cfg, tmp_path, monkeypatch):
+    """A dataset handed over without its .rlrn/ (cp -r of the visible files): a rerun of `make dataset`
+    keeps every shard and simulates nothing."""
+    import rlrn_data.build as build_mod
+
+    out = tmp_path / "copied"
+    shutil.copytree(tiny_dataset, out, ignore=shutil.ignore_patterns(".rlrn"))
+    before = _shards(out)
+    manifest = (out / "manifest.json").read_bytes()
+
+    def no_simulation(*a, **k):
+        raise AssertionError("a job was simulated again")
+    monkeypatch.setattr(build_mod, "_job_main", no_simulation)
+    logs = []
+    build_dataset(tiny_cfg, out, workers=1, progress=False, log=logs.append)
+    assert any("adopting its 2 job(s)" in m for m in logs)
+    assert any("2 finished job(s) kept, 0 to run" in m for m in logs)
+    assert _shards(out) == before
+    assert json.loads((out / "manifest.json").read_bytes())["shards"] == json.loads(manifest)["shards"]
+
+
+def test_copied_dataset_with_an_altered_shard_redoes_only_that_job(tiny_dataset, tiny_cfg, tmp_path):
+    out = tmp_path / "copied"
+    shutil.copytree(tiny_dataset, out, ignore=shutil.ignore_patterns(".rlrn"))
+    shard = next(out.glob("data/eval/*/*.parquet"))
+    shard.write_bytes(shard.read_bytes()[:-10])
+    logs = []
+    build_dataset(tiny_cfg, out, workers=1, progress=False, log=logs.append)
+    assert any("adopting its 1 job(s)" in m for m in logs)
+    assert any("1 finished job(s) kept, 1 to run" in m for m in logs)
+    assert _shards(out) == _shards(tiny_dataset)
 
 
 def test_other_settings_on_the_same_out_are_refused(tiny_copy, tiny_cfg):
@@ -123,7 +158,7 @@ def test_lock_refuses_a_second_build(tmp_path, tiny_cfg):
     with build_lock(out):
         with pytest.raises(DatasetError, match=r"being written by another build \(pid \d+"):
             build_dataset(tiny_cfg, out, workers=1, **QUIET)
-    assert not list(out.glob("split=*"))
+    assert not list(out.glob("data"))
 
 
 def test_disk_full_publishes_nothing(tmp_path, tiny_cfg, monkeypatch):
@@ -145,11 +180,29 @@ def test_disk_full_publishes_nothing(tmp_path, tiny_cfg, monkeypatch):
     assert _files(out) == []
 
 
+@pytest.mark.parametrize("name", ["train-s000001.json", "README.md", "manifest.json"])
+def test_disk_full_outside_the_shards_is_one_line_and_resumable(tmp_path, tiny_dataset, disk_full_at, capsys, name):
+    """ENOSPC at the job record, the card or the manifest: one line saying "disk full", exit 3, no
+    temporary left; the same command afterwards finishes the same dataset."""
+    from rlrn_data.cli import main
+
+    out = tmp_path / "full"
+    disk_full_at(name)
+    assert main(["build", "--preset", "tiny", "--out", str(out), "--workers", "1", "-q"]) == 3
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("rlrn-data: error: disk full while writing ") and name in err and "\n" not in err
+    assert not [p for p in out.rglob("*.tmp")]
+    assert not (out / "manifest.json").exists()
+    disk_full_at.names.clear()
+    assert main(["build", "--preset", "tiny", "--out", str(out), "--workers", "1", "-q"]) == 0
+    assert _shards(out) == _shards(tiny_dataset)
+
+
 def test_free_space_is_checked_before_writing(tmp_path, tiny_cfg, monkeypatch):
     monkeypatch.setattr(writer.shutil, "disk_usage", lambda p: SimpleNamespace(total=10**9, used=0, free=1000))
     with pytest.raises(DatasetError, match=r"not enough free disk space .* needs about \d+ MB, 0 MB are free"):
         build_dataset(tiny_cfg, tmp_path / "small", workers=1, **QUIET)
-    assert not list((tmp_path / "small").glob("split=*"))
+    assert not list((tmp_path / "small").glob("data"))
 
 
 def test_out_is_a_file(tmp_path, tiny_cfg):
@@ -159,15 +212,53 @@ def test_out_is_a_file(tmp_path, tiny_cfg):
         build_dataset(tiny_cfg, f, workers=1, **QUIET)
 
 
-def test_out_not_writable(tmp_path, tiny_cfg):
-    if os.geteuid() == 0:
-        target = Path("/sys")  # read-only even for root
-    else:
-        target = tmp_path / "ro"
-        target.mkdir()
-        target.chmod(0o500)
+def test_out_not_writable(tmp_path, tiny_cfg, monkeypatch):
+    target = tmp_path / "ro"
+    target.mkdir()
+    target.chmod(0o500)
+    if os.geteuid() == 0:  # root writes through mode bits: make the probe fail as it would for a user
+        real = Path.write_bytes
+
+        def refuse(self, data):
+            if self.name.startswith(".rlrn-probe-"):
+                raise PermissionError(13, "Permission denied")
+            return real(self, data)
+        monkeypatch.setattr(Path, "write_bytes", refuse)
     with pytest.raises(DatasetError, match=f"OUT {target} is not writable"):
         build_dataset(tiny_cfg, target, workers=1, **QUIET)
+
+
+def test_out_that_cannot_be_created(tiny_cfg):
+    target = Path("/sys/rlrn-out")  # sysfs refuses new folders, even to root
+    with pytest.raises(DatasetError, match=f"OUT {target} cannot be created"):
+        build_dataset(tiny_cfg, target, workers=1, **QUIET)
+
+
+def test_out_holding_other_files_is_refused_and_left_alone(tmp_path, tiny_cfg):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "README.md").write_text("my notes")
+    with pytest.raises(DatasetError, match=r"is not empty and holds no rlrn dataset or build \(README.md\)"):
+        build_dataset(tiny_cfg, out, workers=1, **QUIET)
+    assert sorted(p.name for p in out.iterdir()) == ["README.md"]
+    assert (out / "README.md").read_text() == "my notes"
+
+
+def test_failed_first_build_leaves_nothing_behind(tmp_path, tiny_cfg, monkeypatch):
+    import rlrn_data.build as build_mod
+
+    def boom(*a, **k):
+        raise RuntimeError("simulated failure")
+    monkeypatch.setattr(build_mod, "check_disk_space", boom)
+    out = tmp_path / "new"
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        build_dataset(tiny_cfg, out, workers=1, **QUIET)
+    assert not out.exists()
+    existing = tmp_path / "empty"
+    existing.mkdir()
+    with pytest.raises(RuntimeError):
+        build_dataset(tiny_cfg, existing, workers=1, **QUIET)
+    assert existing.is_dir() and not any(existing.iterdir())
 
 
 def test_out_of_another_schema_version_is_refused(tiny_copy, tiny_cfg):

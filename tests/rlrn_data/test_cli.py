@@ -1,5 +1,7 @@
-"""The command line: bad input is one line on stderr and exit code 2, with nothing half-written."""
+"""The command line: bad input is one line on stderr and an exit code by kind (2 usage and settings, 3 data
+and files, 130 interruption), with nothing half-written."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -29,8 +31,7 @@ def _run(args, capsys):
     (["build", "--preset", "tiny", "--set", "sampling.radius=3", "--out", "{tmp}/o"], "unknown setting 'sampling.radius'"),
     (["build", "--preset", "tiny", "--set", "oops", "--out", "{tmp}/o"], "expected KEY=VALUE"),
     (["build", "--preset", "tiny", "--workers", "0", "--out", "{tmp}/o"], "--workers 0: must be >= 1"),
-    (["validate", "{tmp}/o"], "does not exist"),
-    (["info", "{tmp}"], "manifest.json is missing"),
+    (["build", "--preset", "tiny", "--out", ""], "--out '': name a folder"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, match, tmp_path, capsys):
     args = [a.replace("{tmp}", str(tmp_path)) for a in args]
@@ -40,11 +41,23 @@ def test_bad_input_is_one_line_and_exit_2(args, match, tmp_path, capsys):
     assert not (tmp_path / "o").exists()  # nothing half-written
 
 
+@pytest.mark.parametrize("args,match", [
+    (["validate", "{tmp}/o"], "does not exist"),
+    (["info", "{tmp}"], "manifest.json is missing"),
+])
+def test_missing_data_is_one_line_and_exit_3(args, match, tmp_path, capsys):
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    code, err = _run(args, capsys)
+    assert code == 3
+    assert err.startswith("rlrn-data: error: ") and match in err and "\n" not in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_out_is_a_file(tmp_path, capsys):
     f = tmp_path / "f"
     f.write_text("")
     code, err = _run(["build", "--preset", "tiny", "--out", str(f)], capsys)
-    assert code == 2 and f"OUT {f} is a file" in err
+    assert code == 3 and f"OUT {f} is a file" in err
 
 
 def _tiny_variant(tmp_path, name, edit):
@@ -65,7 +78,7 @@ def test_scenario_without_egos(tmp_path, capsys):
     code, err = _run(["build", "--preset", "tiny", "--scenario", str(dst), "--out", str(tmp_path / "o"),
                       "--no-progress"], capsys)
     assert code == 2 and "no vehicle of vType ['behaviour'] (the egos)" in err
-    assert not list((tmp_path / "o").glob("split=*/**/*.parquet"))
+    assert not list((tmp_path / "o").glob("data/*/*/*.parquet"))
 
 
 @pytest.mark.parametrize("edit, match", [
@@ -91,7 +104,7 @@ def test_egos_that_never_meet_a_hazard(tmp_path, capsys):
                       "--set", "expert.emergency_decel=1e9"], capsys)
     assert code == 2 and "the egos never met a hazard" in err
     assert "scenes whose expert has a real hazard vehicle: 0 of" in err
-    assert not list((tmp_path / "o").glob("split=*/**/*.parquet"))
+    assert not list((tmp_path / "o").glob("data/*/*/*.parquet"))
 
 
 def test_scenario_folder_without_sumocfg(tmp_path, capsys):
@@ -109,13 +122,118 @@ def test_show_info_validate(tiny_dataset, tmp_path, capsys):
     assert main(["show", str(tiny_dataset), "--out", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     code, err = _run(["show", str(tiny_dataset), "--sample", "nope", "--out", str(png)], capsys)
-    assert code == 2 and "no sample with sample_id 'nope'" in err
+    assert code == 3 and "no sample with sample_id 'nope'" in err
 
 
 def test_console_script_exit_code(tmp_path):
     exe = Path(sys.executable).with_name("rlrn-data")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "rlrn_data.cli"]
     p = subprocess.run([*cmd, "validate", str(tmp_path / "none")], capture_output=True, text=True)
-    assert p.returncode == 2 and p.stderr.startswith("rlrn-data: error: ")
+    assert p.returncode == 3 and p.stderr.startswith("rlrn-data: error: ")
     h = subprocess.run([*cmd, "build", "--help"], capture_output=True, text=True)
     assert h.returncode == 0 and "--workers" in h.stdout and "resumes" in h.stdout
+
+
+def _cmd():
+    exe = Path(sys.executable).with_name("rlrn-data")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "rlrn_data.cli"]
+
+
+@pytest.mark.parametrize("damage, match", [
+    (lambda p: p.write_bytes(p.read_bytes()[:200]), "bytes, the manifest says"),
+    (lambda p: p.unlink(), "shard listed in the manifest is missing"),
+])
+def test_info_on_a_truncated_or_missing_shard_is_one_line(tiny_copy, capsys, damage, match):
+    damage(next(tiny_copy.glob("data/train/*/*.parquet")))
+    code, err = _run(["info", str(tiny_copy)], capsys)
+    assert code == 3 and err.startswith("rlrn-data: error: ") and match in err and "\n" not in err
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda m: [], "the manifest must be a JSON object"),
+    (lambda m: m | {"shards": None}, "shards"),
+    (lambda m: m | {"shards": [{k: v for k, v in m["shards"][0].items() if k != "path"}]}, "path"),
+    (lambda m: m | {"shards": [m["shards"][0] | {"rows": "16"}]}, "rows"),
+    (lambda m: m | {"shards": [m["shards"][0] | {"path": "../../etc/passwd"}]}, "leaves the dataset folder"),
+])
+@pytest.mark.parametrize("command", ["validate", "info"])
+def test_manifest_edge_cases_are_one_line_exit_3(tiny_copy, capsys, edit, match, command):
+    path = tiny_copy / "manifest.json"
+    path.write_text(json.dumps(edit(json.loads(path.read_text()))))
+    code, err = _run([command, str(tiny_copy)], capsys)
+    assert code == 3 and err.startswith("rlrn-data: error: ") and match in err and "\n" not in err
+
+
+def test_a_manifest_that_is_not_utf8(tiny_copy, capsys):
+    (tiny_copy / "manifest.json").write_bytes(b"\xff\xfe{]")
+    code, err = _run(["validate", str(tiny_copy)], capsys)
+    assert code == 3 and "not a UTF-8 text file" in err
+
+
+def test_a_config_file_that_is_not_utf8(tmp_path, capsys):
+    cfg = tmp_path / "c.json"
+    cfg.write_bytes(b"\x89PNG\r\n\x1a\n\x00\xff")
+    code, err = _run(["build", "--preset", "tiny", "--config", str(cfg), "--out", str(tmp_path / "o")], capsys)
+    assert code == 2 and f"{cfg}: not a UTF-8 text file" in err and not (tmp_path / "o").exists()
+
+
+def test_show_that_cannot_write_is_one_line_without_opencv_noise(tiny_dataset, tmp_path):
+    p = subprocess.run([*_cmd(), "show", str(tiny_dataset), "--out", "/sys/rlrn.png"], capture_output=True, text=True)
+    assert p.returncode == 3 and p.stderr.count("\n") == 1 and "WARN" not in p.stderr
+    assert p.stderr.startswith("rlrn-data: error: ")
+
+
+@pytest.mark.parametrize("args", [["presets", "--dump", "paper"], ["info", "{data}"]])
+def test_output_piped_to_head_is_not_an_error(tiny_dataset, args):
+    args = [a.replace("{data}", str(tiny_dataset)) for a in args]
+    p = subprocess.Popen([*_cmd(), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.readline()
+    p.stdout.close()  # as `| head -1` does
+    err = p.stderr.read().decode()
+    assert p.wait(timeout=60) == 0 and "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_quiet_and_version_on_both_sides_of_the_subcommand(tiny_dataset, capsys):
+    assert main(["-q", "validate", str(tiny_dataset)]) == 0
+    assert main(["validate", "-q", str(tiny_dataset)]) == 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("rlrn-data 0.")
+
+
+def test_sigterm_during_a_build_stops_workers_and_leaves_no_temporaries(tmp_path):
+    """SIGTERM (a scheduler's kill) while two workers simulate: exit 130 with one line, every worker gone,
+    no temporary; the same command then resumes to the finished dataset."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "term"
+    cmd = [*_cmd(), "build", "--preset", "tiny", "--out", str(out), "--workers", "2", "--no-progress"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    children: set[int] = set()
+    deadline = time.time() + 60
+    while len(children) < 2 and time.time() < deadline:  # wait for the pool to start
+        time.sleep(0.1)
+        for task in Path(f"/proc/{p.pid}/task").glob("*/children"):
+            children |= {int(c) for c in task.read_text().split()}
+    assert len(children) >= 2, "the pool did not start"
+    time.sleep(1.0)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("rlrn-data: interrupted") and "Traceback" not in err
+    time.sleep(0.5)
+    alive = []
+    for pid in children:
+        try:
+            state = Path(f"/proc/{pid}/stat").read_text().split()[2]
+        except FileNotFoundError:
+            continue
+        if state != "Z":
+            alive.append(pid)
+            os.kill(pid, signal.SIGKILL)
+    assert alive == []
+    assert not list(out.rglob("*.tmp"))
+    assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0

@@ -48,6 +48,11 @@ def test_unknown_key_lists_valid():
     ("splits.train.n_ghost", [0, 5], r"n_ghost = 5 is out of range"),
     ("sampling.history_interval", 0.15, "multiple of sim.step_length"),
     ("sampling.obs_range", "far", "must be a finite number"),
+    ("sampling.route_points", 1000, r"sampling.route_points = 1000 is out of range \(allowed: 1..64\)"),
+    ("splits.train.n_ghost", [0, 1, 1], r"splits.train.n_ghost = \[0, 1, 1\] is out of range \(allowed: each value "
+                                        r"once"),
+    ("splits.eval.n_normal", [3, 3], r"splits.eval.n_normal = \[3, 3\] is out of range"),
+    ("splits", [], r"splits = \[\] is out of range \(allowed: at least one split"),
 ])
 def test_bad_settings_name_the_setting_and_range(key, value, match):
     with pytest.raises(ConfigError, match=match):

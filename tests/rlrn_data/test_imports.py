@@ -36,3 +36,20 @@ def test_only_the_simulation_calls_libsumo():
             if isinstance(node, ast.Attribute) and node.attr == "ls":
                 offenders.append(f"{path.name}:{node.lineno}: .ls")
     assert offenders == []
+
+
+def test_rlrn_data_never_imports_torch(tiny_dataset, tmp_path):
+    """A data-only install has no torch: every rlrn-data command must run with torch unimportable."""
+    import subprocess
+    import sys
+
+    script = ("import sys; sys.modules['torch'] = None\n"  # `import torch` now raises ImportError
+              "from rlrn_data.cli import main\n"
+              f"assert main(['build', '--preset', 'tiny', '--out', {str(tmp_path / 'd')!r}, '-q']) == 0\n"
+              f"assert main(['validate', {str(tiny_dataset)!r}]) == 0\n"
+              f"assert main(['info', {str(tiny_dataset)!r}]) == 0\n"
+              f"assert main(['show', {str(tiny_dataset)!r}, '--out', {str(tmp_path / 's.png')!r}]) == 0\n"
+              "import rlrn_data.reader, rlrn_data.hub\n"
+              "assert rlrn_data.reader.open_dataset(" + repr(str(tiny_dataset)) + ").load('train').gather([0])\n")
+    p = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]

@@ -1,9 +1,6 @@
 """Reader: filters, shapes, padding, scene hold-out; other tools can read every column."""
 
-import duckdb
 import numpy as np
-import polars as pl
-import pyarrow.dataset as pads
 import pytest
 import torch
 
@@ -64,29 +61,116 @@ def test_missing_dataset_is_an_error(tmp_path):
         open_dataset(tmp_path)
 
 
-def test_pyarrow_reads_every_column_with_hive_partitions(tiny_dataset):
-    d = pads.dataset(tiny_dataset, format="parquet", partitioning="hive",
-                      ignore_prefixes=[".", "_", "manifest.json", "README.md"])
-    t = d.to_table(filter=(pads.field("split") == "train") & (pads.field("n_ghost") == 2))
-    assert t.num_rows == 24
-    row = t.slice(0, 1).to_pylist()[0]
-    bev = np.frombuffer(row["bev"], np.uint8).reshape(row["n_agents"], 32, 32, 3)
-    assert bev.shape[0] == 6 and np.asarray(row["agent_hist"]).shape == (6, 8, 5)
+# -- nothing trains on corrupted data -----------------------------------------------------------
 
 
-def test_duckdb_reads_every_column(tiny_dataset):
-    con = duckdb.connect()
-    q = f"SELECT * FROM read_parquet('{tiny_dataset}/**/*.parquet', hive_partitioning = true)"
-    rel = con.sql(q)
-    assert "agent_hist" in rel.columns and "bev" in rel.columns
-    rows = con.sql(f"SELECT split, n_normal, n_ghost, count(*) AS n, min(octet_length(bev)) AS b, "
-                   f"min(len(agent_hist)) AS a FROM ({q}) GROUP BY ALL ORDER BY ALL").fetchall()
-    assert ("train", 3, 2, 24, 6 * 32 * 32 * 3, 6) in rows
-    assert sum(r[3] for r in rows) == 120
-    assert con.sql(f"SELECT agent_hist[1][8][1] FROM ({q}) LIMIT 1").fetchall()[0][0] == 0.0  # ego at origin
+def _first_train_shard(root):
+    import json
+
+    m = json.loads((root / "manifest.json").read_text())
+    return m, next(s for s in m["shards"] if s["split"] == "train")
 
 
-def test_polars_reads_every_column(tiny_dataset):
-    df = pl.scan_parquet(f"{tiny_dataset}/**/*.parquet", hive_partitioning=True).filter(
-        pl.col("n_ghost") == 1).collect()
-    assert df.height == 24 + 8 + 8 and {"bev", "agent_hist", "route", "split"} <= set(df.columns)
+def test_a_flipped_byte_is_refused_naming_the_shard(tiny_copy):
+    _, shard = _first_train_shard(tiny_copy)
+    path = tiny_copy / shard["path"]
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    path.write_bytes(bytes(data))
+    with pytest.raises(DatasetError, match=rf"{path.name}: sha256 [0-9a-f]{{16}}\.\.\., the manifest says "
+                                            rf"{shard['sha256'][:16]}\.\.\. \(altered\); run `rlrn-data validate"):
+        open_dataset(tiny_copy).load("train")
+
+
+def test_a_rewritten_shard_is_refused_and_no_verify_reads_it(tiny_copy):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    _, shard = _first_train_shard(tiny_copy)
+    path = tiny_copy / shard["path"]
+    t = pq.read_table(path)
+    t = t.set_column(t.schema.get_field_index("steer"), t.schema.field("steer"),
+                     pa.array(np.full(t.num_rows, 5.0, np.float32)))
+    pq.write_table(t, path)  # a valid Parquet file, another size and hash
+    with pytest.raises(DatasetError, match="bytes, the manifest says"):
+        open_dataset(tiny_copy, verify=False).load("train")  # the size is checked always (it is free)
+    import json
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    next(s for s in m["shards"] if s["path"] == shard["path"])["bytes"] = path.stat().st_size
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))  # the size edited to match: only the hash tells
+    with pytest.raises(DatasetError, match=r"sha256 [0-9a-f]{16}\.\.\., the manifest says"):
+        open_dataset(tiny_copy).load("train")
+    s = open_dataset(tiny_copy, verify=False).load("train")  # the user's choice: validated elsewhere
+    assert (s.arrays["action"][:, 0] == 5.0).any()
+
+
+def test_the_content_id_follows_the_shards(tiny_dataset, tiny_copy):
+    import json
+
+    assert open_dataset(tiny_copy).content_id == open_dataset(tiny_dataset).content_id
+    m, shard = _first_train_shard(tiny_copy)
+    shard["sha256"] = "0" * 64
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    ds = open_dataset(tiny_copy)
+    assert ds.fingerprint == open_dataset(tiny_dataset).fingerprint and ds.content_id != open_dataset(tiny_dataset).content_id
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda m: [], r"the manifest must be a JSON object, got list"),
+    (lambda m: {**m, "shards": None}, r"'shards' must be a list, got NoneType"),
+    (lambda m: {**m, "shards": [{k: v for k, v in m["shards"][0].items() if k != "path"}]}, r"shards\[0\] has no 'path'"),
+    (lambda m: {**m, "shards": [{**m["shards"][0], "rows": "16"}]}, r"shards\[0\].rows = '16' must be int"),
+    (lambda m: {**m, "shards": [{**m["shards"][0], "path": "../../etc/passwd"}]}, r"leaves the dataset folder"),
+    (lambda m: {**m, "shards": [{**m["shards"][0], "path": "/etc/passwd"}]}, r"leaves the dataset folder"),
+])
+def test_bad_manifests_are_one_line_errors(tiny_copy, edit, match):
+    import json
+
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    (tiny_copy / "manifest.json").write_text(json.dumps(edit(m)))
+    with pytest.raises(DatasetError, match=match):
+        open_dataset(tiny_copy)
+
+
+def test_a_manifest_that_is_not_utf8(tiny_copy):
+    (tiny_copy / "manifest.json").write_bytes(b"\xff\xfe\x00garbage")
+    with pytest.raises(DatasetError, match="not a UTF-8 text file"):
+        open_dataset(tiny_copy)
+
+
+def test_damaged_pages_unchecked_are_one_error_not_a_decoder_traceback(tiny_copy):
+    """16 flipped bytes at one of 24 places in the file, read with verify=False: each load either decodes
+    (garbage only the sha256 catches) or raises a DatasetError naming the shard; the zstd decoder's
+    OSError or Arrow's errors never escape. Some of the places must hit the decoder."""
+    _, shard = _first_train_shard(tiny_copy)
+    path = tiny_copy / shard["path"]
+    clean = path.read_bytes()
+    errors = 0
+    for place in range(24):
+        data = bytearray(clean)
+        start = 4 + place * (len(clean) - 8) // 24
+        for k in range(16):
+            data[start + k] ^= 0x5A
+        path.write_bytes(bytes(data))
+        try:
+            open_dataset(tiny_copy, verify=False).load("train")
+        except DatasetError as e:
+            assert path.name in str(e) and "rlrn-data validate" in str(e) and "\n" not in str(e)
+            errors += 1
+    assert errors >= 3
+
+
+def test_a_shard_of_another_partition_is_one_error(tiny_copy):
+    """The file of n_ghost=2 in the place of n_ghost=0 (sizes edited to match): the reader names the shard
+    and its partition instead of failing in a reshape."""
+    import json
+    import shutil
+
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    by_part = {(s["split"], s["n_ghost"]): s for s in m["shards"] if s["n_normal"] == 3}
+    src, dst = by_part[("train", 2)], by_part[("train", 0)]
+    shutil.copy(tiny_copy / src["path"], tiny_copy / dst["path"])
+    dst.update(bytes=src["bytes"], rows=src["rows"])
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=r"its content does not fit its partition n_normal=3 n_ghost=0"):
+        open_dataset(tiny_copy, verify=False).load("train", n_ghost=0)

@@ -13,7 +13,7 @@ from rlrn_data.validate import validate_dataset
 from rlrn_common.files import sha256_file
 
 
-def _first_shard(root, pattern="split=train/**/*.parquet"):
+def _first_shard(root, pattern="data/train/*/*.parquet"):
     return sorted(root.glob(pattern))[0]
 
 
@@ -53,7 +53,7 @@ def test_extra_shard(tiny_copy):
         validate_dataset(tiny_copy)
 
 
-def _rewrite(root, fn, pattern="split=train/**/*.parquet"):
+def _rewrite(root, fn, pattern="data/train/*/*.parquet"):
     """Change a shard's table with fn and fix its manifest entry, so only the value check can fail."""
     p = _first_shard(root, pattern)
     t = fn(pq.read_table(p))
@@ -90,7 +90,7 @@ def test_ghost_count_mismatch(tiny_copy):
         rows[0] = [False] * len(rows[0])
         return _set(t, "agent_is_ghost", rows)
 
-    p = _rewrite(tiny_copy, flip, "split=train/n_normal=3/n_ghost=1/*.parquet")
+    p = _rewrite(tiny_copy, flip, "data/train/n_normal3_n_ghost1/*.parquet")
     with pytest.raises(DatasetError, match=f"{p}: row 0 .*agent_is_ghost marks 0 ghosts, n_ghost = 1"):
         validate_dataset(tiny_copy)
 
@@ -99,5 +99,5 @@ def test_schema_version_mismatch(tiny_copy):
     m = json.loads((tiny_copy / "manifest.json").read_text())
     m["schema_version"] = 0
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads version {SCHEMA_VERSION}"):
+    with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads versions 2, {SCHEMA_VERSION}"):
         validate_dataset(tiny_copy)

@@ -1,4 +1,4 @@
-"""rlrn_model/cli.py: commands end to end on synthetic data; bad input is one line and exit code 2."""
+"""rlrn_model/cli.py: commands end to end on synthetic data; bad input is one line and an exit code by kind."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from rlrn_model import cli
 
 @pytest.fixture()
 def fake_reader(monkeypatch, synthetic_dataset):
-    def open_dataset(path):
+    def open_dataset(path, verify=True):
         if path == "missing":
             from rlrn_data.errors import DatasetError
             raise DatasetError("missing: no such dataset folder")
@@ -35,15 +35,21 @@ def test_fit_then_predict(fake_reader, tmp_path, capsys):
     _one_line_error(capsys, "--resume")
 
 
-@pytest.mark.parametrize("argv, match", [
-    (["fit", "--model", "nope", "--data", "d"], "unknown model 'nope' (known: baseline"),
-    (["fit", "--model", "rlrn-t", "--data", "missing"], "no such dataset folder"),
-    (["fit", "--model", "rlrn-t", "--data", "d", "--preset", "huge"], "unknown preset 'huge'"),
-    (["fit", "--model", "rlrn-t", "--data", "d", "--set", "train.epochs=3"], "unknown setting 'train.epochs'"),
-    (["predict", "--run", "no/such/run", "--data", "d", "--out", "p.parquet"], "no such run folder"),
+@pytest.mark.parametrize("argv, code, match", [
+    (["fit", "--model", "nope", "--data", "d"], 2, "unknown model 'nope' (known: baseline"),
+    (["fit", "--model", "rlrn-t", "--data", "missing"], 3, "no such dataset folder"),
+    (["fit", "--model", "rlrn-t", "--data", "d", "--preset", "huge"], 2, "unknown preset 'huge'"),
+    (["fit", "--model", "rlrn-t", "--data", "d", "--set", "train.epochs=3"], 2, "unknown setting 'train.epochs'"),
+    (["predict", "--run", "no/such/run", "--data", "d", "--out", "p.parquet"], 3, "no such run folder"),
+    (["fit", "--model", "rlrn-t", "--data", "d", "--run-id", "../../x"], 2, "--run-id '../../x': a run id is one folder"),
+    (["fit", "--model", "rlrn-t", "--data", "d", "--run-id", "/tmp/x"], 2, "--run-id '/tmp/x': a run id is one folder"),
+    (["fit", "--model", "rlrn-t", "--data", "d", "--run-id", ".."], 2, "it names no folder"),
+    (["predict", "--run", "r", "--data", "d", "--out", "p.csv"], 2, "predictions are written to a .parquet file"),
 ])
-def test_bad_input_is_one_line_and_exit_2(fake_reader, tmp_path, capsys, argv, match):
-    assert cli.main(["-q", *argv]) == 2
+def test_bad_input_is_one_line_with_its_exit_code(fake_reader, tmp_path, capsys, argv, code, match, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["-q", *argv]) == code
+    assert not (tmp_path / "runs").exists() and not any(tmp_path.parent.glob("x"))
     _one_line_error(capsys, match)
 
 
@@ -51,3 +57,14 @@ def test_models_lists_the_registry(capsys):
     assert cli.main(["models"]) == 0
     out = capsys.readouterr().out
     assert "rlrn-t" in out and "cil-net" in out and "N_g=[0, 1, 2]" in out
+
+
+def test_quiet_after_the_subcommand_and_version(capsys):
+    assert cli.main(["models", "-q"]) == 0 and cli.main(["-q", "models"]) == 0
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as e:
+        cli.main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("rlrn-train 0.")
+    import rlrn
+
+    assert rlrn.__version__.startswith("0.")

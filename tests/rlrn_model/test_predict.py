@@ -5,9 +5,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from rlrn_common.files import WriteError
 from rlrn_model.errors import CheckpointError, ConfigError
 from rlrn_model.predict import PREDICTION_SCHEMA, predict
 from rlrn_model.synthetic import SyntheticDataset
@@ -71,3 +73,40 @@ def test_checkpoint_of_another_model_is_refused(trained, synthetic_dataset, tmp_
 def test_mean_abs_error_is_reported(trained, synthetic_dataset, tmp_path):
     s = predict(trained["rlrn-t"], synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
     assert np.isfinite(s["mean_abs_error"])
+
+
+def test_out_must_be_a_parquet_file_outside_datasets(trained, synthetic_dataset, tmp_path, tiny_copy):
+    """`predict --out data/x/manifest.json` once destroyed the dataset: each wrong --out is refused untouched."""
+    manifest = tiny_copy / "manifest.json"
+    before = manifest.read_bytes()
+    with pytest.raises(ConfigError, match="predictions are written to a .parquet file"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", manifest, device="cpu")
+    with pytest.raises(WriteError, match=f"lies inside the dataset folder {tiny_copy}"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", tiny_copy / "data" / "eval" / "p.parquet", device="cpu")
+    shard = next(tiny_copy.glob("data/eval/*/*.parquet"))
+    shard_bytes = shard.read_bytes()
+    with pytest.raises(WriteError, match="lies inside the dataset folder"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", shard, device="cpu", force=True)
+    assert manifest.read_bytes() == before and shard.read_bytes() == shard_bytes
+    with pytest.raises(WriteError, match=f"predict --out {tmp_path} is a folder"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", tmp_path, device="cpu")
+
+
+def test_out_replaces_only_earlier_predictions_unless_forced(trained, synthetic_dataset, tmp_path):
+    mine = tmp_path / "mine.parquet"
+    pq.write_table(pa.table({"x": [1, 2]}), mine)
+    before = mine.read_bytes()
+    with pytest.raises(WriteError, match="exists and is not an earlier predictions file; pass --force"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", mine, device="cpu")
+    assert mine.read_bytes() == before
+    predict(trained["cil-net"], synthetic_dataset, "eval", mine, device="cpu", force=True)
+    assert pq.read_schema(mine).metadata[b"rlrn.model_name"] == b"cil-net"
+    predict(trained["rlrn-t"], synthetic_dataset, "eval", mine, device="cpu")  # an earlier predictions file
+    assert pq.read_schema(mine).metadata[b"rlrn.model_name"] == b"rlrn-t"
+
+
+def test_disk_full_while_writing_predictions(trained, synthetic_dataset, tmp_path, disk_full_at):
+    disk_full_at("p.parquet")
+    with pytest.raises(WriteError, match="disk full while writing .*p.parquet"):
+        predict(trained["cil-net"], synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
+    assert list(tmp_path.iterdir()) == []

@@ -37,7 +37,7 @@ def test_report_is_complete_and_reproducible(trained, tmp_path):
         assert section in text, section
     assert "not trained: cil-net, rlrn-s" in text  # the claims say what they could not compare
     r = json.loads((folder / "results.json").read_text())
-    assert r["provenance"]["dataset"]["fingerprint"] == ds.fingerprint and r["provenance"]["git_commit"]
+    assert r["provenance"]["dataset"]["content"] == ds.content_id and r["provenance"]["git_commit"]
     assert set(r["provenance"]["runs"]) == {"baseline", "rlrn-t", "rlrn-wo-c"}
     assert set(r["distance"]) == {"10.0", "30.0"} and r["seeds"]["baseline"]["runs"] == 2
     for name in ("table1.csv", "table2.csv", "table3.csv", "table4.csv", "ablation.csv", "ablation.png",
@@ -62,4 +62,4 @@ def test_no_runs_for_this_dataset(tiny_dataset, tmp_path, capsys):
 def test_runs_of_other_datasets_are_left_out(trained):
     ds, root = trained
     assert discover_runs(root / "runs", "another-fingerprint") == {}
-    assert {m for m in discover_runs(root / "runs", ds.fingerprint)} == {"baseline", "rlrn-t", "rlrn-wo-c"}
+    assert {m for m in discover_runs(root / "runs", ds.content_id)} == {"baseline", "rlrn-t", "rlrn-wo-c"}

@@ -7,6 +7,7 @@ import json
 import pytest
 import torch
 
+from rlrn_common.files import WriteError
 from rlrn_model import checkpoint as ckpt
 from rlrn_model import train as train_mod
 from rlrn_model.errors import CheckpointError, ConfigError, NonFiniteLossError
@@ -34,7 +35,7 @@ def test_imitation_loss_is_the_papers():
 
 def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
     rec = _fit(synthetic_dataset, tmp_path)
-    run = tmp_path / "runs" / "rlrn-t" / f"tiny-seed0-{synthetic_dataset.fingerprint[:8]}"
+    run = tmp_path / "runs" / "rlrn-t" / f"tiny-seed0-{synthetic_dataset.content_id[:8]}"
     assert rec["run_dir"] == str(run) and rec["status"] == "finished" and rec["epochs_done"] == 2
     for name in ("config.json", "run.json", "metrics.jsonl", "metrics.csv", "loss_curve.png", "best.json",
                  "best.safetensors"):
@@ -119,3 +120,88 @@ def test_unknown_model_and_device(synthetic_dataset, tmp_path):
         _fit(synthetic_dataset, tmp_path, name="nope")
     with pytest.raises(ConfigError, match="unknown device"):
         fit("rlrn-t", synthetic_dataset, "tiny", out=tmp_path, device="tpu")
+
+
+def test_a_failed_fit_leaves_no_run_folder(tmp_path):
+    ds = SyntheticDataset(partitions={"train": [(3, 0)]}, samples_per_partition=1, bev_size=32)
+    with pytest.raises(Exception, match="no rows|validation part"):
+        _fit(ds, tmp_path, name="baseline", run_id="failed")
+    assert not (tmp_path / "runs" / "baseline" / "failed").exists()
+
+
+@pytest.mark.parametrize("what", ["out", "cache"])
+def test_out_and_cache_must_be_writable_folders(synthetic_dataset, tmp_path, what, monkeypatch):
+    f = tmp_path / "a-file"
+    f.write_text("mine")
+    with pytest.raises(WriteError, match=f"fit --{what} {f} is a file, not a folder"):
+        _fit(synthetic_dataset, tmp_path, **{what: f})
+    assert f.read_text() == "mine"
+    with pytest.raises(WriteError, match=f"fit --{what} /sys/rlrn is not a writable folder"):
+        _fit(synthetic_dataset, tmp_path, **{what: "/sys/rlrn"})  # sysfs refuses new folders, even to root
+
+
+@pytest.mark.parametrize("content", [b"\x89PNG\x00\xff", b"[1, 2]"])
+def test_resume_with_a_damaged_config_is_one_error(synthetic_dataset, tmp_path, content):
+    over = {"train.imitation.epochs": 1}
+    _fit(synthetic_dataset, tmp_path, run_id="r", overrides=over)
+    (tmp_path / "runs/rlrn-t/r/config.json").write_bytes(content)
+    with pytest.raises(CheckpointError, match="its config.json is not a run config"):
+        _fit(synthetic_dataset, tmp_path, run_id="r", resume=True, overrides=over)
+
+
+def test_a_second_fit_on_the_same_run_is_refused(synthetic_dataset, tmp_path):
+    from rlrn_common.files import exclusive_lock
+
+    run = tmp_path / "runs" / "rlrn-t" / "busy"
+    run.mkdir(parents=True)
+    with exclusive_lock(run / ".lock"):  # as a running fit holds it
+        with pytest.raises(CheckpointError, match=r"is being trained by another fit \(pid \d+\)"):
+            _fit(synthetic_dataset, tmp_path, run_id="busy")
+
+
+def test_disk_full_at_a_checkpoint_is_one_error_and_leaves_no_temporary(synthetic_dataset, tmp_path, monkeypatch):
+    import errno
+
+    real = ckpt.save_file
+
+    def full(tensors, path, metadata=None):
+        if "ckpt-e0001" in path:  # the checkpoint of imitation epoch 1
+            open(path, "wb").write(b"half")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(tensors, path, metadata=metadata)
+    monkeypatch.setattr(ckpt, "save_file", full)
+    with pytest.raises(WriteError, match=r"disk full while writing .*ckpt-e0001.safetensors"):
+        _fit(synthetic_dataset, tmp_path, run_id="full")
+    run = tmp_path / "runs/rlrn-t/full"
+    assert not list(run.rglob("*.tmp"))
+    assert [p.name for p in ckpt.checkpoint_names(run / "checkpoints")] == ["ckpt-e0000.json"]
+
+
+def test_disk_full_at_the_run_record(synthetic_dataset, tmp_path, disk_full_at):
+    disk_full_at("run.json")
+    with pytest.raises(WriteError, match=r"disk full while writing .*run.json"):
+        _fit(synthetic_dataset, tmp_path, run_id="full")
+    assert not list((tmp_path / "runs").rglob("*.tmp"))
+
+
+def test_ctrl_c_in_fit_is_one_line_exit_130_and_resumes(synthetic_dataset, tmp_path, monkeypatch, capsys):
+    """Ctrl-C after imitation epoch 1: one line, exit 130, and `fit --resume` finishes the run."""
+    from rlrn_model import cli
+
+    monkeypatch.setattr(cli, "_open_dataset", lambda path, verify=True: synthetic_dataset)
+    real = train_mod.train_epoch
+
+    def interrupted(model, optimiser, train_set, train, epoch, *a, **k):
+        if epoch == 1:
+            raise KeyboardInterrupt
+        return real(model, optimiser, train_set, train, epoch, *a, **k)
+    monkeypatch.setattr(train_mod, "train_epoch", interrupted)
+    args = ["-q", "fit", "--model", "rlrn-t", "--data", "d", "--preset", "tiny", "--out", str(tmp_path / "runs"),
+            "--cache", str(tmp_path / "cache"), "--device", "cpu", "--run-id", "c"]
+    assert cli.main(args) == 130
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == "rlrn-train: interrupted; what was finished is kept (`fit --resume` continues a run)"
+    assert "Traceback" not in "\n".join(err)
+    monkeypatch.setattr(train_mod, "train_epoch", real)
+    assert cli.main([*args, "--resume"]) == 0
+    assert json.loads((tmp_path / "runs/rlrn-t/c/run.json").read_text())["status"] == "finished"

@@ -1,0 +1,67 @@
+"""The error handling both command lines share: every failure a user can cause is one line on stderr
+and an exit code by kind (documented in the README):
+
+- 0: done (also when the reader of our output left early, as ``| head`` does);
+- 1: a training run diverged (a NaN/inf loss);
+- 2: usage and configuration (an unknown option, preset, setting, model or scenario; a value out of range);
+- 3: data and files (a dataset or output that is missing, corrupt, locked or does not match; a folder
+  that is not ours or not writable; a full disk);
+- 130: interrupted (Ctrl-C or SIGTERM); what was finished is kept and the same command resumes.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import Callable
+
+from .files import WriteError
+
+EXIT_USAGE, EXIT_DATA, EXIT_INTERRUPTED = 2, 3, 130
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that the same clean-up runs as for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM tests in subprocesses
+    raise Terminated()
+
+
+def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseException], ...],
+            interrupted: str = "interrupted") -> int:
+    """Run ``call`` and turn what it raises into one line ``PROG: error: ...`` and an exit code.
+
+    ``handled`` are the user-facing error classes (their ``exit_code`` attribute, else 2)."""
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        code = call()
+        sys.stdout.flush()  # here, so that a reader that left (`| head`) is seen inside the try
+        return code
+    except (WriteError, *handled) as e:
+        message = " ".join(str(e).split()) or type(e).__name__
+        print(f"{prog}: error: {message}", file=sys.stderr)
+        return getattr(e, "exit_code", EXIT_USAGE)
+    except KeyboardInterrupt:
+        print(f"{prog}: {interrupted}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `rlrn-data info DIR | head`: the reader left, which is not an error
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def add_common_options(parser, subparsers=()) -> None:
+    """``--version`` on ``parser``, and ``-q``/``--quiet`` accepted before or after the subcommand (the
+    same flag on ``parser`` and on every one of ``subparsers``; ``args.quiet`` is False unless given)."""
+    import argparse
+
+    from rlrn import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    quiet_help = "warnings and errors only (no progress bars or per-step lines)"
+    parser.add_argument("-q", "--quiet", action="store_true", help=quiet_help)
+    for sub in subparsers:  # SUPPRESS: a subcommand without -q keeps what was given before it
+        sub.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help=quiet_help)
