@@ -34,15 +34,15 @@ def _write_file(path: Path, blob: bytes) -> None:
         os.fsync(fh.fileno())
 
 
-def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
-    """Write ``data`` (text is UTF-8) to a hidden temporary beside ``path``, fsync it, then ``os.replace``
-    it into place. On any failure the temporary is removed and ``path`` is untouched; an ``OSError``
-    (disk full, read-only folder) is raised as a one-line :class:`WriteError`."""
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a hidden temporary beside ``path`` for the block to write; ``os.replace`` it into place when
+    the block succeeds. On any failure the temporary is removed and ``path`` is untouched; an ``OSError``
+    (disk full, read-only folder) is raised as a one-line :class:`WriteError` naming ``path``."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp")
-    blob = data.encode("utf-8") if isinstance(data, str) else data
     try:
-        _write_file(tmp, blob)
+        yield tmp
         os.replace(tmp, path)
     except OSError as e:
         tmp.unlink(missing_ok=True)
@@ -50,6 +50,14 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
+    """Write ``data`` (text is UTF-8) through :func:`atomic_path`, fsynced: a reader sees the old file or
+    the new one, never half of one."""
+    blob = data.encode("utf-8") if isinstance(data, str) else data
+    with atomic_path(path) as tmp:
+        _write_file(tmp, blob)
 
 
 def write_json_atomic(path: str | os.PathLike, data: Any, indent: int = 2) -> None:

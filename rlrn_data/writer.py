@@ -36,7 +36,7 @@ from rlrn_common.files import Locked, exclusive_lock, sha256_file, write_json_at
 
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
-from .schema import DATA_DIR, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
+from .schema import DATA_DIR, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
 
 MANIFEST = "manifest.json"
 STATE_DIR = ".rlrn"
@@ -253,8 +253,10 @@ def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
         if not isinstance(m, dict) or m.get("format") != "rlrn-dataset":
             raise DatasetError(f"{manifest}: not an rlrn manifest; choose another OUT")
         if m.get("schema_version") != SCHEMA_VERSION:
+            readable = m.get("schema_version") in READABLE_SCHEMA_VERSIONS
             raise DatasetError(f"{manifest}: dataset of schema version {m.get('schema_version')}, this rlrn writes "
-                               f"version {SCHEMA_VERSION}; choose another OUT")
+                               f"version {SCHEMA_VERSION}; choose another OUT"
+                               + (f", or remove {out} to rebuild it (rlrn still reads it as it is)" if readable else ""))
         if m.get("fingerprint") != fp:
             raise DatasetError(f"OUT {out} holds a dataset made with other settings (fingerprint "
                                f"{m.get('fingerprint')}, these settings {fp}); choose another OUT or remove it")

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import pathlib
 from typing import Any, Callable
 
@@ -20,7 +19,7 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from rlrn_common.files import sha256_file, write_atomic, write_error
+from rlrn_common.files import atomic_path, sha256_file, write_atomic
 
 from .errors import CheckpointError
 
@@ -71,17 +70,9 @@ def save_checkpoint(directory: pathlib.Path, name: str, state: dict[str, Any], m
     tensors: dict[str, torch.Tensor] = {}
     skeleton = flatten(state, tensors)
     tensor_path = directory / f"{name}.safetensors"
-    tmp = tensor_path.with_name(f".{tensor_path.name}.tmp")
-    try:
+    with atomic_path(tensor_path) as tmp:
         save_file(tensors, str(tmp), metadata={"rlrn.checkpoint_format": str(FORMAT_VERSION)})
         digest = sha256_file(tmp)
-        os.replace(tmp, tensor_path)
-    except OSError as e:
-        tmp.unlink(missing_ok=True)
-        raise write_error(tensor_path, e) from None
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     doc = {"format_version": FORMAT_VERSION, **meta, "tensor_file": tensor_path.name, "sha256": digest,
            "state": skeleton}
     json_path = directory / f"{name}.json"

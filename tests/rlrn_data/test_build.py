@@ -296,3 +296,12 @@ def test_incidents_and_unrealised_commands_end_the_build_with_a_warning(tiny_dat
     card = render_card(tiny_cfg, records, {k: m[k] for k in ("scenario", "versions", "interaction")})
     assert "> **Warning:** SUMO reported 4 collision(s) (egos involved: 2)" in card
     assert "**Warning**" not in (tiny_dataset / "README.md").read_text()
+
+
+def test_out_of_the_previous_schema_version_says_how_to_rebuild(tiny_copy, tiny_cfg):
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    m["schema_version"] = 2
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=f"schema version 2, this rlrn writes version 3; choose another OUT, or "
+                                           f"remove {tiny_copy} to rebuild it"):
+        build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
