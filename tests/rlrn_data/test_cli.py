@@ -78,7 +78,11 @@ def test_scenario_without_egos(tmp_path, capsys):
     code, err = _run(["build", "--preset", "tiny", "--scenario", str(dst), "--out", str(tmp_path / "o"),
                       "--no-progress"], capsys)
     assert code == 2 and "no vehicle of vType ['behaviour'] (the egos)" in err
-    assert not list((tmp_path / "o").glob("data/*/*/*.parquet"))
+    assert not (tmp_path / "o").exists()  # the build made OUT, wrote no shard: it leaves nothing
+    # the advised rerun (egos of another vType) is not refused as "an interrupted build with other settings"
+    code, err = _run(["build", "--preset", "tiny", "--scenario", str(dst), "--out", str(tmp_path / "o"),
+                      "--no-progress", "--set", 'sim.ego_vtypes=["basic"]'], capsys)
+    assert "interrupted build" not in err
 
 
 @pytest.mark.parametrize("edit, match", [
@@ -237,3 +241,25 @@ def test_sigterm_during_a_build_stops_workers_and_leaves_no_temporaries(tmp_path
     assert alive == []
     assert not list(out.rglob("*.tmp"))
     assert subprocess.run(cmd, capture_output=True, text=True).returncode == 0
+
+
+@pytest.mark.parametrize("edit, code, match", [
+    (lambda m: [], 3, "not empty and holds no rlrn dataset or build"),
+    (lambda m: m | {"shards": None}, 0, ""),
+    (lambda m: m | {"shards": [{k: v for k, v in s.items() if k != "path"} for s in m["shards"]]}, 0, ""),
+    (lambda m: m | {"shards": [s | {"rows": "16"} for s in m["shards"]]}, 0, ""),
+    (lambda m: m | {"shards": [s | {"path": "../../" + s["path"]} for s in m["shards"]]}, 0, ""),
+])
+def test_build_on_manifest_edge_cases_repairs_or_refuses_in_one_line(tiny_copy, tiny_dataset, capsys, edit, code,
+                                                                   match):
+    """A finished dataset whose manifest was damaged: the build refuses it in one line, or rebuilds the
+    manifest from its job records (no shard is simulated again or read outside OUT)."""
+    import shutil
+    path = tiny_copy / "manifest.json"
+    path.write_text(json.dumps(edit(json.loads(path.read_text()))))
+    if code == 3:
+        shutil.rmtree(tiny_copy / ".rlrn")  # as a dataset handed over
+    got, err = _run(["build", "--preset", "tiny", "--out", str(tiny_copy), "--no-progress"], capsys)
+    assert got == code and match in err and "Traceback" not in err
+    if code == 0:
+        assert json.loads(path.read_text())["shards"] == json.loads((tiny_dataset / "manifest.json").read_text())["shards"]

@@ -68,3 +68,39 @@ def test_quiet_after_the_subcommand_and_version(capsys):
     import rlrn
 
     assert rlrn.__version__.startswith("0.")
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tiny_dataset, tmp_path_factory):
+    """A one-epoch cil-net run on the real tiny dataset."""
+    root = tmp_path_factory.mktemp("tiny-run")
+    assert cli.main(["-q", "fit", "--model", "cil-net", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(root / "runs"), "--cache", str(root / "cache"), "--device", "cpu",
+                     "--set", "train.imitation.epochs=1"]) == 0
+    return next((root / "runs" / "cil-net").iterdir())
+
+
+def _flip(shard):
+    data = bytearray(shard.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    shard.write_bytes(bytes(data))
+
+
+def test_fit_and_predict_refuse_a_corrupted_shard(tiny_run, tiny_copy, tmp_path, capsys):
+    """A flipped byte once trained to exit 0: fit and predict now stop with exit 3 and one line naming the
+    shard, and write nothing."""
+    _flip(next(tiny_copy.glob("data/train/*/*.parquet")))
+    _flip(next(tiny_copy.glob("data/eval/*/*.parquet")))
+    capsys.readouterr()
+    assert cli.main(["-q", "fit", "--model", "cil-net", "--data", str(tiny_copy), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--cache", str(tmp_path / "cache"), "--device", "cpu"]) == 3
+    _one_line_error(capsys, "the manifest says")
+    assert not list((tmp_path / "runs").rglob("*.json"))
+    assert cli.main(["predict", "--run", str(tiny_run), "--data", str(tiny_copy), "--out",
+                     str(tmp_path / "p.parquet"), "--device", "cpu"]) == 3
+    _one_line_error(capsys, "(altered); run `rlrn-data validate")
+    assert not (tmp_path / "p.parquet").exists()
+    # unchecked, this flip breaks the shard's Parquet structure: still one line, never a traceback
+    assert cli.main(["-q", "predict", "--run", str(tiny_run), "--data", str(tiny_copy), "--out",
+                     str(tmp_path / "p.parquet"), "--device", "cpu", "--no-verify"]) == 3
+    _one_line_error(capsys, "cannot read shard")
