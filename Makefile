@@ -12,6 +12,8 @@ RUNS       ?= runs
 SEEDS      ?= 1
 DISTANCES  ?=
 REPORT_MODELS ?= ego-history baseline cil-net rlrn-s rlrn-t
+EPISODES   ?= 3
+EGOS       ?= 1
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
 MODELS     := ego-history baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
@@ -20,7 +22,7 @@ BIN   := $(VENV)/bin
 STAMP := $(VENV)/.install-stamp
 WORKERS_ARG := $(if $(WORKERS),--workers $(WORKERS),)
 
-.PHONY: help install test dataset demo reproduce report bench scenarios train train-all clean-venv
+.PHONY: help install test dataset demo reproduce report bench scenarios train train-all drive clean-venv
 
 help:
 	@echo "make demo                      default dataset, 5 models (quick), the report (installs first; ~10 min)"
@@ -31,6 +33,8 @@ help:
 	@echo "make dataset PRESET=tiny|default|paper OUT=data/NAME [WORKERS=N]"
 	@echo "make train MODEL=rlrn-s [DATA=data/default] [PRESET=tiny|quick|paper]   (default preset: quick)"
 	@echo "make train-all [DATA=...] [PRESET=...]   the paper's seven models and the ego-history null model"
+	@echo "make drive MODEL=rlrn-t [DATA=data/default] [EPISODES=3] [EGOS=1]   closed loop in SUMO: the model, the"
+	@echo "                               expert and the fooled expert, with and without ghosts -> reports/<data>/"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train]"
@@ -79,6 +83,9 @@ train: $(STAMP)
 
 train-all: $(STAMP)
 	@for m in $(MODELS); do $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) || exit $$?; done
+
+drive: $(STAMP)
+	$(BIN)/rlrn-train drive --model $(MODEL) --data $(DATA) --runs $(RUNS) --episodes $(EPISODES) --egos $(EGOS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -532,27 +532,36 @@ def fooled_decisions(drive: Drive, e: int, ghosts: Ghosts, cfg: DatasetConfig) -
     return decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length), k_real
 
 
+def scene_base(step: Step, sc: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What every agent image of a scene shares, before ghosts: route (P, 2) [m] (the paper's N: the
+    expert path's first ``route_points`` waypoints), the BEV base (H, W, 3) uint8 (static crop, the
+    route from the ego, every real vehicle in view, since perception sees them all, and the ego on
+    top) and the ego's box (5,). The collector and the closed loop both draw a scene with this."""
+    cfg, frame, drive = step.cfg, step.sim.frame, step.drive
+    length, width = frame.size[:, 0], frame.size[:, 1]
+    route = drive.obs.path[sc.e][: cfg.sampling.route_points]
+    view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
+    in_view = np.flatnonzero(sc.dist <= view_radius)
+    boxes = np.column_stack([sc.rel[in_view], wrap_angle(frame.yaw[in_view] - sc.pose[2]),
+                             length[in_view], width[in_view]])
+    ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
+    return route, step.raster.draw_base(sc.static, np.vstack([[0.0, 0.0], route]), boxes, ego_box), ego_box
+
+
 def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
     """Ghosts, BEVs, the expert's columns and the rows (all but the realised motion) of every partition
     variant of one scene."""
     sim, job, cfg, raster, drive = step.sim, step.job, step.cfg, step.raster, step.drive
-    s, frame, e = cfg.sampling, sim.frame, sc.e
-    length, width = frame.size[:, 0], frame.size[:, 1]
+    frame, e = sim.frame, sc.e
     agent_size = frame.size[sc.agents]
-    route = drive.obs.path[e][: s.route_points]  # the paper's N: the expert path's first waypoints
     max_g = max(p[1] for p in sc.parts)
     ghosts = _scene_ghosts(step, sc, agent_size, max_g)
     dec = drive.decision
     fooled, k_real = fooled_decisions(drive, e, ghosts, cfg) if max_g else (None, 0)
     if int(dec.hazard[e]) >= 0:
         step.stats.scenes_with_hazard += 1
-    # BEV base: every real vehicle in view (perception sees them all), the route from the ego, the ego
-    view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
-    in_view = np.flatnonzero(sc.dist <= view_radius)
-    boxes = np.column_stack([sc.rel[in_view], wrap_angle(frame.yaw[in_view] - sc.pose[2]),
-                             length[in_view], width[in_view]])
-    ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
-    bases = [raster.draw_base(sc.static, np.vstack([[0.0, 0.0], route]), boxes, ego_box)]
+    route, base, ego_box = scene_base(step, sc)
+    bases = [base]
     for g in range(max_g):  # variant g+1 = variant g plus ghost g; the ego stays on top
         gb = np.array([[*ghosts.hist[g, -1, :2], ghosts.hist[g, -1, 4], *ghosts.size[g]]])
         bases.append(raster.add_boxes(bases[-1], gb, ego_box))

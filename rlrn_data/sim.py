@@ -151,11 +151,18 @@ class _Plan:
     command: int
 
 
+# laneChangeMode: strategic changes (to stay on the route) and TraCI requests that respect safety
+# gaps; no cooperative, speed-gain or keep-right changes of SUMO's own (bits 0-1 = 1, bits 8-9 = 2, 10-11 = 1)
+LANE_CHANGE_STRATEGIC_ONLY = 0b0110_0000_0001
+
+
 class Simulation:
     """One libsumo run of a scenario with a seed. Use as a context manager (closes SUMO)."""
 
-    def __init__(self, scenario: Scenario, cfg: DatasetConfig, seed: int):
+    def __init__(self, scenario: Scenario, cfg: DatasetConfig, seed: int, teleports: bool = True):
         self.scenario = scenario
+        self.teleports_allowed = teleports  # False: --time-to-teleport -1 (the closed loop: a jam stays a jam)
+        self.step_collisions: list[tuple[str, str]] = []  # (collider, victim) of the last step
         self.cfg = cfg
         self.seed = seed
         self.ls = import_libsumo()
@@ -191,7 +198,7 @@ class Simulation:
                 "--collision.check-junctions", str(s.check_junction_collisions).lower(),
                 "--lanechange.duration", repr(s.lanechange_duration),
                 "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
-                "--verbose", "false"]
+                "--verbose", "false"] + ([] if self.teleports_allowed else ["--time-to-teleport", "-1"])
 
     def __enter__(self) -> "Simulation":
         try:
@@ -225,6 +232,7 @@ class Simulation:
         self.step_index += 1
         cols = ls.simulation.getCollisions()
         tele = ls.simulation.getStartingTeleportIDList()
+        self.step_collisions = [(c.collider, c.victim) for c in cols]
         if cols or tele:
             self.collisions += len(cols)
             self.teleports += len(tele)
@@ -302,6 +310,27 @@ class Simulation:
             vid = ids[i]
             set_speed(vid, float(target[k]))
             self._commanded[vid] = float((target[k] - raw[k]) / dt)
+
+    def follower(self, vid: str, reach: float) -> tuple[str, float]:
+        """The vehicle behind ``vid`` in its lane within ``reach`` [m] and the bumper gap [m] to it
+        (SUMO's gap plus the follower's minGap); ("", inf) when there is none."""
+        v = self.ls.vehicle
+        fid, gap = v.getFollower(vid, reach)
+        if not fid or gap < -1e3:  # SUMO reports ("", -1) without a follower
+            return "", float("inf")
+        return fid, float(gap) + float(v.getMinGap(fid))
+
+    def lane_index(self, vid: str) -> int:
+        return int(self.ls.vehicle.getLaneIndex(vid))
+
+    def set_lane_change_mode(self, vid: str, mode: int) -> None:
+        """SUMO's laneChangeMode bit set for ``vid`` (see :data:`LANE_CHANGE_STRATEGIC_ONLY`)."""
+        self.ls.vehicle.setLaneChangeMode(vid, mode)
+
+    def change_lane(self, vid: str, direction: int, duration: float) -> None:
+        """Ask SUMO to move ``vid`` one lane left (+1) or right (-1) and stay there ``duration`` [s];
+        SUMO makes the change when it is safe (and ignores it where there is no such lane)."""
+        self.ls.vehicle.changeLaneRelative(vid, int(direction), float(duration))
 
     def _check_realised(self) -> None:
         got = self.ls.vehicle.getAcceleration

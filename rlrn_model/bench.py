@@ -1,4 +1,4 @@
-"""Training throughput and inference latency of a model (the training section of ``make bench``).
+"""Training throughput, inference latency and closed-loop speed of a model (the training section of ``make bench``).
 
     python -m rlrn_model.bench [--data DIR] [--model rlrn-t] [--preset quick] [--out bench/results.json]  (adds a "training" section)
 
@@ -93,6 +93,39 @@ def bench_inference(sample_set: SampleSet, model: torch.nn.Module, repeats: int 
             "n_agents": int(batch["agent_mask"].sum())}
 
 
+def bench_closed_loop(model_name: str, preset: str, egos: int, duration: float = 30.0, seed: int = 2001) -> dict[str, Any]:
+    """Closed-loop steps per second on the ``default`` dataset preset's highway (``rlrn-train drive``'s
+    loop: SUMO, the expert at every ego, ghosts, BEVs and one batched forward pass per history step),
+    with ``egos`` egos driven by an untrained model of the preset (the same cost as a trained one),
+    and the expert driving the same egos as the reference. Ratios hold across runs; absolutes do not."""
+    from rlrn_data.config import get_preset as data_preset
+    from rlrn_data.loop import Episode, LoopConfig
+    from rlrn_data.schema import schema_info
+
+    cfg = data_preset("default")
+    model = get_spec(model_name).build(for_dataset(get_preset(preset).model, schema_info(cfg))).eval()
+
+    @torch.no_grad()
+    def policy(inputs: dict) -> Any:
+        return model({k: torch.from_numpy(inputs[k]) for k in MODEL_KEYS})["action"].numpy()
+
+    loop = LoopConfig(duration=duration, egos=egos)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as rlrn-train drive does on a CPU
+    try:
+        out = {}
+        for name, driver in (("policy", "policy"), ("expert", "expert")):
+            log = Episode(cfg, loop, seed, driver, "on", policy=policy if driver == "policy" else None).run()
+            steps = len(set(log.steps["t"]))
+            out[name] = {"steps_per_s": steps / log.loop_time, "real_time_factor": steps * cfg.sim.step_length / log.loop_time,
+                         "policy_share": log.policy_time / log.loop_time}
+    finally:
+        torch.set_num_threads(threads)
+    out["egos"] = egos
+    out["policy_over_expert_time"] = out["expert"]["steps_per_s"] / out["policy"]["steps_per_s"]
+    return out
+
+
 def run(data: str | None, model_name: str, preset: str, batch_size: int, max_batches: int) -> dict[str, Any]:
     torch.set_flush_denormal(True)
     spec = get_spec(model_name)
@@ -118,6 +151,7 @@ def run(data: str | None, model_name: str, preset: str, batch_size: int, max_bat
     torch.set_num_threads(1)
     out["inference_1_thread"] = bench_inference(six, _model(model_name, preset, ds.info))
     torch.set_num_threads(threads)
+    out["closed_loop"] = {f"{n}_egos": bench_closed_loop(model_name, preset, n) for n in (1, 20)}
     return out
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import pathlib
 import sys
 from typing import Sequence
 
@@ -24,7 +25,7 @@ from rlrn_common.cli import add_common_options, run_cli
 from rlrn_data.errors import RlrnDataError
 
 from .config import PRESETS, parse_override
-from .errors import RlrnModelError
+from .errors import ConfigError, RlrnModelError
 from .models import MODELS
 
 PROG = "rlrn-train"
@@ -76,6 +77,30 @@ def cmd_report(args: argparse.Namespace) -> int:
     path = build_report(_open_dataset(args.data, not args.no_verify), runs_root=args.runs, out_root=args.out,
                         device=args.device)
     print(f"wrote {path}")
+    return 0
+
+
+def cmd_drive(args: argparse.Namespace) -> int:
+    from rlrn_data.loop import GhostTrackConfig, LoopConfig
+
+    from .drive import drive, find_run
+
+    runs = list(args.run)
+    if args.model:
+        if not args.data:
+            raise ConfigError("drive --model needs --data (the dataset the run was trained on)")
+        dataset = _open_dataset(args.data, verify=False)
+        runs += [find_run(pathlib.Path(args.runs), m, dataset) for m in args.model]
+    if not runs and not args.data:
+        raise ConfigError("drive needs --run RUN or --model NAME --data DATA (or --data alone: the experts only)")
+    loop = LoopConfig(duration=args.duration, egos=args.egos, neighbours=args.neighbours, steer=args.steer,
+                      ghosts=GhostTrackConfig(rate=args.ghost_rate, lifetime_median=args.ghost_life))
+    path = drive(runs, data=args.data, scenario=args.scenario, ghosts=args.ghosts, episodes=args.episodes,
+                 seed=args.seed, loop=loop, out_root=args.out, video_seconds=args.video, device=args.device,
+                 progress=not args.quiet)
+    table = [line for line in (path.parent / "closed_loop.md").read_text(encoding="utf-8").splitlines()
+             if line.startswith("|")]
+    print("\n".join([f"wrote {path}", *table]))
     return 0
 
 
@@ -139,9 +164,39 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
     rp.set_defaults(func=cmd_report)
 
+    d = sub.add_parser("drive", help="closed loop in SUMO: trained policies, the expert and the fooled expert drive "
+                                     "on the same seeds and ghost tracks; phantom brakes, collisions, follower TTC",
+                       description="Drive each run (and the rule-based expert, and the expert fooled by the ghosts) "
+                                   "through the dataset's scenario for --episodes seeds, with and without persistent "
+                                   "ghosts, and write OUT/<data folder>/closed_loop.json, closed_loop.md (also put "
+                                   "into REPORT.md when there is one) and one MP4 per driver. The loop takes its "
+                                   "scenario, expert, ghost and BEV settings from the dataset (default: the run's "
+                                   "training dataset). See rlrn_data/loop.py and rlrn_model/drive.py.")
+    d.add_argument("--run", action="append", default=[], help="run folder (OUT/MODEL/RUN-ID); repeatable")
+    d.add_argument("--model", action="append", default=[],
+                   help="the latest finished run of this model trained on --data (repeatable)")
+    d.add_argument("--runs", default="runs", help="folder of the runs, for --model (default: runs)")
+    d.add_argument("--data", default=None, help="dataset whose settings the loop uses (default: the run's)")
+    d.add_argument("--scenario", default=None, help="scenario name or folder instead of the dataset's")
+    d.add_argument("--ghosts", default="both", help="none (the clean control), on, or both (default)")
+    d.add_argument("--episodes", type=int, default=3, help="seeds per driver and ghost setting (default: 3)")
+    d.add_argument("--seed", type=int, default=2001, help="first episode seed (default: 2001)")
+    d.add_argument("--egos", type=int, default=1, help="egos the driver drives per episode (default: 1)")
+    d.add_argument("--duration", type=float, default=120.0, help="[s] driven per episode (default: 120)")
+    d.add_argument("--neighbours", type=int, default=3, help="real neighbours a policy sees (default: 3)")
+    d.add_argument("--steer", default="sumo", help="how a policy's steer acts: sumo (lane keeping and SUMO's lane "
+                                                   "changes, as for the expert; default) or lanes (the steer asks for "
+                                                   "lane changes); see rlrn_data/loop.py")
+    d.add_argument("--ghost-rate", type=float, default=0.2, help="[1/s] ghost births per ego (default: 0.2)")
+    d.add_argument("--ghost-life", type=float, default=2.0, help="[s] median ghost lifetime (default: 2)")
+    d.add_argument("--video", type=float, default=20.0, help="[s] of video per driver (0: none; default: 20)")
+    d.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
+    d.add_argument("--device", default="auto")
+    d.set_defaults(func=cmd_drive)
+
     m = sub.add_parser("models", help="list the registered models and their training data")
     m.set_defaults(func=cmd_models)
-    add_common_options(p, (f, r, e, rp, m))
+    add_common_options(p, (f, r, e, rp, d, m))
     return p
 
 

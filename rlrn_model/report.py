@@ -399,6 +399,14 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                    [m, str(v["runs"]), *[f"{x['mean']:.3f} ± {x['std']:.3f} [{x['min']:.3f}, {x['max']:.3f}]"
                                          if x else "-" for x in (v["mAcc_clean_nv3"], v["mAcc_ghosts_nv3"])]]
                    for m, v in r["seeds"].items()])]
+    closed_loop = folder / "closed_loop.json"  # written by rlrn-train drive
+    if closed_loop.is_file():
+        from .drive import closed_loop_markdown
+
+        try:
+            md += ["", *closed_loop_markdown(json.loads(closed_loop.read_text(encoding="utf-8")))]
+        except (ValueError, KeyError, TypeError):
+            logger.warning("%s is damaged; REPORT.md leaves out the closed loop (run rlrn-train drive again)", closed_loop)
     write_atomic(folder / "REPORT.md", ("\n".join(md) + "\n").encode())
 
 

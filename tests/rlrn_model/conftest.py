@@ -82,3 +82,15 @@ def pad_agents(batch: dict, n: int, junk: float = 7.0) -> dict:
 @pytest.fixture()
 def pad():
     return pad_agents
+
+
+@pytest.fixture(scope="session")
+def tiny_run(tiny_dataset, tmp_path_factory):
+    """A one-epoch cil-net run on the real tiny dataset (read-only for tests)."""
+    from rlrn_model import cli
+
+    root = tmp_path_factory.mktemp("tiny-run")
+    assert cli.main(["-q", "fit", "--model", "cil-net", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(root / "runs"), "--cache", str(root / "cache"), "--device", "cpu",
+                     "--set", "train.imitation.epochs=1"]) == 0
+    return next((root / "runs" / "cil-net").iterdir())

@@ -70,16 +70,6 @@ def test_quiet_after_the_subcommand_and_version(capsys):
     assert rlrn.__version__.startswith("0.")
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tiny_dataset, tmp_path_factory):
-    """A one-epoch cil-net run on the real tiny dataset."""
-    root = tmp_path_factory.mktemp("tiny-run")
-    assert cli.main(["-q", "fit", "--model", "cil-net", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
-                     str(root / "runs"), "--cache", str(root / "cache"), "--device", "cpu",
-                     "--set", "train.imitation.epochs=1"]) == 0
-    return next((root / "runs" / "cil-net").iterdir())
-
-
 def _flip(shard):
     data = bytearray(shard.read_bytes())
     data[len(data) // 2] ^= 0xFF

@@ -1,0 +1,215 @@
+"""The closed loop (rlrn_data/loop.py): steer mapping, ghost tracks, the loop's rows against a built
+dataset's, and the expert's collision-free driving on the tiny scenario."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rlrn_data import reader
+from rlrn_data.config import LabelConfig
+from rlrn_data.errors import ConfigError, ScenarioError
+from rlrn_data.geometry import states_in_frame
+from rlrn_data.labels import steer_from_yaw_rate
+from rlrn_data.loop import (Episode, GhostTrackConfig, GhostTracks, LateralConfig, LoopConfig, lateral_step,
+                            path_curvature, policy_inputs, track_from_sample)
+from rlrn_data.ghosts import phantom_history
+
+LAT = LateralConfig()
+LABELS = LabelConfig()
+
+
+def _drive_lateral(steer, speed, curvature, periods, dt=0.2, cfg=LAT):
+    heading, offset = np.zeros(1), np.zeros(1)
+    requests = []
+    for _ in range(periods):
+        req, heading, offset = lateral_step(np.array([steer]), np.array([speed]), np.array([curvature]), heading,
+                                            offset, dt, cfg, LABELS)
+        requests.append(int(req[0]))
+    return requests
+
+
+# -- steer -> lane keeping and lane changes -----------------------------------------------------------
+
+
+def test_no_steer_on_a_straight_road_keeps_the_lane():
+    assert set(_drive_lateral(0.0, 25.0, 0.0, 200)) == {0}
+
+
+def test_steering_left_asks_for_a_lane_change_to_the_left_and_right_to_the_right():
+    # CARLA's sign: positive steer turns right
+    left = _drive_lateral(-0.01, 25.0, 0.0, 50)
+    right = _drive_lateral(+0.01, 25.0, 0.0, 50)
+    assert 1 in left and -1 not in left
+    assert -1 in right and 1 not in right
+
+
+def test_the_lane_keeping_steer_of_a_curve_is_no_lane_change():
+    kappa = 1.0 / 300.0  # a left bend of 300 m radius
+    keep = float(steer_from_yaw_rate(np.array([25.0 * kappa]), np.array([25.0]), LABELS)[0])
+    assert set(_drive_lateral(keep, 25.0, kappa, 300)) == {0}
+    assert 1 not in _drive_lateral(0.0, 25.0, kappa, 300)  # driving straight on a left bend drifts right
+    assert -1 in _drive_lateral(0.0, 25.0, kappa, 300)
+
+
+def test_a_small_bias_leaks_away_instead_of_adding_up():
+    # a constant excess yaw rate w settles at an offset of about v w leak_time^2 (here ~0.9 m, under the
+    # threshold); without the leak the same bias adds up to a lane change
+    assert set(_drive_lateral(-0.0002, 25.0, 0.0, 2000)) == {0}
+    assert 1 in _drive_lateral(-0.0002, 25.0, 0.0, 2000, cfg=replace(LAT, leak_time=1e6))
+
+
+def test_a_request_restarts_the_dead_reckoning():
+    req, heading, offset = lateral_step(np.array([-0.02]), np.array([25.0]), np.array([0.0]), np.array([0.05]),
+                                        np.array([1.59]), 0.2, LAT, LABELS)
+    assert req.tolist() == [1] and heading.tolist() == [0.0] and offset.tolist() == [0.0]
+
+
+def test_path_curvature_is_signed_left_positive():
+    s = np.arange(0, 40, 5.0)
+    r = 100.0
+    left = np.stack([r * np.sin(s / r), r * (1 - np.cos(s / r))], 1)[None]  # turns CCW
+    assert path_curvature(left, 5.0)[0] == pytest.approx(1 / r, rel=0.02)
+    assert path_curvature(left * np.array([1, -1]), 5.0)[0] == pytest.approx(-1 / r, rel=0.02)
+
+
+# -- ghost tracks --------------------------------------------------------------------------------------
+
+
+def _track(accel=0.5, yaw_rate=0.0, speed=20.0, pose=(10.0, -5.0, 0.3)):
+    hist = phantom_history(np.array([3.0, 15.0]), 0.1, speed, accel, yaw_rate, 8, 0.2)
+    return hist, track_from_sample(hist, np.array([4.6, 1.9]), "phantom", "ahead", np.array(pose), 100.0, 2.0, 0.2)
+
+
+def test_a_track_keeps_the_sampled_history_in_the_ego_frame():
+    hist, t = _track()
+    pose = np.array([10.0, -5.0, 0.3])
+    back = states_in_frame(t.pos, t.yaw, t.speed, pose)
+    np.testing.assert_allclose(back, hist, atol=1e-9)
+    assert t.accel == pytest.approx(0.5, abs=1e-6)
+
+
+@pytest.mark.parametrize("accel, yaw_rate", [(0.5, 0.0), (-1.0, 0.05), (0.0, -0.1)])
+def test_a_ghost_moves_by_its_own_constant_acceleration_and_yaw_rate(accel, yaw_rate):
+    _, t = _track(accel, yaw_rate)
+    v0, yaw0, p0 = t.now_speed, t.now_yaw, t.now_pos.copy()
+    for _ in range(20):  # 2 s
+        t.move(0.1)
+    assert t.now_speed == pytest.approx(v0 + 2.0 * accel, abs=1e-9)
+    assert t.now_yaw == pytest.approx(yaw0 + 2.0 * yaw_rate, abs=1e-9)
+    travelled = v0 * 2.0 + 0.5 * accel * 4.0
+    if yaw_rate == 0:
+        np.testing.assert_allclose(t.now_pos - p0, travelled * np.array([math.cos(yaw0), math.sin(yaw0)]), atol=1e-9)
+    else:  # along the arc: the chord is a little shorter than the path
+        assert travelled * 0.99 < np.hypot(*(t.now_pos - p0)) <= travelled + 1e-9
+
+
+def test_a_ghost_stops_rather_than_reverses():
+    _, t = _track(accel=-20.0)
+    for _ in range(30):
+        t.move(0.1)
+    assert t.now_speed == 0.0
+
+
+def test_history_keeps_the_last_h_states():
+    _, t = _track()
+    t.move(0.2)
+    t.record(8)
+    assert len(t.pos) == 8 and t.pos[-1].tolist() == t.now_pos.tolist()
+
+
+def test_the_birth_schedule_is_a_function_of_the_seed_alone():
+    def births(enabled, seed=3):
+        g = GhostTracks(GhostTrackConfig(rate=0.5), seed, 2, enabled, 0.2)
+        out = []
+        for k in range(500):
+            for r in range(2):
+                d = g.due(r, k * 0.2)
+                out.append(None if d is None else (r, d[1]))
+        return out, g
+    on, g_on = births(True)
+    off, g_off = births(False)
+    assert g_on.births == g_off.births and sum(g_on.births) > 50
+    assert all(x is None for x in off)  # the clean control draws the same schedule and keeps no ghost
+    assert births(True, seed=4)[0] != on
+
+
+def test_ghosts_die_at_the_end_of_their_life_and_respect_max_alive():
+    _, t = _track()
+    g = GhostTracks(GhostTrackConfig(rate=100.0, max_alive=1), 1, 1, True, 0.2)
+    t.dies = 101.0
+    g.add(0, t)
+    assert g.due(0, 100.2) is None  # born, but no room while the first one lives
+    g.step(101.0, 0.1, False, 8)
+    assert g.alive[0] == []
+    assert g.due(0, 101.2) is not None
+
+
+def test_policy_inputs_pad_agents_and_keep_the_model_keys():
+    rows = [{"agent_hist": np.ones((k, 8, 5), np.float32), "bev": np.ones((k, 4, 4, 3), np.uint8),
+             "route": np.zeros((8, 2)), "route_command": 1} for k in (2, 4)]
+    b = policy_inputs(rows)
+    assert b["agent_hist"].shape == (2, 4, 8, 5) and b["bev"].shape == (2, 4, 4, 4, 3)
+    assert b["agent_mask"].tolist() == [[True, True, False, False], [True] * 4]
+    assert b["route"].dtype == np.float32 and b["route_command"].tolist() == [1, 1]
+
+
+# -- episodes on the tiny scenario ----------------------------------------------------------------------
+
+
+def test_bad_settings_name_the_setting(tiny_cfg):
+    with pytest.raises(ConfigError, match=r"loop.duration = 0 is out of range"):
+        Episode(tiny_cfg, LoopConfig(duration=0), 1, "expert", "none")
+    with pytest.raises(ConfigError, match=r"unknown driver 'robot'"):
+        Episode(tiny_cfg, LoopConfig(), 1, "robot", "none")
+    with pytest.raises(ConfigError, match=r"--ghosts 'some'"):
+        Episode(tiny_cfg, LoopConfig(), 1, "expert", "some")
+
+
+def test_more_egos_than_the_scenario_has_is_refused(tiny_cfg):
+    with pytest.raises(ScenarioError, match=r"6 egos .* fewer than --egos 7"):
+        Episode(tiny_cfg, LoopConfig(duration=1, egos=7), 1, "expert", "none").run()
+
+
+def test_the_loop_gives_a_state_the_row_the_dataset_holds(tiny_dataset, tiny_cfg):
+    """Same seed, same SUMO run: at every scene of the train split's clean partition, the loop's model
+    inputs for that ego (ego, the same neighbours, their histories, BEVs and route) equal the row."""
+    ds = reader.open_dataset(tiny_dataset)
+    t = ds.columns("train", ["sample_id", "step", "ego_id", "agent_ids", "route_command"], n_ghost=0)
+    samples = ds.load("train", n_ghost=0)
+    arrays = samples.arrays
+    rows = {(s, e): k for k, (s, e) in enumerate(zip(t.column("step").to_pylist(), t.column("ego_id").to_pylist()))}
+    seen = {}
+
+    def observe(step, ego, row):
+        if (step, ego) in rows:
+            seen[(step, ego)] = row
+
+    last = max(s for s, _ in rows)
+    duration = (last + 1) * tiny_cfg.sim.step_length - tiny_cfg.sim.warmup
+    Episode(tiny_cfg, LoopConfig(duration=duration, egos=6, neighbours=3), 1, "expert", "none",
+            observe=observe).run()
+    assert len(seen) == len(rows) > 10
+    ids = t.column("agent_ids").to_pylist()
+    for key, k in rows.items():
+        row = seen[key]
+        want = {a: i for i, a in enumerate(ids[k])}
+        assert set(row["agent_ids"]) == set(want)
+        for j, a in enumerate(row["agent_ids"]):
+            i = want[a]
+            np.testing.assert_array_equal(row["agent_hist"][j], arrays["agent_hist"][k, i])
+            np.testing.assert_array_equal(row["bev"][j], arrays["bev"][k, i])
+        np.testing.assert_array_equal(row["route"], arrays["route"][k])
+        assert row["route_command"] == t.column("route_command")[k].as_py()
+
+
+@pytest.mark.parametrize("steer, asks", [("sumo", False), ("lanes", True)])
+def test_a_policy_steering_left_changes_lanes_only_under_the_lanes_mapping(tiny_cfg, steer, asks):
+    left = lambda b: np.tile([-0.05, 0.3, 0.0], (len(b["route"]), 1))  # noqa: E731
+    log = Episode(tiny_cfg, LoopConfig(duration=10, egos=2, steer=steer), 1, "policy", "none", policy=left).run()
+    assert (log.lane_change_requests > 0) == asks
+    with pytest.raises(ConfigError, match=r"loop.steer = 'wheel' is not a steer mapping \(known: sumo, lanes\)"):
+        LoopConfig(steer="wheel").check()

@@ -1,0 +1,197 @@
+"""rlrn-train drive (rlrn_model/drive.py): metrics, outputs, the report's table, and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rlrn_data import reader
+from rlrn_data.loop import EpisodeLog
+from rlrn_model import cli
+from rlrn_model import drive as D
+from rlrn_model.errors import ConfigError
+
+M = D.MetricsConfig()
+
+
+def _log(driver="policy", **cols):
+    n = len(cols["speed"])
+    base = {"ego": [0] * n, "t": [0.1 * k for k in range(n)], "accel": [0.0] * n, "limit": [30.0] * n,
+            "throttle": [0.0] * n, "brake": [0.0] * n, "steer": [0.0] * n, "expert_throttle": [0.0] * n,
+            "expert_brake": [0.0] * n, "decided": [True] * n, "ttc": [math.inf] * n, "ghosts": [0] * n,
+            "realised_steer": [0.0] * n}
+    base.update(cols)
+    log = EpisodeLog(1, driver, "on", 0.1, ["ego.0"])
+    log.steps = base
+    return log
+
+
+def test_a_phantom_brake_is_one_event_per_run_of_hard_deceleration_without_an_expert_brake():
+    accel = [0, -4, -5, -4, 0, 0, -4, 0, -6, 0]
+    expert = [0, 0, 0, 0, 0, 0, 0, 0.5, 0, 0]  # the expert brakes before step 8: that one is no phantom
+    m = D.episode_metrics(_log(speed=[20.0] * 10, accel=accel, expert_brake=expert), M)
+    assert m["phantom_brakes"] == 2 and m["hard_brakes"] == 3
+    assert m["km"] == pytest.approx(20.0 * 10 * 0.1 / 1000)
+
+
+def test_collisions_ttc_jams_and_action_error():
+    log = _log(speed=[10.0, 10.0, 20.0, 20.0], limit=[30.0] * 4, ttc=[math.inf, 1.0, 2.0, 0.5],
+               throttle=[0.5, 0.5, 0.0, 0.0], expert_throttle=[0.3, 0.5, 0.0, 0.0], brake=[0, 0, 0.2, 0],
+               expert_brake=[0, 0, 0.0, 0], decided=[True, False, True, True], ghosts=[0, 0, 1, 2])
+    log.collisions = [(0, "victim", "bg.1"), (0, "collider", "bg.2"), (0, "victim", "bg.3")]
+    m = D.episode_metrics(log, M)
+    assert (m["rear_end"], m["at_fault"]) == (2, 1)
+    assert m["ttc_low_steps"] == 2 and m["ttc_min"] == [0.5]
+    assert m["jam_steps"] == 2  # 10 m/s < half of 30 m/s
+    assert m["action_abs"] / m["action_n"] == pytest.approx((0.1 + 0.1 + 0.0) / 3)
+    row = D.aggregate([m, m], M)
+    assert row["episodes"] == 2 and row["collisions_rear_end"] == 4 and row["ttc_below_share"] == 0.5
+    assert row["follower_min_ttc_p50"] == 0.5 and row["mean_speed"] == 15.0
+    assert row["ghost_in_view_share"] == 0.5 and row["mean_brake_ghost_in_view"] == pytest.approx(0.1)
+    assert row["mean_brake"] == pytest.approx(0.05) and row["mean_expert_brake"] == 0.0
+
+
+def test_render_frame_marks_ghosts_and_shows_pedals():
+    bev = np.zeros((32, 32, 3), np.uint8)
+    info = {"driver": "rlrn-t", "ghost_mode": "on", "seed": 1, "t": 3.0, "speed": 20.0, "throttle": 0.2,
+            "brake": 0.8, "expert_brake": 0.0, "meters_per_pixel": 2.5, "ghost_boxes": np.array([[0, 20, 0, 4.6, 1.9]])}
+    img = D.render_frame(bev, info, scale=8)
+    assert img.shape == (256, 256 + 150, 3) and img.dtype == np.uint8
+    magenta = (img[..., 0] == 255) & (img[..., 1] == 0) & (img[..., 2] == 255)
+    rows = np.flatnonzero(magenta.any(axis=1))
+    assert magenta.sum() > 20 and rows.max() < 128  # ahead of the ego: the upper half of the BEV
+    assert (img[:, 256:, 2] == 255).sum() > 100  # the red brake bar
+
+
+def test_a_run_is_checked_against_the_loop_settings(tiny_run, tiny_cfg):
+    rec = D.run_record(tiny_run)
+    D.check_run_fits(tiny_run, rec, tiny_cfg, "the tiny preset")
+    with pytest.raises(ConfigError, match=r"raster.size = 32 \(BEV size \[px\]\) but the default preset has 64"):
+        D.check_run_fits(tiny_run, rec, replace(tiny_cfg, raster=replace(tiny_cfg.raster, size=64)), "the default preset")
+    with pytest.raises(ConfigError, match=r"sampling.history_interval = 0.2 .* has 0.5"):
+        D.check_run_fits(tiny_run, rec, replace(tiny_cfg, sampling=replace(tiny_cfg.sampling, history_interval=0.5)),
+                         "x")
+
+
+@pytest.fixture(scope="module")
+def drove(tiny_run, tiny_dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("drive")
+    folder = out / reader.open_dataset(tiny_dataset).root.resolve().name
+    folder.mkdir()
+    (folder / "REPORT.md").write_text("# Ghost robustness\n\n## Runs\n\nsome table\n")
+    assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8",
+                     "--egos", "2", "--video", "2", "--out", str(out), "--device", "cpu"]) == 0  # the experts alone
+    first = json.loads((folder / "closed_loop.json").read_text())
+    assert cli.main(["-q", "drive", "--run", str(tiny_run), "--data", str(tiny_dataset), "--episodes", "1",
+                     "--duration", "8", "--egos", "2", "--video", "2", "--out", str(out), "--device", "cpu"]) == 0
+    return folder, first
+
+
+def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
+    import cv2
+
+    folder, _ = drove
+    doc = json.loads((folder / "closed_loop.json").read_text())
+    assert list(doc["drivers"]) == ["expert", "fooled-expert", "cil-net"]
+    for d in doc["drivers"].values():
+        assert set(d["by_ghosts"]) == {"none", "on"}
+        row = d["by_ghosts"]["on"]
+        assert row["episodes"] == 1 and row["km"] > 0 and row["ego_steps"] == 2 * 80
+        video = cv2.VideoCapture(str(folder / d["video"]))
+        assert video.isOpened() and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 10  # 2 s at 5 frames/s
+    assert doc["drivers"]["cil-net"]["by_ghosts"]["on"]["steer_error"] is not None
+    assert doc["drivers"]["expert"]["by_ghosts"]["on"]["collisions_at_fault"] == 0
+    md = (folder / "closed_loop.md").read_text()
+    assert md.count("| cil-net |") == 2 and "phantom brakes /100 km" in md
+
+
+def test_a_second_drive_keeps_the_experts_of_the_same_settings(drove):
+    folder, first = drove
+    doc = json.loads((folder / "closed_loop.json").read_text())
+    assert doc["drivers"]["expert"] == first["drivers"]["expert"]  # not driven again
+    assert doc["settings"] == first["settings"]
+
+
+def test_the_closed_loop_table_goes_into_the_report_once(drove):
+    folder, _ = drove
+    text = (folder / "REPORT.md").read_text()
+    assert text.startswith("# Ghost robustness\n\n## Runs\n\nsome table\n")
+    assert text.count("## Closed loop") == 1 and "| cil-net | on |" in text
+
+
+def _scenario_copy(tmp_path, edit):
+    from rlrn_data.scenario import resolve_scenario
+
+    src = resolve_scenario("tiny").sumocfg.parent
+    dst = tmp_path / "scenario"
+    shutil.copytree(src, dst)
+    edit(dst)
+    return dst
+
+
+def _one_edge_ego_routes(rou):
+    lines = []
+    for line in rou.read_text().splitlines():
+        if 'id="ego.' in line:
+            line = re.sub(r' departEdge="\d+"', "", re.sub(r'route="\w+"', 'route="short"', line))
+        elif '<route id="B_main"' in line:
+            lines.append('    <route id="short" edges="A0"/>')
+        lines.append(line)
+    rou.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("edit, code, match", [
+    (lambda d: _one_edge_ego_routes(d / "tiny.rou.xml"),
+     2, r"ego 'ego\.\d' of vType 'behaviour' has a route of 1 edge\(s\) \(A0\)"),
+    (lambda d: (d / "tiny.rou.xml").write_text((d / "tiny.rou.xml").read_text().replace('type="basic"', 'type="nope"', 1)),
+     2, r"SUMO could not load .*tiny.sumocfg: .*nope"),
+], ids=["ego-route-of-one-edge", "sumo-error"])
+def test_bad_scenarios_are_one_line(tiny_run, tiny_dataset, tmp_path, capsys, edit, code, match):
+    scenario = _scenario_copy(tmp_path, edit)
+    assert cli.main(["-q", "drive", "--run", str(tiny_run), "--data", str(tiny_dataset), "--scenario", str(scenario),
+                     "--episodes", "1", "--duration", "2", "--video", "0", "--out", str(tmp_path / "r")]) == code
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+
+
+@pytest.mark.parametrize("argv, code, match", [
+    (["--run", "runs/nope/nothing"], 3, r"--run runs/nope/nothing: no such run folder"),
+    (["--model", "rlrn-t"], 2, r"drive --model needs --data"),
+    ([], 2, r"drive needs --run RUN or --model NAME --data DATA"),
+    (["--run", "{run}", "--episodes", "0"], 2, r"--episodes 0 is out of range"),
+    (["--run", "{run}", "--ghosts", "many"], 2, r"--ghosts 'many' is not a ghost mode"),
+    (["--run", "{run}", "--duration", "-1"], 2, r"loop.duration = -1.0 is out of range"),
+])
+def test_bad_arguments_are_one_line(tiny_run, tmp_path, capsys, argv, code, match):
+    argv = [a.replace("{run}", str(tiny_run)) for a in argv]
+    assert cli.main(["-q", "drive", *argv, "--out", str(tmp_path)]) == code
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+    assert not any(tmp_path.iterdir())  # nothing half-written
+
+
+def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
+    """On the test seeds: the expert never collides and never brakes for nothing; the fooled expert
+    brakes for ghosts that persist over many steps, and only when there are ghosts."""
+    from rlrn_data.loop import Episode, GhostTrackConfig, LoopConfig
+
+    loop = LoopConfig(duration=60.0, egos=6, ghosts=GhostTrackConfig(rate=0.5))
+    rows, logs = {}, {}
+    for d in ("expert", "fooled-expert"):
+        for g in ("none", "on"):
+            logs[(d, g)] = [Episode(tiny_cfg, loop, s, d, g).run() for s in (11, 12)]
+            rows[(d, g)] = D.aggregate([D.episode_metrics(x, M) for x in logs[(d, g)]], M)
+    for g in ("none", "on"):
+        assert all(x.collisions == [] and x.teleports == 0 for x in logs[("expert", g)])
+        assert rows[("expert", g)]["phantom_brakes"] == 0
+    assert rows[("expert", "on")]["ghosts_born"] == rows[("fooled-expert", "on")]["ghosts_born"] > 20
+    assert rows[("expert", "none")]["ghosts_born"] == 0
+    assert rows[("fooled-expert", "none")]["phantom_brakes"] == 0 < rows[("fooled-expert", "on")]["phantom_brakes"]
+    seen = np.asarray(logs[("fooled-expert", "on")][0].steps["ghosts"])
+    assert seen.sum() > 5 * rows[("fooled-expert", "on")]["ghosts_born"] / 2  # a ghost is seen for many steps
