@@ -121,15 +121,17 @@ class LoopConfig:
         if self.steer not in STEER_MODES:
             raise ConfigError(f"loop.steer = {self.steer!r} is not a steer mapping (known: {', '.join(STEER_MODES)})")
         for name, value, ok, allowed in (
-            ("duration", self.duration, self.duration > 0, "> 0 s"),
+            ("duration", self.duration, 0 < self.duration < 1e6, "> 0 s, finite"),
             ("egos", self.egos, self.egos >= 1, ">= 1"),
             ("neighbours", self.neighbours, self.neighbours >= 0, ">= 0"),
-            ("ghosts.rate", self.ghosts.rate, self.ghosts.rate >= 0, ">= 0 per s"),
-            ("ghosts.lifetime_median", self.ghosts.lifetime_median, self.ghosts.lifetime_median > 0, "> 0 s"),
-            ("ghosts.lifetime_sigma", self.ghosts.lifetime_sigma, self.ghosts.lifetime_sigma >= 0, ">= 0"),
+            ("ghosts.rate", self.ghosts.rate, 0 <= self.ghosts.rate < 1e6, ">= 0 per s, finite"),
+            ("ghosts.lifetime_median", self.ghosts.lifetime_median, 0 < self.ghosts.lifetime_median < 1e6,
+             "> 0 s, finite"),
+            ("ghosts.lifetime_sigma", self.ghosts.lifetime_sigma, 0 <= self.ghosts.lifetime_sigma < 10, "[0, 10)"),
             ("ghosts.max_alive", self.ghosts.max_alive, self.ghosts.max_alive >= 1, ">= 1"),
-            ("lateral.offset_threshold", self.lateral.offset_threshold, self.lateral.offset_threshold > 0, "> 0 m"),
-            ("lateral.leak_time", self.lateral.leak_time, self.lateral.leak_time > 0, "> 0 s"),
+            ("lateral.offset_threshold", self.lateral.offset_threshold, 0 < self.lateral.offset_threshold < 1e6,
+             "> 0 m, finite"),
+            ("lateral.leak_time", self.lateral.leak_time, 0 < self.lateral.leak_time < 1e9, "> 0 s, finite"),
         ):
             if not ok:
                 raise ConfigError(f"loop.{name} = {value!r} is out of range (allowed: {allowed})")
@@ -344,7 +346,8 @@ class Episode:
 
     def __init__(self, cfg: DatasetConfig, loop: LoopConfig, seed: int, driver: str, ghosts: str,
                  policy: PolicyFn | None = None, observe: Callable[[int, str, dict], None] | None = None,  # (step, ego, row)
-                 frame_fn: FrameFn | None = None, video_seconds: float = 0.0, progress: Callable[[int], None] | None = None):
+                 frame_fn: FrameFn | None = None, video_seconds: float = 0.0, progress: Callable[[int], None] | None = None,
+                 name: str | None = None):
         if driver not in DRIVERS:
             raise ConfigError(f"unknown driver {driver!r} (known: {', '.join(DRIVERS)})")
         if ghosts not in GHOST_MODES:
@@ -354,6 +357,7 @@ class Episode:
         loop.check()
         self.cfg, self.loop, self.seed, self.driver, self.ghost_mode = cfg, loop, seed, driver, ghosts
         self.policy, self.observe, self.frame_fn, self.progress = policy, observe, frame_fn, progress
+        self.name = name or driver  # shown in the video (e.g. the model's name)
         self.video_frames = int(round(video_seconds / cfg.sampling.history_interval))
         self._rows: dict[str, dict] = {}
 
@@ -673,7 +677,7 @@ class Episode:
                  else np.zeros((0, 5)))
         c = commands[vid]
         return self.frame_fn(row["bev"][0], {
-            "driver": self.driver, "ghost_mode": self.ghost_mode, "seed": self.seed, "t": sim.time,
+            "driver": self.name, "ghost_mode": self.ghost_mode, "seed": self.seed, "t": sim.time,
             "speed": float(sim.frame.speed[i]), "steer": c[0], "throttle": c[1], "brake": c[2],
             "expert_throttle": float(drive.decision.throttle[e]), "expert_brake": float(drive.decision.brake[e]),
             "ghost_boxes": boxes})

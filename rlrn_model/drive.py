@@ -297,6 +297,8 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
 
     if episodes < 1:
         raise ConfigError(f"--episodes {episodes} is out of range (allowed: >= 1)")
+    if not 0 <= video_seconds < 1e6:
+        raise ConfigError(f"--video {video_seconds} is out of range (allowed: >= 0 s, finite)")
     modes = {"both": ["none", "on"], "none": ["none"], "on": ["on"]}.get(ghosts)
     if modes is None:
         raise ConfigError(f"--ghosts {ghosts!r} is not a ghost mode (known: none, on, both)")
@@ -351,7 +353,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
                     want_video = video_seconds > 0 and mode == modes[-1] and k == 0
                     ep = Episode(cfg, loop, s, "policy" if policy is not None else name, mode, policy=policy,
                                  frame_fn=_frame_fn(cfg) if want_video else None, video_seconds=video_seconds,
-                                 progress=bar.update)
+                                 progress=bar.update, name=name)
                     log = ep.run()
                     parts.append(episode_metrics(log, metrics))
                     if want_video and log.frames:

@@ -167,6 +167,9 @@ def test_bad_scenarios_are_one_line(tiny_run, tiny_dataset, tmp_path, capsys, ed
     (["--run", "{run}", "--episodes", "0"], 2, r"--episodes 0 is out of range"),
     (["--run", "{run}", "--ghosts", "many"], 2, r"--ghosts 'many' is not a ghost mode"),
     (["--run", "{run}", "--duration", "-1"], 2, r"loop.duration = -1.0 is out of range"),
+    (["--run", "{run}", "--duration", "inf"], 2, r"loop.duration = inf is out of range"),
+    (["--run", "{run}", "--ghost-rate", "nan"], 2, r"loop.ghosts.rate = nan is out of range"),
+    (["--run", "{run}", "--video", "-1"], 2, r"--video -1.0 is out of range"),
 ])
 def test_bad_arguments_are_one_line(tiny_run, tmp_path, capsys, argv, code, match):
     argv = [a.replace("{run}", str(tiny_run)) for a in argv]

@@ -63,3 +63,19 @@ def test_runs_of_other_datasets_are_left_out(trained):
     ds, root = trained
     assert discover_runs(root / "runs", "another-fingerprint") == {}
     assert {m for m in discover_runs(root / "runs", ds.content_id)} == {"baseline", "rlrn-t", "rlrn-wo-c"}
+
+
+def test_the_report_carries_the_closed_loop_table_of_rlrn_train_drive(trained, tmp_path):
+    from rlrn_data.loop import LoopConfig
+    from rlrn_model.drive import drive
+
+    ds, root = trained
+    out = tmp_path / "r"
+    path = drive([], data=str(ds.root), episodes=1, loop=LoopConfig(duration=4.0),
+                 out_root=out, video_seconds=0, device="cpu", progress=False)
+    md = build_report(ds, root / "runs", out, device="cpu")
+    assert md.parent == path.parent
+    text = md.read_text()
+    assert text.count("## Closed loop") == 1 and "| fooled-expert | on |" in text
+    path.write_text("{damaged")  # a damaged closed_loop.json leaves the section out, the rest is written
+    assert "## Closed loop" not in build_report(ds, root / "runs", out, device="cpu").read_text()
