@@ -32,8 +32,9 @@ lane changes in one of two ways (``loop.steer``):
   does for the expert's (and did in the dataset); the steer is scored against the realised one
   (``steer_error``) but moves nothing. Why the default: the steer of a lane change is small (its
   bicycle-model peak is about 0.007 at 25 m/s over a 3 s change) and the quick models' steer is off
-  by about 0.011 on average (measured in the loop), so a steer-driven lane change would follow the
-  noise: on ``default`` the ``lanes`` mapping asked for a lane change every 1.4 s. The closed loop
+  by 0.004 (baseline) to 0.010 (rlrn-t) on average in the loop, so a steer-driven lane change
+  follows the noise: on ``default`` the ``lanes`` mapping asked rlrn-t's ego for a lane change every
+  1.4 s and baseline's every 4 s. The closed loop
   then compares what ghosts act on, the pedals, with the lateral behaviour held equal.
 * ``lanes`` (:func:`lateral_step`): SUMO keeps the lane; the steer, less the steer that the lane's
   curvature needs, is dead-reckoned into a lateral offset (bicycle model, with a leak

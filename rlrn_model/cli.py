@@ -86,6 +86,9 @@ def cmd_drive(args: argparse.Namespace) -> int:
     from .drive import drive, find_run
 
     runs = list(args.run)
+    for m in args.model:
+        if m not in MODELS:
+            raise ConfigError(f"--model {m!r} is not a registered model (known: {', '.join(MODELS)})")
     if args.model:
         if not args.data:
             raise ConfigError("drive --model needs --data (the dataset the run was trained on)")
@@ -205,7 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format=f"{PROG}: %(message)s", stream=sys.stderr, force=True)
     return run_cli(PROG, lambda: args.func(args), (RlrnModelError, RlrnDataError),
-                   interrupted="interrupted; what was finished is kept (`fit --resume` continues a run)")
+                   interrupted="interrupted; what was finished is kept (`fit --resume` continues a run; `drive` "
+                               "and `report` write their outputs only when they finish)")
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

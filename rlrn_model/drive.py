@@ -54,6 +54,8 @@ from .runs import MODEL_KEYS, load_run_model, resolve_device
 logger = logging.getLogger("rlrn_model")
 
 RESULTS_VERSION = 1  # bump when closed_loop.json changes shape
+MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
+MAX_EPISODES = 10_000
 SETTINGS_THAT_MUST_MATCH = (  # (config path, what it is): a model only works on the inputs it was trained on
     ("sampling.history_len", "history length h"), ("sampling.history_interval", "history interval [s]"),
     ("sampling.route_points", "route points"), ("sampling.route_spacing", "route spacing [m]"),
@@ -81,15 +83,32 @@ def _get(cfg: Any, path: str) -> Any:
 
 
 def run_record(run_dir: pathlib.Path) -> dict:
+    """The run's run.json, checked for the fields drive reads; a one-line CheckpointError otherwise."""
     path = run_dir / "run.json"
     if not run_dir.is_dir():
         raise CheckpointError(f"--run {run_dir}: no such run folder (rlrn-train fit writes runs/MODEL/RUN-ID)")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        rec = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise CheckpointError(f"--run {run_dir}: no run.json (is this a run folder of rlrn-train fit?)") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError) as e:
         raise CheckpointError(f"{path}: damaged run record ({e.__class__.__name__}); train the run again") from None
+    bad = None
+    if not isinstance(rec, dict):
+        bad = f"a JSON {type(rec).__name__}, not an object"
+    elif not isinstance(rec.get("dataset", {}), dict) or not isinstance(rec.get("dataset", {}).get("root", ""), str):
+        bad = "'dataset' is not {root: ..., ...}"
+    elif not isinstance(rec.get("config", {}), dict) or not isinstance(rec.get("config", {}).get("model", {}), dict):
+        bad = "'config' or 'config.model' is not an object"
+    else:
+        for key in ("history_len", "route_points", "bev_height", "bev_width"):
+            v = rec.get("config", {}).get("model", {}).get(key, 0)
+            if isinstance(v, bool) or not isinstance(v, int):
+                bad = f"config.model.{key} = {v!r} is not an integer"
+                break
+    if bad:
+        raise CheckpointError(f"{path}: damaged run record ({bad}); train the run again")
+    return rec
 
 
 def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, where: str) -> None:
@@ -250,12 +269,12 @@ def render_frame(bev: np.ndarray, info: dict, scale: int = 8) -> np.ndarray:
 
 
 def write_video(path: pathlib.Path, frames: list[np.ndarray], fps: float) -> pathlib.Path:
-    """MP4 (mp4v) through OpenCV, written to a temporary name and moved into place."""
+    """MP4 (mp4v) through OpenCV at ``path`` (drive passes a temporary name and moves it into place
+    when everything else is written)."""
     import cv2
 
     h, w = frames[0].shape[:2]
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
     if not writer.isOpened():
         raise WriteError(f"{path}: OpenCV cannot write MP4 here")
     try:
@@ -263,7 +282,6 @@ def write_video(path: pathlib.Path, frames: list[np.ndarray], fps: float) -> pat
             writer.write(f)
     finally:
         writer.release()
-    tmp.replace(path)
     return path
 
 
@@ -279,8 +297,10 @@ def find_run(runs_root: pathlib.Path, model: str, dataset) -> pathlib.Path:
     return found[0].path  # newest first
 
 
-def loop_settings(loop: LoopConfig, m: MetricsConfig, seeds: list[int], cfg: DatasetConfig, fingerprint: str) -> dict:
-    return {"loop": asdict(loop), "metrics": asdict(m), "seeds": seeds, "scenario": cfg.sim.scenario,
+def loop_settings(loop: LoopConfig, m: MetricsConfig, seeds: list[int], modes: list[str], cfg: DatasetConfig,
+                  fingerprint: str) -> dict:
+    """What makes two drives comparable: a later drive with the same settings adds to the table."""
+    return {"loop": asdict(loop), "metrics": asdict(m), "seeds": seeds, "ghosts": modes, "scenario": cfg.sim.scenario,
             "dataset_fingerprint": fingerprint}
 
 
@@ -295,15 +315,21 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     ``scenario`` (a registered name or a folder) in place of its scenario when given."""
     from tqdm import tqdm
 
-    if episodes < 1:
-        raise ConfigError(f"--episodes {episodes} is out of range (allowed: >= 1)")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise ConfigError(f"--episodes {episodes} is out of range (allowed: 1 to {MAX_EPISODES})")
+    if not 0 <= seed <= MAX_SEED - episodes + 1:
+        raise ConfigError(f"--seed {seed} is out of range (allowed: 0 to {MAX_SEED - episodes + 1} with --episodes "
+                          f"{episodes}: SUMO takes seeds up to {MAX_SEED})")
     if not 0 <= video_seconds < 1e6:
         raise ConfigError(f"--video {video_seconds} is out of range (allowed: >= 0 s, finite)")
     modes = {"both": ["none", "on"], "none": ["none"], "on": ["on"]}.get(ghosts)
     if modes is None:
         raise ConfigError(f"--ghosts {ghosts!r} is not a ghost mode (known: none, on, both)")
     loop.check()
-    run_dirs = [pathlib.Path(r) for r in runs]
+    run_dirs: list[pathlib.Path] = []
+    for r in map(pathlib.Path, runs):  # the same run given twice is driven once
+        if r.resolve() not in {q.resolve() for q in run_dirs}:
+            run_dirs.append(r)
     records = [run_record(r) for r in run_dirs]
     if data is None:
         if not records:
@@ -333,9 +359,16 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
         names.append(p.name if p.name not in names and [q.name for q in policies].count(p.name) == 1
                      else f"{p.name} ({r.name})")
     folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
+    for above in [folder.resolve(), *folder.resolve().parents]:
+        manifest = above / "manifest.json"
+        if manifest.is_file() and b'"rlrn-dataset"' in manifest.read_bytes()[:4096]:
+            raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
+                             f"outside it (a dataset holds only what rlrn-data build wrote)")
+    check_closed_loop_out(folder / "closed_loop.json")
+    created = _missing_ancestor(folder)
     check_writable_dir(folder, "drive --out: the report folder")
     seeds = list(range(seed, seed + episodes))
-    settings = loop_settings(loop, metrics, seeds, cfg, dataset.fingerprint)
+    settings = loop_settings(loop, metrics, seeds, modes, cfg, dataset.fingerprint)
     previous = _previous(folder / "closed_loop.json", settings)
     drivers = [("expert", None), ("fooled-expert", None)] + list(zip(names, policies))
     todo = [(n, p) for n, p in drivers if not (p is None and n in previous)]  # the experts do not change
@@ -343,7 +376,8 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     bar = tqdm(total=len(todo) * len(modes) * len(seeds) * steps_per_episode, unit="step", disable=not progress,
                desc="drive", leave=False)
     results = {k: v for k, v in previous.items()}
-    videos = {}
+    videos: dict[str, tuple[pathlib.Path, pathlib.Path]] = {}  # name -> (temporary, final): moved at the end
+    done = False
     try:
         for name, policy in todo:
             per_mode = {}
@@ -357,25 +391,57 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
                     log = ep.run()
                     parts.append(episode_metrics(log, metrics))
                     if want_video and log.frames:
-                        videos[name] = write_video(folder / f"drive-{_slug(name)}.mp4", log.frames,
-                                                   1.0 / cfg.sampling.history_interval)
+                        final = folder / f"drive-{_slug(name)}.mp4"
+                        tmp = final.with_name(f".{final.stem}.tmp.mp4")
+                        videos[name] = (write_video(tmp, log.frames, 1.0 / cfg.sampling.history_interval), final)
                 per_mode[mode] = aggregate(parts, metrics)
                 logger.info("%s, ghosts %s: %s", name, mode, _summary(per_mode[mode]))
             results[name] = {"kind": "policy" if policy is not None else name, "by_ghosts": per_mode,
                              "run": str(run_dirs[names.index(name)]) if policy is not None else None,
-                             "video": str(videos[name].name) if name in videos else
+                             "video": videos[name][1].name if name in videos else
                              previous.get(name, {}).get("video")}
+        doc = {"format": "rlrn-closed-loop", "version": RESULTS_VERSION, "settings": settings,
+               "dataset": str(dataset.root), "git_commit": git_commit(), "drivers": _ordered_drivers(results)}
+        md = closed_loop_markdown(doc)
+        for tmp, final in videos.values():
+            tmp.replace(final)
+        path = folder / "closed_loop.json"
+        write_atomic(path, (json.dumps(doc, indent=1, sort_keys=False, default=_jsonable) + "\n").encode())
+        write_atomic(folder / "closed_loop.md", ("\n".join(md) + "\n").encode())
+        splice_report(folder / "REPORT.md", md)
+        done = True
     finally:
         bar.close()
         torch.set_num_threads(threads)
-    doc = {"version": RESULTS_VERSION, "settings": settings, "dataset": str(dataset.root), "git_commit": git_commit(),
-           "drivers": _ordered_drivers(results)}
-    path = folder / "closed_loop.json"
-    write_atomic(path, (json.dumps(doc, indent=1, sort_keys=False, default=_jsonable) + "\n").encode())
-    md = closed_loop_markdown(doc)
-    write_atomic(folder / "closed_loop.md", ("\n".join(md) + "\n").encode())
-    splice_report(folder / "REPORT.md", md)
+        if not done:  # nothing half-written: no stray video, no folder this call made and left empty
+            for tmp, _ in videos.values():
+                tmp.unlink(missing_ok=True)
+            _remove_if_empty(folder, created)
     return path
+
+
+def _missing_ancestor(folder: pathlib.Path) -> pathlib.Path | None:
+    """The outermost folder of ``folder``'s path that does not exist yet (what mkdir -p will make)."""
+    missing = None
+    for f in [folder, *folder.parents]:
+        if f.exists():
+            break
+        missing = f
+    return missing
+
+
+def _remove_if_empty(folder: pathlib.Path, created: pathlib.Path | None) -> None:
+    if created is None:
+        return
+    f = folder
+    while True:
+        try:
+            f.rmdir()  # only an empty folder goes
+        except OSError:
+            return
+        if f == created:
+            return
+        f = f.parent
 
 
 def _slug(name: str) -> str:
@@ -390,19 +456,53 @@ def _frame_fn(cfg: DatasetConfig):
     return fn
 
 
-def _previous(path: pathlib.Path, settings: dict) -> dict:
-    """The drivers of an earlier closed_loop.json made with the same settings (they are kept, and the
-    experts are not driven again); {} otherwise."""
-    if not path.is_file():
-        return {}
+ROW_KEYS = ("episodes", "km", "phantom_brakes", "phantom_brakes_per_100km", "collisions_rear_end",
+            "collisions_at_fault", "mean_speed", "jam_share", "ttc_below_share")  # what the table needs of a row
+
+
+def _is_ours(doc: Any) -> bool:
+    return isinstance(doc, dict) and doc.get("format") == "rlrn-closed-loop"
+
+
+def _well_formed(doc: dict) -> bool:
+    drivers = doc.get("drivers")
+    if not isinstance(drivers, dict) or not isinstance(doc.get("settings"), dict):
+        return False
+    for d in drivers.values():
+        if not isinstance(d, dict) or not isinstance(d.get("by_ghosts"), dict) or not d["by_ghosts"]:
+            return False
+        if not all(isinstance(r, dict) and all(k in r for k in ROW_KEYS) for r in d["by_ghosts"].values()):
+            return False
+    return True
+
+
+def check_closed_loop_out(path: pathlib.Path) -> None:
+    """A closed_loop.json in the way must be one that drive wrote: a user's file is never replaced."""
+    if not path.exists():
+        return
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        doc = None
+    if not _is_ours(doc):
+        raise WriteError(f"{path} exists and is not a closed-loop file of rlrn-train drive; move it away or choose "
+                         f"another --out")
+
+
+def _previous(path: pathlib.Path, settings: dict) -> dict:
+    """The drivers of an earlier closed_loop.json made with the same settings (they are kept, and the
+    experts are not driven again); {} otherwise (the file is then replaced)."""
+    if not path.is_file():
         return {}
-    if doc.get("version") != RESULTS_VERSION or doc.get("settings") != json.loads(json.dumps(settings)):
-        logger.info("%s was made with other settings; it is replaced", path)
+    doc = json.loads(path.read_text(encoding="utf-8"))  # check_closed_loop_out read it already
+    if doc.get("version") != RESULTS_VERSION or not _well_formed(doc):
+        logger.warning("%s is of another version or damaged; it is replaced", path)
         return {}
-    return dict(doc.get("drivers", {}))
+    if doc.get("settings") != json.loads(json.dumps(settings)):
+        logger.warning("%s was made with other settings (loop, seeds, ghost settings, scenario or dataset); it is "
+                       "replaced", path)
+        return {}
+    return dict(doc["drivers"])
 
 
 def _ordered_drivers(results: dict) -> dict:
@@ -428,7 +528,7 @@ def closed_loop_markdown(doc: dict) -> list[str]:
     head = ["driver", "ghosts", "episodes", "km", "phantom brakes /100 km (n)", "hard brakes /100 km",
             "mean brake (expert) [ghost in view]", "rear-end", "at fault",
             "follower min TTC p5 / p50 [s]", f"TTC < {st['metrics']['ttc_low']:g} s", "mean speed [km/h]",
-            "jam share", "|action − expert|", "steps/s"]
+            "jam share", "mean abs(action − expert)", "steps/s"]
     rows = []
     for name, d in doc["drivers"].items():
         for mode, r in d["by_ghosts"].items():
@@ -440,28 +540,46 @@ def closed_loop_markdown(doc: dict) -> list[str]:
                          f"{_f(r['follower_min_ttc_p5'], '.2f')} / {_f(r['follower_min_ttc_p50'], '.2f')}",
                          f"{r['ttc_below_share']:.2%}", f"{r['mean_speed'] * 3.6:.1f}", f"{r['jam_share']:.2%}",
                          _f(r["action_error"], ".3f"), _f(r["steps_per_s"], ".0f")])
-    md = ["## Closed loop (`rlrn-train drive`)", "",
+    videos = [f"`{d['video']}`" for d in doc["drivers"].values() if d.get("video")]
+    md = [CLOSED_LOOP_HEADING, "",
           f"Scenario `{st['scenario']}`, seeds {st['seeds'][0]}–{st['seeds'][-1]}, {loop['egos']} driven ego(s) per "
           f"episode for {loop['duration']:g} s after the warm-up; ghosts born at {loop['ghosts']['rate']:g}/s per ego, "
-          f"median life {loop['ghosts']['lifetime_median']:g} s, at most {loop['ghosts']['max_alive']} at once. "
+          f"median life {loop['ghosts']['lifetime_median']:g} s, at most {loop['ghosts']['max_alive']} at once; a "
+          f"policy's steer: `{loop.get('steer', 'sumo')}`. "
           f"A phantom brake decelerates harder than {st['metrics']['phantom_decel']:g} m/s² while the expert, on the "
           f"real state, does not brake. `expert` sees only real vehicles (the reference), `fooled-expert` takes its "
-          f"ghosts for real. Every number is in `closed_loop.json`; videos: "
-          + ", ".join(f"`{d['video']}`" for d in doc["drivers"].values() if d.get("video")) + ".", ""]
+          f"ghosts for real. Every number is in `closed_loop.json`"
+          + (f"; videos: {', '.join(videos)}." if videos else "."), ""]
     md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
     return md + [""]
 
 
-def splice_report(report: pathlib.Path, md: list[str]) -> None:
-    """Put the closed-loop section into an existing REPORT.md (replacing an earlier one)."""
+CLOSED_LOOP_HEADING = "## Closed loop (`rlrn-train drive`)"
+REPORT_MARK = "Every number below is computed by `rlrn-train report`"  # what marks a REPORT.md as ours
+
+
+def splice_report(report: pathlib.Path, md: list[str]) -> bool:
+    """Put the closed-loop section into a REPORT.md that ``rlrn-train report`` wrote (replacing an
+    earlier section: from its exact heading line to the next ``## `` line). A REPORT.md of anybody
+    else is left alone. Returns whether it was changed."""
     if not report.is_file():
-        return
-    text = report.read_text(encoding="utf-8")
-    start = text.find("## Closed loop")
-    if start >= 0:
-        nxt = text.find("\n## ", start + 3)
-        text = text[:start] + (text[nxt + 1:] if nxt >= 0 else "")
-    write_atomic(report, (text.rstrip("\n") + "\n\n" + "\n".join(md) + "\n").encode())
+        return False
+    try:
+        text = report.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    if REPORT_MARK not in text:
+        logger.warning("%s was not written by rlrn-train report; the closed-loop table is in closed_loop.md only", report)
+        return False
+    lines = text.rstrip("\n").split("\n")
+    if CLOSED_LOOP_HEADING in lines:
+        start = lines.index(CLOSED_LOOP_HEADING)
+        end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+        lines = lines[:start] + lines[end:]
+    while lines and not lines[-1].strip():
+        lines.pop()
+    write_atomic(report, ("\n".join(lines) + "\n\n" + "\n".join(md) + "\n").encode())
+    return True
 
 
 def _jsonable(x: Any) -> Any:

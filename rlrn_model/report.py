@@ -62,6 +62,8 @@ class Run:
 def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, list[Run]]:
     """Finished runs trained on the dataset of ``content_id`` (its shards' hashes), per model, newest first."""
     root = pathlib.Path(runs_root)
+    if root.exists() and not root.is_dir():
+        raise ConfigError(f"runs folder {root} is a file, not a folder of runs")
     if not root.is_dir():
         raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
     found: dict[str, list[Run]] = {}

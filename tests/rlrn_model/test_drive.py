@@ -84,7 +84,7 @@ def drove(tiny_run, tiny_dataset, tmp_path_factory):
     out = tmp_path_factory.mktemp("drive")
     folder = out / reader.open_dataset(tiny_dataset).root.resolve().name
     folder.mkdir()
-    (folder / "REPORT.md").write_text("# Ghost robustness\n\n## Runs\n\nsome table\n")
+    (folder / "REPORT.md").write_text(f"# Ghost robustness\n\n{D.REPORT_MARK}.\n\n## Runs\n\nsome table\n")
     assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8",
                      "--egos", "2", "--video", "2", "--out", str(out), "--device", "cpu"]) == 0  # the experts alone
     first = json.loads((folder / "closed_loop.json").read_text())
@@ -109,6 +109,9 @@ def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
     assert doc["drivers"]["expert"]["by_ghosts"]["on"]["collisions_at_fault"] == 0
     md = (folder / "closed_loop.md").read_text()
     assert md.count("| cil-net |") == 2 and "phantom brakes /100 km" in md
+    table = [line for line in md.splitlines() if line.startswith("|")]
+    assert len({line.count("|") for line in table}) == 1  # every row has the header's cells: the table renders
+    assert not list(folder.glob(".*.tmp*"))
 
 
 def test_a_second_drive_keeps_the_experts_of_the_same_settings(drove):
@@ -121,7 +124,7 @@ def test_a_second_drive_keeps_the_experts_of_the_same_settings(drove):
 def test_the_closed_loop_table_goes_into_the_report_once(drove):
     folder, _ = drove
     text = (folder / "REPORT.md").read_text()
-    assert text.startswith("# Ghost robustness\n\n## Runs\n\nsome table\n")
+    assert text.startswith(f"# Ghost robustness\n\n{D.REPORT_MARK}.\n\n## Runs\n\nsome table\n")
     assert text.count("## Closed loop") == 1 and "| cil-net | on |" in text
 
 
@@ -158,6 +161,7 @@ def test_bad_scenarios_are_one_line(tiny_run, tiny_dataset, tmp_path, capsys, ed
                      "--episodes", "1", "--duration", "2", "--video", "0", "--out", str(tmp_path / "r")]) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
+    assert not (tmp_path / "r").exists()  # the report folder this call made is gone again
 
 
 @pytest.mark.parametrize("argv, code, match", [
@@ -170,9 +174,15 @@ def test_bad_scenarios_are_one_line(tiny_run, tiny_dataset, tmp_path, capsys, ed
     (["--run", "{run}", "--duration", "inf"], 2, r"loop.duration = inf is out of range"),
     (["--run", "{run}", "--ghost-rate", "nan"], 2, r"loop.ghosts.rate = nan is out of range"),
     (["--run", "{run}", "--video", "-1"], 2, r"--video -1.0 is out of range"),
+    (["--run", "{run}", "--seed", "-5"], 2, r"--seed -5 is out of range \(allowed: 0 to 2147483645 with --episodes 3"),
+    (["--run", "{run}", "--episodes", "1000000000000"], 2, r"--episodes 1000000000000 is out of range"),
+    (["--model", "bogus", "--data", "x"], 2, r"--model 'bogus' is not a registered model \(known: "),
+    (["--run", "{run}", "--run", "{bad_run}"], 3, r"run.json: damaged run record \(a JSON list, not an object\)"),
 ])
-def test_bad_arguments_are_one_line(tiny_run, tmp_path, capsys, argv, code, match):
-    argv = [a.replace("{run}", str(tiny_run)) for a in argv]
+def test_bad_arguments_are_one_line(tiny_run, tmp_path_factory, tmp_path, capsys, argv, code, match):
+    bad = tmp_path_factory.mktemp("bad-run")
+    (bad / "run.json").write_text("[]")
+    argv = [a.replace("{run}", str(tiny_run)).replace("{bad_run}", str(bad)) for a in argv]
     assert cli.main(["-q", "drive", *argv, "--out", str(tmp_path)]) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
@@ -198,3 +208,60 @@ def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
     assert rows[("fooled-expert", "none")]["phantom_brakes"] == 0 < rows[("fooled-expert", "on")]["phantom_brakes"]
     seen = np.asarray(logs[("fooled-expert", "on")][0].steps["ghosts"])
     assert seen.sum() > 5 * rows[("fooled-expert", "on")]["ghosts_born"] / 2  # a ghost is seen for many steps
+
+
+def _drive(tmp_out, data, *extra):
+    return cli.main(["-q", "drive", "--data", str(data), "--episodes", "1", "--duration", "3", "--video", "1",
+                     "--out", str(tmp_out), "--device", "cpu", *extra])
+
+
+def test_another_ghost_setting_replaces_the_table_rather_than_mixing_it(tiny_run, tiny_dataset, tmp_path):
+    assert _drive(tmp_path, tiny_dataset, "--ghosts", "none") == 0
+    assert _drive(tmp_path, tiny_dataset, "--ghosts", "on", "--run", str(tiny_run)) == 0
+    doc = json.loads((tmp_path / "tiny" / "closed_loop.json").read_text())
+    assert {name: list(d["by_ghosts"]) for name, d in doc["drivers"].items()} == {
+        "expert": ["on"], "fooled-expert": ["on"], "cil-net": ["on"]}
+
+
+def test_a_users_files_are_never_replaced(tiny_dataset, tmp_path, capsys):
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    (folder / "closed_loop.json").write_text('{"mine": true}')
+    assert _drive(tmp_path, tiny_dataset) == 3
+    assert "closed_loop.json exists and is not a closed-loop file of rlrn-train drive" in capsys.readouterr().err
+    assert (folder / "closed_loop.json").read_text() == '{"mine": true}' and len(list(folder.iterdir())) == 1
+    (folder / "closed_loop.json").unlink()
+    notes = "# Notes\n\n## Closed loops in my controller\n\nIMPORTANT PARAGRAPH\n"
+    (folder / "REPORT.md").write_text(notes)
+    assert _drive(tmp_path, tiny_dataset) == 0
+    assert (folder / "REPORT.md").read_text() == notes  # not a report of rlrn-train report: left alone
+    # inside a dataset folder: refused
+    assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--out", str(tiny_dataset)]) == 3
+    assert "lies inside the dataset folder" in capsys.readouterr().err
+
+
+def test_a_damaged_closed_loop_file_of_ours_is_replaced(tiny_dataset, tmp_path):
+    assert _drive(tmp_path, tiny_dataset) == 0
+    path = tmp_path / "tiny" / "closed_loop.json"
+    doc = json.loads(path.read_text())
+    del doc["drivers"]["expert"]["by_ghosts"]["on"]["km"]
+    path.write_text(json.dumps(doc))
+    assert _drive(tmp_path, tiny_dataset) == 0
+    assert "km" in json.loads(path.read_text())["drivers"]["expert"]["by_ghosts"]["on"]
+
+
+def test_an_interrupted_drive_leaves_nothing_behind(tiny_dataset, tmp_path, monkeypatch):
+    calls = []
+    real = D.Episode
+
+    class Stops(real):
+        def run(self):
+            calls.append(1)
+            if len(calls) == 3:  # after the expert's video was written
+                raise KeyboardInterrupt
+            return super().run()
+    monkeypatch.setattr(D, "Episode", Stops)
+    with pytest.raises(KeyboardInterrupt):
+        D.drive([], data=str(tiny_dataset), episodes=1, loop=replace(D.LoopConfig(), duration=3.0),
+                out_root=tmp_path / "out", video_seconds=1, device="cpu", progress=False)
+    assert not (tmp_path / "out").exists()

@@ -200,7 +200,7 @@ def test_ctrl_c_in_fit_is_one_line_exit_130_and_resumes(synthetic_dataset, tmp_p
             "--cache", str(tmp_path / "cache"), "--device", "cpu", "--run-id", "c"]
     assert cli.main(args) == 130
     err = capsys.readouterr().err.strip().splitlines()
-    assert err[-1] == "rlrn-train: interrupted; what was finished is kept (`fit --resume` continues a run)"
+    assert err[-1].startswith("rlrn-train: interrupted; what was finished is kept (`fit --resume` continues a run;")
     assert "Traceback" not in "\n".join(err)
     monkeypatch.setattr(train_mod, "train_epoch", real)
     assert cli.main([*args, "--resume"]) == 0
