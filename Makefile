@@ -37,7 +37,7 @@ help:
 	@echo "                               expert and the fooled expert, with and without ghosts -> reports/<data>/"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
-	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train]"
+	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train,ray]"
 	@echo "                               (a GPU build: make install TORCH_SPEC=torch==X TORCH_INDEX=URL)"
 
 install: $(STAMP)
@@ -46,7 +46,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet "$(TORCH_SPEC)" $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
-	$(BIN)/python -m pip install --quiet -e ".[dev,train]"
+	$(BIN)/python -m pip install --quiet -e ".[dev,train,ray]"
 	@touch $@
 
 test: $(STAMP)

@@ -2,6 +2,18 @@
 
 One SUMO per process (libsumo's rule): ``workers`` processes each run whole jobs. Jobs are
 independent and seeded, so the content does not depend on the number of workers or their order.
+
+Executors (``--executor``):
+
+* ``local`` — a spawn pool of ``workers`` processes on this machine (one process: in-line).
+* ``ray`` — each job is a Ray task (``num_cpus=1``) on the cluster at ``--ray-address`` (or a
+  local Ray of ``workers`` CPUs when none is given). The workers write their shards straight into
+  OUT, which must be a filesystem every node mounts at the same absolute path; each job publishes
+  its shards and its job record atomically (rename), as in the local pool, and the driver writes
+  the card and the manifest last, from the job records. A task whose worker dies is retried by Ray
+  (``RAY_RETRIES`` times): the retry rewrites the job's temporaries and publishes once. A driver
+  killed mid-build leaves job records that the next build (local or Ray) resumes from, under the
+  same lock. The shards do not depend on the executor (tested byte for byte).
 """
 
 from __future__ import annotations
@@ -31,6 +43,11 @@ from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, dis
 
 
 TIMING = ("wall_time", "expert_time")  # [s] of a job, for the log and the benchmark
+EXECUTORS = ("local", "ray")
+RAY_RETRIES = 3  # a job whose Ray worker dies is run again this many times
+# fault injection for the tests: a Ray worker that finds this variable set to a path that does not exist
+# creates it and dies, once per build (so the retry of a killed worker is tested end to end)
+RAY_KILL_ONCE_ENV = "RLRN_TEST_RAY_KILL_ONCE"
 
 
 def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q, build_pid: int | None = None) -> dict:
@@ -84,30 +101,90 @@ def _pool_job(args):
         return "error", str(e)
 
 
+def _ray_job(job: Job, cfg: DatasetConfig, out: str):
+    """One job as a Ray task (see the module docstring)."""
+    marker = os.environ.get(RAY_KILL_ONCE_ENV)
+    if marker and not os.path.exists(marker):
+        with open(marker, "w") as fh:
+            fh.write(job.name)
+        os._exit(1)  # a worker killed mid-job, as the OOM killer or a lost node would
+    try:
+        return "ok", _job_main(job, cfg, Path(out), None)
+    except RlrnDataError as e:
+        return "error", str(e)
+
+
+def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: Path, workers: int, address: str | None, bar) -> list:
+    """Every job as a Ray task; returns their (status, payload) as the pool does."""
+    try:
+        import ray
+    except ImportError:
+        raise RlrnDataError("--executor ray needs Ray: pip install '.[ray]' (or: pip install 'ray>=2.40,<3')") from None
+    started = False
+    if not ray.is_initialized():
+        kwargs = {"address": address} if address else {"num_cpus": workers}
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False, **kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise RlrnDataError(f"--ray-address {address}: cannot join the Ray cluster ({first})") from None
+        started = True
+    refs: dict = {}
+    try:
+        task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_job)
+        where = str(out.resolve())  # every node mounts OUT at the same absolute path
+        refs = {task.remote(j, cfg, where): j for j in jobs}
+        results = []
+        while refs:
+            done, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
+            for ref in done:
+                job = refs.pop(ref)
+                try:
+                    results.append(ray.get(ref))
+                except ray.exceptions.RayError as e:
+                    first = " ".join(str(e).split())[:200]
+                    raise RlrnDataError(f"job {job.name} failed on Ray after {RAY_RETRIES} retries: {first}") from None
+                if bar is not None:
+                    bar.update(job.total)
+        return results
+    finally:
+        for ref in refs:  # stopped early (an error, Ctrl-C): the other jobs go too
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
 def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
 def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = None, progress: bool = True,
-                  log=None, timing: dict | None = None) -> dict:
+                  log=None, timing: dict | None = None, executor: str = "local", ray_address: str | None = None) -> dict:
     """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest.
+
+    ``executor``: ``local`` or ``ray`` (see the module docstring).
 
     ``timing``, if given, receives the summed wall and expert seconds of the jobs run now (the
     benchmark's expert share)."""
     out = Path(out)
     log = log or (lambda msg: print(msg, file=sys.stderr))
+    if executor not in EXECUTORS:
+        raise RlrnDataError(f"--executor {executor!r} is not an executor (known: {', '.join(EXECUTORS)})")
+    if ray_address and executor != "ray":
+        raise RlrnDataError("--ray-address needs --executor ray")
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
     created = check_out_dir(out)
     with build_lock(out):
         try:
-            return _build(cfg, out, scenario, workers, progress, log, timing)
+            return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address)
         except BaseException:
             remove_temporaries(out)  # of workers stopped mid-write (the pool is terminated by now)
             discard_empty_build(out, created)  # a corrected rerun must not find a half-made .rlrn/
             raise
 
 
-def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progress: bool, log, timing) -> dict:
+def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progress: bool, log, timing,
+           executor: str = "local", ray_address: str | None = None) -> dict:
     """The build itself, under the lock of OUT."""
     done = prepare_resume(out, cfg, log)
     jobs = [j for j in plan_jobs(cfg) if j.name not in done]
@@ -120,7 +197,12 @@ def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progres
     total = sum(j.total for j in jobs)
     bar = _progress_bar(total, progress)
     try:
-        if workers == 1:
+        if executor == "ray" and jobs:
+            for status, payload in _run_ray(jobs, cfg, out, workers, ray_address, bar):
+                if status == "error":
+                    raise RlrnDataError(payload)
+                records[payload["job"]] = payload
+        elif workers == 1:
             q = _ListQueue(bar)
             for job in jobs:
                 rec = _job_main(job, cfg, out, q)
@@ -154,8 +236,9 @@ def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progres
     write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)
     if total:
-        log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, "
-            f"{workers} worker(s)) -> {out}")
+        where = f"Ray at {ray_address}" if ray_address else (f"local Ray, {workers} CPU(s)" if executor == "ray"
+                                                             else f"{workers} worker(s)")
+        log(f"rlrn-data: {total} samples in {wall:.1f} s ({total / max(wall, 1e-9):.0f} samples/s, {where}) -> {out}")
     for warning in incident_warnings(manifest):
         log(f"rlrn-data: WARNING: {warning}")
     return manifest

@@ -47,6 +47,10 @@ def make_parser() -> argparse.ArgumentParser:
                    help="override one setting, e.g. --set ghosts.speed_sigma=2 (repeatable; JSON values)")
     b.add_argument("--scenario", help="registered scenario name or a SUMO scenario folder (sets sim.scenario)")
     b.add_argument("--workers", type=int, default=None, help="worker processes, one SUMO each (default: all cores)")
+    b.add_argument("--executor", default="local", help="local (a process pool here; default) or ray (each job a Ray "
+                                                        "task; OUT on a filesystem every node mounts)")
+    b.add_argument("--ray-address", default=None, help="Ray cluster to join, e.g. ray://head:10001 or auto "
+                                                       "(default: start a local Ray of --workers CPUs)")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
@@ -90,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.quiet or "WARNING" in msg:
                 print(msg, file=sys.stderr)
         m = build_dataset(cfg, Path(args.out), workers=args.workers, progress=not (args.no_progress or args.quiet),
-                          log=log)
+                          log=log, executor=args.executor, ray_address=args.ray_address)
         print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}; "
               f"collisions {m['collisions']}, teleports {m['teleports']}")
     elif args.command == "validate":

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import pathlib
 import sys
 from typing import Sequence
@@ -43,8 +44,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from .train import fit
 
     overrides = dict(parse_override(s) for s in args.set)
-    record = fit(args.model, _open_dataset(args.data, not args.no_verify), args.preset, out=args.out, cache=args.cache, seed=args.seed,
-                 device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides)
+    if args.ddp and int(os.environ.get("RANK", "0")) != 0:  # one rank speaks: the others warn only
+        logging.getLogger().setLevel(logging.WARNING)
+    record = fit(args.model, _open_dataset(args.data, not args.no_verify), args.preset, out=args.out, cache=args.cache,
+                 seed=args.seed, device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides,
+                 ddp=args.ddp)
+    if args.ddp and int(os.environ.get("RANK", "0")) != 0:
+        return 0
     best = record.get("best", {})
     auc = record.get("stages", {}).get("confidence", {}).get("val_ghost_auroc")
     print(f"{record['run_dir']}: best epoch {best.get('epoch')}, val loss {best.get('val_loss'):.4g}, "
@@ -130,6 +136,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a setting, e.g. train.imitation.epochs=3 (repeatable)")
     f.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
+    f.add_argument("--ddp", action="store_true",
+                   help="data-parallel over the processes of torchrun (gloo on CPUs, NCCL on GPUs): e.g. torchrun "
+                        "--nproc_per_node 2 $(which rlrn-train) fit --model rlrn-t --data DATA --ddp; the batch size "
+                        "is per process (see rlrn_model/distributed.py)")
     f.set_defaults(func=cmd_fit)
 
     r = sub.add_parser("predict", help="write one row of predictions per sample of a split")

@@ -44,6 +44,7 @@ from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet
 
 from . import checkpoint as ckpt
+from . import distributed as D
 from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, settings_hash, to_dict,
                      with_overrides)
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
@@ -140,26 +141,49 @@ def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) ->
 # -- stages 1-3 ---------------------------------------------------------------------------------
 
 
+def epoch_batches(sample_set: SampleSet, batch_size: int, seed: int, group: D.Group = D.SINGLE):
+    """An epoch's batches of this rank with its share of each global batch: (batch or None, share).
+    One process: ``sample_set.batches`` (share 1); under ``--ddp``: :func:`rlrn_model.distributed.rank_batches`."""
+    if not group.active:
+        for batch in sample_set.batches(batch_size, shuffle=True, seed=seed):
+            yield batch, 1.0
+        return
+    for index, share in D.rank_batches(len(sample_set), batch_size, seed, group):
+        yield (sample_set.batch(index) if len(index) else None), share
+
+
+def _step(params: list[nn.Parameter], optimiser: torch.optim.Optimizer, loss: torch.Tensor | None, share: float,
+          group: D.Group) -> None:
+    """Backward, all-reduce under --ddp (a rank without rows this step adds zeros), Adam step."""
+    optimiser.zero_grad(set_to_none=True)
+    if loss is not None:
+        loss.backward()
+    D.average_gradients(params, share, group)
+    optimiser.step()
+
+
 def _run_stage(stage: str, params: list[nn.Parameter], loss_of: Callable[[dict], torch.Tensor],
                sample_set: SampleSet, epochs: int, lr: float, train: TrainConfig, device: torch.device,
-               keys: tuple[str, ...]) -> list[float]:
+               keys: tuple[str, ...], group: D.Group = D.SINGLE) -> list[float]:
     """A plain Adam loop over ``sample_set`` for ``epochs``; the mean loss of each epoch."""
     optimiser = torch.optim.Adam(params, lr=lr)
     losses = []
     for epoch in range(epochs):
         total, count = 0.0, 0
-        with _bar(len(sample_set), f"{stage} {epoch + 1}/{epochs}", train.progress) as bar:
-            for batch in sample_set.batches(train.batch_size, shuffle=True, seed=stage_seed(train.seed, stage, epoch)):
-                batch = to_device(batch, device, keys)
-                loss = loss_of(batch)
-                _stop_if_not_finite(loss, f"stage {stage}, epoch {epoch + 1}", "none (pre-training)")
-                optimiser.zero_grad(set_to_none=True)
-                loss.backward()
-                optimiser.step()
-                n = len(batch["agent_mask"])
-                total, count = total + loss.item() * n, count + n
-                bar.update(n)
-                bar.set_postfix(loss=f"{loss.item():.4g}")
+        with _bar(len(sample_set), f"{stage} {epoch + 1}/{epochs}", train.progress and group.main) as bar:
+            for batch, share in epoch_batches(sample_set, train.batch_size, stage_seed(train.seed, stage, epoch), group):
+                loss = None
+                if batch is not None:
+                    batch = to_device(batch, device, keys)
+                    loss = loss_of(batch)
+                    _stop_if_not_finite(loss, f"stage {stage}, epoch {epoch + 1}", "none (pre-training)")
+                _step(params, optimiser, loss, share, group)
+                n = len(batch["agent_mask"]) if batch is not None else 0
+                total, count = total + (loss.item() * n if n else 0.0), count + n
+                bar.update(n * group.world)
+                if n:
+                    bar.set_postfix(loss=f"{loss.item():.4g}")
+        total, count = D.all_sum([total, count], group)
         losses.append(total / max(count, 1))
     return losses
 
@@ -176,7 +200,7 @@ def _stage_settings(stage: str, cfg: Preset) -> dict[str, Any]:
 
 
 def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, train_set: SampleSet, cfg: Preset,
-                    cache_dir: pathlib.Path, device: torch.device) -> dict[str, Any]:
+                    cache_dir: pathlib.Path, device: torch.device, group: D.Group = D.SINGLE) -> dict[str, Any]:
     """Stages 1-2: train (or load from the cache) each of ``model.pretrained_parts()``, then freeze it."""
     report: dict[str, Any] = {}
     for stage, part in model.pretrained_parts().items():
@@ -191,6 +215,8 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
                 found = ckpt.load_checkpoint(folder / f"{name}.json", device)
             except CheckpointError as e:
                 logger.warning("retraining %s: %s", stage, e)
+        if D.broadcast_flag(found is not None, group) != (found is not None):  # rank 0 decides (--ddp)
+            found = ckpt.load_checkpoint(folder / f"{name}.json", device) if found is None else None
         if found is not None:
             part.load_state_dict(found[0]["module"])
             report[stage] = {**found[1]["report"], "cached": True, "cache": str(folder / name)}
@@ -202,11 +228,12 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
             settings = getattr(cfg.train, stage)
             losses = _run_stage(stage, list(fresh.parameters()), lambda b: fresh.pretrain_loss(b, cfg.train),
                                 train_set, settings.epochs, settings.lr, cfg.train, device,
-                                (*fresh.PRETRAIN_KEYS, "agent_mask"))
+                                (*fresh.PRETRAIN_KEYS, "agent_mask"), group)
             part.load_state_dict(fresh.state_dict())
             rep = {"epoch_losses": losses, "train_samples": len(train_set)}
-            ckpt.save_checkpoint(folder, name, {"module": fresh.state_dict()},
-                                 {"stage": stage, "key": key, "settings": payload, "report": rep})
+            if group.main:
+                ckpt.save_checkpoint(folder, name, {"module": fresh.state_dict()},
+                                     {"stage": stage, "key": key, "settings": payload, "report": rep})
             report[stage] = {**rep, "cached": False, "cache": str(folder / name)}
             logger.info("%s: stage %s (%s): %d epochs on %d samples, loss %s", spec.name, STAGE_NUMBER[stage], stage,
                         len(losses), len(train_set), " -> ".join(f"{x:.4g}" for x in losses[:1] + losses[-1:]))
@@ -231,7 +258,7 @@ def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, devic
 
 
 def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleSet, train: TrainConfig,
-                        device: torch.device, has_ghosts: bool) -> dict[str, Any]:
+                        device: torch.device, has_ghosts: bool, group: D.Group = D.SINGLE) -> dict[str, Any]:
     """Stage 3: the per-agent ghost classifier on p_i (cross-entropy on the real non-ego agents)."""
     if not model.confidence_parts():
         return {"skipped": "the model has no confidence module"}
@@ -251,7 +278,7 @@ def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleS
 
     model.train()
     losses = _run_stage("confidence", params, loss_of, train_set, train.confidence.epochs, train.confidence.lr,
-                        train, device, (*MODEL_KEYS, "agent_is_ghost"))
+                        train, device, (*MODEL_KEYS, "agent_is_ghost"), group)
     scores, labels = ghost_scores(model, val_set, train.batch_size, device)
     return {"epoch_losses": losses, "val_ghost_auroc": auroc(scores, labels),
             "val_agents": int(len(labels)), "val_ghosts": int(labels.sum())}
@@ -260,15 +287,16 @@ def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleS
 # -- stage 4 --------------------------------------------------------------------------------------
 
 
-def train_step(model: nn.Module, batch: dict, optimiser: torch.optim.Optimizer, where: str, last_good: str
-               ) -> float:
-    """One Adam step on the imitation loss; stops (NonFiniteLossError) before a NaN/inf update."""
-    loss = imitation_loss(model(batch)["action"], batch["action"])
-    _stop_if_not_finite(loss, where, last_good)
-    optimiser.zero_grad(set_to_none=True)
-    loss.backward()
-    optimiser.step()
-    return loss.item()
+def train_step(model: nn.Module, batch: dict | None, optimiser: torch.optim.Optimizer, where: str, last_good: str,
+               share: float = 1.0, group: D.Group = D.SINGLE) -> float:
+    """One Adam step on the imitation loss; stops (NonFiniteLossError) before a NaN/inf update.
+    Under --ddp ``batch`` may be None (this rank has no rows in the last global batch)."""
+    loss = None
+    if batch is not None:
+        loss = imitation_loss(model(batch)["action"], batch["action"])
+        _stop_if_not_finite(loss, where, last_good)
+    _step(_trainable(model), optimiser, loss, share, group)
+    return loss.item() if loss is not None else 0.0
 
 
 @torch.no_grad()
@@ -291,27 +319,32 @@ def evaluate(model: nn.Module, sample_set: SampleSet, batch_size: int, device: t
 
 
 def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: SampleSet, train: TrainConfig,
-                epoch: int, device: torch.device, last_good: str) -> dict[str, float]:
-    """One imitation epoch: mean loss, samples/s (loader included) and the loader's share of the time."""
+                epoch: int, device: torch.device, last_good: str, group: D.Group = D.SINGLE) -> dict[str, float]:
+    """One imitation epoch: mean loss, samples/s (loader included, all ranks together) and the
+    loader's share of the time."""
     model.train()
     _freeze(getattr(model, "frozen_in_imitation")())
     total, count, waited = 0.0, 0, 0.0
     start = time.perf_counter()
-    batches = iter(train_set.batches(train.batch_size, shuffle=True, seed=stage_seed(train.seed, "imitation", epoch)))
-    with _bar(len(train_set), f"epoch {epoch + 1}/{train.imitation.epochs}", train.progress) as bar:
+    batches = iter(epoch_batches(train_set, train.batch_size, stage_seed(train.seed, "imitation", epoch), group))
+    with _bar(len(train_set), f"epoch {epoch + 1}/{train.imitation.epochs}", train.progress and group.main) as bar:
         for step in itertools.count():
             t0 = time.perf_counter()
-            batch = next(batches, None)
+            item = next(batches, None)
             waited += time.perf_counter() - t0
-            if batch is None:
+            if item is None:
                 break
-            batch = to_device(batch, device, (*MODEL_KEYS, "action"))
-            loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good)
-            n = len(batch["action"])
+            batch, share = item
+            if batch is not None:
+                batch = to_device(batch, device, (*MODEL_KEYS, "action"))
+            loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good,
+                              share, group)
+            n = len(batch["action"]) if batch is not None else 0
             total, count = total + loss * n, count + n
-            bar.update(n)
-            bar.set_postfix(loss=f"{loss:.4g}", samples_s=f"{count / (time.perf_counter() - start):.0f}")
+            bar.update(n * group.world)
+            bar.set_postfix(loss=f"{loss:.4g}", samples_s=f"{count * group.world / (time.perf_counter() - start):.0f}")
     seconds = time.perf_counter() - start
+    total, count = D.all_sum([total, count], group)
     return {"train_loss": total / max(count, 1), "samples_per_s": count / seconds,
             "loader_share": waited / seconds, "seconds": seconds}
 
@@ -428,16 +461,16 @@ def _write_outputs(run: RunDir, state: dict[str, Any], record: dict[str, Any], t
 
 
 def prepare(spec: ModelSpec, cfg: Preset, dataset: DatasetLike, train_set: SampleSet, val_set: SampleSet, run: RunDir,
-            meta: dict[str, Any], cache: pathlib.Path, device: torch.device, resume: bool
+            meta: dict[str, Any], cache: pathlib.Path, device: torch.device, resume: bool, group: D.Group = D.SINGLE
             ) -> tuple[nn.Module, torch.optim.Optimizer, dict[str, Any], pathlib.Path]:
     """The model and optimiser at the start of stage 4: stages 1-3 run (or cached), or a checkpoint resumed."""
     seed_everything(stage_seed(cfg.train.seed, "init"))
     model = spec.build(cfg.model).to(device)
     found = ckpt.latest_good(run.checkpoints, map_location=str(device)) if resume else None
     if found is None:
-        stages = pretrain_frozen(model, spec, dataset, train_set, cfg, cache, device)
+        stages = pretrain_frozen(model, spec, dataset, train_set, cfg, cache, device, group)
         has_ghosts = dataset.count("train", spec.n_normal, [g for g in spec.n_ghost if g > 0]) > 0
-        stages["confidence"] = c = pretrain_confidence(model, train_set, val_set, cfg.train, device, has_ghosts)
+        stages["confidence"] = c = pretrain_confidence(model, train_set, val_set, cfg.train, device, has_ghosts, group)
         if "skipped" in c:
             logger.info("%s: stage 3 (confidence) skipped: %s", spec.name, c["skipped"])
         else:
@@ -451,7 +484,8 @@ def prepare(spec: ModelSpec, cfg: Preset, dataset: DatasetLike, train_set: Sampl
     optimiser = torch.optim.Adam(_trainable(model), lr=cfg.train.imitation.lr)
     if found is None:
         state = new_state(model, optimiser, stages)
-        return model, optimiser, state, save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
+        last = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints) if group.main else run.checkpoints
+        return model, optimiser, state, last
     state, _, last_good = found
     model.load_state_dict(state["model"])
     optimiser.load_state_dict(state["optimiser"])
@@ -463,24 +497,44 @@ def prepare(spec: ModelSpec, cfg: Preset, dataset: DatasetLike, train_set: Sampl
 def fit(model_name: str, dataset: DatasetLike, preset: str = "quick", *, out: str | pathlib.Path = "runs",
         cache: str | pathlib.Path = "cache", seed: int | None = None, device: str = "auto",
         resume: bool = False, run_id: str | None = None, overrides: Mapping[str, Any] | None = None,
-        on_epoch_end: Callable[[int, dict], None] | None = None) -> dict[str, Any]:
-    """Train ``model_name`` on ``dataset`` (an ``open_dataset`` result); returns the run record."""
-    spec, cfg, dev = get_spec(model_name), resolve_config(preset, dataset, seed, overrides), resolve_device(device)
+        on_epoch_end: Callable[[int, dict], None] | None = None, ddp: bool = False) -> dict[str, Any]:
+    """Train ``model_name`` on ``dataset`` (an ``open_dataset`` result); returns the run record.
+
+    ``ddp``: one of the processes of ``torchrun`` (see :mod:`rlrn_model.distributed`); every rank
+    returns the same record, rank 0 alone writes."""
+    spec, cfg = get_spec(model_name), resolve_config(preset, dataset, seed, overrides)
+    group = D.SINGLE
+    if ddp:
+        group, device = D.init_from_env(device)
+    dev = resolve_device(device)
+    try:
+        return _fit_group(spec, cfg, dev, dataset, preset, model_name, out, cache, resume, run_id, on_epoch_end, group)
+    finally:
+        D.shutdown(group)
+
+
+def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, preset: str, model_name: str,
+               out, cache, resume: bool, run_id: str | None, on_epoch_end, group: D.Group) -> dict[str, Any]:
+    """:func:`fit` in one process of the group (the only one without --ddp)."""
     torch.set_flush_denormal(True)  # denormals slow CPU matmuls 10-100x late in training
     if dev.type == "cpu":
         torch.use_deterministic_algorithms(True, warn_only=True)
     run_id = check_run_id(run_id) if run_id is not None else default_run_id(preset, cfg.train.seed, dataset.content_id)
-    runs_root = check_writable_dir(out, "fit --out")
-    cache = check_writable_dir(cache, "fit --cache")
-    run = RunDir(runs_root / model_name / run_id)
     resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
                 "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint,
                             "content": dataset.content_id}}
+    if not group.main:  # rank 0 makes and locks the run folder; the others only read it
+        D.barrier(group)
+        run = RunDir(pathlib.Path(out) / model_name / run_id)
+        return _fit(spec, cfg, dev, dataset, run, resolved, pathlib.Path(cache), resume, model_name, on_epoch_end, group)
+    runs_root = check_writable_dir(out, "fit --out")
+    cache = check_writable_dir(cache, "fit --cache")
+    run = RunDir(runs_root / model_name / run_id)
     created = not run.root.exists()
     run.root.mkdir(parents=True, exist_ok=True)
     try:
         with exclusive_lock(run.root / ".lock"):
-            return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end)
+            return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end, group)
     except Locked as e:
         raise CheckpointError(f"{run.root} is being trained by another fit (pid {e.holder}); wait for it to "
                               f"finish, or pass --run-id NAME for a new run") from None
@@ -491,33 +545,41 @@ def fit(model_name: str, dataset: DatasetLike, preset: str = "quick", *, out: st
 
 
 def _fit(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, run: RunDir, resolved: dict[str, Any],
-         cache: pathlib.Path, resume: bool, model_name: str, on_epoch_end) -> dict[str, Any]:
-    """:func:`fit` under the lock of its run folder."""
-    open_run(run, resolved, resume)
-    _write_json(run.config, resolved)
-    meta = {**resolved, "schema": data_sizes(dataset.info)}
+         cache: pathlib.Path, resume: bool, model_name: str, on_epoch_end, group: D.Group = D.SINGLE) -> dict[str, Any]:
+    """:func:`fit` under the lock of its run folder (rank 0 writes; other ranks only compute)."""
+    if group.main:
+        open_run(run, resolved, resume)
+        _write_json(run.config, resolved)
+        if group.active:
+            D.barrier(group)  # the run folder is ready: the other ranks may look into it
+    meta = {**resolved, "schema": data_sizes(dataset.info), **({"ddp_world": group.world} if group.active else {})}
     train_set, val_set = load_train_val(dataset, spec, cfg.train)
-    model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta, cache, dev, resume)
+    model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta, cache, dev, resume,
+                                                 group)
     record = {**resolved, "run_dir": str(run.root), "device": str(dev), "status": "running", "stages": state["stages"],
               "train_samples": len(train_set), "val_samples": len(val_set)}
     try:
         for epoch in range(state["epoch"], cfg.train.imitation.epochs):
-            stats = train_epoch(model, optimiser, train_set, cfg.train, epoch, dev, str(last_good))
+            stats = train_epoch(model, optimiser, train_set, cfg.train, epoch, dev, str(last_good), group)
             val = evaluate(model, val_set, cfg.train.batch_size, dev)
             state["history"].append({"epoch": epoch + 1, **stats, "val_loss": val["loss"], "val_mAcc": val["mAcc"]})
             if state["best"]["val_loss"] is None or val["loss"] < state["best"]["val_loss"]:
                 state["best"] = {"epoch": epoch + 1, "val_loss": val["loss"], "val_mAcc": val["mAcc"]}
             state.update(epoch=epoch + 1, model=model.state_dict(), optimiser=optimiser.state_dict(), rng=rng_state())
-            last_good = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
-            _write_outputs(run, state, {**record, "best": state["best"], "epochs_done": epoch + 1}, model_name)
-            logger.info("%s epoch %d: train %.4g, val %.4g, val mAcc %.3f, %.0f samples/s", model_name, epoch + 1,
-                        stats["train_loss"], val["loss"], val["mAcc"], stats["samples_per_s"])
+            if group.main:
+                last_good = save_checkpoint(run, state, meta, cfg.train.keep_checkpoints)
+                _write_outputs(run, state, {**record, "best": state["best"], "epochs_done": epoch + 1}, model_name)
+                logger.info("%s epoch %d: train %.4g, val %.4g, val mAcc %.3f, %.0f samples/s", model_name, epoch + 1,
+                            stats["train_loss"], val["loss"], val["mAcc"], stats["samples_per_s"])
             if on_epoch_end is not None:
                 on_epoch_end(epoch + 1, state)
     except NonFiniteLossError as e:
-        _write_outputs(run, state, {**record, "best": state["best"], "status": f"stopped: {e}",
-                                    "epochs_done": state["epoch"]}, model_name)
+        if group.main:
+            _write_outputs(run, state, {**record, "best": state["best"], "status": f"stopped: {e}",
+                                        "epochs_done": state["epoch"]}, model_name)
         raise
     record.update(status="finished", best=state["best"], epochs_done=state["epoch"])
-    _write_outputs(run, state, record, model_name)
+    if group.main:
+        _write_outputs(run, state, record, model_name)
+    D.barrier(group)  # every rank ends after the run record is written
     return record
