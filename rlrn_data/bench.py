@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -74,7 +75,8 @@ def bench_sumo(cfg: DatasetConfig, steps: int) -> dict:
     return out
 
 
-def bench_build(cfg: DatasetConfig, root: Path, workers: int, repeats: int = 1) -> tuple[float, dict, dict]:
+def bench_build(cfg: DatasetConfig, root: Path, workers: int, repeats: int = 1, executor: str = "local"
+                ) -> tuple[float, dict, dict]:
     """(wall seconds, manifest, summed job timings) of the fastest of ``repeats`` fresh builds."""
     best = None
     for _ in range(repeats):
@@ -82,7 +84,8 @@ def bench_build(cfg: DatasetConfig, root: Path, workers: int, repeats: int = 1) 
             shutil.rmtree(root)
         timing: dict = {}
         t = time.perf_counter()
-        manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None, timing=timing)
+        manifest = build_dataset(cfg, root, workers=workers, progress=False, log=lambda m: None, timing=timing,
+                                 executor=executor)
         wall = time.perf_counter() - t
         if best is None or wall < best[0]:
             best = (wall, manifest, timing)
@@ -238,6 +241,19 @@ def run(out: Path, per_partition: int = 1000) -> dict:
         wall_g2, m_g2, _ = bench_build(only, tmp / "g2", 1)
         collector["agents_1_3_2_only_1_worker"] = m_g2["total_rows"] / wall_g2
         results["collector_samples_per_s"] = collector
+        if importlib.util.find_spec("ray") is None:
+            results["ray_over_local_pool"] = "ray not installed (pip install '.[ray]')"
+        else:  # the same all-cores build on a local Ray (its start included) and on the local pool
+            print(f"collector, {cores} Ray tasks at a time against the local pool ...", file=sys.stderr)
+            allc = _bench_config(tuple(range(1, cores + 1)), (0, 1, 2), per_partition * cores)
+            wall_ray, m_ray, _ = bench_build(allc, tmp / "ray", cores, executor="ray")
+            wall_pool, m_pool, _ = bench_build(allc, tmp / "pool", cores)
+            results["ray_over_local_pool"] = {
+                "ray_samples_per_s": m_ray["total_rows"] / wall_ray,
+                "pool_samples_per_s": m_pool["total_rows"] / wall_pool,
+                "ratio": (m_ray["total_rows"] / wall_ray) / (m_pool["total_rows"] / wall_pool),
+                "same_shards": sorted(x["sha256"] for x in m_ray["shards"]) == sorted(x["sha256"] for x in m_pool["shards"]),
+            }
         ref = ref_manifest["total_rows"] / ref_wall
         moves: dict = {"reference_samples_per_s": ref}
         variants = {

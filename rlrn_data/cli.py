@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from rlrn_common import settings
 from rlrn_common.cli import add_common_options, run_cli
@@ -68,16 +69,22 @@ def make_parser() -> argparse.ArgumentParser:
     s.add_argument("--sample", default=None, help="sample_id (default: the first sample with the most ghosts)")
     s.add_argument("--out", required=True, help="PNG file to write")
 
+    mg = sub.add_parser("merge", help="pool datasets of the same settings and disjoint seeds into a new one",
+                        description="Copy the shards of datasets that were built with the same settings except their "
+                                    "seeds (and samples per partition) into OUT, checking each shard's sha256, and "
+                                    "write a manifest of the union of the seeds. Overlapping seeds or other settings "
+                                    "are refused. See rlrn_data/merge.py.")
+    mg.add_argument("out", help="new dataset folder (missing or empty)")
+    mg.add_argument("inputs", nargs="+", metavar="DATASET", help="datasets to merge (two or more)")
+
     pr = sub.add_parser("presets", help="list the presets, or dump one as JSON")
     pr.add_argument("--dump", metavar="NAME", help="print this preset's full config as JSON")
-    add_common_options(p, (b, v, i, s, pr))
+    add_common_options(p, (b, v, i, s, mg, pr))
     return p
 
 
 def run(args: argparse.Namespace) -> int:
     if args.command == "build":
-        from pathlib import Path
-
         from .build import build_dataset
         from .config import load_config
 
@@ -112,6 +119,12 @@ def run(args: argparse.Namespace) -> int:
 
         sid = show_sample(args.root, args.out, args.sample)
         print(f"wrote {args.out} (sample {sid})")
+    elif args.command == "merge":
+        from .merge import merge_datasets
+
+        m = merge_datasets(Path(args.out), [Path(x) for x in args.inputs],
+                           log=(lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
+        print(f"merged {len(args.inputs)} datasets ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}")
     elif args.command == "presets":
         from .config import PRESETS, get_preset
 

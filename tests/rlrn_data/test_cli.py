@@ -214,7 +214,9 @@ def test_sigterm_during_a_build_stops_workers_and_leaves_no_temporaries(tmp_path
     import time
 
     out = tmp_path / "term"
-    cmd = [*_cmd(), "build", "--preset", "tiny", "--out", str(out), "--workers", "2", "--no-progress"]
+    # a longer train split than tiny's, so that the build is still running when the signal comes
+    cmd = [*_cmd(), "build", "--preset", "tiny", "--out", str(out), "--workers", "2", "--no-progress",
+           "--set", "splits.train.samples_per_partition=400"]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     children: set[int] = set()
     deadline = time.time() + 60

@@ -1,0 +1,169 @@
+"""``rlrn-data merge OUT A B ...``: pool datasets built with the same settings but disjoint seeds.
+
+Two builds are *mergeable* when their configs are equal in everything but each split's ``seeds``
+and ``samples_per_partition`` (the same scenario, expert, labels, ghosts, BEV, partitions, schema and
+generator version), and when no split has a seed in two of them (a seed is a SUMO run: the same
+seed twice would hold the same scenes twice). The merged dataset's config has, per split, the union
+of the seeds (sorted) and the sum of the samples per partition, and therefore its own fingerprint;
+its manifest records where it came from (``merged_from``). Each of its jobs holds what its input
+job held: a seed's rows follow the quota of the build that made them, which a direct build of the
+merged config would spread differently over the seeds.
+
+Every shard is copied into OUT under its own path (shard names carry the split and seed, so they
+cannot collide), checked against its input's sha256 on the way; the card and the manifest are
+written last. OUT must be missing or empty; a merge that fails leaves nothing there.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from rlrn_common.files import sha256_file
+
+from .build import split_figures
+from .card import write_card
+from .collector import plan_jobs
+from .config import DatasetConfig
+from .errors import ConfigError, DatasetError
+from .reader import open_dataset
+from .writer import MANIFEST, build_lock, versions, write_manifest
+
+
+def _without_seeds(cfg: DatasetConfig) -> dict[str, Any]:
+    d = cfg.to_dict()
+    for split in d["splits"]:
+        split.pop("seeds", None)
+        split.pop("samples_per_partition", None)
+    return d
+
+
+def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            found = _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            found = _first_difference(x, y, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else f"{path} ({a!r} against {b!r})"
+
+
+def merged_config(configs: list[DatasetConfig], roots: list[Path]) -> DatasetConfig:
+    """The config of the merge of ``configs`` (see the module docstring), or a one-line error naming
+    the first setting that differs or the seed that two inputs share."""
+    base = _without_seeds(configs[0])
+    for cfg, root in zip(configs[1:], roots[1:]):
+        diff = _first_difference(base, _without_seeds(cfg))
+        if diff:
+            raise ConfigError(f"{roots[0]} and {root} were built with other settings: {diff}; only datasets that "
+                              f"differ in their seeds can be merged")
+    splits = []
+    for k, split in enumerate(configs[0].splits):
+        owner: dict[int, Path] = {}
+        total = 0
+        for cfg, root in zip(configs, roots):
+            s = cfg.splits[k]
+            for seed in s.seeds:
+                if seed in owner:
+                    raise ConfigError(f"seed {seed} of split {s.name!r} is in both {owner[seed]} and {root}: the same "
+                                      f"SUMO run twice; merge datasets of disjoint seeds")
+                owner[seed] = root
+            total += s.samples_per_partition
+        splits.append(replace(split, seeds=tuple(sorted(owner)), samples_per_partition=total))
+    try:
+        return replace(configs[0], splits=tuple(splits))
+    except ConfigError as e:
+        raise ConfigError(f"the merged settings are not valid: {e}") from None
+
+
+def _check_out(out: Path) -> bool:
+    if out.exists() and not out.is_dir():
+        raise DatasetError(f"OUT {out} is a file, not a folder")
+    if out.exists() and any(out.iterdir()):
+        raise DatasetError(f"OUT {out} is not empty; a merge writes a new dataset: choose a new or an empty folder")
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise DatasetError(f"OUT {out} cannot be created ({e.strerror})") from None
+    return created
+
+
+def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict:
+    """Merge ``inputs`` into ``out``; returns the new manifest."""
+    out = Path(out)
+    roots = [Path(p) for p in inputs]
+    if len(roots) < 2:
+        raise ConfigError("merge needs at least two datasets: rlrn-data merge OUT A B ...")
+    if len({r.resolve() for r in roots}) < len(roots):
+        raise ConfigError("merge: a dataset is given twice")
+    datasets = [open_dataset(r, verify=False) for r in roots]  # the shards are hashed while they are copied
+    cfg = merged_config([d.config for d in datasets], roots)
+    for r in roots:
+        if out.resolve() == r.resolve() or r.resolve() in out.resolve().parents:
+            raise DatasetError(f"OUT {out} lies inside the input {r}; merge into a new folder")
+    created = _check_out(out)
+    try:
+        with build_lock(out):
+            return _merge(out, cfg, datasets, log)
+    except BaseException:
+        for child in list(out.iterdir()) if out.is_dir() else []:
+            shutil.rmtree(child) if child.is_dir() else child.unlink()
+        if created:
+            out.rmdir()
+        raise
+
+
+def _merge(out: Path, cfg: DatasetConfig, datasets: list, log) -> dict:
+    fp = cfg.fingerprint()
+    records: dict[str, dict] = {}
+    for ds in datasets:
+        by_job: dict[str, list[dict]] = {}
+        for sh in ds.shards:
+            by_job.setdefault(Path(sh["path"]).name.rsplit("-", 1)[0], []).append(sh)
+        for job in ds.manifest.get("jobs") or []:
+            name = job["job"]
+            shards = []
+            for sh in by_job.get(name, []):
+                src, dst = ds.root / sh["path"], out / sh["path"]
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                tmp = dst.with_name(f".{dst.name}.tmp")
+                try:
+                    shutil.copyfile(src, tmp)
+                except OSError as e:
+                    raise DatasetError(f"cannot copy {src} to {out}: {e.strerror or e}") from None
+                digest = sha256_file(tmp)
+                if digest != sh["sha256"] or tmp.stat().st_size != sh["bytes"]:
+                    raise DatasetError(f"{src}: does not match its manifest (sha256 {digest[:12]}… against "
+                                       f"{str(sh['sha256'])[:12]}…); run `rlrn-data validate {ds.root}`")
+                tmp.replace(dst)
+                shards.append(dict(sh))
+            records[name] = {"job": name, "fingerprint": fp, "shards": shards,
+                             "stats": {k: v for k, v in job.items() if k != "job"}}
+    missing = [j.name for j in plan_jobs(cfg) if j.name not in records]
+    if missing:
+        raise DatasetError(f"the inputs lack the jobs {', '.join(missing[:5])} of their own manifests' seeds; "
+                           f"run `rlrn-data validate` on each")
+    ordered = [records[j.name] for j in plan_jobs(cfg)]
+    first = datasets[0].manifest
+    extra = {
+        "scenario": first.get("scenario", {}),
+        "versions": versions(),
+        "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
+                        for sp in cfg.splits},
+        "merged_from": [{"root": str(ds.root), "fingerprint": ds.fingerprint, "content": ds.content_id}
+                        for ds in datasets],
+    }
+    write_card(out, cfg, ordered, extra)
+    manifest = write_manifest(out, cfg, ordered, extra)
+    log(f"rlrn-data: merged {len(datasets)} datasets ({manifest['total_rows']} rows, fingerprint {manifest['fingerprint']}) "
+        f"-> {out / MANIFEST}")
+    return manifest

@@ -1,0 +1,76 @@
+"""rlrn-data merge: pooling builds of the same settings and disjoint seeds."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from rlrn_data import reader
+from rlrn_data.cli import main
+
+
+@pytest.fixture(scope="module")
+def other_seeds(tmp_path_factory, tiny_cfg):
+    from rlrn_data.build import build_dataset
+
+    out = tmp_path_factory.mktemp("other") / "tiny-b"
+    cfg = tiny_cfg.with_overrides({"splits.train.seeds": [2], "splits.eval.seeds": [1002]})
+    build_dataset(cfg, out, workers=1, progress=False, log=lambda m: None)
+    return out
+
+
+def test_merge_pools_the_shards_and_the_seeds(tiny_dataset, other_seeds, tmp_path, capsys):
+    out = tmp_path / "merged"
+    assert main(["-q", "merge", str(out), str(tiny_dataset), str(other_seeds)]) == 0
+    assert main(["validate", str(out)]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    a, b = (json.loads((d / "manifest.json").read_text()) for d in (tiny_dataset, other_seeds))
+    assert m["seeds"] == {"train": [1, 2], "eval": [1001, 1002]}
+    assert m["total_rows"] == a["total_rows"] + b["total_rows"]
+    assert sorted(s["sha256"] for s in m["shards"]) == sorted(s["sha256"] for s in a["shards"] + b["shards"])
+    assert [x["fingerprint"] for x in m["merged_from"]] == [a["fingerprint"], b["fingerprint"]]
+    assert m["fingerprint"] not in (a["fingerprint"], b["fingerprint"])
+    ds = reader.open_dataset(out)
+    assert len(ds.load("train")) == len(reader.open_dataset(tiny_dataset).load("train")) * 2
+    assert m["config"]["splits"][0]["samples_per_partition"] == 2 * a["config"]["splits"][0]["samples_per_partition"]
+
+
+@pytest.mark.parametrize("case, code, match", [
+    ("same-seeds", 2, r"seed 1 of split 'train' is in both .* merge datasets of disjoint seeds"),
+    ("other-settings", 2, r"were built with other settings: sampling.obs_range \(40.0 against 35.0\)"),
+    ("one", 2, r"merge needs at least two datasets"),
+    ("not-empty", 3, r"OUT .* is not empty; a merge writes a new dataset"),
+    ("damaged", 3, r"does not match its manifest"),
+])
+def test_what_cannot_be_merged_is_one_line_and_leaves_nothing(tiny_dataset, tiny_copy, other_seeds, tmp_path, capsys,
+                                                               case, code, match):
+    out = tmp_path / "merged"
+    inputs = [str(tiny_dataset), str(other_seeds)]
+    if case == "same-seeds":
+        inputs = [str(tiny_dataset), str(tiny_copy)]
+    elif case == "other-settings":
+        path = tiny_copy / "manifest.json"
+        m = json.loads(path.read_text())
+        m["config"]["sampling"]["obs_range"] = 35.0
+        path.write_text(json.dumps(m))
+        inputs = [str(other_seeds), str(tiny_copy)]
+    elif case == "one":
+        inputs = [str(tiny_dataset)]
+    elif case == "not-empty":
+        out.mkdir()
+        (out / "notes.txt").write_text("mine")
+    elif case == "damaged":
+        shard = sorted((tiny_copy / "data").rglob("*.parquet"))[-1]
+        blob = bytearray(shard.read_bytes())
+        blob[len(blob) // 2] ^= 0xFF
+        shard.write_bytes(bytes(blob))
+        inputs = [str(other_seeds), str(tiny_copy)]
+    assert main(["-q", "merge", str(out), *inputs]) == code
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+    if case == "not-empty":
+        assert [p.name for p in out.iterdir()] == ["notes.txt"]
+    else:
+        assert not out.exists()
