@@ -18,6 +18,7 @@ Executors (``--executor``):
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing as mp
 import os
 import queue
@@ -45,6 +46,7 @@ from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, dis
 TIMING = ("wall_time", "expert_time")  # [s] of a job, for the log and the benchmark
 EXECUTORS = ("local", "ray")
 RAY_RETRIES = 3  # a job whose Ray worker dies is run again this many times
+ray_used = False  # set once this process has started or joined Ray (the CLI then skips the interpreter's teardown)
 # fault injection for the tests: a Ray worker that finds this variable set to a path that does not exist
 # creates it and dies, once per build (so the retry of a killed worker is tested end to end)
 RAY_KILL_ONCE_ENV = "RLRN_TEST_RAY_KILL_ONCE"
@@ -114,20 +116,77 @@ def _ray_job(job: Job, cfg: DatasetConfig, out: str):
         return "error", str(e)
 
 
+def _stop_local_ray(ray) -> None:
+    """Shut down the local Ray this build started. Its agents (``ray::DashboardAgent``,
+    ``ray::RuntimeEnvAgent``) can outlive their raylet when Ctrl-C comes while Ray starts; they are in
+    this process's group and carry ``RAY_RAYLET_PID`` (or the title ``ray::...``), and go too."""
+    try:
+        ray.shutdown()
+    except Exception:  # noqa: BLE001 - best effort while stopping
+        pass
+    if not os.path.isdir("/proc"):
+        return
+    me, group = os.getpid(), os.getpgrp()
+    for _ in range(8):  # the raylet may still be starting one as it stops: look again for a moment
+        found = 0
+        for entry in os.listdir("/proc"):
+            if not entry.isdigit() or int(entry) == me:
+                continue
+            pid = int(entry)
+            try:
+                if os.getpgid(pid) != group:
+                    continue
+                with open(f"/proc/{pid}/cmdline", "rb") as fh:
+                    title = fh.read()
+                with open(f"/proc/{pid}/environ", "rb") as fh:
+                    if b"RAY_RAYLET_PID=" not in fh.read() and not title.startswith(b"ray::"):
+                        continue
+                os.kill(pid, signal.SIGKILL)
+                found += 1
+            except OSError:
+                continue
+        time.sleep(0.25)
+
+
+def _check_reachable(address: str, timeout: float = 10.0) -> None:
+    """A one-line error, in seconds, for an address nobody answers at (Ray itself retries for ever)."""
+    import socket
+
+    if address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise RlrnDataError(f"--ray-address {address}: expected HOST:PORT, ray://HOST:PORT or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise RlrnDataError(f"--ray-address {address}: cannot join the Ray cluster (nothing answers at {hostport}: "
+                            f"{e.strerror or e})") from None
+
+
 def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: Path, workers: int, address: str | None, bar) -> list:
     """Every job as a Ray task; returns their (status, payload) as the pool does."""
     try:
         import ray
     except ImportError:
         raise RlrnDataError("--executor ray needs Ray: pip install '.[ray]' (or: pip install 'ray>=2.40,<3')") from None
+    global ray_used
+    ray_used = True
     started = False
     if not ray.is_initialized():
+        address = address or os.environ.get("RAY_ADDRESS") or None  # what `ray job submit` sets
+        if address:
+            _check_reachable(address)
         kwargs = {"address": address} if address else {"num_cpus": workers}
         try:
             ray.init(include_dashboard=False, log_to_driver=False, configure_logging=False, **kwargs)
         except (ConnectionError, ValueError, RuntimeError) as e:
             first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             raise RlrnDataError(f"--ray-address {address}: cannot join the Ray cluster ({first})") from None
+        except BaseException:  # Ctrl-C while Ray starts: stop what it started, leave no process behind
+            _stop_local_ray(ray)
+            raise
         started = True
     refs: dict = {}
     try:
@@ -151,7 +210,7 @@ def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: Path, workers: int, addre
         for ref in refs:  # stopped early (an error, Ctrl-C): the other jobs go too
             ray.cancel(ref, force=True)
         if started:
-            ray.shutdown()
+            _stop_local_ray(ray)
 
 
 def default_workers() -> int:
@@ -172,6 +231,12 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
         raise RlrnDataError(f"--executor {executor!r} is not an executor (known: {', '.join(EXECUTORS)})")
     if ray_address and executor != "ray":
         raise RlrnDataError("--ray-address needs --executor ray")
+    if executor == "ray":  # before OUT is touched: Ray there, and somebody at the address
+        if importlib.util.find_spec("ray") is None:
+            raise RlrnDataError("--executor ray needs Ray: pip install '.[ray]' (or: pip install 'ray>=2.40,<3')")
+        address = ray_address or os.environ.get("RAY_ADDRESS")
+        if address:
+            _check_reachable(address)
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
     created = check_out_dir(out)
     with build_lock(out):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -50,8 +51,9 @@ def make_parser() -> argparse.ArgumentParser:
     b.add_argument("--workers", type=int, default=None, help="worker processes, one SUMO each (default: all cores)")
     b.add_argument("--executor", default="local", help="local (a process pool here; default) or ray (each job a Ray "
                                                         "task; OUT on a filesystem every node mounts)")
-    b.add_argument("--ray-address", default=None, help="Ray cluster to join, e.g. ray://head:10001 or auto "
-                                                       "(default: start a local Ray of --workers CPUs)")
+    b.add_argument("--ray-address", default=None, help="Ray cluster to join: HEAD:6379 or auto on a node of it "
+                                                       "(ray://HEAD:10001 needs ray[client]); default: RAY_ADDRESS if "
+                                                       "set, else a local Ray of --workers CPUs")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
@@ -122,6 +124,8 @@ def run(args: argparse.Namespace) -> int:
     elif args.command == "merge":
         from .merge import merge_datasets
 
+        if not args.out.strip():
+            raise RlrnDataError("merge OUT '': name a folder (the current one is .)")
         m = merge_datasets(Path(args.out), [Path(x) for x in args.inputs],
                            log=(lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
         print(f"merged {len(args.inputs)} datasets ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}")
@@ -141,8 +145,15 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
-    return run_cli("rlrn-data", lambda: run(args), (RlrnDataError,),
+    code = run_cli("rlrn-data", lambda: run(args), (RlrnDataError,),
                    interrupted="interrupted; run the same command again to resume")
+    if argv is None and sys.modules.get("rlrn_data.build") is not None and sys.modules["rlrn_data.build"].ray_used:
+        # Ray was stopped and the outputs are in place; Ray's C++ threads can crash the interpreter's
+        # teardown after a Ctrl-C (exit 139 instead of 130), so the command ends here
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -524,34 +524,55 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
                 "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint,
                             "content": dataset.content_id}}
     if not group.main:  # rank 0 makes and locks the run folder; the others only read it
-        D.barrier(group)
+        if not D.broadcast_flag(False, group):  # rank 0's word that the run folder is ready
+            raise CheckpointError(f"rank {group.rank}: rank 0 stopped before training (rank 0 says why)")
         run = RunDir(pathlib.Path(out) / model_name / run_id)
         return _fit(spec, cfg, dev, dataset, run, resolved, pathlib.Path(cache), resume, model_name, on_epoch_end, group)
-    runs_root = check_writable_dir(out, "fit --out")
-    cache = check_writable_dir(cache, "fit --cache")
+    ready = _Ready(group)
+    try:
+        runs_root = check_writable_dir(out, "fit --out")
+        cache = check_writable_dir(cache, "fit --cache")
+    except BaseException:
+        ready(False)
+        raise
     run = RunDir(runs_root / model_name / run_id)
     created = not run.root.exists()
     run.root.mkdir(parents=True, exist_ok=True)
     try:
         with exclusive_lock(run.root / ".lock"):
-            return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end, group)
+            return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end, group, ready)
     except Locked as e:
+        ready(False)
         raise CheckpointError(f"{run.root} is being trained by another fit (pid {e.holder}); wait for it to "
                               f"finish, or pass --run-id NAME for a new run") from None
     except BaseException:
+        ready(False)  # the other ranks leave with one line instead of waiting for ever
         if created and not ckpt.checkpoint_names(run.checkpoints):
             shutil.rmtree(run.root, ignore_errors=True)  # nothing to resume: leave no half-made run folder
         raise
 
 
+class _Ready:
+    """Rank 0 tells the other ranks, once, whether the run folder is ready (True) or it stopped (False)."""
+
+    def __init__(self, group: D.Group):
+        self.group, self.said = group, False
+
+    def __call__(self, ok: bool) -> None:
+        if self.group.active and not self.said:
+            self.said = True
+            D.broadcast_flag(ok, self.group)
+
+
 def _fit(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, run: RunDir, resolved: dict[str, Any],
-         cache: pathlib.Path, resume: bool, model_name: str, on_epoch_end, group: D.Group = D.SINGLE) -> dict[str, Any]:
+         cache: pathlib.Path, resume: bool, model_name: str, on_epoch_end, group: D.Group = D.SINGLE,
+         ready: _Ready | None = None) -> dict[str, Any]:
     """:func:`fit` under the lock of its run folder (rank 0 writes; other ranks only compute)."""
     if group.main:
         open_run(run, resolved, resume)
         _write_json(run.config, resolved)
-        if group.active:
-            D.barrier(group)  # the run folder is ready: the other ranks may look into it
+        if ready is not None:
+            ready(True)  # the run folder is ready: the other ranks may look into it
     meta = {**resolved, "schema": data_sizes(dataset.info), **({"ddp_world": group.world} if group.active else {})}
     train_set, val_set = load_train_val(dataset, spec, cfg.train)
     model, optimiser, state, last_good = prepare(spec, cfg, dataset, train_set, val_set, run, meta, cache, dev, resume,

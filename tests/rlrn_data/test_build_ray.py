@@ -58,6 +58,9 @@ def test_a_ray_build_resumes_an_interrupted_one(tiny_dataset, tiny_cfg, tmp_path
 @pytest.mark.parametrize("argv, match", [
     (["--executor", "spark"], r"--executor 'spark' is not an executor \(known: local, ray\)"),
     (["--ray-address", "auto"], r"--ray-address needs --executor ray"),
+    (["--executor", "ray", "--ray-address", "127.0.0.1:1"],
+     r"--ray-address 127.0.0.1:1: cannot join the Ray cluster \(nothing answers at 127.0.0.1:1"),
+    (["--executor", "ray", "--ray-address", "head"], r"--ray-address head: expected HOST:PORT, ray://HOST:PORT or auto"),
 ])
 def test_bad_executor_arguments_are_one_line(tmp_path, capsys, argv, match):
     import re

@@ -37,10 +37,16 @@ def test_merge_pools_the_shards_and_the_seeds(tiny_dataset, other_seeds, tmp_pat
     assert m["config"]["splits"][0]["samples_per_partition"] == 2 * a["config"]["splits"][0]["samples_per_partition"]
 
 
+def match_line(capsys, match) -> bool:
+    err = capsys.readouterr().err.strip()
+    return len(err.splitlines()) == 1 and re.search(match, err) is not None
+
+
 @pytest.mark.parametrize("case, code, match", [
     ("same-seeds", 2, r"seed 1 of split 'train' is in both .* merge datasets of disjoint seeds"),
     ("other-settings", 2, r"were built with other settings: sampling.obs_range \(40.0 against 35.0\)"),
     ("one", 2, r"merge needs at least two datasets"),
+    ("blank-out", 2, r"merge OUT '': name a folder"),
     ("not-empty", 3, r"OUT .* is not empty; a merge writes a new dataset"),
     ("damaged", 3, r"does not match its manifest"),
 ])
@@ -58,6 +64,11 @@ def test_what_cannot_be_merged_is_one_line_and_leaves_nothing(tiny_dataset, tiny
         inputs = [str(other_seeds), str(tiny_copy)]
     elif case == "one":
         inputs = [str(tiny_dataset)]
+    elif case == "blank-out":
+        out = tmp_path / "unused"
+        assert main(["-q", "merge", "", *inputs]) == code
+        assert match_line(capsys, match) and not out.exists()
+        return
     elif case == "not-empty":
         out.mkdir()
         (out / "notes.txt").write_text("mine")

@@ -89,3 +89,17 @@ def test_ddp_resume_finishes_the_same_run(two_ways, tiny_dataset):
     again, _ = _fit(tiny_dataset, root, "ddp", 8, 2, "--resume")
     assert again["status"] == "finished" and again["epochs_done"] == 3
     np.testing.assert_allclose(_curve(root, "ddp"), before, rtol=1e-6)
+
+
+def test_when_rank_zero_refuses_the_other_ranks_leave_with_one_line(two_ways, tiny_dataset):
+    root, _, _, _ = two_ways
+    args = ["-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2", "-m", "rlrn_model.cli", "-q", "fit",
+            "--model", "rlrn-t", "--data", str(tiny_dataset), "--preset", "tiny", "--out", str(root / "runs"),
+            "--cache", str(root / "cache-ddp"), "--device", "cpu", "--run-id", "ddp", "--set", "train.batch_size=8",
+            *SETTINGS, "--ddp"]  # the run exists and --resume is not given: rank 0 refuses
+    done = subprocess.run([sys.executable, *args], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert done.returncode != 0
+    assert "already holds a run; pass --resume" in done.stderr
+    assert "rank 1: rank 0 stopped before training (rank 0 says why)" in done.stderr
+    assert "gloo" not in done.stderr and "Connection closed" not in done.stderr  # no traceback of a lost peer
