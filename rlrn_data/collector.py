@@ -356,11 +356,10 @@ class Pending:
 
 def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
     """Make the scenes of one sample step, each waiting for its steer (see :func:`_label_pending`)."""
-    sim, cfg, drive = step.sim, step.cfg, step.drive
-    hist, s = sim.history, cfg.sampling
-    h = s.history_len
+    sim, drive = step.sim, step.drive
+    hist = sim.history
     frame, ids, slots = sim.frame, sim.current_ids, sim.current_slots
-    usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)  # no incident in the window
+    usable = sim.usable()
     scenes: list[Scene] = []
     for e, ego in enumerate(drive.egos):
         open_parts = [p for p, q in need.items() if q > 0]

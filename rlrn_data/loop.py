@@ -427,8 +427,7 @@ class Episode:
                 if record:
                     self._births(step_ctx, tracks, present, row_of)
                 decide_now = record if self.driver == "policy" else True
-                commands = self._commands(step_ctx, tracks, present, row_of, decide_now, held, fooled_state,
-                                          log, record)
+                commands = self._commands(step_ctx, tracks, present, row_of, decide_now, held, fooled_state, log)
                 if commands:
                     idx = np.array([sim.index[vid] for _, vid in present], np.int64)
                     thr = np.array([commands[vid][1] for _, vid in present])
@@ -457,8 +456,7 @@ class Episode:
 
     # -- pieces of a step -------------------------------------------------------------------------
     def _pick_egos(self, sim: Simulation, drive: Drive, h: int) -> list[str] | None:
-        hist, slots = sim.history, sim.current_slots
-        usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)
+        usable = sim.usable()
         ok = sorted(sim.frame.ids[i] for e, i in enumerate(drive.egos)
                     if usable[i] and not drive.paths[e].lane_id.startswith(":")
                     and sim.frame.ids[i] not in sim.incident_vehicles)
@@ -517,9 +515,9 @@ class Episode:
     def _scene(self, step: Step, e: int, k_max: int | None = None):
         """The collector's scene of the drive's ego ``e`` with up to ``loop.neighbours`` usable real
         neighbours within R (hazard first); a scene with fewer has them all."""
-        sim, h = step.sim, step.cfg.sampling.history_len
+        sim = step.sim
         hist, slots = sim.history, sim.current_slots
-        usable = hist.full(slots) & (hist.last_incident[slots] <= sim.record_index - h)
+        usable = sim.usable()
         ego = int(step.drive.egos[e])
         pose = np.array([sim.frame.pos[ego, 0], sim.frame.pos[ego, 1], sim.frame.yaw[ego]])
         dist = np.hypot(*world_to_ego(sim.frame.pos, pose).T)
@@ -557,7 +555,7 @@ class Episode:
         return row, [ids[i] for i in order]
 
     def _commands(self, step: Step, tracks: GhostTracks, present, row_of, decide_now: bool, held, fooled_state,
-                  log: EpisodeLog, record: bool) -> dict[str, tuple[float, float, float]]:
+                  log: EpisodeLog) -> dict[str, tuple[float, float, float]]:
         sim, cfg, drive = step.sim, step.cfg, step.drive
         if not present:
             return {}

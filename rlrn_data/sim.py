@@ -282,6 +282,12 @@ class Simulation:
             # the incident stamp was set against the upcoming record index; keep it
             self.history.record(slots, centre, speed, yaw)
 
+    def usable(self) -> np.ndarray:
+        """Per vehicle of the frame: a full history and no incident inside its window (what a scene's
+        agents must have). Shapes: (V,) bool."""
+        h, slots = self.history.h, self.current_slots
+        return self.history.full(slots) & (self.history.last_incident[slots] <= self.record_index - h)
+
     def pending_insertions(self) -> bool:
         """Whether vehicles still wait to be inserted (the warm-up lasts until none do)."""
         return bool(self.ls.simulation.getPendingVehicles())
