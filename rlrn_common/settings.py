@@ -42,6 +42,24 @@ def to_dict(cfg: Any) -> dict[str, Any]:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
+def first_difference(a: Any, b: Any, path: str = "") -> tuple[str, Any, Any] | None:
+    """The first place where two JSON-like values differ: (dotted path, a's value, b's value), or None.
+    Dicts are compared key by key (sorted), lists of equal length item by item (``path[i]``)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            found = first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+            if found:
+                return found
+        return None
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            found = first_difference(x, y, f"{path}[{i}]")
+            if found:
+                return found
+        return None
+    return None if a == b else (path, a, b)
+
+
 def settings_hash(payload: Any) -> str:
     """sha256 (16 hex digits) of the canonical JSON of ``payload``: names outputs by their content."""
     blob = json.dumps(payload, sort_keys=True, separators=(",", ":")).encode()

@@ -411,7 +411,7 @@ def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list
               need: dict[Partition, int]) -> Scene | None:
     """The scene of the drive's ego ``e`` (frame index ``ego``), or None with too few neighbours."""
     frame, drive, s = step.sim.frame, step.drive, step.cfg.sampling
-    pose = np.array([frame.pos[ego, 0], frame.pos[ego, 1], frame.yaw[ego]])
+    pose = frame.pose(ego)
     rel = world_to_ego(frame.pos, pose)  # (V, 2)
     dist = np.hypot(rel[:, 0], rel[:, 1])
     dist[ego] = np.inf

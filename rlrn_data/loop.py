@@ -482,7 +482,7 @@ class Episode:
 
     def _visible(self, sim, tracks: GhostTracks, r: int, e: int, drive: Drive) -> list[GhostTrack]:
         i = int(drive.egos[e])
-        return tracks.visible(r, np.array([sim.frame.pos[i, 0], sim.frame.pos[i, 1], sim.frame.yaw[i]]),
+        return tracks.visible(r, sim.frame.pose(i),
                               self.cfg.sampling.obs_range)
 
     def _ghost_states(self, tracks: list[GhostTrack], pose: np.ndarray) -> np.ndarray:
@@ -519,7 +519,7 @@ class Episode:
         hist, slots = sim.history, sim.current_slots
         usable = sim.usable()
         ego = int(step.drive.egos[e])
-        pose = np.array([sim.frame.pos[ego, 0], sim.frame.pos[ego, 1], sim.frame.yaw[ego]])
+        pose = sim.frame.pose(ego)
         dist = np.hypot(*world_to_ego(sim.frame.pos, pose).T)
         dist[ego] = np.inf
         n_usable = int((usable & (dist <= step.cfg.sampling.obs_range)).sum())
@@ -567,7 +567,7 @@ class Episode:
             for r, vid in present:
                 e = row_of[vid]
                 i = int(drive.egos[e])
-                pose = np.array([sim.frame.pos[i, 0], sim.frame.pos[i, 1], sim.frame.yaw[i]])
+                pose = sim.frame.pose(i)
                 ghosts = tracks.visible(r, pose, cfg.sampling.obs_range)
                 gs = self._ghost_states(ghosts, pose)
                 obs = drive.obs
@@ -589,7 +589,7 @@ class Episode:
             for r, vid in present:
                 e = row_of[vid]
                 i = int(drive.egos[e])
-                pose = np.array([sim.frame.pos[i, 0], sim.frame.pos[i, 1], sim.frame.yaw[i]])
+                pose = sim.frame.pose(i)
                 ghosts = tracks.visible(r, pose, cfg.sampling.obs_range)
                 rng = np.random.default_rng([self.seed, r, sim.step_index])
                 row, ids = self.scene_row(step, e, ghosts, rng)
@@ -641,7 +641,7 @@ class Episode:
                 closing = float(sim.frame.speed[sim.index[fid]]) - v
                 if closing > 0:
                     ttc = max(gap, 0.0) / closing
-            pose = np.array([sim.frame.pos[i, 0], sim.frame.pos[i, 1], sim.frame.yaw[i]])
+            pose = sim.frame.pose(i)
             yr = wrap_angle(yaw[k] - prev_yaw[vid]) / dt if vid in prev_yaw else 0.0
             prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
@@ -666,7 +666,7 @@ class Episode:
         sim, drive, cfg = step.sim, step.drive, step.cfg
         e = row_of[vid]
         i = int(drive.egos[e])
-        pose = np.array([sim.frame.pos[i, 0], sim.frame.pos[i, 1], sim.frame.yaw[i]])
+        pose = sim.frame.pose(i)
         ghosts = tracks.visible(0, pose, cfg.sampling.obs_range)
         row = self._rows.get(vid) if self.driver == "policy" else None
         if row is None:

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from rlrn_common.files import sha256_file
+from rlrn_common.settings import first_difference
 
 from .build import split_figures
 from .card import write_card
@@ -40,31 +41,15 @@ def _without_seeds(cfg: DatasetConfig) -> dict[str, Any]:
     return d
 
 
-def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            found = _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
-            if found:
-                return found
-        return None
-    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
-        for i, (x, y) in enumerate(zip(a, b)):
-            found = _first_difference(x, y, f"{path}[{i}]")
-            if found:
-                return found
-        return None
-    return None if a == b else f"{path} ({a!r} against {b!r})"
-
-
 def merged_config(configs: list[DatasetConfig], roots: list[Path]) -> DatasetConfig:
     """The config of the merge of ``configs`` (see the module docstring), or a one-line error naming
     the first setting that differs or the seed that two inputs share."""
     base = _without_seeds(configs[0])
     for cfg, root in zip(configs[1:], roots[1:]):
-        diff = _first_difference(base, _without_seeds(cfg))
+        diff = first_difference(base, _without_seeds(cfg))
         if diff:
-            raise ConfigError(f"{roots[0]} and {root} were built with other settings: {diff}; only datasets that "
-                              f"differ in their seeds can be merged")
+            raise ConfigError(f"{roots[0]} and {root} were built with other settings: {diff[0]} ({diff[1]!r} against "
+                              f"{diff[2]!r}); only datasets that differ in their seeds can be merged")
     splits = []
     for k, split in enumerate(configs[0].splits):
         owner: dict[int, Path] = {}

@@ -371,6 +371,20 @@ def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: S
     return heavy
 
 
+def dataset_above(path: str | Path) -> Path | None:
+    """The dataset folder (one holding an rlrn manifest) that ``path`` is or lies inside, or None:
+    what writers of other outputs (predictions, reports) must stay out of."""
+    p = Path(path).resolve()
+    for folder in [p, *p.parents]:
+        manifest = folder / MANIFEST
+        try:
+            if manifest.is_file() and b'"rlrn-dataset"' in manifest.read_bytes()[:4096]:
+                return folder
+        except OSError:
+            continue
+    return None
+
+
 def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
     """Open a finished dataset folder (raises DatasetError with a one-line message); ``verify``: check
     every shard against the manifest before using it (see :class:`Dataset`)."""

@@ -44,11 +44,11 @@ from rlrn_common.files import WriteError, check_writable_dir, write_atomic
 from rlrn_data.config import DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, EpisodeLog, GhostTrackConfig, LoopConfig
-from rlrn_data.reader import open_dataset
+from rlrn_data.reader import dataset_above, open_dataset
 from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
-from .report import discover_runs, git_commit
+from .report import _jsonable, discover_runs, git_commit
 from .runs import MODEL_KEYS, load_run_model, resolve_device
 
 logger = logging.getLogger("rlrn_model")
@@ -359,11 +359,10 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
         names.append(p.name if p.name not in names and [q.name for q in policies].count(p.name) == 1
                      else f"{p.name} ({r.name})")
     folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
-    for above in [folder.resolve(), *folder.resolve().parents]:
-        manifest = above / "manifest.json"
-        if manifest.is_file() and b'"rlrn-dataset"' in manifest.read_bytes()[:4096]:
-            raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
-                             f"outside it (a dataset holds only what rlrn-data build wrote)")
+    above = dataset_above(folder)
+    if above is not None:
+        raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
+                         f"outside it (a dataset holds only what rlrn-data build wrote)")
     check_closed_loop_out(folder / "closed_loop.json")
     created = _missing_ancestor(folder)
     check_writable_dir(folder, "drive --out: the report folder")
@@ -580,16 +579,6 @@ def splice_report(report: pathlib.Path, md: list[str]) -> bool:
         lines.pop()
     write_atomic(report, ("\n".join(lines) + "\n\n" + "\n".join(md) + "\n").encode())
     return True
-
-
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, tuple):
-        return list(x)
-    raise TypeError(type(x).__name__)
 
 
 __all__ = ["DRIVERS", "GhostTrackConfig", "LoopConfig", "MetricsConfig", "Policy", "aggregate", "drive",

@@ -35,7 +35,7 @@ import pyarrow.parquet as pq
 import torch
 
 from rlrn_common.files import WriteError, check_writable_dir, write_atomic
-from rlrn_data.reader import DatasetLike
+from rlrn_data.reader import DatasetLike, dataset_above
 
 from .errors import ConfigError
 from .runs import MODEL_KEYS, load_run_model, resolve_device, to_device
@@ -67,11 +67,10 @@ def check_predictions_out(out: str | pathlib.Path, force: bool = False) -> pathl
         raise WriteError(f"predict --out {out} is a folder; name the Parquet file to write, e.g. {out / 'preds.parquet'}")
     if out.suffix != ".parquet":
         raise ConfigError(f"predict --out {out}: predictions are written to a .parquet file (e.g. preds.parquet)")
-    for folder in out.resolve().parents:
-        manifest = folder / "manifest.json"
-        if manifest.is_file() and b'"rlrn-dataset"' in manifest.read_bytes()[:4096]:
-            raise WriteError(f"predict --out {out} lies inside the dataset folder {folder}; write predictions "
-                             f"outside it (a dataset holds only what rlrn-data build wrote)")
+    folder = dataset_above(out.parent)
+    if folder is not None:
+        raise WriteError(f"predict --out {out} lies inside the dataset folder {folder}; write predictions "
+                         f"outside it (a dataset holds only what rlrn-data build wrote)")
     if out.exists() and not force and not is_predictions_file(out):
         raise WriteError(f"predict --out {out} exists and is not an earlier predictions file; pass --force to "
                          f"replace it")

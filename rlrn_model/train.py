@@ -40,6 +40,7 @@ from torch import nn
 from tqdm import tqdm
 
 from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, write_atomic
+from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet
 
@@ -386,16 +387,6 @@ def _write_json(path: pathlib.Path, obj: Any) -> None:
     write_atomic(path, (json.dumps(obj, indent=1) + "\n").encode())
 
 
-def _first_difference(a: Any, b: Any, path: str = "") -> str | None:
-    if isinstance(a, dict) and isinstance(b, dict):
-        for k in sorted(set(a) | set(b)):
-            d = _first_difference(a.get(k), b.get(k), f"{path}.{k}" if path else k)
-            if d:
-                return d
-        return None
-    return None if a == b else f"{path}: {a!r} then, {b!r} now"
-
-
 def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
     """Create the run folder, or check that a resumed run was started with the same settings."""
     has_ckpt = bool(ckpt.checkpoint_names(run.checkpoints))
@@ -418,9 +409,10 @@ def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
                 for part in rest[:-1]:
                     node = node.get(part, {})
                 node.pop(rest[-1], None)
-        diff = _first_difference(old, new)
+        diff = first_difference(old, new)
         if diff:
-            raise CheckpointError(f"cannot resume {run.root}: it was started with other settings ({diff})")
+            raise CheckpointError(f"cannot resume {run.root}: it was started with other settings "
+                                  f"({diff[0]}: {diff[1]!r} then, {diff[2]!r} now)")
     run.root.mkdir(parents=True, exist_ok=True)
 
 

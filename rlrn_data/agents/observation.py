@@ -91,6 +91,10 @@ class Frame:
     speed: np.ndarray
     size: np.ndarray
 
+    def pose(self, i: int) -> np.ndarray:
+        """Vehicle ``i``'s world pose (3,): x, y [m], yaw [rad] (the frame of its scenes)."""
+        return np.array([self.pos[i, 0], self.pos[i, 1], self.yaw[i]])
+
 
 def nearby(frame: Frame, egos: np.ndarray, ahead: np.ndarray, behind: float) -> list[np.ndarray]:
     """Indices of the other vehicles each ego sees: within ``ahead[e]`` metres of it, and no further

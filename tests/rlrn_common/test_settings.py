@@ -58,3 +58,14 @@ def test_overrides_and_named_entries():
     assert parse_override("x.y=[1, 2]") == ("x.y", [1, 2]) and parse_override("x=word") == ("x", "word")
     with pytest.raises(SettingsError, match="expected KEY=VALUE"):
         parse_override("novalue")
+
+
+def test_first_difference_names_the_path_and_both_values():
+    from rlrn_common.settings import first_difference
+
+    a = {"sim": {"step": 0.1}, "splits": [{"seeds": [1]}, {"seeds": [2]}]}
+    assert first_difference(a, a) is None
+    assert first_difference(a, {**a, "sim": {"step": 0.2}}) == ("sim.step", 0.1, 0.2)
+    assert first_difference(a, {**a, "splits": [{"seeds": [1]}, {"seeds": [3]}]}) == ("splits[1].seeds[0]", 2, 3)
+    assert first_difference({"x": [1]}, {"x": [1, 2]}) == ("x", [1], [1, 2])  # lists of other lengths as a whole
+    assert first_difference({"x": 1}, {}) == ("x", 1, None)
