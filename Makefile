@@ -53,7 +53,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 dataset: $(STAMP)
-	$(BIN)/rlrn-data build --preset $(PRESET) --out $(OUT) $(WORKERS_ARG)
+	$(BIN)/rlrn-data build --preset $(PRESET) --out '$(OUT)' $(WORKERS_ARG)
 
 demo: $(STAMP)
 	$(BIN)/python -m rlrn_model.demo
@@ -63,12 +63,12 @@ reproduce: $(STAMP)
 
 report: $(STAMP)
 	@if [ "$(SEEDS)" -gt 1 ]; then for s in $$(seq 0 $$(($(SEEDS) - 1))); do for m in $(REPORT_MODELS); do \
-	  $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) --seed $$s --resume --out $(RUNS) \
+	  $(BIN)/rlrn-train fit --model $$m --data '$(DATA)' --preset $(TRAIN_PRESET) --seed $$s --resume --out $(RUNS) \
 	  || exit $$?; done; done; fi
-	@for d in $(DISTANCES); do $(BIN)/rlrn-train fit --model rlrn-t --data $(DATA) --preset $(TRAIN_PRESET) --resume \
+	@for d in $(DISTANCES); do $(BIN)/rlrn-train fit --model rlrn-t --data '$(DATA)' --preset $(TRAIN_PRESET) --resume \
 	  --out $(RUNS) --run-id $(TRAIN_PRESET)-D$$d --set model.confidence_range=$$d --set model.relation_range=$$d \
 	  || exit $$?; done
-	$(BIN)/rlrn-train report --data $(DATA) --runs $(RUNS)
+	$(BIN)/rlrn-train report --data '$(DATA)' --runs $(RUNS)
 
 bench: $(STAMP)
 	$(BIN)/python -m rlrn_data.bench --out bench/results.json
@@ -79,13 +79,13 @@ scenarios: $(STAMP)
 	$(BIN)/python -m sumo_scenarios.build
 
 train: $(STAMP)
-	$(BIN)/rlrn-train fit --model $(MODEL) --data $(DATA) --preset $(TRAIN_PRESET)
+	$(BIN)/rlrn-train fit --model $(MODEL) --data '$(DATA)' --preset $(TRAIN_PRESET)
 
 train-all: $(STAMP)
-	@for m in $(MODELS); do $(BIN)/rlrn-train fit --model $$m --data $(DATA) --preset $(TRAIN_PRESET) || exit $$?; done
+	@for m in $(MODELS); do $(BIN)/rlrn-train fit --model $$m --data '$(DATA)' --preset $(TRAIN_PRESET) || exit $$?; done
 
 drive: $(STAMP)
-	$(BIN)/rlrn-train drive --model $(MODEL) --data $(DATA) --runs $(RUNS) --episodes $(EPISODES) --egos $(EGOS)
+	$(BIN)/rlrn-train drive --model $(MODEL) --data '$(DATA)' --runs $(RUNS) --episodes $(EPISODES) --egos $(EGOS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -8,7 +8,8 @@ Executors (``--executor``):
 * ``local`` — a spawn pool of ``workers`` processes on this machine (one process: in-line).
 * ``ray`` — each job is a Ray task (``num_cpus=1``) on the cluster at ``--ray-address`` (or a
   local Ray of ``workers`` CPUs when none is given). The workers write their shards straight into
-  OUT, which must be a filesystem every node mounts at the same absolute path; each job publishes
+  OUT, which must be a filesystem every node mounts at the same absolute path, or a ``pyarrow.fs`` URI
+  (``s3://bucket/prefix``, ``gs://...``) that every node can reach (rlrn_data.storage); each job publishes
   its shards and its job record atomically (rename), as in the local pool, and the driver writes
   the card and the manifest last, from the job records. A task whose worker dies is retried by Ray
   (``RAY_RETRIES`` times): the retry rewrites the job's temporaries and publishes once. A driver
@@ -26,12 +27,12 @@ import signal
 import sys
 import time
 from dataclasses import asdict
-from pathlib import Path
 
 import pyarrow.parquet as pq
 
 from rlrn_common.files import sha256_file
 
+from . import storage
 from .card import write_card
 from .collector import Job, plan_jobs, run_job
 from .config import DatasetConfig
@@ -52,7 +53,7 @@ ray_used = False  # set once this process has started or joined Ray (the CLI the
 RAY_KILL_ONCE_ENV = "RLRN_TEST_RAY_KILL_ONCE"
 
 
-def _job_main(job: Job, cfg: DatasetConfig, out: Path, progress_q, build_pid: int | None = None) -> dict:
+def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, build_pid: int | None = None) -> dict:
     """Run one job and publish its shards; on any failure publish nothing of it.
 
     ``build_pid``: in a worker process, the pid of the build that holds the lock. A worker whose
@@ -103,7 +104,7 @@ def _pool_job(args):
         return "error", str(e)
 
 
-def _ray_job(job: Job, cfg: DatasetConfig, out: str):
+def _ray_job(job: Job, cfg: DatasetConfig, out):
     """One job as a Ray task (see the module docstring)."""
     marker = os.environ.get(RAY_KILL_ONCE_ENV)
     if marker and not os.path.exists(marker):
@@ -111,7 +112,7 @@ def _ray_job(job: Job, cfg: DatasetConfig, out: str):
             fh.write(job.name)
         os._exit(1)  # a worker killed mid-job, as the OOM killer or a lost node would
     try:
-        return "ok", _job_main(job, cfg, Path(out), None)
+        return "ok", _job_main(job, cfg, storage.location(out), None)
     except RlrnDataError as e:
         return "error", str(e)
 
@@ -165,7 +166,7 @@ def _check_reachable(address: str, timeout: float = 10.0) -> None:
                             f"{e.strerror or e})") from None
 
 
-def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: Path, workers: int, address: str | None, bar) -> list:
+def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: storage.Location, workers: int, address: str | None, bar) -> list:
     """Every job as a Ray task; returns their (status, payload) as the pool does."""
     try:
         import ray
@@ -191,7 +192,8 @@ def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: Path, workers: int, addre
     refs: dict = {}
     try:
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_job)
-        where = str(out.resolve())  # every node mounts OUT at the same absolute path
+        # a local OUT: every node mounts it at the same absolute path; an object store: the same URI
+        where = out if isinstance(out, storage.ObjectPath) else str(out.resolve())
         refs = {task.remote(j, cfg, where): j for j in jobs}
         results = []
         while refs:
@@ -217,7 +219,7 @@ def default_workers() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
-def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = None, progress: bool = True,
+def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int | None = None, progress: bool = True,
                   log=None, timing: dict | None = None, executor: str = "local", ray_address: str | None = None) -> dict:
     """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest.
 
@@ -225,7 +227,7 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
 
     ``timing``, if given, receives the summed wall and expert seconds of the jobs run now (the
     benchmark's expert share)."""
-    out = Path(out)
+    out = storage.location(out, "OUT")
     log = log or (lambda msg: print(msg, file=sys.stderr))
     if executor not in EXECUTORS:
         raise RlrnDataError(f"--executor {executor!r} is not an executor (known: {', '.join(EXECUTORS)})")
@@ -248,7 +250,7 @@ def build_dataset(cfg: DatasetConfig, out: Path | str, workers: int | None = Non
             raise
 
 
-def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progress: bool, log, timing,
+def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | None, progress: bool, log, timing,
            executor: str = "local", ray_address: str | None = None) -> dict:
     """The build itself, under the lock of OUT."""
     done = prepare_resume(out, cfg, log)
@@ -309,9 +311,13 @@ def _build(cfg: DatasetConfig, out: Path, scenario, workers: int | None, progres
     return manifest
 
 
-def split_figures(out: Path, records: list[dict]) -> dict:
+def split_figures(out: storage.Location, records: list[dict]) -> dict:
     """The interaction figures (rlrn_data.interaction) of one split's shards."""
-    tables = [pq.read_table(out / s["path"], columns=COLUMNS) for r in records for s in r["shards"]]
+    tables = []
+    for r in records:
+        for s in r["shards"]:
+            where, fs = storage.parquet_target(out / s["path"])
+            tables.append(pq.read_table(where, filesystem=fs, columns=COLUMNS))
     return interaction_figures(tables)
 
 

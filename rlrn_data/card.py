@@ -15,9 +15,9 @@ from pathlib import Path
 
 from .config import DatasetConfig
 from .interaction import format_figures
-from rlrn_common.files import write_atomic
 
 from .schema import DATA_DIR, SCHEMA_VERSION, columns
+from .storage import write_atomic
 from .writer import unrealised_share
 
 DATA_LICENSE = "cc-by-4.0"
@@ -228,5 +228,5 @@ def _figures(figures: dict) -> list[str]:
     return out
 
 
-def write_card(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> None:
+def write_card(out, cfg: DatasetConfig, records: list[dict], extra: dict) -> None:
     write_atomic(out / "README.md", render_card(cfg, records, extra))

@@ -11,7 +11,6 @@ import argparse
 import json
 import os
 import sys
-from pathlib import Path
 
 from rlrn_common import settings
 from rlrn_common.cli import add_common_options, run_cli
@@ -43,14 +42,15 @@ def make_parser() -> argparse.ArgumentParser:
                        description="Simulate SUMO, inject ghosts, rasterise BEVs and write Parquet shards "
                                    "with a manifest. Re-running the same command resumes an interrupted build.")
     b.add_argument("--preset", default="default", help="tiny | default | paper (default: default)")
-    b.add_argument("--out", required=True, help="dataset folder to write (created if missing)")
+    b.add_argument("--out", required=True, help="dataset folder to write (created if missing), or a pyarrow.fs URI "
+                                              "such as s3://bucket/prefix (see the README: on a cluster)")
     b.add_argument("--config", help="JSON file of settings layered over the preset (a partial config)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting, e.g. --set ghosts.speed_sigma=2 (repeatable; JSON values)")
     b.add_argument("--scenario", help="registered scenario name or a SUMO scenario folder (sets sim.scenario)")
     b.add_argument("--workers", type=int, default=None, help="worker processes, one SUMO each (default: all cores)")
     b.add_argument("--executor", default="local", help="local (a process pool here; default) or ray (each job a Ray "
-                                                        "task; OUT on a filesystem every node mounts)")
+                                                        "task; OUT on a filesystem every node mounts, or a URI)")
     b.add_argument("--ray-address", default=None, help="Ray cluster to join: HEAD:6379 or auto on a node of it "
                                                        "(ray://HEAD:10001 needs ray[client]); default: RAY_ADDRESS if "
                                                        "set, else a local Ray of --workers CPUs")
@@ -59,15 +59,15 @@ def make_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
                        description="Check schema, sha256, counts, value ranges, NaN/inf and ghost labels. "
                                    "Exit 0 if valid; otherwise one line naming the shard and the problem, exit 3.")
-    v.add_argument("root", help="dataset folder")
+    v.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
     v.add_argument("--no-hash", action="store_true", help="skip the sha256 check (faster)")
 
     i = sub.add_parser("info", help="counts per split x N_v x N_g and label statistics")
-    i.add_argument("root", help="dataset folder")
+    i.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
     i.add_argument("--json", action="store_true", help="print JSON instead of a table")
 
     s = sub.add_parser("show", help="draw one sample's c_i images and histories into a PNG")
-    s.add_argument("root", help="dataset folder")
+    s.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
     s.add_argument("--sample", default=None, help="sample_id (default: the first sample with the most ghosts)")
     s.add_argument("--out", required=True, help="PNG file to write")
 
@@ -76,8 +76,8 @@ def make_parser() -> argparse.ArgumentParser:
                                     "seeds (and samples per partition) into OUT, checking each shard's sha256, and "
                                     "write a manifest of the union of the seeds. Overlapping seeds or other settings "
                                     "are refused. See rlrn_data/merge.py.")
-    mg.add_argument("out", help="new dataset folder (missing or empty)")
-    mg.add_argument("inputs", nargs="+", metavar="DATASET", help="datasets to merge (two or more)")
+    mg.add_argument("out", help="new dataset folder or URI (missing or empty)")
+    mg.add_argument("inputs", nargs="+", metavar="DATASET", help="datasets to merge (two or more; folders or URIs)")
 
     pr = sub.add_parser("presets", help="list the presets, or dump one as JSON")
     pr.add_argument("--dump", metavar="NAME", help="print this preset's full config as JSON")
@@ -86,6 +86,8 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .storage import redact
+
     if args.command == "build":
         from .build import build_dataset
         from .config import load_config
@@ -102,9 +104,9 @@ def run(args: argparse.Namespace) -> int:
         def log(msg: str) -> None:
             if not args.quiet or "WARNING" in msg:
                 print(msg, file=sys.stderr)
-        m = build_dataset(cfg, Path(args.out), workers=args.workers, progress=not (args.no_progress or args.quiet),
+        m = build_dataset(cfg, args.out, workers=args.workers, progress=not (args.no_progress or args.quiet),
                           log=log, executor=args.executor, ray_address=args.ray_address)
-        print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}; "
+        print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {redact(args.out)}; "
               f"collisions {m['collisions']}, teleports {m['teleports']}")
     elif args.command == "validate":
         from .validate import validate_dataset
@@ -126,9 +128,9 @@ def run(args: argparse.Namespace) -> int:
 
         if not args.out.strip():
             raise RlrnDataError("merge OUT '': name a folder (the current one is .)")
-        m = merge_datasets(Path(args.out), [Path(x) for x in args.inputs],
+        m = merge_datasets(args.out, list(args.inputs),
                            log=(lambda msg: None) if args.quiet else (lambda msg: print(msg, file=sys.stderr)))
-        print(f"merged {len(args.inputs)} datasets ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {args.out}")
+        print(f"merged {len(args.inputs)} datasets ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {redact(args.out)}")
     elif args.command == "presets":
         from .config import PRESETS, get_preset
 

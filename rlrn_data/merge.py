@@ -16,14 +16,13 @@ written last. OUT must be missing or empty; a merge that fails leaves nothing th
 
 from __future__ import annotations
 
-import shutil
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from rlrn_common.files import sha256_file
 from rlrn_common.settings import first_difference
 
+from . import storage
 from .build import split_figures
 from .card import write_card
 from .collector import plan_jobs
@@ -41,7 +40,7 @@ def _without_seeds(cfg: DatasetConfig) -> dict[str, Any]:
     return d
 
 
-def merged_config(configs: list[DatasetConfig], roots: list[Path]) -> DatasetConfig:
+def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
     """The config of the merge of ``configs`` (see the module docstring), or a one-line error naming
     the first setting that differs or the seed that two inputs share."""
     base = _without_seeds(configs[0])
@@ -52,7 +51,7 @@ def merged_config(configs: list[DatasetConfig], roots: list[Path]) -> DatasetCon
                               f"{diff[2]!r}); only datasets that differ in their seeds can be merged")
     splits = []
     for k, split in enumerate(configs[0].splits):
-        owner: dict[int, Path] = {}
+        owner: dict[int, storage.Location] = {}
         total = 0
         for cfg, root in zip(configs, roots):
             s = cfg.splits[k]
@@ -69,23 +68,23 @@ def merged_config(configs: list[DatasetConfig], roots: list[Path]) -> DatasetCon
         raise ConfigError(f"the merged settings are not valid: {e}") from None
 
 
-def _check_out(out: Path) -> bool:
-    if out.exists() and not out.is_dir():
-        raise DatasetError(f"OUT {out} is a file, not a folder")
-    if out.exists() and any(out.iterdir()):
-        raise DatasetError(f"OUT {out} is not empty; a merge writes a new dataset: choose a new or an empty folder")
-    created = not out.exists()
+def _check_out(out: storage.Location) -> bool:
     try:
+        if out.exists() and not out.is_dir():
+            raise DatasetError(f"OUT {out} is a file, not a folder")
+        if out.exists() and any(out.iterdir()):
+            raise DatasetError(f"OUT {out} is not empty; a merge writes a new dataset: choose a new or an empty folder")
+        created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise DatasetError(f"OUT {out} cannot be created ({e.strerror})") from None
+        raise DatasetError(f"OUT {out} cannot be created ({e.strerror or ' '.join(str(e).split())[:200]})") from None
     return created
 
 
 def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict:
     """Merge ``inputs`` into ``out``; returns the new manifest."""
-    out = Path(out)
-    roots = [Path(p) for p in inputs]
+    out = storage.location(out, "OUT")
+    roots = [storage.location(p) for p in inputs]
     if len(roots) < 2:
         raise ConfigError("merge needs at least two datasets: rlrn-data merge OUT A B ...")
     if len({r.resolve() for r in roots}) < len(roots):
@@ -101,13 +100,13 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
             return _merge(out, cfg, datasets, log)
     except BaseException:
         for child in list(out.iterdir()) if out.is_dir() else []:
-            shutil.rmtree(child) if child.is_dir() else child.unlink()
-        if created:
+            storage.remove_tree(child)
+        if created and out.exists():
             out.rmdir()
         raise
 
 
-def _merge(out: Path, cfg: DatasetConfig, datasets: list, log) -> dict:
+def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> dict:
     fp = cfg.fingerprint()
     records: dict[str, dict] = {}
     for ds in datasets:
@@ -122,14 +121,14 @@ def _merge(out: Path, cfg: DatasetConfig, datasets: list, log) -> dict:
                 dst.parent.mkdir(parents=True, exist_ok=True)
                 tmp = dst.with_name(f".{dst.name}.tmp")
                 try:
-                    shutil.copyfile(src, tmp)
+                    storage.copy_file(src, tmp)
+                    digest = storage.sha256(tmp)
                 except OSError as e:
-                    raise DatasetError(f"cannot copy {src} to {out}: {e.strerror or e}") from None
-                digest = sha256_file(tmp)
+                    raise DatasetError(f"cannot copy {src} to {out}: {e.strerror or ' '.join(str(e).split())[:200]}") from None
                 if digest != sh["sha256"] or tmp.stat().st_size != sh["bytes"]:
                     raise DatasetError(f"{src}: does not match its manifest (sha256 {digest[:12]}… against "
                                        f"{str(sh['sha256'])[:12]}…); run `rlrn-data validate {ds.root}`")
-                tmp.replace(dst)
+                storage.replace(tmp, dst)
                 shards.append(dict(sh))
             records[name] = {"job": name, "fingerprint": fp, "shards": shards,
                              "stats": {k: v for k, v in job.items() if k != "job"}}

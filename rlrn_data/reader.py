@@ -36,7 +36,10 @@ from rlrn_common.settings import settings_hash
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
 from .schema import COLUMN_NAMES, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
+from .storage import Location, ObjectPath, is_uri, location, reopenable as _reopenable
 from .writer import MANIFEST
+
+reopenable = _reopenable  # for the model side's run records (it reads rlrn_data through this module only)
 
 READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
                 "route", "route_command", "steer", "throttle", "brake", "action_if_ghosts_real", "hazard_agent",
@@ -154,7 +157,7 @@ class DatasetLike(Protocol):
 
     ``info`` carries ``history_len``, ``route_points``, ``bev_height`` and ``bev_width``."""
 
-    root: Path
+    root: Location  # a local folder, or an ObjectPath (rlrn_data.storage)
     fingerprint: str  # of the settings
     content_id: str  # of the content (what a model was trained on)
     info: SchemaInfo
@@ -200,13 +203,17 @@ class Dataset:
     load time (``make bench``, ``verify_share``). ``verify=False`` (``--no-verify``) is for a dataset
     that ``rlrn-data validate`` just passed."""
 
-    def __init__(self, root: Path, verify: bool = True):
+    def __init__(self, root: Location, verify: bool = True):
         self.root = root
         self.verify = verify
         path = root / MANIFEST
-        if not root.is_dir():
+        try:
+            found, finished = root.is_dir(), path.is_file()
+        except OSError as e:  # an object store that cannot be reached, or refuses our credentials
+            raise DatasetError(f"dataset {root} cannot be read ({' '.join(str(e).split())[:200]})") from None
+        if not found:
             raise DatasetError(f"dataset {root} does not exist (make it with `rlrn-data build --out {root}`)")
-        if not path.is_file():
+        if not finished:
             raise DatasetError(f"{root} is not a finished rlrn dataset: {MANIFEST} is missing "
                                f"(an interrupted build resumes with the same `rlrn-data build` command)")
         try:
@@ -312,7 +319,7 @@ class Dataset:
         return sample_set
 
 
-def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo, root: Path) -> SampleSet:
+def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo, root: Location) -> SampleSet:
     p = info.route_points
     tables = [(s, t) for s, t in tables if t.num_rows]
     total = sum(t.num_rows for _, t in tables)
@@ -374,7 +381,9 @@ def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: S
 def dataset_above(path: str | Path) -> Path | None:
     """The dataset folder (one holding an rlrn manifest) that ``path`` is or lies inside, or None:
     what writers of other outputs (predictions, reports) must stay out of."""
-    p = Path(path).resolve()
+    if isinstance(path, ObjectPath) or is_uri(str(path)) and not str(path).lower().startswith("file://"):
+        return None  # a location on an object store holds no local output
+    p = Path(location(str(path))).resolve()
     for folder in [p, *p.parents]:
         manifest = folder / MANIFEST
         try:
@@ -386,6 +395,6 @@ def dataset_above(path: str | Path) -> Path | None:
 
 
 def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
-    """Open a finished dataset folder (raises DatasetError with a one-line message); ``verify``: check
+    """Open a finished dataset folder or ``pyarrow.fs`` URI (``s3://bucket/prefix``; raises DatasetError with a one-line message); ``verify``: check
     every shard against the manifest before using it (see :class:`Dataset`)."""
-    return Dataset(Path(root), verify)
+    return Dataset(location(root), verify)

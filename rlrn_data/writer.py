@@ -14,6 +14,10 @@ Reliability rules: every file is written to a hidden temporary name in its final
 records them; the manifest is written after every job is recorded. A re-run resumes: job records
 whose shards still match their sha256 are kept, everything else (temporaries, shards of killed
 jobs) is removed and made again. A second build on the same OUT while one runs is refused.
+
+OUT may also be a ``pyarrow.fs`` URI (``s3://bucket/prefix``): the same layout and the same rules,
+through :mod:`rlrn_data.storage` (which says what differs on an object store: a lease for a lock, a
+server-side move for a rename, no free-space check).
 """
 
 from __future__ import annotations
@@ -32,8 +36,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from rlrn_common.files import Locked, exclusive_lock, sha256_file, write_json_atomic
+from rlrn_common.files import Locked
 
+from . import storage
+from .storage import Location
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
 from .schema import DATA_DIR, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
@@ -96,19 +102,19 @@ def _nested_fixed(arr: np.ndarray, typ: pa.DataType) -> pa.Array:
 
 # -- the build folder --------------------------------------------------------------------------
 
-def check_out_dir(out: Path) -> bool:
+def check_out_dir(out: Location) -> bool:
     """OUT must be a folder we can write: missing (then created; returns True), empty, our finished dataset
     (an rlrn ``manifest.json``) or our build, running or interrupted (``.rlrn/``). A folder holding anything
     else is refused with the names of what is in it: a build writes ``README.md`` and ``data/`` there, and
     must never overwrite a user's file."""
-    if out.exists() and not out.is_dir():
-        raise DatasetError(f"OUT {out} is a file, not a folder")
-    created = not out.exists()
+    try:
+        if out.exists() and not out.is_dir():
+            raise DatasetError(f"OUT {out} is a file, not a folder")
+        created = not out.exists()
+        entries = [] if created else sorted(p.name for p in out.iterdir())
+    except OSError as e:
+        raise DatasetError(f"OUT {out} cannot be read ({_why(e)})") from None
     if not created:
-        try:
-            entries = sorted(p.name for p in out.iterdir())
-        except OSError as e:
-            raise DatasetError(f"OUT {out} cannot be read ({e.strerror})") from None
         ours = (out / MANIFEST).is_file() and _is_rlrn_manifest(out / MANIFEST) or (out / STATE_DIR).is_dir()
         if entries and not ours:
             shown = ", ".join(entries[:5]) + (f" and {len(entries) - 5} more" if len(entries) > 5 else "")
@@ -117,17 +123,22 @@ def check_out_dir(out: Path) -> bool:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise DatasetError(f"OUT {out} cannot be created ({e.strerror})") from None
+        raise DatasetError(f"OUT {out} cannot be created ({_why(e)})") from None
     probe = out / f".rlrn-probe-{os.getpid()}"
     try:
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:
-        raise DatasetError(f"OUT {out} is not writable ({e.strerror})") from None
+        raise DatasetError(f"OUT {out} is not writable ({_why(e)})") from None
     return created
 
 
-def _is_rlrn_manifest(path: Path) -> bool:
+def _why(e: OSError) -> str:
+    """The reason of an OSError in a few words: its strerror locally, its first line from an object store."""
+    return e.strerror or " ".join(str(e).split())[:200]
+
+
+def _is_rlrn_manifest(path: Location) -> bool:
     try:
         m = json.loads(path.read_bytes().decode("utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError):
@@ -135,17 +146,24 @@ def _is_rlrn_manifest(path: Path) -> bool:
     return isinstance(m, dict) and m.get("format") == "rlrn-dataset"
 
 
-def remove_temporaries(out: Path) -> None:
+def remove_temporaries(out: Location) -> None:
     """Remove the hidden temporaries of shard writers that were stopped (they are never published)."""
     for tmp in out.glob(TMP_GLOB):
         tmp.unlink(missing_ok=True)
 
 
-def discard_empty_build(out: Path, created: bool) -> None:
+def discard_empty_build(out: Location, created: bool) -> None:
     """After a build that failed before publishing any shard: remove its ``.rlrn/`` (and OUT itself when the
     build created it and nothing else is in it), so that a corrected rerun starts clean."""
     state = out / STATE_DIR
     if any(out.glob(SHARD_GLOB)) or any((state / "jobs").glob("*.json")):
+        return
+    if isinstance(out, storage.ObjectPath):
+        with contextlib.suppress(OSError):
+            storage.remove_tree(state)
+            storage.remove_tree(out / DATA_DIR)
+            if created and not any(True for _ in out.iterdir()):
+                out.rmdir()
         return
     shutil.rmtree(state, ignore_errors=True)
     for folder in sorted(out.glob(f"{DATA_DIR}/**/"), key=lambda p: -len(p.parts)):
@@ -157,16 +175,18 @@ def discard_empty_build(out: Path, created: bool) -> None:
 
 
 @contextmanager
-def build_lock(out: Path) -> Iterator[None]:
-    """Hold an exclusive flock on OUT/.rlrn/lock; refuse if another build holds it."""
+def build_lock(out: Location) -> Iterator[None]:
+    """Hold the lock OUT/.rlrn/lock (an flock, or a lease on an object store: rlrn_data.storage); refuse if
+    another build holds it."""
     state = out / STATE_DIR
     state.mkdir(exist_ok=True)
     path = state / "lock"
     try:
-        with exclusive_lock(path):
+        with storage.lock(path):
             yield
     except Locked as e:
-        raise DatasetError(f"OUT {out} is being written by another build (pid {e.holder}, lock {path}); "
+        holder = e.holder if isinstance(out, storage.ObjectPath) else f"pid {e.holder}"
+        raise DatasetError(f"OUT {out} is being written by another build ({holder}, lock {path}); "
                            f"wait for it to finish or use another OUT") from None
 
 
@@ -176,13 +196,13 @@ def estimate_bytes_per_sample(cfg: DatasetConfig, n_agents: int) -> float:
     return 2.0 * (raw_bev / 10.0 + n_agents * cfg.sampling.history_len * 5 * 4 + 1024)
 
 
-def check_disk_space(out: Path, cfg: DatasetConfig, jobs) -> None:
+def check_disk_space(out: Location, cfg: DatasetConfig, jobs) -> None:
     need = 0.0
     for job in jobs:
         for (k, g), q in job.quotas:
             need += q * estimate_bytes_per_sample(cfg, 1 + k + g)
-    free = shutil.disk_usage(out).free
-    if need > free:
+    free = storage.free_bytes(out)
+    if free is not None and need > free:
         raise DatasetError(f"not enough free disk space in {out}: the dataset needs about {need / 1e6:.0f} MB, "
                            f"{free / 1e6:.0f} MB are free")
 
@@ -190,10 +210,10 @@ def check_disk_space(out: Path, cfg: DatasetConfig, jobs) -> None:
 class JobWriter:
     """Collects one job's shards under temporary names; publishes them all at once."""
 
-    def __init__(self, out: Path, cfg: DatasetConfig, job_name: str, split: str):
+    def __init__(self, out: Location, cfg: DatasetConfig, job_name: str, split: str):
         self.out, self.cfg, self.job_name, self.split = out, cfg, job_name, split
         self.schema = schema_of(schema_info(cfg))
-        self.pending: list[tuple[Path, Path, tuple[int, int], int]] = []
+        self.pending: list[tuple] = []  # (temporary, final, partition, rows)
         self._chunks: dict[tuple[int, int], int] = {}
 
     def write(self, part: tuple[int, int], rows: dict[str, list]) -> None:
@@ -205,12 +225,14 @@ class JobWriter:
         final = folder / f"{self.job_name}-{chunk:03d}.parquet"
         tmp = folder / f".{final.name}.tmp"
         try:
-            pq.write_table(table, tmp, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
+            where, fs = storage.parquet_target(tmp)
+            pq.write_table(table, where, filesystem=fs, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
         except OSError as e:
-            tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
             if e.errno == errno.ENOSPC or "No space" in str(e):
                 raise DatasetError(f"disk full while writing {final}; nothing of job {self.job_name} was published") from None
-            raise DatasetError(f"cannot write {final}: {e}") from None
+            raise DatasetError(f"cannot write {final}: {_why(e)}") from None
         self.pending.append((tmp, final, part, len(table)))
 
     def discard(self) -> None:
@@ -222,19 +244,19 @@ class JobWriter:
         """Rename every shard into place, then write the job record (returned)."""
         shards = []
         for tmp, final, part, rows in self.pending:
-            os.replace(tmp, final)
+            storage.replace(tmp, final)
             shards.append({"path": final.relative_to(self.out).as_posix(), "split": self.split,
                            "n_normal": part[0], "n_ghost": part[1], "rows": rows,
-                           "bytes": final.stat().st_size, "sha256": sha256_file(final)})
+                           "bytes": final.stat().st_size, "sha256": storage.sha256(final)})
         self.pending.clear()
         record = {"job": self.job_name, "fingerprint": self.cfg.fingerprint(), "shards": shards, "stats": stats}
         jobs_dir = self.out / STATE_DIR / "jobs"
         jobs_dir.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(jobs_dir / f"{self.job_name}.json", record)
+        storage.write_json(jobs_dir / f"{self.job_name}.json", record)
         return record
 
 
-def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
+def prepare_resume(out: Location, cfg: DatasetConfig, log=print) -> dict[str, dict]:
     """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records.
 
     A shard that a valid manifest of these settings lists, and that passes its sha256, is never deleted:
@@ -276,7 +298,7 @@ def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
     elif (out / DATA_DIR).exists() and m is None:
         raise DatasetError(f"OUT {out} holds shards that no rlrn build recorded; choose another OUT or remove it")
     state.mkdir(exist_ok=True)
-    write_json_atomic(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION})
+    storage.write_json(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION})
     remove_temporaries(out)  # of killed writers
     jobs_dir = state / "jobs"
     if m is not None and protected and not any(jobs_dir.glob("*.json")):
@@ -286,7 +308,7 @@ def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
                 f"adopting its {len(adopted)} job(s), checked against the manifest")
             jobs_dir.mkdir(parents=True, exist_ok=True)
             for rec in adopted:
-                write_json_atomic(jobs_dir / f"{rec['job']}.json", rec)
+                storage.write_json(jobs_dir / f"{rec['job']}.json", rec)
     valid: dict[str, dict] = {}
     for rec_path in sorted(jobs_dir.glob("*.json")) if jobs_dir.exists() else []:
         try:
@@ -306,14 +328,14 @@ def prepare_resume(out: Path, cfg: DatasetConfig, log=print) -> dict[str, dict]:
     return valid
 
 
-def _shard_ok(out: Path, sh: dict) -> bool:
+def _shard_ok(out: Location, sh: dict) -> bool:
     """A shard entry whose file exists inside OUT with the recorded size and sha256."""
     try:
         rel = Path(sh["path"])
         if rel.is_absolute() or ".." in rel.parts:
             return False
         path = out / rel
-        return path.is_file() and path.stat().st_size == sh["bytes"] and sha256_file(path) == sh["sha256"]
+        return path.is_file() and path.stat().st_size == sh["bytes"] and storage.sha256(path) == sh["sha256"]
     except (KeyError, TypeError, OSError):
         return False
 
@@ -334,7 +356,7 @@ def _records_from_manifest(m: dict, protected: dict[str, dict], fp: str) -> list
     return out
 
 
-def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: dict) -> dict:
+def write_manifest(out: Location, cfg: DatasetConfig, records: list[dict], extra: dict) -> dict:
     """The manifest: schema version, resolved config, versions, seeds, incidents, every shard."""
     shards = sorted((s for r in records for s in r["shards"]), key=lambda s: s["path"])
     counts: dict[str, dict[str, int]] = {}
@@ -361,7 +383,7 @@ def write_manifest(out: Path, cfg: DatasetConfig, records: list[dict], extra: di
         "jobs": jobs,
         "shards": shards,
     }
-    write_json_atomic(out / MANIFEST, manifest)
+    storage.write_json(out / MANIFEST, manifest)
     return manifest
 
 

@@ -125,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     f = sub.add_parser("fit", help="train a model (stages 1-4) into OUT/MODEL/RUN-ID")
     f.add_argument("--model", required=True, help=f"one of: {', '.join(MODELS)}")
-    f.add_argument("--data", required=True, help="dataset folder written by rlrn-data build")
+    f.add_argument("--data", required=True, help="dataset written by rlrn-data build: a folder or a URI (s3://bucket/prefix)")
     f.add_argument("--preset", default="quick", help=f"one of: {', '.join(PRESETS)} (default: quick)")
     f.add_argument("--resume", action="store_true", help="continue the run from its last good checkpoint")
     f.add_argument("--out", default="runs", help="folder of the runs (default: runs)")
@@ -144,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("predict", help="write one row of predictions per sample of a split")
     r.add_argument("--run", required=True, help="run folder (OUT/MODEL/RUN-ID)")
-    r.add_argument("--data", required=True, help="dataset folder")
+    r.add_argument("--data", required=True, help="dataset folder or URI (s3://bucket/prefix)")
     r.add_argument("--split", default="eval", help="train or eval (default: eval)")
     r.add_argument("--out", required=True, help="Parquet file to write (.parquet; outside dataset folders)")
     r.add_argument("--force", action="store_true", help="replace --out even if it is not an earlier predictions file")
@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "model; other seeds and rlrn-t's other D as spread and sensitivity) on its eval "
                                     "split, and write OUT/<data folder>/REPORT.md with results.json, CSVs, figures "
                                     "and the predictions used (reused when the run and data are unchanged).")
-    rp.add_argument("--data", required=True, help="dataset folder")
+    rp.add_argument("--data", required=True, help="dataset folder or URI (s3://bucket/prefix)")
     rp.add_argument("--runs", default="runs", help="folder of the runs (default: runs)")
     rp.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
     rp.add_argument("--device", default="auto")

@@ -44,7 +44,7 @@ from rlrn_common.files import WriteError, check_writable_dir, write_atomic
 from rlrn_data.config import DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, EpisodeLog, GhostTrackConfig, LoopConfig
-from rlrn_data.reader import dataset_above, open_dataset
+from rlrn_data.reader import dataset_above, open_dataset, reopenable
 from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
@@ -358,7 +358,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     for p, r in zip(policies, run_dirs):
         names.append(p.name if p.name not in names and [q.name for q in policies].count(p.name) == 1
                      else f"{p.name} ({r.name})")
-    folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
+    folder = pathlib.Path(out_root) / dataset.root.resolve().name
     above = dataset_above(folder)
     if above is not None:
         raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
@@ -400,7 +400,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
                              "video": videos[name][1].name if name in videos else
                              previous.get(name, {}).get("video")}
         doc = {"format": "rlrn-closed-loop", "version": RESULTS_VERSION, "settings": settings,
-               "dataset": str(dataset.root), "git_commit": git_commit(), "drivers": _ordered_drivers(results)}
+               "dataset": reopenable(dataset.root), "git_commit": git_commit(), "drivers": _ordered_drivers(results)}
         md = closed_loop_markdown(doc)
         for tmp, final in videos.values():
             tmp.replace(final)

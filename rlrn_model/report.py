@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from rlrn_data.reader import DatasetLike
+from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
 from rlrn_common.files import write_atomic
@@ -169,7 +169,7 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
         raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
                           f"{dataset.content_id}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
     groups = group_runs(found)
-    folder = pathlib.Path(out_root) / pathlib.Path(dataset.root).resolve().name
+    folder = pathlib.Path(out_root) / dataset.root.resolve().name
     preds_dir = folder / "preds"
     preds_dir.mkdir(parents=True, exist_ok=True)
     t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
@@ -184,7 +184,7 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
     results = compute(main, {m: [scored[r.key] for r in rs] for m, rs in groups["seeds"].items()},
                       {d: scored[r.key] for d, r in groups["distances"].items()})
     results["provenance"] = {
-        "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint, "content": dataset.content_id},
+        "dataset": {"root": reopenable(dataset.root), "fingerprint": dataset.fingerprint, "content": dataset.content_id},
         "git_commit": git_commit(),
         "runs": {m: {"run_id": r.run_id, "epoch": r.epoch, "seed": r.seed, "D": r.distance,
                      "predictions": str((preds_dir / f"{r.model}__{r.run_id}.parquet").relative_to(folder))}

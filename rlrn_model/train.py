@@ -42,7 +42,7 @@ from tqdm import tqdm
 from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, write_atomic
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
-from rlrn_data.reader import DatasetLike, SampleSet
+from rlrn_data.reader import DatasetLike, SampleSet, reopenable
 
 from . import checkpoint as ckpt
 from . import distributed as D
@@ -513,7 +513,7 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
         torch.use_deterministic_algorithms(True, warn_only=True)
     run_id = check_run_id(run_id) if run_id is not None else default_run_id(preset, cfg.train.seed, dataset.content_id)
     resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
-                "dataset": {"root": str(dataset.root), "fingerprint": dataset.fingerprint,
+                "dataset": {"root": reopenable(dataset.root), "fingerprint": dataset.fingerprint,
                             "content": dataset.content_id}}
     if not group.main:  # rank 0 makes and locks the run folder; the others only read it
         if not D.broadcast_flag(False, group):  # rank 0's word that the run folder is ready

@@ -47,3 +47,26 @@ def test_fit_and_predict_rlrn_t(tiny, tmp_path):
     summary = predict(rec["run_dir"], tiny, "eval", tmp_path / "preds.parquet", device="cpu")
     assert summary["rows"] == tiny.count("eval")
     assert summary["partitions"] == [(1, 0), (1, 1), (1, 2), (3, 0), (3, 1), (3, 2)]
+
+
+def test_fit_and_predict_read_a_dataset_on_s3(tiny, tiny_dataset, s3, tmp_path):
+    import json
+    import pathlib
+
+    import pyarrow.parquet as pq
+
+    from rlrn_data import storage
+
+    uri = s3("tiny")
+    for p in sorted(tiny_dataset.rglob("*")):
+        if p.is_file():
+            storage.copy_file(p, storage.location(uri) / p.relative_to(tiny_dataset).as_posix())
+    remote = reader.open_dataset(uri)
+    rec = fit("baseline", remote, "tiny", out=tmp_path / "runs", cache=tmp_path / "cache", device="cpu", seed=0)
+    local = fit("baseline", tiny, "tiny", out=tmp_path / "runs-local", cache=tmp_path / "cache-local", device="cpu", seed=0)
+    assert rec["best"] == local["best"]  # the same samples, the same model
+    run = json.loads((pathlib.Path(rec["run_dir"]) / "run.json").read_text())
+    assert run["dataset"]["root"] == uri  # reopenable: the query (endpoint) is kept
+    predict(rec["run_dir"], remote, "eval", tmp_path / "a.parquet", device="cpu")
+    predict(rec["run_dir"], tiny, "eval", tmp_path / "b.parquet", device="cpu")
+    assert pq.read_table(tmp_path / "a.parquet").equals(pq.read_table(tmp_path / "b.parquet"))
