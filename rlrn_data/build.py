@@ -14,7 +14,8 @@ Executors (``--executor``):
   the card and the manifest last, from the job records. A task whose worker dies is retried by Ray
   (``RAY_RETRIES`` times): the retry rewrites the job's temporaries and publishes once. A driver
   killed mid-build leaves job records that the next build (local or Ray) resumes from, under the
-  same lock. The shards do not depend on the executor (tested byte for byte).
+  same lock; its Ray tasks may run on for a moment, but a task publishes only while
+  ``.rlrn/build.json`` still names the build that planned it. The shards do not depend on the executor (tested byte for byte).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import queue
 import signal
 import sys
 import time
+import uuid
 from dataclasses import asdict
 
 import pyarrow.parquet as pq
@@ -40,7 +42,7 @@ from .errors import RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
 
-from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, discard_empty_build, prepare_resume,
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, current_build_id, discard_empty_build, prepare_resume,
                      remove_temporaries, versions, write_manifest)
 
 
@@ -53,11 +55,14 @@ ray_used = False  # set once this process has started or joined Ray (the CLI the
 RAY_KILL_ONCE_ENV = "RLRN_TEST_RAY_KILL_ONCE"
 
 
-def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, build_pid: int | None = None) -> dict:
+def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, build_pid: int | None = None,
+              build_id: str | None = None) -> dict:
     """Run one job and publish its shards; on any failure publish nothing of it.
 
-    ``build_pid``: in a worker process, the pid of the build that holds the lock. A worker whose
-    build was killed (its parent changed) publishes nothing, so that it cannot race a new build."""
+    ``build_pid``: in a pool worker, the pid of the build that holds the lock. A worker whose
+    build was killed (its parent changed) publishes nothing, so that it cannot race a new build.
+    ``build_id``: the id of the build that planned the job (``.rlrn/build.json``). A job whose build
+    was replaced by another one (a Ray task that outlived its killed driver) publishes nothing."""
     writer = JobWriter(out, cfg, job.name, job.split)
     last = [time.perf_counter(), 0]
 
@@ -76,6 +81,10 @@ def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, b
     if build_pid is not None and os.getppid() != build_pid:
         writer.discard()
         raise SystemExit(f"rlrn-data: the build (pid {build_pid}) is gone; job {job.name} publishes nothing")
+    if build_id is not None and current_build_id(out) != build_id:
+        writer.discard()
+        raise SystemExit(f"rlrn-data: the build that planned job {job.name} was replaced by another one; "
+                         f"job {job.name} publishes nothing")
     if progress_q is not None and last[1]:
         progress_q.put(last[1])
     d = asdict(stats)
@@ -97,14 +106,14 @@ def _init_worker(q, build_pid: int) -> None:
 
 
 def _pool_job(args):
-    job, cfg, out = args
+    job, cfg, out, build_id = args
     try:
-        return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID)
+        return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID, build_id)
     except RlrnDataError as e:
         return "error", str(e)
 
 
-def _ray_job(job: Job, cfg: DatasetConfig, out):
+def _ray_job(job: Job, cfg: DatasetConfig, out, build_id: str | None = None):
     """One job as a Ray task (see the module docstring)."""
     marker = os.environ.get(RAY_KILL_ONCE_ENV)
     if marker and not os.path.exists(marker):
@@ -112,7 +121,7 @@ def _ray_job(job: Job, cfg: DatasetConfig, out):
             fh.write(job.name)
         os._exit(1)  # a worker killed mid-job, as the OOM killer or a lost node would
     try:
-        return "ok", _job_main(job, cfg, storage.location(out), None)
+        return "ok", _job_main(job, cfg, storage.location(out), None, build_id=build_id)
     except RlrnDataError as e:
         return "error", str(e)
 
@@ -166,7 +175,8 @@ def _check_reachable(address: str, timeout: float = 10.0) -> None:
                             f"{e.strerror or e})") from None
 
 
-def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: storage.Location, workers: int, address: str | None, bar) -> list:
+def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: storage.Location, workers: int, address: str | None, bar,
+             build_id: str | None = None) -> list:
     """Every job as a Ray task; returns their (status, payload) as the pool does."""
     try:
         import ray
@@ -194,7 +204,7 @@ def _run_ray(jobs: list[Job], cfg: DatasetConfig, out: storage.Location, workers
         task = ray.remote(num_cpus=1, max_retries=RAY_RETRIES)(_ray_job)
         # a local OUT: every node mounts it at the same absolute path; an object store: the same URI
         where = out if isinstance(out, storage.ObjectPath) else str(out.resolve())
-        refs = {task.remote(j, cfg, where): j for j in jobs}
+        refs = {task.remote(j, cfg, where, build_id): j for j in jobs}
         results = []
         while refs:
             done, _ = ray.wait(list(refs), num_returns=1, timeout=0.5)
@@ -253,7 +263,8 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
 def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | None, progress: bool, log, timing,
            executor: str = "local", ray_address: str | None = None) -> dict:
     """The build itself, under the lock of OUT."""
-    done = prepare_resume(out, cfg, log)
+    build_id = uuid.uuid4().hex
+    done = prepare_resume(out, cfg, log, build_id=build_id)
     jobs = [j for j in plan_jobs(cfg) if j.name not in done]
     if done:
         log(f"rlrn-data: resuming: {len(done)} finished job(s) kept, {len(jobs)} to run")
@@ -265,7 +276,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
     bar = _progress_bar(total, progress)
     try:
         if executor == "ray" and jobs:
-            for status, payload in _run_ray(jobs, cfg, out, workers, ray_address, bar):
+            for status, payload in _run_ray(jobs, cfg, out, workers, ray_address, bar, build_id):
                 if status == "error":
                     raise RlrnDataError(payload)
                 records[payload["job"]] = payload
@@ -278,7 +289,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
             ctx = mp.get_context("spawn")
             progress_q = ctx.Queue()
             with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q, os.getpid())) as pool:
-                pending = pool.imap_unordered(_pool_job, [(j, cfg, out) for j in jobs])
+                pending = pool.imap_unordered(_pool_job, [(j, cfg, out, build_id) for j in jobs])
                 results = _drain(pending, progress_q, bar, len(jobs))
             for status, payload in results:
                 if status == "error":

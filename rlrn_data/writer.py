@@ -6,7 +6,7 @@ Layout of ``OUT``::
     OUT/README.md                           the dataset card (with Hugging Face YAML front matter)
     OUT/data/train/n_normal3_n_ghost1/train-s000001-000.parquet   (rlrn_data.schema.partition_dir)
     OUT/.rlrn/lock                          flock of a running build
-    OUT/.rlrn/build.json                    fingerprint of the build in progress
+    OUT/.rlrn/build.json                    fingerprint and id of the build in progress
     OUT/.rlrn/jobs/<split>-s<seed>.json     a finished job: its shards with rows and sha256
 
 Reliability rules: every file is written to a hidden temporary name in its final folder and
@@ -28,6 +28,7 @@ import json
 import os
 import shutil
 import sys
+import uuid
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -223,7 +224,7 @@ class JobWriter:
         chunk = self._chunks.get(part, 0)
         self._chunks[part] = chunk + 1
         final = folder / f"{self.job_name}-{chunk:03d}.parquet"
-        tmp = folder / f".{final.name}.tmp"
+        tmp = folder / f".{final.name}.{uuid.uuid4().hex[:8]}.tmp"  # one per writer: two never share one
         try:
             where, fs = storage.parquet_target(tmp)
             pq.write_table(table, where, filesystem=fs, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
@@ -256,8 +257,9 @@ class JobWriter:
         return record
 
 
-def prepare_resume(out: Location, cfg: DatasetConfig, log=print) -> dict[str, dict]:
+def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str | None = None) -> dict[str, dict]:
     """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records.
+    ``build_id`` names this build in ``.rlrn/build.json`` (see :func:`current_build_id`).
 
     A shard that a valid manifest of these settings lists, and that passes its sha256, is never deleted:
     when OUT holds such a dataset without its ``.rlrn/`` (copied, say), its job records are rebuilt from
@@ -298,7 +300,7 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print) -> dict[str, di
     elif (out / DATA_DIR).exists() and m is None:
         raise DatasetError(f"OUT {out} holds shards that no rlrn build recorded; choose another OUT or remove it")
     state.mkdir(exist_ok=True)
-    storage.write_json(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION})
+    storage.write_json(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION, "build_id": build_id})
     remove_temporaries(out)  # of killed writers
     jobs_dir = state / "jobs"
     if m is not None and protected and not any(jobs_dir.glob("*.json")):
@@ -326,6 +328,15 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print) -> dict[str, di
         if shard.relative_to(out).as_posix() not in keep:
             shard.unlink()
     return valid
+
+
+def current_build_id(out: Location) -> str | None:
+    """The id of the build that last took OUT (``.rlrn/build.json``), or None if unreadable: a job of
+    another build must not publish into it."""
+    try:
+        return json.loads((out / STATE_DIR / "build.json").read_bytes().decode("utf-8")).get("build_id")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        return None
 
 
 def _shard_ok(out: Location, sh: dict) -> bool:

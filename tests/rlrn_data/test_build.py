@@ -283,6 +283,23 @@ def test_orphaned_worker_publishes_nothing(tmp_path, tiny_cfg):
     assert _files(out) == [] and not (out / ".rlrn").exists()
 
 
+def test_a_job_of_a_replaced_build_publishes_nothing(tmp_path, tiny_cfg):
+    """A Ray task can outlive its killed driver; once a new build has taken OUT, it must not publish."""
+    from rlrn_data.build import _job_main
+    from rlrn_data.collector import plan_jobs
+
+    out = tmp_path / "replaced"
+    (out / ".rlrn").mkdir(parents=True)
+    (out / ".rlrn" / "build.json").write_text(json.dumps({"build_id": "the-new-build"}))
+    job = plan_jobs(tiny_cfg)[1]
+    with pytest.raises(SystemExit, match="the build that planned job eval-s001001 was replaced by another one; "
+                                         "job eval-s001001 publishes nothing"):
+        _job_main(job, tiny_cfg, out, None, build_id="the-killed-build")
+    assert _files(out) == [] and not list(out.rglob("*.tmp")) and not (out / ".rlrn" / "jobs").exists()
+    rec = _job_main(job, tiny_cfg, out, None, build_id="the-new-build")  # its own build's job publishes
+    assert rec["shards"] and (out / ".rlrn" / "jobs" / "eval-s001001.json").is_file()
+
+
 def test_incidents_and_unrealised_commands_end_the_build_with_a_warning(tiny_dataset, tiny_cfg):
     from rlrn_data.build import incident_warnings
     from rlrn_data.card import render_card
