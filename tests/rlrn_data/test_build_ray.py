@@ -4,6 +4,7 @@ worker's job retried, a build resumed from an interrupted one."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import pytest
@@ -83,3 +84,28 @@ def test_without_ray_the_message_says_how_to_install_it(tiny_cfg, tmp_path, monk
     monkeypatch.setattr(builtins, "__import__", no_ray)
     with pytest.raises(RlrnDataError, match=r"--executor ray needs Ray: pip install '\.\[ray\]'"):
         B.build_dataset(tiny_cfg, tmp_path / "x", workers=1, progress=False, log=lambda m: None, executor="ray")
+
+
+def test_a_killed_ray_driver_resumes_with_the_same_command(tiny_dataset, tmp_path):
+    """SIGKILL: no cleanup at all. Its Ray may finish a task after it died; the next build resumes
+    from the job records and writes the bytes of an uninterrupted build."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "ray"
+    argv = [sys.executable, "-m", "rlrn_data.cli", "build", "--preset", "tiny", "--executor", "ray", "--workers", "2",
+            "--no-progress", "--out", str(out)]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 240
+    while not list(out.glob(".rlrn/jobs/*.json")) and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.1)
+    assert proc.poll() is None, "the build ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (out / "manifest.json").exists()
+    r = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"resuming: [12] finished job\(s\) kept", r.stderr), r.stderr
+    _same_dataset(out, tiny_dataset)
