@@ -8,6 +8,7 @@ import fcntl
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -72,6 +73,20 @@ def sha256_file(path: str | os.PathLike) -> str:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+_URI_LIKE = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]+:/")
+
+
+def refuse_uri(path: str | os.PathLike | None, what: str) -> None:
+    """A one-line :class:`WriteError` when ``path`` (an output: runs, predictions, reports, a PNG) looks like
+    a URI (``s3://...``, or ``s3:/...`` with a slash missing): those are written to local folders only;
+    a URI would become a folder named ``s3:`` here. Datasets may live at a URI (rlrn_data.storage)."""
+    if path is None or not _URI_LIKE.match(str(path)):
+        return
+    shown = re.sub(r"^([^:]+://)[^/@?#]*@", r"\1", str(path)).split("?", 1)[0]
+    raise WriteError(f"{what} {shown}: outputs are written to a local folder; a URI is for datasets only "
+                     f"(--data, rlrn-data build --out)")
 
 
 def check_writable_dir(path: str | os.PathLike, what: str) -> Path:

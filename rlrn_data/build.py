@@ -20,6 +20,7 @@ Executors (``--executor``):
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import multiprocessing as mp
 import os
@@ -38,12 +39,12 @@ from . import storage
 from .card import write_card
 from .collector import Job, plan_jobs, run_job
 from .config import DatasetConfig
-from .errors import RlrnDataError
+from .errors import DatasetError, RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
 
-from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, current_build_id, discard_empty_build, prepare_resume,
-                     remove_temporaries, versions, write_manifest)
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, current_build_id, discard_empty_build,
+                     os_reason, owns, prepare_resume, remove_temporaries, superseded, versions, write_manifest)
 
 
 TIMING = ("wall_time", "expert_time")  # [s] of a job, for the log and the benchmark
@@ -83,8 +84,7 @@ def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, b
         raise SystemExit(f"rlrn-data: the build (pid {build_pid}) is gone; job {job.name} publishes nothing")
     if build_id is not None and current_build_id(out) != build_id:
         writer.discard()
-        raise SystemExit(f"rlrn-data: the build that planned job {job.name} was replaced by another one; "
-                         f"job {job.name} publishes nothing")
+        raise superseded(out, f"job {job.name}")
     if progress_q is not None and last[1]:
         progress_q.put(last[1])
     d = asdict(stats)
@@ -250,20 +250,29 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
         if address:
             _check_reachable(address)
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
-    created = check_out_dir(out)
-    with build_lock(out):
-        try:
-            return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address)
-        except BaseException:
-            remove_temporaries(out)  # of workers stopped mid-write (the pool is terminated by now)
-            discard_empty_build(out, created)  # a corrected rerun must not find a half-made .rlrn/
-            raise
+    build_id = uuid.uuid4().hex
+    try:
+        created = check_out_dir(out)
+        with build_lock(out):
+            try:
+                return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address, build_id)
+            except BaseException:
+                if owns(out, build_id):  # never clean up what another build now owns
+                    with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
+                        remove_temporaries(out)  # of workers stopped mid-write (the pool is terminated by now)
+                        discard_empty_build(out, created)  # a corrected rerun must not find a half-made .rlrn/
+                raise
+    except storage.StoreError as e:  # a store that failed mid-build: one line; the next build resumes
+        raise DatasetError(f"{e}; run the same command again to resume") from None
+    except RlrnDataError:
+        raise
+    except OSError as e:  # a disk that failed mid-build
+        raise DatasetError(f"OUT {out}: {os_reason(e)}; run the same command again to resume") from None
 
 
 def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | None, progress: bool, log, timing,
-           executor: str = "local", ray_address: str | None = None) -> dict:
+           executor: str = "local", ray_address: str | None = None, build_id: str = "") -> dict:
     """The build itself, under the lock of OUT."""
-    build_id = uuid.uuid4().hex
     done = prepare_resume(out, cfg, log, build_id=build_id)
     jobs = [j for j in plan_jobs(cfg) if j.name not in done]
     if done:
@@ -283,7 +292,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
         elif workers == 1:
             q = _ListQueue(bar)
             for job in jobs:
-                rec = _job_main(job, cfg, out, q)
+                rec = _job_main(job, cfg, out, q, build_id=build_id)
                 records[job.name] = rec
         else:
             ctx = mp.get_context("spawn")
@@ -311,6 +320,8 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
         "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
                         for sp in cfg.splits},
     }
+    if not owns(out, build_id):
+        raise superseded(out, "this build")
     write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)
     if total:

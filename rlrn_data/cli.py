@@ -119,8 +119,11 @@ def run(args: argparse.Namespace) -> int:
         info = dataset_info(args.root)
         print(json.dumps(info, indent=2) if args.json else format_info(info))
     elif args.command == "show":
+        from rlrn_common.files import refuse_uri
+
         from .inspect import show_sample
 
+        refuse_uri(args.out, "show --out")
         sid = show_sample(args.root, args.out, args.sample)
         print(f"wrote {args.out} (sample {sid})")
     elif args.command == "merge":

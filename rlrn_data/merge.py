@@ -16,6 +16,7 @@ written last. OUT must be missing or empty; a merge that fails leaves nothing th
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -27,9 +28,9 @@ from .build import split_figures
 from .card import write_card
 from .collector import plan_jobs
 from .config import DatasetConfig
-from .errors import ConfigError, DatasetError
+from .errors import ConfigError, DatasetError, RlrnDataError
 from .reader import open_dataset
-from .writer import MANIFEST, build_lock, versions, write_manifest
+from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, versions, write_manifest
 
 
 def _without_seeds(cfg: DatasetConfig) -> dict[str, Any]:
@@ -96,13 +97,24 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
             raise DatasetError(f"OUT {out} lies inside the input {r}; merge into a new folder")
     created = _check_out(out)
     try:
-        with build_lock(out):
-            return _merge(out, cfg, datasets, log)
-    except BaseException:
-        for child in list(out.iterdir()) if out.is_dir() else []:
-            storage.remove_tree(child)
-        if created and out.exists():
-            out.rmdir()
+        with build_lock(out):  # refused (another merge or build holds OUT): nothing below runs, nothing is removed
+            try:
+                return _merge(out, cfg, datasets, log)
+            except BaseException:
+                with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
+                    for child in list(out.iterdir()):
+                        if child.name != STATE_DIR:
+                            storage.remove_tree(child)
+                raise
+    except BuildLocked:
+        raise
+    except BaseException as e:
+        with contextlib.suppress(OSError):  # the lock's folder, once the lock is let go
+            storage.remove_tree(out / STATE_DIR)
+            if created and out.exists() and not any(True for _ in out.iterdir()):
+                out.rmdir()
+        if isinstance(e, OSError) and not isinstance(e, RlrnDataError):  # a store or a disk that failed
+            raise DatasetError(f"merge into {out} failed ({os_reason(e)}); nothing of it was kept") from None
         raise
 
 
@@ -127,7 +139,7 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
                     raise DatasetError(f"cannot copy {src} to {out}: {e.strerror or ' '.join(str(e).split())[:200]}") from None
                 if digest != sh["sha256"] or tmp.stat().st_size != sh["bytes"]:
                     raise DatasetError(f"{src}: does not match its manifest (sha256 {digest[:12]}… against "
-                                       f"{str(sh['sha256'])[:12]}…); run `rlrn-data validate {ds.root}`")
+                                       f"{str(sh['sha256'])[:12]}…); run `rlrn-data validate {storage.as_argument(ds.root)}`")
                 storage.replace(tmp, dst)
                 shards.append(dict(sh))
             records[name] = {"job": name, "fingerprint": fp, "shards": shards,

@@ -36,7 +36,7 @@ from rlrn_common.settings import settings_hash
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
 from .schema import COLUMN_NAMES, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
-from .storage import Location, ObjectPath, is_uri, location, reopenable as _reopenable
+from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
 from .writer import MANIFEST
 
 reopenable = _reopenable  # for the model side's run records (it reads rlrn_data through this module only)
@@ -212,14 +212,14 @@ class Dataset:
         except OSError as e:  # an object store that cannot be reached, or refuses our credentials
             raise DatasetError(f"dataset {root} cannot be read ({' '.join(str(e).split())[:200]})") from None
         if not found:
-            raise DatasetError(f"dataset {root} does not exist (make it with `rlrn-data build --out {root}`)")
+            raise DatasetError(f"dataset {root} does not exist (make it with `rlrn-data build --out {as_argument(root)}`)")
         if not finished:
             raise DatasetError(f"{root} is not a finished rlrn dataset: {MANIFEST} is missing "
                                f"(an interrupted build resumes with the same `rlrn-data build` command)")
         try:
             self.manifest = json.loads(path.read_bytes().decode("utf-8"))
         except UnicodeDecodeError:
-            raise DatasetError(f"{path}: not a UTF-8 text file (damaged?); run `rlrn-data validate {root}`") from None
+            raise DatasetError(f"{path}: not a UTF-8 text file (damaged?); run `rlrn-data validate {as_argument(root)}`") from None
         except (OSError, json.JSONDecodeError) as e:
             raise DatasetError(f"{path}: unreadable manifest ({e})") from None
         if not isinstance(self.manifest, dict):
@@ -269,7 +269,7 @@ class Dataset:
         """A listed shard, opened and checked against the manifest (size, sha256, rows; see ``verify``) and
         the schema: DatasetError naming it, what was expected and what was found, otherwise."""
         path = self.root / shard["path"]
-        hint = f"run `rlrn-data validate {self.root}`"
+        hint = f"run `rlrn-data validate {as_argument(self.root)}`"
         try:
             data = path.read_bytes()  # one read serves the checks and the decoding
             if len(data) != shard["bytes"]:
@@ -297,7 +297,7 @@ class Dataset:
             return pf.read(columns=columns, use_threads=True)
         except (OSError, pa.ArrowInvalid) as e:
             raise DatasetError(f"{self.root / shard['path']}: cannot decode shard ({str(e).splitlines()[0]}); "
-                               f"run `rlrn-data validate {self.root}`") from None
+                               f"run `rlrn-data validate {as_argument(self.root)}`") from None
 
     def load(self, split: str, n_normal=None, n_ghost=None, scenes: tuple[float, float] | None = None) -> SampleSet:
         """Read the selected rows into a :class:`SampleSet` (raises DatasetError if none)."""

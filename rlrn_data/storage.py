@@ -16,13 +16,16 @@ What holds where (the choices, written down):
   not at all, so a single write is already atomic; a shard is still written under a temporary key
   and moved to its final key (on S3 a server-side copy and a delete), so that the job record,
   written last, is the commit point of a job as it is locally, and resume removes what no record
-  lists. The lock is a *lease*: the object ``.rlrn/lock`` names its holder (host, pid) and is
+  lists. The lock is a *lease*: the object ``.rlrn/lock`` names its holder (host, pid namespace, pid) and is
   rewritten every :data:`LEASE_HEARTBEAT_S` seconds; a build that finds a lease refreshed less than
-  :data:`LEASE_TTL_S` seconds ago refuses to start, unless its holder is a process of this host that
-  no longer exists (a killed build resumes at once on the same machine, otherwise after the TTL).
+  :data:`LEASE_TTL_S` seconds ago refuses to start, unless its holder is a process of this host (and
+  pid namespace) that no longer exists (a killed build resumes at once on the same machine, otherwise after the TTL).
   Object stores offer no atomic create through ``pyarrow.fs``, so two builds started within the same
   moment can both pass the check; the lease reads its own write back after a short wait and gives
-  up if another build's token is there, which narrows that window but does not close it. Free
+  up if another build's token is there, which narrows that window but does not close it. A build
+  that loses its lease anyway (stopped for longer than the TTL while another build took OUT) finds
+  out at its next job or at the end: jobs, the card and the manifest are published only while
+  ``.rlrn/build.json`` names the build; it then stops with one line and cleans up nothing. Free
   space is not checked (a store has no such figure).
 
 Credentials come from the store's usual places (for S3: ``AWS_ACCESS_KEY_ID`` /
@@ -53,12 +56,20 @@ from typing import Any, Iterator, Union
 import pyarrow as pa
 import pyarrow.fs as pafs
 
-from rlrn_common.files import Locked, WriteError, exclusive_lock, sha256_file
+from rlrn_common.files import Locked, exclusive_lock, sha256_file
 from rlrn_common.files import write_atomic as _write_atomic_local
 
 from .errors import DatasetError
 
 _SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
+_ONE_SLASH = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/(?!/)")  # s3:/bucket: a URI with a slash missing
+_USERINFO = re.compile(r"([A-Za-z][A-Za-z0-9+.-]*://)[^/@\s?#]*@")
+
+
+class StoreError(DatasetError, OSError):
+    """An object store failed (unreachable, refused our credentials, throttled): one line naming the
+    location, the operation and the store's reason. Also an ``OSError``, so that code that handles a
+    failed write or read handles it too."""
 LEASE_TTL_S = 120.0  # [s] a lease not refreshed for this long is free
 LEASE_HEARTBEAT_S = 20.0  # [s] how often a running build refreshes its lease
 LEASE_SETTLE_S = 1.0  # [s] how long a new lease waits before it reads its own write back
@@ -72,21 +83,28 @@ def is_uri(where: str | os.PathLike) -> bool:
 def location(where: "str | os.PathLike | ObjectPath", what: str = "dataset") -> "Path | ObjectPath":
     """What the user typed as a :class:`Path` (a local folder, or a ``file://`` URI) or an
     :class:`ObjectPath` (any other ``pyarrow.fs`` URI); a one-line DatasetError naming ``what`` and the
-    location when pyarrow cannot open that URI (an unknown scheme, a malformed query)."""
+    location when pyarrow cannot open that URI (an unknown scheme, a malformed query), when its path
+    has empty, ``.`` or ``..`` parts (an object key names them literally; say what you mean), or when
+    it has one slash after the scheme (``s3:/bucket``: a typo, not a folder named ``s3:``)."""
     if isinstance(where, (Path, ObjectPath)):
         return where
     text = os.fspath(where)
     m = _SCHEME.match(text)
     if m is None:
+        typo = _ONE_SLASH.match(text)
+        if typo and len(typo.group(1)) > 1:
+            raise DatasetError(f"{what} {redact(text)}: a URI needs two slashes ({typo.group(1)}://...); for a local "
+                               f"folder of that name write ./{redact(text)}")
         return Path(text)
     scheme = m.group(1).lower()
-    if scheme == "file":
-        fs, path = pafs.FileSystem.from_uri(text)
-        return Path(path)
+    tail = text[m.end():].split("?", 1)[0].split("#", 1)[0].rstrip("/")
+    if any(part in ("", ".", "..") for part in tail.split("/")[1:]):  # before pyarrow, which may ask the network
+        raise DatasetError(f"{what} {redact(text)}: its path has an empty, '.' or '..' part; an object store "
+                           f"takes them literally: write the path without them")
     try:
         fs, path = pafs.FileSystem.from_uri(text)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, OSError, ValueError, TypeError) as e:
-        first = " ".join(str(e).split())[:200]
+        first = redact_text(" ".join(str(e).split())[:200])
         raise DatasetError(f"{what} {redact(text)}: pyarrow cannot open this URI ({first}); a location is a folder "
                            f"or a pyarrow.fs URI such as s3://bucket/prefix or gs://bucket/prefix") from None
     if isinstance(fs, pafs.LocalFileSystem):
@@ -99,6 +117,19 @@ def reopenable(where) -> str:
     """A string that :func:`location` turns back into ``where`` (for run records): a local path, or an
     object store's URI with its query (its options) but without keys."""
     return where.uri if isinstance(where, ObjectPath) else str(where)
+
+
+def as_argument(where) -> str:
+    """``where`` as a command-line argument for the hints in messages (quoted for a shell when needed):
+    an object store's URI keeps its query, so that a pasted command reaches the same store."""
+    import shlex
+
+    return shlex.quote(reopenable(where))
+
+
+def redact_text(text: str) -> str:
+    """``text`` with the ``user:secret@`` part of every URI in it removed."""
+    return _USERINFO.sub(r"\1", text)
 
 
 def redact(uri: str) -> str:
@@ -153,6 +184,19 @@ class ObjectPath:
     def __hash__(self) -> int:
         return hash((self.scheme, self.path))
 
+    def __lt__(self, other: "ObjectPath") -> bool:
+        return (self.scheme, self.path) < (other.scheme, other.path)
+
+    def _io(self, what: str, call, *args):
+        """``call(*args)`` on the store; its failures as one-line StoreErrors (FileNotFoundError stays)."""
+        try:
+            return call(*args)
+        except FileNotFoundError:
+            raise
+        except (OSError, pa.ArrowInvalid) as e:
+            reason = redact_text(" ".join(str(e).split())[:240])
+            raise StoreError(f"{self}: cannot {what} ({reason})") from None
+
     @property
     def name(self) -> str:
         return posixpath.basename(self.path)
@@ -185,7 +229,7 @@ class ObjectPath:
 
     # -- queries ---------------------------------------------------------------------------------
     def _type(self) -> pafs.FileType:
-        return self.fs.get_file_info(self.path).type
+        return self._io("read it", self.fs.get_file_info, self.path).type
 
     def exists(self) -> bool:
         return self._type() != pafs.FileType.NotFound
@@ -197,14 +241,15 @@ class ObjectPath:
         return self._type() == pafs.FileType.Directory
 
     def stat(self) -> _Stat:
-        info = self.fs.get_file_info(self.path)
+        info = self._io("read it", self.fs.get_file_info, self.path)
         if info.type != pafs.FileType.File:
             raise FileNotFoundError(f"{self}: no such file")
         return _Stat(int(info.size))
 
     def _walk(self, recursive: bool) -> list[pafs.FileInfo]:
         try:
-            return self.fs.get_file_info(pafs.FileSelector(self.path, allow_not_found=True, recursive=recursive))
+            return self._io("list it", self.fs.get_file_info,
+                            pafs.FileSelector(self.path, allow_not_found=True, recursive=recursive))
         except FileNotFoundError:
             return []
 
@@ -229,12 +274,12 @@ class ObjectPath:
 
     # -- contents --------------------------------------------------------------------------------
     def read_bytes(self) -> bytes:
-        try:
+        def read() -> bytes:
             with self.fs.open_input_stream(self.path) as fh:
                 return fh.read()
-        except FileNotFoundError:
-            raise
-        except OSError:
+        try:
+            return self._io("read it", read)
+        except StoreError:
             if not self.exists():
                 raise FileNotFoundError(f"{self}: no such file") from None
             raise
@@ -243,31 +288,33 @@ class ObjectPath:
         return self.read_bytes().decode(encoding)
 
     def write_bytes(self, data: bytes) -> None:
-        with self.fs.open_output_stream(self.path) as fh:
-            fh.write(data)
+        def write() -> None:
+            with self.fs.open_output_stream(self.path) as fh:
+                fh.write(data)
+        self._io("write it", write)
 
     def open_input(self):
-        return self.fs.open_input_stream(self.path)
+        return self._io("read it", self.fs.open_input_stream, self.path)
 
     def unlink(self, missing_ok: bool = False) -> None:
         try:
-            self.fs.delete_file(self.path)
+            self._io("delete it", self.fs.delete_file, self.path)
         except FileNotFoundError:
             if not missing_ok:
                 raise
-        except OSError:
+        except StoreError:
             if self.exists() or not missing_ok:
                 raise
 
     def mkdir(self, parents: bool = False, exist_ok: bool = False) -> None:
         if self.is_file():
             raise FileExistsError(f"{self} is a file")
-        self.fs.create_dir(self.path, recursive=True)
+        self._io("create it", lambda: self.fs.create_dir(self.path, recursive=True))
 
     def rmdir(self) -> None:
         if any(True for _ in self.iterdir()):
             raise OSError(f"{self}: folder not empty")
-        self.fs.delete_dir(self.path)
+        self._io("delete it", self.fs.delete_dir, self.path)
 
 
 def _match(parts: tuple[str, ...], pattern: tuple[str, ...]) -> bool:
@@ -284,7 +331,7 @@ Location = Union[Path, "ObjectPath"]  # where a dataset lives (what :func:`locat
 def replace(src, dst) -> None:
     """Move ``src`` onto ``dst`` (same store): ``os.replace`` locally, ``FileSystem.move`` elsewhere."""
     if isinstance(src, ObjectPath):
-        src.fs.move(src.path, dst.path)
+        src._io(f"move it to {dst}", src.fs.move, src.path, dst.path)
     else:
         os.replace(src, dst)
 
@@ -295,11 +342,7 @@ def write_atomic(path, data: bytes | str) -> None:
     if not isinstance(path, ObjectPath):
         _write_atomic_local(path, data)
         return
-    blob = data.encode("utf-8") if isinstance(data, str) else data
-    try:
-        path.write_bytes(blob)
-    except OSError as e:
-        raise WriteError(f"cannot write {path} ({' '.join(str(e).split())[:200]})") from None
+    path.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)  # one object: whole or not at all
 
 
 def write_json(path, data: Any, indent: int = 2) -> None:
@@ -311,11 +354,13 @@ def sha256(path) -> str:
     """Hex sha256 of a file, read in 1 MiB chunks."""
     if not isinstance(path, ObjectPath):
         return sha256_file(path)
-    h = hashlib.sha256()
-    with path.open_input() as fh:
-        while chunk := fh.read(1 << 20):
-            h.update(chunk)
-    return h.hexdigest()
+    def digest() -> str:
+        h = hashlib.sha256()
+        with path.fs.open_input_stream(path.path) as fh:
+            while chunk := fh.read(1 << 20):
+                h.update(chunk)
+        return h.hexdigest()
+    return path._io("read it", digest)
 
 
 def _arrow(path) -> tuple[pafs.FileSystem, str]:
@@ -330,16 +375,19 @@ def copy_file(src, dst) -> None:
         shutil.copyfile(src, dst)
         return
     (sfs, spath), (dfs, dpath) = _arrow(src), _arrow(dst)
-    with sfs.open_input_stream(spath) as fin, dfs.open_output_stream(dpath) as fout:
-        while chunk := fin.read(8 << 20):
-            fout.write(chunk)
+
+    def copy() -> None:
+        with sfs.open_input_stream(spath) as fin, dfs.open_output_stream(dpath) as fout:
+            while chunk := fin.read(8 << 20):
+                fout.write(chunk)
+    (src if isinstance(src, ObjectPath) else dst)._io(f"copy {src} to {dst}", copy)
 
 
 def remove_tree(path) -> None:
     """Remove a file or a folder and everything in it; nothing if it is missing."""
     if isinstance(path, ObjectPath):
         if path.is_dir():
-            path.fs.delete_dir(path.path)
+            path._io("delete it", path.fs.delete_dir, path.path)
         else:
             path.unlink(missing_ok=True)
     elif path.is_dir() and not path.is_symlink():
@@ -356,10 +404,11 @@ def free_bytes(path) -> int | None:
 
 
 def parquet_target(path) -> tuple[Any, pafs.FileSystem | None]:
-    """``(where, filesystem)`` for ``pyarrow.parquet.write_table`` / ``read_table``."""
+    """``(where, filesystem)`` for ``pyarrow.parquet.write_table`` / ``read_table``; a local path goes with
+    the local filesystem, so that pyarrow never reads a folder named ``s3:`` as a URI."""
     if isinstance(path, ObjectPath):
         return path.path, path.fs
-    return path, None
+    return str(Path(path).absolute()), pafs.LocalFileSystem()
 
 
 # -- the lock ---------------------------------------------------------------------------------
@@ -389,15 +438,19 @@ class _Lease:
         self._thread: threading.Thread | None = None
 
     def _read(self) -> dict | None:
+        """The lease as written, or None when there is none or it is not a lease (unreadable JSON); a store
+        that fails to answer raises (a failed read must not pass for a free lease)."""
         try:
             held = json.loads(self.path.read_bytes().decode("utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        except FileNotFoundError:
+            return None
+        except (UnicodeDecodeError, json.JSONDecodeError):
             return None
         return held if isinstance(held, dict) else None
 
     def _write(self) -> None:
-        write_json(self.path, {"holder": self.holder, "host": socket.gethostname(), "pid": os.getpid(),
-                               "token": self.token, "heartbeat": time.time()})
+        write_json(self.path, {"holder": self.holder, "host": socket.gethostname(), "pidns": _pid_namespace(),
+                               "pid": os.getpid(), "token": self.token, "heartbeat": time.time()})
 
     def acquire(self) -> None:
         held = self._read()
@@ -405,9 +458,13 @@ class _Lease:
             age = max(0.0, time.time() - float(held.get("heartbeat", 0.0)))
             raise Locked(f"{held.get('holder', '?')}, its lease refreshed {age:.0f} s ago; a lease not refreshed for "
                          f"{LEASE_TTL_S:.0f} s is free")
-        self._write()
-        time.sleep(LEASE_SETTLE_S)
-        mine = self._read()
+        try:
+            self._write()
+            time.sleep(LEASE_SETTLE_S)
+            mine = self._read()
+        except BaseException:  # Ctrl-C or a failing store while taking it: leave no lease of ours behind
+            self.release()
+            raise
         if mine is None or mine.get("token") != self.token:
             raise Locked(f"{(mine or {}).get('holder', '?')}, which took the lease at the same moment")
         self._thread = threading.Thread(target=self._beat, name="rlrn-lease", daemon=True)
@@ -436,7 +493,8 @@ def _alive(held: dict) -> bool:
         return False
     if age > LEASE_TTL_S:
         return False
-    if held.get("host") == socket.gethostname() and isinstance(held.get("pid"), int):
+    if (held.get("host") == socket.gethostname() and held.get("pidns") == _pid_namespace()
+            and isinstance(held.get("pid"), int)):  # the same machine *and* pid namespace: its pid means a process
         try:
             os.kill(held["pid"], 0)
         except ProcessLookupError:
@@ -444,3 +502,12 @@ def _alive(held: dict) -> bool:
         except PermissionError:
             return True
     return True
+
+
+def _pid_namespace() -> str:
+    """This process's pid namespace (``/proc/self/ns/pid``), or "" where there is none to read: two
+    containers that share a host name do not share pids."""
+    try:
+        return os.readlink("/proc/self/ns/pid")
+    except OSError:
+        return ""

@@ -114,7 +114,7 @@ def check_out_dir(out: Location) -> bool:
         created = not out.exists()
         entries = [] if created else sorted(p.name for p in out.iterdir())
     except OSError as e:
-        raise DatasetError(f"OUT {out} cannot be read ({_why(e)})") from None
+        raise DatasetError(f"OUT {out} cannot be read ({os_reason(e)})") from None
     if not created:
         ours = (out / MANIFEST).is_file() and _is_rlrn_manifest(out / MANIFEST) or (out / STATE_DIR).is_dir()
         if entries and not ours:
@@ -124,19 +124,21 @@ def check_out_dir(out: Location) -> bool:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise DatasetError(f"OUT {out} cannot be created ({_why(e)})") from None
+        raise DatasetError(f"OUT {out} cannot be created ({os_reason(e)})") from None
     probe = out / f".rlrn-probe-{os.getpid()}"
     try:
         probe.write_bytes(b"")
         probe.unlink()
     except OSError as e:
-        raise DatasetError(f"OUT {out} is not writable ({_why(e)})") from None
+        raise DatasetError(f"OUT {out} is not writable ({os_reason(e)})") from None
     return created
 
 
-def _why(e: OSError) -> str:
+def os_reason(e: OSError) -> str:
     """The reason of an OSError in a few words: its strerror locally, its first line from an object store."""
-    return e.strerror or " ".join(str(e).split())[:200]
+    if isinstance(e, storage.StoreError):
+        return str(e)
+    return e.strerror or storage.redact_text(" ".join(str(e).split())[:240])
 
 
 def _is_rlrn_manifest(path: Location) -> bool:
@@ -175,6 +177,10 @@ def discard_empty_build(out: Location, created: bool) -> None:
             out.rmdir()
 
 
+class BuildLocked(DatasetError):
+    """OUT is being written by another build or merge: nothing of it may be touched."""
+
+
 @contextmanager
 def build_lock(out: Location) -> Iterator[None]:
     """Hold the lock OUT/.rlrn/lock (an flock, or a lease on an object store: rlrn_data.storage); refuse if
@@ -187,7 +193,7 @@ def build_lock(out: Location) -> Iterator[None]:
             yield
     except Locked as e:
         holder = e.holder if isinstance(out, storage.ObjectPath) else f"pid {e.holder}"
-        raise DatasetError(f"OUT {out} is being written by another build ({holder}, lock {path}); "
+        raise BuildLocked(f"OUT {out} is being written by another build ({holder}, lock {path}); "
                            f"wait for it to finish or use another OUT") from None
 
 
@@ -220,12 +226,12 @@ class JobWriter:
     def write(self, part: tuple[int, int], rows: dict[str, list]) -> None:
         table = rows_to_table(rows, self.schema)
         folder = self.out / partition_dir(self.split, *part)
-        folder.mkdir(parents=True, exist_ok=True)
         chunk = self._chunks.get(part, 0)
         self._chunks[part] = chunk + 1
         final = folder / f"{self.job_name}-{chunk:03d}.parquet"
         tmp = folder / f".{final.name}.{uuid.uuid4().hex[:8]}.tmp"  # one per writer: two never share one
         try:
+            folder.mkdir(parents=True, exist_ok=True)
             where, fs = storage.parquet_target(tmp)
             pq.write_table(table, where, filesystem=fs, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
         except OSError as e:
@@ -233,27 +239,32 @@ class JobWriter:
                 tmp.unlink(missing_ok=True)
             if e.errno == errno.ENOSPC or "No space" in str(e):
                 raise DatasetError(f"disk full while writing {final}; nothing of job {self.job_name} was published") from None
-            raise DatasetError(f"cannot write {final}: {_why(e)}") from None
+            raise DatasetError(f"cannot write {final}: {os_reason(e)}") from None
         self.pending.append((tmp, final, part, len(table)))
 
     def discard(self) -> None:
         for tmp, _, _, _ in self.pending:
-            tmp.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # best effort: a resume removes what is left
+                tmp.unlink(missing_ok=True)
         self.pending.clear()
 
     def publish(self, stats: dict) -> dict:
         """Rename every shard into place, then write the job record (returned)."""
         shards = []
-        for tmp, final, part, rows in self.pending:
-            storage.replace(tmp, final)
-            shards.append({"path": final.relative_to(self.out).as_posix(), "split": self.split,
-                           "n_normal": part[0], "n_ghost": part[1], "rows": rows,
-                           "bytes": final.stat().st_size, "sha256": storage.sha256(final)})
-        self.pending.clear()
-        record = {"job": self.job_name, "fingerprint": self.cfg.fingerprint(), "shards": shards, "stats": stats}
-        jobs_dir = self.out / STATE_DIR / "jobs"
-        jobs_dir.mkdir(parents=True, exist_ok=True)
-        storage.write_json(jobs_dir / f"{self.job_name}.json", record)
+        try:
+            for tmp, final, part, rows in self.pending:
+                storage.replace(tmp, final)
+                shards.append({"path": final.relative_to(self.out).as_posix(), "split": self.split,
+                               "n_normal": part[0], "n_ghost": part[1], "rows": rows,
+                               "bytes": final.stat().st_size, "sha256": storage.sha256(final)})
+            self.pending.clear()
+            record = {"job": self.job_name, "fingerprint": self.cfg.fingerprint(), "shards": shards, "stats": stats}
+            jobs_dir = self.out / STATE_DIR / "jobs"
+            jobs_dir.mkdir(parents=True, exist_ok=True)
+            storage.write_json(jobs_dir / f"{self.job_name}.json", record)
+        except OSError as e:  # a disk or a store that failed (StoreError too); the next build removes the shards
+            raise DatasetError(f"cannot publish job {self.job_name} in {self.out} ({os_reason(e)}); run the build again "
+                               f"to resume") from None
         return record
 
 
@@ -328,6 +339,28 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str |
         if shard.relative_to(out).as_posix() not in keep:
             shard.unlink()
     return valid
+
+
+class Superseded(DatasetError):
+    """Another build took OUT while this one ran (this one was stopped for longer than the lease's TTL,
+    or its Ray tasks outlived it): this build publishes nothing more."""
+
+
+def owns(out: Location, build_id: str) -> bool:
+    """Whether OUT is still this build's: ``.rlrn/build.json`` names it (or names no build, or is not
+    there yet). A build that no longer owns OUT must not clean it up or publish into it."""
+    try:
+        data = json.loads((out / STATE_DIR / "build.json").read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        return True
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return not isinstance(data, dict) or data.get("build_id") in (None, build_id)
+
+
+def superseded(out: Location, what: str) -> Superseded:
+    return Superseded(f"OUT {out} was taken over by another build while this one ran (was it stopped for longer "
+                      f"than its lease?); {what} publishes nothing, the other build finishes the dataset")
 
 
 def current_build_id(out: Location) -> str | None:

@@ -213,11 +213,20 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _outputs_are_local(args) -> int:
+    """Runs, caches, predictions and reports are local: a URI among them is refused before any work."""
+    from rlrn_common.files import refuse_uri
+
+    for name in ("out", "cache", "runs"):
+        refuse_uri(getattr(args, name, None), f"{args.command} --{name}")
+    return args.func(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO,
                         format=f"{PROG}: %(message)s", stream=sys.stderr, force=True)
-    return run_cli(PROG, lambda: args.func(args), (RlrnModelError, RlrnDataError),
+    return run_cli(PROG, lambda: _outputs_are_local(args), (RlrnModelError, RlrnDataError),
                    interrupted="interrupted; what was finished is kept (`fit --resume` continues a run; `drive` "
                                "and `report` write their outputs only when they finish)")
 

@@ -292,8 +292,8 @@ def test_a_job_of_a_replaced_build_publishes_nothing(tmp_path, tiny_cfg):
     (out / ".rlrn").mkdir(parents=True)
     (out / ".rlrn" / "build.json").write_text(json.dumps({"build_id": "the-new-build"}))
     job = plan_jobs(tiny_cfg)[1]
-    with pytest.raises(SystemExit, match="the build that planned job eval-s001001 was replaced by another one; "
-                                         "job eval-s001001 publishes nothing"):
+    with pytest.raises(DatasetError, match=r"was taken over by another build while this one ran .*; job eval-s001001 "
+                                           r"publishes nothing, the other build finishes the dataset"):
         _job_main(job, tiny_cfg, out, None, build_id="the-killed-build")
     assert _files(out) == [] and not list(out.rglob("*.tmp")) and not (out / ".rlrn" / "jobs").exists()
     rec = _job_main(job, tiny_cfg, out, None, build_id="the-new-build")  # its own build's job publishes

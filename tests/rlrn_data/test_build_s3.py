@@ -140,10 +140,16 @@ def test_reading_a_missing_dataset_on_s3_is_one_line(s3, capsys):
     assert re.fullmatch(r"rlrn-data: error: dataset s3://\S+/nothing does not exist \(make it with .*\)", err), err
 
 
-def test_merge_reads_and_writes_s3(tiny_dataset, tiny_cfg, s3, tmp_path):
-    other = tmp_path / "other"
+@pytest.fixture(scope="module")
+def other(tmp_path_factory, tiny_cfg):
+    """The tiny dataset of other seeds (for merges)."""
+    out = tmp_path_factory.mktemp("other") / "tiny-b"
     cfg = tiny_cfg.with_overrides({"splits.train.seeds": [2], "splits.eval.seeds": [1002]})
-    B.build_dataset(cfg, other, workers=1, progress=False, log=lambda m: None)
+    B.build_dataset(cfg, out, workers=1, progress=False, log=lambda m: None)
+    return out
+
+
+def test_merge_reads_and_writes_s3(tiny_dataset, other, s3, tmp_path):
     a, b, out = s3("a"), s3("b"), s3("merged")
     _upload(tiny_dataset, a)
     _upload(other, b)
@@ -167,3 +173,125 @@ def test_keys_in_the_uri_are_never_printed_or_recorded(tiny_dataset, s3):
     assert _files(root) == _files(tiny_dataset)
     assert all(b"Sekrit123" not in p.read_bytes() for p in root.glob("**/*.json"))
     assert b"Sekrit123" not in (root / "README.md").read_bytes()
+
+
+# -- what a hostile test found ------------------------------------------------------------------
+
+def test_rerunning_a_finished_build_and_adopting_a_copy_work_on_s3(tiny_dataset, tiny_cfg, s3):
+    uri = s3("tiny")
+    B.build_dataset(tiny_cfg, uri, workers=1, progress=False, log=lambda m: None)
+    logs = []
+    B.build_dataset(tiny_cfg, uri, workers=1, progress=False, log=logs.append)  # several job records, sorted
+    assert any("resuming: 2 finished job(s) kept, 0 to run" in m for m in logs), logs
+    _same_dataset(uri, tiny_dataset)
+    copy = s3("copy")
+    for p in sorted(tiny_dataset.rglob("*")):
+        if p.is_file() and ".rlrn" not in p.parts:  # a dataset handed over without its build records
+            storage.copy_file(p, location(copy) / p.relative_to(tiny_dataset).as_posix())
+    logs.clear()
+    B.build_dataset(tiny_cfg, copy, workers=1, progress=False, log=logs.append)
+    assert any("adopting its 2 job(s)" in m for m in logs), logs
+
+
+def test_a_store_that_fails_mid_build_is_one_line(tiny_cfg, s3, monkeypatch, capsys):  # s3: the credentials
+    from moto.server import ThreadedMotoServer
+
+    import pyarrow.fs as pafs
+
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
+    server.start()
+    host, port = server.get_host_and_port()
+    pafs.S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", region="us-east-1",
+                      allow_bucket_creation=True).create_dir("flaky")
+    real = B.JobWriter.publish
+
+    def store_goes_away(self, stats):
+        server.stop()  # the store stops answering just as the first job publishes
+        return real(self, stats)
+    monkeypatch.setattr(B.JobWriter, "publish", store_goes_away)
+    uri = f"s3://flaky/tiny?endpoint_override={host}:{port}&scheme=http&region=us-east-1"
+    assert main(["build", "--preset", "tiny", "--workers", "1", "--no-progress", "--out", uri]) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert re.search(r"cannot publish job train-s000001 in s3://flaky/tiny \(.*\); run the build again to resume", err), err
+
+
+def test_a_build_whose_out_was_taken_over_stops_and_cleans_nothing(tiny_cfg, s3, monkeypatch):
+    from rlrn_data.errors import DatasetError
+
+    uri = s3("tiny")
+    root = location(uri)
+    real = B.JobWriter.publish
+    theirs = root / "data" / "eval" / "n_normal1_n_ghost0" / ".eval-s001001-000.parquet.theirs.tmp"
+
+    def taken_over(self, stats):  # after the first job, while this build was stopped, another one took OUT
+        record = real(self, stats)
+        (root / ".rlrn" / "build.json").write_bytes(json.dumps({"build_id": "the-other-build"}).encode())
+        theirs.write_bytes(b"the other build's shard, half written")
+        monkeypatch.setattr(B.JobWriter, "publish", real)
+        return record
+    monkeypatch.setattr(B.JobWriter, "publish", taken_over)
+    with pytest.raises(DatasetError, match=r"was taken over by another build while this one ran .*; job eval-s001001 "
+                                           r"publishes nothing, the other build finishes the dataset"):
+        B.build_dataset(tiny_cfg, uri, workers=1, progress=False, log=lambda m: None)
+    assert theirs.read_bytes() == b"the other build's shard, half written"  # its cleanup did not run
+    assert json.loads((root / ".rlrn" / "build.json").read_bytes()) == {"build_id": "the-other-build"}
+    assert not list(root.glob("data/eval/*/*.parquet")) and not (root / "manifest.json").exists()
+    assert [p.name for p in root.glob(".rlrn/jobs/*.json")] == ["train-s000001.json"]  # published before
+
+
+def test_a_merge_refused_by_the_lock_leaves_out_as_it_was(tiny_dataset, other, s3, monkeypatch, capsys):
+    from rlrn_data import merge as M
+
+    a, b, out = s3("a"), s3("b"), s3("merged")
+    _upload(tiny_dataset, a)
+    _upload(other, b)
+    root = location(out)
+
+    def another_merge_got_there_first(where):  # both found OUT empty; the other one took the lock first
+        (root / ".rlrn" / "lock").write_bytes(json.dumps({"holder": "pid 9 on node-2", "host": "node-2", "pid": 9,
+                                                          "token": "t", "heartbeat": time.time()}).encode())
+        (root / "README.md").write_bytes(b"the other merge's card")
+        return True
+    monkeypatch.setattr(M, "_check_out", another_merge_got_there_first)
+    assert main(["merge", out, a, b]) == 3
+    assert "is being written by another build (pid 9 on node-2" in capsys.readouterr().err
+    assert (root / "README.md").read_bytes() == b"the other merge's card" and (root / ".rlrn" / "lock").is_file()
+
+
+@pytest.mark.parametrize("where, match", [
+    ("s3://b//x", r"OUT s3://b//x: its path has an empty, '\.' or '\.\.' part; an object store takes them literally"),
+    ("s3://b/./x", r"OUT s3://b/\./x: its path has an empty"),
+    ("s3://b/up/../x?region=us-east-1", r"OUT s3://b/up/\.\./x: its path has an empty"),
+    ("s3:/b/x", r"OUT s3:/b/x: a URI needs two slashes \(s3://\.\.\.\); for a local folder of that name write \./s3:/b/x"),
+    ("s4://AKIDX:Sekrit9@b/x", r"OUT s4://b/x: pyarrow cannot open this URI"),
+])
+def test_odd_uris_are_one_line_and_create_nothing(where, match, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["build", "--preset", "tiny", "--out", where]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+    assert "Sekrit9" not in err and "AKIDX" not in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["show", "{uri}", "--out", "s3://b/KEY.png"], "show --out"),
+])
+def test_a_uri_for_a_local_output_is_refused(argv, what, tiny_dataset, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([a.format(uri=str(tiny_dataset)) for a in argv]) == 3
+    err = capsys.readouterr().err.strip()
+    assert re.fullmatch(rf"rlrn-data: error: {what} s3://b/KEY.png: outputs are written to a local folder; a URI is "
+                        rf"for datasets only \(--data, rlrn-data build --out\)", err), err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_hints_in_messages_keep_the_store_s_options(tiny_dataset, s3, capsys):
+    uri = s3("tiny")
+    _upload(tiny_dataset, uri)
+    shard = next(location(uri).glob("data/train/*/*.parquet"))
+    shard.write_bytes(b"not parquet")
+    assert main(["info", uri]) == 3
+    err = capsys.readouterr().err
+    assert f"run `rlrn-data validate '{uri}'`" in err, err

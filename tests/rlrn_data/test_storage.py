@@ -142,7 +142,12 @@ def test_a_lease_of_a_dead_process_of_this_host_is_free_at_once(s3, fast_lease):
 
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
     path = location(s3("ds")) / "lock"
-    _held_by(path, host=socket.gethostname(), pid=int(dead.stdout))
+    # a container that shares this host name but not its pids: its pid says nothing here, its lease binds
+    _held_by(path, host=socket.gethostname(), pidns="pid:[1]", pid=int(dead.stdout))
+    with pytest.raises(Locked, match="pid 4242 on other-host"):
+        with storage.lock(path):
+            pass
+    _held_by(path, host=socket.gethostname(), pidns=storage._pid_namespace(), pid=int(dead.stdout))
     with storage.lock(path):
         assert json.loads(path.read_bytes())["pid"] == os.getpid()
 
@@ -158,3 +163,23 @@ def test_a_lease_taken_by_another_build_at_the_same_moment_gives_up(s3, fast_lea
     with pytest.raises(Locked, match="pid 4242 on other-host, which took the lease at the same moment"):
         with storage.lock(path):
             pass
+
+
+def test_ctrl_c_while_taking_a_lease_leaves_none(s3, monkeypatch):
+    path = location(s3("ds")) / "lock"
+
+    def interrupted(seconds):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(storage.time, "sleep", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        with storage.lock(path):
+            pass
+    assert not path.exists()
+
+
+def test_a_store_that_does_not_answer_is_a_store_error_not_a_free_lease(s3):
+    p = location("s3://b/x?endpoint_override=127.0.0.1:1&scheme=http&region=us-east-1")
+    with pytest.raises(storage.StoreError, match=r"^s3://b/x/lock: cannot read it \(.*\)$"):
+        with storage.lock(p / "lock"):
+            pass
+    assert isinstance(storage.StoreError("x"), OSError)

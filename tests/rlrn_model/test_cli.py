@@ -94,3 +94,19 @@ def test_fit_and_predict_refuse_a_corrupted_shard(tiny_run, tiny_copy, tmp_path,
     assert cli.main(["-q", "predict", "--run", str(tiny_run), "--data", str(tiny_copy), "--out",
                      str(tmp_path / "p.parquet"), "--device", "cpu", "--no-verify"]) == 3
     _one_line_error(capsys, "cannot read shard")
+
+
+@pytest.mark.parametrize("argv, what", [
+    (["fit", "--model", "baseline", "--data", "d", "--out", "s3://AKID:Sekrit@b/runs?region=x"], "fit --out"),
+    (["fit", "--model", "baseline", "--data", "d", "--cache", "gs://b/cache"], "fit --cache"),
+    (["predict", "--run", "r", "--data", "d", "--out", "s3:/b/p.parquet"], "predict --out"),
+    (["report", "--data", "d", "--out", "s3://b/reports"], "report --out"),
+    (["drive", "--model", "rlrn-t", "--runs", "s3://b/runs"], "drive --runs"),
+])
+def test_outputs_given_as_uris_are_refused_before_any_work(argv, what, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err, err
+    assert "outputs are written to a local folder; a URI is for datasets only" in err and "Sekrit" not in err
+    assert list(tmp_path.iterdir()) == []  # no folder named s3: here
