@@ -110,7 +110,13 @@ def _pool_job(args):
     try:
         return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID, build_id)
     except RlrnDataError as e:
-        return "error", str(e)
+        return "error", (str(e), e.exit_code)
+
+
+def _worker_error(payload: tuple[str, int]) -> RlrnDataError:
+    """A worker's user-facing error, raised again here with its message and its exit code."""
+    message, code = payload
+    return DatasetError(message) if code == DatasetError.exit_code else RlrnDataError(message)
 
 
 def _ray_job(job: Job, cfg: DatasetConfig, out, build_id: str | None = None):
@@ -123,7 +129,7 @@ def _ray_job(job: Job, cfg: DatasetConfig, out, build_id: str | None = None):
     try:
         return "ok", _job_main(job, cfg, storage.location(out), None, build_id=build_id)
     except RlrnDataError as e:
-        return "error", str(e)
+        return "error", (str(e), e.exit_code)
 
 
 def _stop_local_ray(ray) -> None:
@@ -287,7 +293,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
         if executor == "ray" and jobs:
             for status, payload in _run_ray(jobs, cfg, out, workers, ray_address, bar, build_id):
                 if status == "error":
-                    raise RlrnDataError(payload)
+                    raise _worker_error(payload)
                 records[payload["job"]] = payload
         elif workers == 1:
             q = _ListQueue(bar)
@@ -302,7 +308,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
                 results = _drain(pending, progress_q, bar, len(jobs))
             for status, payload in results:
                 if status == "error":
-                    raise RlrnDataError(payload)
+                    raise _worker_error(payload)
                 records[payload["job"]] = payload
     finally:
         if bar is not None:

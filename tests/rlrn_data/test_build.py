@@ -322,3 +322,18 @@ def test_out_of_the_previous_schema_version_says_how_to_rebuild(tiny_copy, tiny_
     with pytest.raises(DatasetError, match=f"schema version 2, this rlrn writes version 3; choose another OUT, or "
                                            f"remove {tiny_copy} to rebuild it"):
         build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
+
+
+def test_a_pool_worker_s_error_keeps_its_exit_code(tmp_path, tiny_cfg):
+    """What a worker raises comes back with its message and its kind (a dataset problem exits 3)."""
+    from rlrn_data import build as B
+    from rlrn_data.collector import plan_jobs
+    from rlrn_data.errors import RlrnDataError
+
+    out = tmp_path / "taken"
+    (out / ".rlrn").mkdir(parents=True)
+    (out / ".rlrn" / "build.json").write_text(json.dumps({"build_id": "another-build"}))
+    status, payload = B._pool_job((plan_jobs(tiny_cfg)[1], tiny_cfg, out, "this-build"))
+    assert status == "error" and payload[1] == 3 and "was taken over by another build" in payload[0]
+    assert type(B._worker_error(payload)) is DatasetError
+    assert type(B._worker_error(("no vehicle of vType", 2))) is RlrnDataError
