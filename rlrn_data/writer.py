@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import json
 import os
 import shutil
@@ -220,8 +221,9 @@ class JobWriter:
     def __init__(self, out: Location, cfg: DatasetConfig, job_name: str, split: str):
         self.out, self.cfg, self.job_name, self.split = out, cfg, job_name, split
         self.schema = schema_of(schema_info(cfg))
-        self.pending: list[tuple] = []  # (temporary, final, partition, rows)
+        self.pending: list[tuple] = []  # (temporary, final, partition, rows, (bytes, sha256) or None)
         self._chunks: dict[tuple[int, int], int] = {}
+        self._folders: set = set()  # made already (on an object store each mkdir is a request)
 
     def write(self, part: tuple[int, int], rows: dict[str, list]) -> None:
         table = rows_to_table(rows, self.schema)
@@ -230,20 +232,32 @@ class JobWriter:
         self._chunks[part] = chunk + 1
         final = folder / f"{self.job_name}-{chunk:03d}.parquet"
         tmp = folder / f".{final.name}.{uuid.uuid4().hex[:8]}.tmp"  # one per writer: two never share one
+        options = dict(row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
+        digest = None
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            where, fs = storage.parquet_target(tmp)
-            pq.write_table(table, where, filesystem=fs, row_group_size=max(len(table), 1), **PARQUET_OPTIONS)
+            if folder not in self._folders:
+                folder.mkdir(parents=True, exist_ok=True)
+                self._folders.add(folder)
+            if isinstance(tmp, storage.ObjectPath):
+                # in memory first: one upload, and the size and sha256 without downloading the shard again
+                sink = pa.BufferOutputStream()
+                pq.write_table(table, sink, **options)
+                blob = sink.getvalue()
+                tmp.write_bytes(blob)
+                digest = (blob.size, hashlib.sha256(blob).hexdigest())
+            else:
+                where, fs = storage.parquet_target(tmp)
+                pq.write_table(table, where, filesystem=fs, **options)
         except OSError as e:
             with contextlib.suppress(OSError):
                 tmp.unlink(missing_ok=True)
             if e.errno == errno.ENOSPC or "No space" in str(e):
                 raise DatasetError(f"disk full while writing {final}; nothing of job {self.job_name} was published") from None
             raise DatasetError(f"cannot write {final}: {os_reason(e)}") from None
-        self.pending.append((tmp, final, part, len(table)))
+        self.pending.append((tmp, final, part, len(table), digest))
 
     def discard(self) -> None:
-        for tmp, _, _, _ in self.pending:
+        for tmp, *_ in self.pending:
             with contextlib.suppress(OSError):  # best effort: a resume removes what is left
                 tmp.unlink(missing_ok=True)
         self.pending.clear()
@@ -252,11 +266,11 @@ class JobWriter:
         """Rename every shard into place, then write the job record (returned)."""
         shards = []
         try:
-            for tmp, final, part, rows in self.pending:
+            for tmp, final, part, rows, digest in self.pending:
                 storage.replace(tmp, final)
+                size, sha = digest or (final.stat().st_size, storage.sha256(final))
                 shards.append({"path": final.relative_to(self.out).as_posix(), "split": self.split,
-                               "n_normal": part[0], "n_ghost": part[1], "rows": rows,
-                               "bytes": final.stat().st_size, "sha256": storage.sha256(final)})
+                               "n_normal": part[0], "n_ghost": part[1], "rows": rows, "bytes": size, "sha256": sha})
             self.pending.clear()
             record = {"job": self.job_name, "fingerprint": self.cfg.fingerprint(), "shards": shards, "stats": stats}
             jobs_dir = self.out / STATE_DIR / "jobs"
