@@ -18,6 +18,9 @@ Prints a table and writes JSON (``--out``, default ``bench/results.json``). Figu
 * ``reader_samples_per_s`` — ``open_dataset().load()`` (Parquet -> memory, shards checked against
   their sha256), the same unchecked (``verify=False``) and the check's share of the load time, one
   shuffled epoch of ``batches(256)`` into tensors, and load + epoch (best of 3, one process);
+* ``s3_over_local`` — a 1-worker build of a quarter of the default mix, and its load, into a local
+  folder and into an S3 store (moto's server on localhost): samples/s and ratios (requests only, no
+  network latency), and whether the shards are the same bytes;
 * ``collector_overhead`` — the collector's wall time over a bare ``sumo`` run of the same
   scenario, seed and number of steps (the bare run has no expert: SUMO drives the egos).
 
@@ -90,6 +93,54 @@ def bench_build(cfg: DatasetConfig, root: Path, workers: int, repeats: int = 1, 
         if best is None or wall < best[0]:
             best = (wall, manifest, timing)
     return best
+
+
+def bench_object_store(cfg: DatasetConfig, tmp: Path) -> dict | str:
+    """The same 1-worker build, and its load, into a local folder and into an S3 store (moto's server on
+    localhost, in this process): samples/s of each and their ratio. It measures the requests rlrn makes,
+    not a real store's latency (add that for S3 across a network)."""
+    if importlib.util.find_spec("moto") is None:
+        return "moto not installed (pip install '.[dev]')"
+    import logging
+
+    import pyarrow.fs as pafs
+    from moto.server import ThreadedMotoServer
+
+    logging.getLogger("werkzeug").setLevel(logging.ERROR)
+    env = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_EC2_METADATA_DISABLED": "true"}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
+    server.start()
+    try:
+        host, port = server.get_host_and_port()
+        pafs.S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", region="us-east-1",
+                          allow_bucket_creation=True).create_dir("bench")
+        uri = f"s3://bench/ds?endpoint_override={host}:{port}&scheme=http&region=us-east-1"
+        local_wall, m_local, _ = bench_build(cfg, tmp / "local-for-s3", 1)
+        t = time.perf_counter()
+        m_s3 = build_dataset(cfg, uri, workers=1, progress=False, log=lambda m: None)
+        s3_wall = time.perf_counter() - t
+        loads = {}
+        for name, where in (("local", tmp / "local-for-s3"), ("s3", uri)):
+            t = time.perf_counter()
+            rows = len(open_dataset(where).load("train"))
+            loads[name] = rows / (time.perf_counter() - t)
+        rows = m_local["total_rows"]
+        return {
+            "build_local_samples_per_s": rows / local_wall, "build_s3_samples_per_s": rows / s3_wall,
+            "build_s3_over_local": local_wall / s3_wall, "shards": len(m_s3["shards"]),
+            "load_local_samples_per_s": loads["local"], "load_s3_samples_per_s": loads["s3"],
+            "load_s3_over_local": loads["s3"] / loads["local"],
+            "same_shards": [x["sha256"] for x in m_s3["shards"]] == [x["sha256"] for x in m_local["shards"]],
+        }
+    finally:
+        server.stop()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def more_egos_scenario(folder: Path, egos_per_carriageway: int) -> Path:
@@ -254,6 +305,8 @@ def run(out: Path, per_partition: int = 1000) -> dict:
                 "ratio": (m_ray["total_rows"] / wall_ray) / (m_pool["total_rows"] / wall_pool),
                 "same_shards": sorted(x["sha256"] for x in m_ray["shards"]) == sorted(x["sha256"] for x in m_pool["shards"]),
             }
+        print("collector and reader, a local folder against an S3 store on localhost (moto) ...", file=sys.stderr)
+        results["s3_over_local"] = bench_object_store(_bench_config((1,), (0, 1, 2), per_partition // 4), tmp)
         ref = ref_manifest["total_rows"] / ref_wall
         moves: dict = {"reference_samples_per_s": ref}
         variants = {
