@@ -11,12 +11,15 @@ merged config would spread differently over the seeds.
 
 Every shard is copied into OUT under its own path (shard names carry the split and seed, so they
 cannot collide), checked against its input's sha256 on the way; the card and the manifest are
-written last. OUT must be missing or empty; a merge that fails leaves nothing there.
+written last. OUT must be missing or empty; a merge that fails leaves nothing there. A merge that
+was killed (no cleanup: SIGKILL, a lost node) leaves ``.rlrn/merge.json``; the same command then
+starts it over (the partial copies are removed first), and a merge of other datasets is refused.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -69,17 +72,42 @@ def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
         raise ConfigError(f"the merged settings are not valid: {e}") from None
 
 
-def _check_out(out: storage.Location) -> bool:
+MERGE_STATE = "merge.json"  # in OUT/.rlrn while a merge runs: what it merges (its fingerprint)
+
+
+def _interrupted_merge(out: storage.Location) -> str | None:
+    """The fingerprint of the merge that a killed ``rlrn-data merge`` left in OUT (no manifest, its
+    ``.rlrn/merge.json``), or None."""
+    try:
+        if (out / MANIFEST).exists():
+            return None
+        held = json.loads((out / STATE_DIR / MERGE_STATE).read_bytes().decode("utf-8"))
+    except (FileNotFoundError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return str(held.get("fingerprint")) if isinstance(held, dict) else None
+
+
+def _check_out(out: storage.Location, fingerprint: str) -> tuple[bool, bool]:
+    """(created, restart): OUT is missing (then created), empty, or holds an interrupted merge of the same
+    inputs (started over, under the lock); anything else is refused."""
+    restart = False
     try:
         if out.exists() and not out.is_dir():
             raise DatasetError(f"OUT {out} is a file, not a folder")
         if out.exists() and any(out.iterdir()):
-            raise DatasetError(f"OUT {out} is not empty; a merge writes a new dataset: choose a new or an empty folder")
+            left = _interrupted_merge(out)
+            if left is None:
+                raise DatasetError(f"OUT {out} is not empty; a merge writes a new dataset: choose a new or an empty "
+                                   f"folder")
+            if left != fingerprint:
+                raise DatasetError(f"OUT {out} holds an interrupted merge of other datasets (fingerprint {left}, "
+                                   f"this merge {fingerprint}); remove it or choose another OUT")
+            restart = True
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise DatasetError(f"OUT {out} cannot be created ({e.strerror or ' '.join(str(e).split())[:200]})") from None
-    return created
+    return created, restart
 
 
 def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict:
@@ -95,11 +123,19 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
     for r in roots:
         if out.resolve() == r.resolve() or r.resolve() in out.resolve().parents:
             raise DatasetError(f"OUT {out} lies inside the input {r}; merge into a new folder")
-    created = _check_out(out)
+    created, restart = _check_out(out, cfg.fingerprint())
     try:
         with build_lock(out):  # refused (another merge or build holds OUT): nothing below runs, nothing is removed
             try:
-                return _merge(out, cfg, datasets, log)
+                if restart:  # a killed merge of these same datasets: what it copied is checked by nobody; redo it
+                    log(f"rlrn-data: OUT {out} holds an interrupted merge of these datasets; starting it over")
+                    for child in list(out.iterdir()):
+                        if child.name != STATE_DIR:
+                            storage.remove_tree(child)
+                storage.write_json(out / STATE_DIR / MERGE_STATE, {"fingerprint": cfg.fingerprint()})
+                manifest = _merge(out, cfg, datasets, log)
+                (out / STATE_DIR / MERGE_STATE).unlink(missing_ok=True)
+                return manifest
             except BaseException:
                 with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
                     for child in list(out.iterdir()):

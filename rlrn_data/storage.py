@@ -59,7 +59,7 @@ import pyarrow.fs as pafs
 from rlrn_common.files import Locked, exclusive_lock, sha256_file
 from rlrn_common.files import write_atomic as _write_atomic_local
 
-from .errors import DatasetError
+from .errors import ConfigError, DatasetError
 
 _SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
 _ONE_SLASH = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]+):/(?!/)")  # s3:/bucket: a URI with a slash missing
@@ -82,8 +82,8 @@ def is_uri(where: str | os.PathLike) -> bool:
 
 def location(where: "str | os.PathLike | ObjectPath", what: str = "dataset") -> "Path | ObjectPath":
     """What the user typed as a :class:`Path` (a local folder, or a ``file://`` URI) or an
-    :class:`ObjectPath` (any other ``pyarrow.fs`` URI); a one-line DatasetError naming ``what`` and the
-    location when pyarrow cannot open that URI (an unknown scheme, a malformed query), when its path
+    :class:`ObjectPath` (any other ``pyarrow.fs`` URI); a one-line ConfigError (a usage mistake, exit 2)
+    naming ``what`` and the location when pyarrow cannot open that URI (an unknown scheme, a malformed query), when its path
     has empty, ``.`` or ``..`` parts (an object key names them literally; say what you mean), or when
     it has one slash after the scheme (``s3:/bucket``: a typo, not a folder named ``s3:``)."""
     if isinstance(where, (Path, ObjectPath)):
@@ -93,24 +93,48 @@ def location(where: "str | os.PathLike | ObjectPath", what: str = "dataset") -> 
     if m is None:
         typo = _ONE_SLASH.match(text)
         if typo and len(typo.group(1)) > 1:
-            raise DatasetError(f"{what} {redact(text)}: a URI needs two slashes ({typo.group(1)}://...); for a local "
+            raise ConfigError(f"{what} {redact(text)}: a URI needs two slashes ({typo.group(1)}://...); for a local "
                                f"folder of that name write ./{redact(text)}")
         return Path(text)
     scheme = m.group(1).lower()
     tail = text[m.end():].split("?", 1)[0].split("#", 1)[0].rstrip("/")
     if any(part in ("", ".", "..") for part in tail.split("/")[1:]):  # before pyarrow, which may ask the network
-        raise DatasetError(f"{what} {redact(text)}: its path has an empty, '.' or '..' part; an object store "
+        raise ConfigError(f"{what} {redact(text)}: its path has an empty, '.' or '..' part; an object store "
                            f"takes them literally: write the path without them")
     try:
         fs, path = pafs.FileSystem.from_uri(text)
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError, OSError, ValueError, TypeError) as e:
         first = redact_text(" ".join(str(e).split())[:200])
-        raise DatasetError(f"{what} {redact(text)}: pyarrow cannot open this URI ({first}); a location is a folder "
-                           f"or a pyarrow.fs URI such as s3://bucket/prefix or gs://bucket/prefix") from None
+        kind = DatasetError if isinstance(e, OSError) else ConfigError  # the store did not answer / a malformed URI
+        raise kind(f"{what} {redact(text)}: pyarrow cannot open this URI ({first}); a location is a folder "
+                   f"or a pyarrow.fs URI such as s3://bucket/prefix or gs://bucket/prefix") from None
     if isinstance(fs, pafs.LocalFileSystem):
         return Path(path)
     query = text.split("?", 1)[1].split("#", 1)[0] if "?" in text else ""
+    if isinstance(fs, pafs.S3FileSystem):
+        _finalize_s3_at_exit()
     return ObjectPath(fs, path.rstrip("/"), scheme, query)
+
+
+_S3_AT_EXIT = False
+
+
+def _finalize_s3_at_exit() -> None:
+    """Shut the AWS SDK down before the interpreter does, once no S3 filesystem is left: left to
+    pyarrow's own exit hook, a command that used S3 aborted now and then *after* it had finished
+    (``terminate called without an active exception``, exit 134; 2 of 30 runs of ``validate``)."""
+    global _S3_AT_EXIT
+    if _S3_AT_EXIT:
+        return
+    _S3_AT_EXIT = True
+    import atexit
+    import gc
+
+    def finalize() -> None:
+        gc.collect()  # filesystems held only by reference cycles go first
+        with contextlib.suppress(Exception):
+            pafs.finalize_s3()
+    atexit.register(finalize)  # runs before pyarrow's hook (registered earlier, at import)
 
 
 def reopenable(where) -> str:

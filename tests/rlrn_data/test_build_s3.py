@@ -124,13 +124,13 @@ def test_a_build_held_by_another_host_is_refused_in_one_line(tiny_cfg, s3):
     assert sorted(p.relative_to(location(uri)).as_posix() for p in location(uri).glob("**/*")) == [".rlrn", ".rlrn/lock"]
 
 
-@pytest.mark.parametrize("where, match", [
-    ("s3://no-such-bucket/x?{q}", r"OUT s3://no-such-bucket/x cannot be created \(.*Bucket 'no-such-bucket' not found"),
-    ("nosuch://bucket/x", r"OUT nosuch://bucket/x: pyarrow cannot open this URI"),
+@pytest.mark.parametrize("where, code, match", [
+    ("s3://no-such-bucket/x?{q}", 3, r"OUT s3://no-such-bucket/x cannot be created \(.*Bucket 'no-such-bucket' not found"),
+    ("nosuch://bucket/x", 2, r"OUT nosuch://bucket/x: pyarrow cannot open this URI"),
 ])
-def test_an_unusable_uri_is_one_line_and_writes_nothing(where, match, s3):
+def test_an_unusable_uri_is_one_line_and_writes_nothing(where, code, match, s3):
     r = _cli("build", "--preset", "tiny", "--out", where.format(q=s3.query))
-    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert r.returncode == code and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and re.search(match, r.stderr), r.stderr
 
 
@@ -268,7 +268,7 @@ def test_a_merge_refused_by_the_lock_leaves_out_as_it_was(tiny_dataset, other, s
 ])
 def test_odd_uris_are_one_line_and_create_nothing(where, match, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["build", "--preset", "tiny", "--out", where]) != 0
+    assert main(["build", "--preset", "tiny", "--out", where]) == 2  # a usage mistake, as --out '' is
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err
     assert "Sekrit9" not in err and "AKIDX" not in err
@@ -295,3 +295,13 @@ def test_the_hints_in_messages_keep_the_store_s_options(tiny_dataset, s3, capsys
     assert main(["info", uri]) == 3
     err = capsys.readouterr().err
     assert f"run `rlrn-data validate '{uri}'`" in err, err
+
+
+def test_commands_that_read_s3_exit_cleanly(tiny_dataset, s3):
+    """The AWS SDK is shut down before the interpreter: without it, `info` on S3 aborted after printing
+    its answer (exit 134) in 9 of 25 runs."""
+    uri = s3("tiny")
+    _upload(tiny_dataset, uri)
+    for _ in range(8):
+        r = _cli("info", uri)
+        assert r.returncode == 0 and "terminate called" not in r.stderr, (r.returncode, r.stderr)

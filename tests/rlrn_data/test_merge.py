@@ -85,3 +85,33 @@ def test_what_cannot_be_merged_is_one_line_and_leaves_nothing(tiny_dataset, tiny
         assert [p.name for p in out.iterdir()] == ["notes.txt"]
     else:
         assert not out.exists()
+
+
+def test_a_killed_merge_is_started_over_by_the_same_command(tiny_dataset, other_seeds, tmp_path, capsys):
+    import shutil
+
+    clean = tmp_path / "clean"
+    assert main(["-q", "merge", str(clean), str(tiny_dataset), str(other_seeds)]) == 0
+    out = tmp_path / "merged"
+    shutil.copytree(clean, out)
+    # as a merge SIGKILLed mid-copy leaves it: its state, some shards, a half copy, no card or manifest
+    fp = json.loads((clean / "manifest.json").read_text())["fingerprint"]
+    (out / ".rlrn").mkdir(exist_ok=True)
+    (out / ".rlrn" / "merge.json").write_text(json.dumps({"fingerprint": fp}))
+    (out / "manifest.json").unlink()
+    (out / "README.md").unlink()
+    shard = next(out.glob("data/train/*/*.parquet"))
+    shard.write_bytes(shard.read_bytes()[:100])
+    assert main(["merge", str(out), str(tiny_dataset), str(other_seeds)]) == 0
+    assert "holds an interrupted merge of these datasets; starting it over" in capsys.readouterr().err
+    assert main(["validate", str(out)]) == 0
+    assert json.loads((out / "manifest.json").read_text()) == json.loads((clean / "manifest.json").read_text())
+    assert not (out / ".rlrn" / "merge.json").exists()
+    # an interrupted merge of other datasets is refused, and left alone
+    (out / "manifest.json").unlink()
+    (out / ".rlrn" / "merge.json").write_text(json.dumps({"fingerprint": "0123456789abcdef"}))
+    assert main(["merge", str(out), str(tiny_dataset), str(other_seeds)]) == 3
+    err = capsys.readouterr().err.strip()
+    assert re.search(r"holds an interrupted merge of other datasets \(fingerprint 0123456789abcdef, this merge "
+                     rf"{fp}\); remove it or choose another OUT$", err), err
+    assert shard.is_file()

@@ -25,7 +25,9 @@ def test_a_plain_path_and_a_file_uri_are_local_folders(tmp_path):
 
 
 def test_an_unknown_scheme_is_one_line_naming_the_location():
-    with pytest.raises(DatasetError, match=r"^OUT nosuch://b/x: pyarrow cannot open this URI \(.*\); a location is a "
+    from rlrn_data.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^OUT nosuch://b/x: pyarrow cannot open this URI \(.*\); a location is a "
                                            r"folder or a pyarrow.fs URI"):
         location("nosuch://b/x?secret=1", "OUT")
 
