@@ -14,7 +14,6 @@ import pytest
 
 from rlrn_common.files import Locked
 from rlrn_data import storage
-from rlrn_data.errors import DatasetError
 from rlrn_data.storage import ObjectPath, location
 
 
