@@ -248,11 +248,11 @@ def test_a_merge_refused_by_the_lock_leaves_out_as_it_was(tiny_dataset, other, s
     _upload(other, b)
     root = location(out)
 
-    def another_merge_got_there_first(where):  # both found OUT empty; the other one took the lock first
+    def another_merge_got_there_first(where, fingerprint):  # both found OUT empty; the other took the lock first
         (root / ".rlrn" / "lock").write_bytes(json.dumps({"holder": "pid 9 on node-2", "host": "node-2", "pid": 9,
                                                           "token": "t", "heartbeat": time.time()}).encode())
         (root / "README.md").write_bytes(b"the other merge's card")
-        return True
+        return True, False
     monkeypatch.setattr(M, "_check_out", another_merge_got_there_first)
     assert main(["merge", out, a, b]) == 3
     assert "is being written by another build (pid 9 on node-2" in capsys.readouterr().err
