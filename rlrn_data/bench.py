@@ -101,22 +101,10 @@ def bench_object_store(cfg: DatasetConfig, tmp: Path) -> dict | str:
     not a real store's latency (add that for S3 across a network)."""
     if importlib.util.find_spec("moto") is None:
         return "moto not installed (pip install '.[dev]')"
-    import logging
+    from .local_s3 import local_s3
 
-    import pyarrow.fs as pafs
-    from moto.server import ThreadedMotoServer
-
-    logging.getLogger("werkzeug").setLevel(logging.ERROR)
-    env = {"AWS_ACCESS_KEY_ID": "bench", "AWS_SECRET_ACCESS_KEY": "bench", "AWS_EC2_METADATA_DISABLED": "true"}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
-    server.start()
-    try:
-        host, port = server.get_host_and_port()
-        pafs.S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", region="us-east-1",
-                          allow_bucket_creation=True).create_dir("bench")
-        uri = f"s3://bench/ds?endpoint_override={host}:{port}&scheme=http&region=us-east-1"
+    with local_s3(bucket_prefix="bench") as store:
+        uri = store.uri("ds")
         local_wall, m_local, _ = bench_build(cfg, tmp / "local-for-s3", 1)
         t = time.perf_counter()
         m_s3 = build_dataset(cfg, uri, workers=1, progress=False, log=lambda m: None)
@@ -126,21 +114,14 @@ def bench_object_store(cfg: DatasetConfig, tmp: Path) -> dict | str:
             t = time.perf_counter()
             rows = len(open_dataset(where).load("train"))
             loads[name] = rows / (time.perf_counter() - t)
-        rows = m_local["total_rows"]
-        return {
-            "build_local_samples_per_s": rows / local_wall, "build_s3_samples_per_s": rows / s3_wall,
-            "build_s3_over_local": local_wall / s3_wall, "shards": len(m_s3["shards"]),
-            "load_local_samples_per_s": loads["local"], "load_s3_samples_per_s": loads["s3"],
-            "load_s3_over_local": loads["s3"] / loads["local"],
-            "same_shards": [x["sha256"] for x in m_s3["shards"]] == [x["sha256"] for x in m_local["shards"]],
-        }
-    finally:
-        server.stop()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    rows = m_local["total_rows"]
+    return {
+        "build_local_samples_per_s": rows / local_wall, "build_s3_samples_per_s": rows / s3_wall,
+        "build_s3_over_local": local_wall / s3_wall, "shards": len(m_s3["shards"]),
+        "load_local_samples_per_s": loads["local"], "load_s3_samples_per_s": loads["s3"],
+        "load_s3_over_local": loads["s3"] / loads["local"],
+        "same_shards": [x["sha256"] for x in m_s3["shards"]] == [x["sha256"] for x in m_local["shards"]],
+    }
 
 
 def more_egos_scenario(folder: Path, egos_per_carriageway: int) -> Path:

@@ -61,43 +61,17 @@ def disk_full_at(monkeypatch):
 
 @pytest.fixture(scope="session")
 def s3():
-    """An S3-compatible store for the tests: moto's server on a free local port, in this process (pool
-    and Ray workers reach it over HTTP like any S3 endpoint). ``s3(prefix)`` makes a new bucket and
-    returns the ``s3://`` URI of ``prefix`` in it, with the endpoint in its query; the credentials are
-    in the environment, where pyarrow (and every worker) finds them."""
-    import itertools
-    import logging
-    import os
+    """An S3-compatible store for the tests (rlrn_data.local_s3: moto's server on localhost). ``s3(prefix)``
+    makes a new bucket and returns the ``s3://`` URI of ``prefix`` in it, with the endpoint in its query."""
+    from rlrn_data.local_s3 import local_s3
 
-    import pyarrow.fs as pafs
-    from moto.server import ThreadedMotoServer
+    with local_s3("AKIDRLRNTEST", "rlrn-secret-in-env", bucket_prefix="rlrn-test") as store:
+        yield _S3(store)
 
-    logging.getLogger("werkzeug").setLevel(logging.ERROR)
-    env = {"AWS_ACCESS_KEY_ID": "AKIDRLRNTEST", "AWS_SECRET_ACCESS_KEY": "rlrn-secret-in-env", "AWS_DEFAULT_REGION": "us-east-1",
-           "AWS_EC2_METADATA_DISABLED": "true"}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    server = ThreadedMotoServer(ip_address="127.0.0.1", port=0, verbose=False)
-    server.start()
-    host, port = server.get_host_and_port()
-    query = f"endpoint_override={host}:{port}&scheme=http&region=us-east-1"
-    admin = pafs.S3FileSystem(endpoint_override=f"{host}:{port}", scheme="http", region="us-east-1",
-                              allow_bucket_creation=True)
-    counter = itertools.count()
 
-    def make(prefix: str = "ds") -> str:
-        bucket = f"rlrn-test-{next(counter)}"
-        admin.create_dir(bucket)
-        return f"s3://{bucket}/{prefix}?{query}"
+class _S3:
+    def __init__(self, store):
+        self.query, self.admin, self._store = store.query, store.admin, store
 
-    make.query = query
-    make.admin = admin
-    try:
-        yield make
-    finally:
-        server.stop()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    def __call__(self, prefix: str = "ds") -> str:
+        return self._store.uri(prefix)
