@@ -43,7 +43,7 @@ from .errors import DatasetError, RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
 
-from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, current_build_id, discard_empty_build,
+from .writer import (JobWriter, build_lock, check_disk_space, check_out_dir, discard_empty_build,
                      os_reason, owns, prepare_resume, remove_temporaries, superseded, versions, write_manifest)
 
 
@@ -82,7 +82,7 @@ def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, b
     if build_pid is not None and os.getppid() != build_pid:
         writer.discard()
         raise SystemExit(f"rlrn-data: the build (pid {build_pid}) is gone; job {job.name} publishes nothing")
-    if build_id is not None and current_build_id(out) != build_id:
+    if build_id is not None and not owns(out, build_id):
         writer.discard()
         raise superseded(out, f"job {job.name}")
     if progress_q is not None and last[1]:

@@ -106,8 +106,15 @@ def _check_out(out: storage.Location, fingerprint: str) -> tuple[bool, bool]:
         created = not out.exists()
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
-        raise DatasetError(f"OUT {out} cannot be created ({e.strerror or ' '.join(str(e).split())[:200]})") from None
+        raise DatasetError(f"OUT {out} cannot be created ({os_reason(e)})") from None
     return created, restart
+
+
+def _clear(out: storage.Location) -> None:
+    """Remove everything in OUT but its ``.rlrn/`` (the lock a merge holds while it runs)."""
+    for child in list(out.iterdir()):
+        if child.name != STATE_DIR:
+            storage.remove_tree(child)
 
 
 def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict:
@@ -129,18 +136,14 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
             try:
                 if restart:  # a killed merge of these same datasets: what it copied is checked by nobody; redo it
                     log(f"rlrn-data: OUT {out} holds an interrupted merge of these datasets; starting it over")
-                    for child in list(out.iterdir()):
-                        if child.name != STATE_DIR:
-                            storage.remove_tree(child)
+                    _clear(out)
                 storage.write_json(out / STATE_DIR / MERGE_STATE, {"fingerprint": cfg.fingerprint()})
                 manifest = _merge(out, cfg, datasets, log)
                 (out / STATE_DIR / MERGE_STATE).unlink(missing_ok=True)
                 return manifest
             except BaseException:
                 with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
-                    for child in list(out.iterdir()):
-                        if child.name != STATE_DIR:
-                            storage.remove_tree(child)
+                    _clear(out)
                 raise
     except BuildLocked:
         raise
@@ -172,7 +175,7 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
                     storage.copy_file(src, tmp)
                     digest = storage.sha256(tmp)
                 except OSError as e:
-                    raise DatasetError(f"cannot copy {src} to {out}: {e.strerror or ' '.join(str(e).split())[:200]}") from None
+                    raise DatasetError(f"cannot copy {src} to {out}: {os_reason(e)}") from None
                 if digest != sh["sha256"] or tmp.stat().st_size != sh["bytes"]:
                     raise DatasetError(f"{src}: does not match its manifest (sha256 {digest[:12]}… against "
                                        f"{str(sh['sha256'])[:12]}…); run `rlrn-data validate {storage.as_argument(ds.root)}`")

@@ -293,9 +293,6 @@ class ObjectPath:
             if _match(rel.parts, parts):
                 yield self._at(info.path.rstrip("/"))
 
-    def rglob(self, pattern: str) -> Iterator["ObjectPath"]:
-        return self.glob(f"**/{pattern}")
-
     # -- contents --------------------------------------------------------------------------------
     def read_bytes(self) -> bytes:
         def read() -> bytes:
@@ -316,9 +313,6 @@ class ObjectPath:
             with self.fs.open_output_stream(self.path) as fh:
                 fh.write(data)
         self._io("write it", write)
-
-    def open_input(self):
-        return self._io("read it", self.fs.open_input_stream, self.path)
 
     def unlink(self, missing_ok: bool = False) -> None:
         try:

@@ -284,7 +284,7 @@ class JobWriter:
 
 def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str | None = None) -> dict[str, dict]:
     """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records.
-    ``build_id`` names this build in ``.rlrn/build.json`` (see :func:`current_build_id`).
+    ``build_id`` names this build in ``.rlrn/build.json`` (see :func:`owns`).
 
     A shard that a valid manifest of these settings lists, and that passes its sha256, is never deleted:
     when OUT holds such a dataset without its ``.rlrn/`` (copied, say), its job records are rebuilt from
@@ -375,15 +375,6 @@ def owns(out: Location, build_id: str) -> bool:
 def superseded(out: Location, what: str) -> Superseded:
     return Superseded(f"OUT {out} was taken over by another build while this one ran (was it stopped for longer "
                       f"than its lease?); {what} publishes nothing, the other build finishes the dataset")
-
-
-def current_build_id(out: Location) -> str | None:
-    """The id of the build that last took OUT (``.rlrn/build.json``), or None if unreadable: a job of
-    another build must not publish into it."""
-    try:
-        return json.loads((out / STATE_DIR / "build.json").read_bytes().decode("utf-8")).get("build_id")
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
-        return None
 
 
 def _shard_ok(out: Location, sh: dict) -> bool:
