@@ -142,7 +142,7 @@ def more_egos_scenario(folder: Path, egos_per_carriageway: int) -> Path:
 def bench_decide(egos: int = 20, vehicles: int = 25, repeats: int = 200) -> dict:
     """The expert's decision for ``egos`` egos seeing ``vehicles`` vehicles each: one batched call
     against one call per ego (us per SUMO step)."""
-    from .agents.expert import PidState, decide
+    from .agents.expert import ExpertState, decide
     from .agents.observation import make_observation
 
     cfg = get_preset("default")
@@ -155,19 +155,19 @@ def bench_decide(egos: int = 20, vehicles: int = 25, repeats: int = 200) -> dict
     vel = np.stack([np.zeros((egos, vehicles)), rng.uniform(15, 30, (egos, vehicles))], -1)
     obs = make_observation(rng.uniform(15, 30, egos), np.tile([4.6, 1.9], (egos, 1)), np.full(egos, 33.33),
                            np.repeat(path[None], egos, 0), boxes, vel, np.ones((egos, vehicles), bool), spacing, e)
-    state = PidState.fresh(egos, e.pid_window)
+    state = ExpertState.fresh(egos, e.state_size)
     singles = [make_observation(obs.ego_speed[i:i + 1], obs.ego_size[i:i + 1], obs.speed_limit[i:i + 1],
                                 obs.path[i:i + 1], obs.boxes[i:i + 1], obs.velocity[i:i + 1], obs.mask[i:i + 1],
                                 spacing, e) for i in range(egos)]
-    one = PidState.fresh(1, e.pid_window)
+    one = ExpertState.fresh(1, e.state_size)
     t = time.perf_counter()
     for _ in range(repeats):
-        decide(obs, state, e, 0.1)
+        decide(obs, state, e, 0.1, cfg.labels)
     batched = (time.perf_counter() - t) / repeats
     t = time.perf_counter()
     for _ in range(repeats):
         for o in singles:
-            decide(o, one, e, 0.1)
+            decide(o, one, e, 0.1, cfg.labels)
     looped = (time.perf_counter() - t) / repeats
     return {"egos": egos, "vehicles_each": vehicles, "batched_us_per_step": batched * 1e6,
             "per_ego_us_per_step": looped * 1e6, "speedup_batched": looped / batched}

@@ -346,7 +346,7 @@ def split_figures(out: storage.Location, records: list[dict]) -> dict:
         for s in r["shards"]:
             where, fs = storage.parquet_target(out / s["path"])
             tables.append(pq.read_table(where, filesystem=fs, columns=COLUMNS))
-    return interaction_figures(tables)
+    return interaction_figures(tables, [r["stats"] for r in records])
 
 
 def incident_warnings(manifest: dict) -> list[str]:

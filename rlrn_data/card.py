@@ -82,7 +82,10 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "
         f"t = {cfg.sim.expert_from:g} s (SUMO's own model before, while every vehicle is inserted); SUMO keeps",
-        f"  lane keeping and lane changes. A scene every {s.sample_interval:g} s per ego.",
+        f"  lane keeping and lane changes. A scene every {s.sample_interval:g} s per ego"
+        + (f", and every {s.critical_every * s.history_interval:g} s while its expert brakes hard (brake >= 0.5)"
+           " or is in an emergency (critical-state sampling, so a learner sees enough hard brakes; the figures"
+           " below count those scenes too)." if s.critical_every else "."),
         f"- Neighbours: real vehicles within R = {s.obs_range:g} m with a full history; **the vehicle the expert",
         "  reacted to (its hazard) first, when it is one of them, then the nearest**, so every sample holds the",
         "  hazard when it is in range (`hazard_agent` gives its index in the shuffled agent order).",
@@ -97,22 +100,9 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- Ego steps whose acceleration SUMO did not realise within {e.accel_tolerance:g} m/s^2 of the command: "
         f"{unrealised:.3%}.",
         "",
-        "## The expert (labels)",
-        "CARLA's BehaviorAgent with its *normal* behaviour, in SI units (`rlrn_data/agents/expert.py`; every",
-        "constant is `expert.*` in `manifest.json`):",
-        f"- **Hazard**: the nearest vehicle whose box overlaps the ego's corridor (its planned path, ego width / 2 "
-        f"+ {e.corridor_margin:g} m each side) ahead, within the hazard zone max({e.min_proximity:g} m, "
-        f"{e.proximity_time:g} s x speed limit) or, if longer, the stopping distance.",
-        f"- **Emergency stop** (brake {e.max_brake:g}) when the bumper gap < {e.braking_distance:g} m + "
-        f"{e.braking_time:g} s x v + max(v - v_hazard, 0)^2 / (2 x {e.emergency_decel:g} m/s^2).",
-        f"- **Car following** inside the zone: TTC = gap / max({e.min_closing_speed:g} m/s, v - v_hazard); TTC < "
-        f"{e.safety_time:g} s: target v_hazard - {e.speed_decrease:g} m/s; TTC < {2 * e.safety_time:g} s: target "
-        f"max({e.min_speed:g} m/s, v_hazard); else cruise.",
-        f"- **Cruise**: min({e.max_speed:g} m/s, speed limit - {e.speed_lim_dist:g} m/s, curve speed "
-        f"sqrt({e.max_lateral_accel:g} m/s^2 / curvature), reachable at {e.curve_decel:g} m/s^2).",
-        f"- **PID** to the pedals: u = {e.kp:g} e + {e.kd:g} de/dt + {e.ki:g} sum(e) dt over the last "
-        f"{e.pid_window} speed errors; throttle min(u, {e.max_throttle:g}), brake min(-u, {e.max_brake:g}), never",
-        "  both. Its state before t is in `pid_errors` / `pid_count`, so the expert can be re-run on a row.",
+        *_expert_lines(cfg),
+        "",
+        *_event_lines(cfg),
         "",
         "## Labels",
         "- `throttle`, `brake`: the expert's command at t. SUMO realises it (speed mode 0, `setSpeed`) through",
@@ -147,6 +137,10 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- `bev`: N images of {r.size}x{r.size} RGB uint8 at {r.meters_per_pixel} m/px, ego at the centre heading",
         "  up; drivable area (70,70,70), lane markings (200,200,200), route (0,200,0), vehicles (0,128,255) —",
         "  real and ghost alike —, ego (255,255,0); image i draws agent i's trajectory in red (255,0,0).",
+        ("  The vehicles drawn are the sample's agents and ghosts (`raster.vehicles = agents`): the perceived"
+         " object list, as in the paper's Fig. 1, so N_v is what the BEV shows too." if r.vehicles == "agents" else
+         "  The vehicles drawn are every real vehicle in view, whether an agent of the sample or not, and its"
+         " ghosts (`raster.vehicles = all`)."),
         "  Stored as raw C-order bytes of shape [N, H, W, 3] (`n_agents` = N) in a zstd-compressed binary column.",
         "",
         "## Rows",
@@ -161,7 +155,7 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "| column | type | unit | shape | description |",
         "|---|---|---|---|---|",
         *[f"| `{c.name}` | {c.type} | {c.unit} | {c.shape} | {c.description} |"
-          for c in columns(s.history_len, s.route_points, cfg.expert.path_points, cfg.expert.pid_window)],
+          for c in columns(s.history_len, s.route_points, cfg.expert.path_points, cfg.expert.state_size)],
         "",
         "## Loading",
         f"The shards lie under `{DATA_DIR}/<split>/n_normal<k>_n_ghost<g>/`; every shard holds its own `split`,",
@@ -205,6 +199,77 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _expert_lines(cfg: DatasetConfig) -> list[str]:
+    """The card's section on the expert of ``cfg.expert.behaviour`` (rlrn_data/agents/expert.py)."""
+    e = cfg.expert
+    hazard = (f"- **Hazard**: the nearest vehicle whose box overlaps the ego's corridor (its planned path, ego width / 2 "
+              f"+ {e.corridor_margin:g} m each side) ahead, within the hazard zone max({e.min_proximity:g} m, "
+              f"{e.proximity_time:g} s x speed limit) or, if longer, the stopping distance; its speed along the path and "
+              f"its acceleration (its speed change over the last {e.accel_window} history states).")
+    cruise = (f"- **Cruise**: v0 = min({e.max_speed:g} m/s, speed limit - {e.speed_lim_dist:g} m/s, curve speed "
+              f"sqrt({e.max_lateral_accel:g} m/s^2 / curvature), reachable at {e.curve_decel:g} m/s^2).")
+    if e.behaviour == "carla-normal":
+        return [
+            "## The expert (labels): `carla-normal`",
+            "CARLA's BehaviorAgent with its *normal* behaviour, in SI units (`rlrn_data/agents/expert.py`; every",
+            "constant is `expert.*` in `manifest.json`). Kept to compare against: it drives up to its emergency line",
+            "and brakes fully there, so its labels chatter.",
+            hazard,
+            f"- **Emergency stop** (brake {e.max_brake:g}) when the bumper gap < {e.braking_distance:g} m + "
+            f"{e.braking_time:g} s x v + max(v - v_hazard, 0)^2 / (2 x {e.emergency_decel:g} m/s^2).",
+            f"- **Car following** inside the zone: TTC = gap / max({e.min_closing_speed:g} m/s, v - v_hazard); TTC < "
+            f"{e.safety_time:g} s: target v_hazard - {e.speed_decrease:g} m/s; TTC < {2 * e.safety_time:g} s: target "
+            f"max({e.min_speed:g} m/s, v_hazard); else cruise.",
+            cruise,
+            f"- **PID** to the pedals: u = {e.kp:g} e + {e.kd:g} de/dt + {e.ki:g} sum(e) dt over the last "
+            f"{e.pid_window} speed errors; throttle min(u, {e.max_throttle:g}), brake min(-u, {e.max_brake:g}), never",
+            "  both. Its state before t is in `expert_state` / `expert_state_count`, so the expert can be re-run on a row.",
+        ]
+    return [
+        "## The expert (labels): `idm`",
+        "A car follower that keeps a distance, as the strongest rule-based experts do (PDM-Lite, the CARLA",
+        "Leaderboard 2.0 expert, and nuPlan's PDM-Closed use the Intelligent Driver Model); `rlrn_data/agents/",
+        "expert.py`, every constant `expert.*` in `manifest.json`:",
+        hazard,
+        cruise,
+        f"- **Desired acceleration**: the ACC model (Kesting, Treiber and Helbing 2010): the improved IDM with a = "
+        f"{e.idm_accel:g} m/s^2, b = {e.idm_decel:g} m/s^2, T = {e.idm_headway:g} s, s0 = {e.idm_min_gap:g} m, delta = "
+        f"{e.idm_delta:g} (a follower settles at s0 + v T), mixed with coolness c = {e.idm_coolness:g} with the "
+        "constant-acceleration heuristic where the IDM would brake harder than the kinematics (the leader keeping",
+        "  its acceleration) need. Graded and continuous: no line the ego drives up to.",
+        f"- **Emergency** (`expert_mode` 4) only when the needed deceleration max(v - v_hazard, 0)^2 / (2 (gap - "
+        f"{e.emergency_gap:g} m)) exceeds b: then it brakes at {e.emergency_gain:g} x that need (at least b), at once.",
+        "  `emergency_margin` is the gap minus the gap where that happens.",
+        f"- **Control**: the acceleration rises at most {e.max_jerk:g} m/s^3 (brake released, throttle pressed "
+        f"gradually; braking may begin at once), plus {e.speed_feedback:g} 1/s x the speed error; throttle and brake",
+        f"  from the inverse of the longitudinal model below, throttle <= {e.max_throttle:g}, brake <= {e.max_brake:g},"
+        " never both. Its state",
+        "  before t (last acceleration, planned speed, emergency flag) is in `expert_state`, so a row replays exactly.",
+        "- `hazard_cause`: why the hazard is one: cut_in (it became the leader less than "
+        f"{e.cut_in_window:g} s ago, inside the gap s0 + v T, the ego keeping its lane), leader_braking (it decelerates",
+        f"  harder than {e.braking_accel:g} m/s^2), closing (the ego is faster by more than {e.closing_speed:g} m/s),"
+        " following.",
+    ]
+
+
+def _event_lines(cfg: DatasetConfig) -> list[str]:
+    """The card's section on the events (rlrn_data/events.py)."""
+    ev = cfg.events
+    return [
+        "## Events: real emergencies",
+        f"- Braking leaders: at {ev.brake_rate * 3600:.1f} per hour and ego, its leader (a background vehicle within "
+        f"{ev.brake_reach:g} m) brakes at {ev.brake_decel[0]:g}-{ev.brake_decel[1]:g} m/s^2 to "
+        f"{ev.brake_to[0]:.0%}-{ev.brake_to[1]:.0%} of its speed, holds it {ev.brake_hold[0]:g}-{ev.brake_hold[1]:g} s,"
+        " then drives on.",
+        f"- Cut-ins: at {ev.cut_in_rate * 3600:.1f} per hour and ego, a background vehicle beside it, its rear "
+        f"{ev.cut_in_gap[0]:g}-{ev.cut_in_gap[1]:g} m ahead of the ego, changes into the ego's lane at once, shedding "
+        f"{ev.cut_in_slower[0]:g}-{ev.cut_in_slower[1]:g} m/s (only where it fits: the ego cannot reach it during the",
+        "  change, and it has room in front).",
+        f"- An event that finds no vehicle to act on is tried {ev.retry:g} s, then dropped; each ego has its own",
+        "  schedule per kind (seeded by the job's seed and the ego's id). Counts are in the figures below.",
+    ]
 
 
 def _warnings(coll: int, tele: int, ego_coll: int, ego_tele: int, unrealised: float) -> list[str]:

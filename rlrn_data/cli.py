@@ -15,7 +15,7 @@ import sys
 from rlrn_common import settings
 from rlrn_common.cli import add_common_options, run_cli
 
-from .errors import RlrnDataError
+from .errors import ConfigError, RlrnDataError
 
 EPILOG = """examples:
   rlrn-data build --preset tiny --out data/tiny
@@ -62,9 +62,17 @@ def make_parser() -> argparse.ArgumentParser:
     v.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
     v.add_argument("--no-hash", action="store_true", help="skip the sha256 check (faster)")
 
-    i = sub.add_parser("info", help="counts per split x N_v x N_g and label statistics")
+    i = sub.add_parser("info", help="counts, label statistics and the expert's figures (rlrn_data/interaction.py)",
+                       description="Rows per split x N_v x N_g, label statistics, and the figures of "
+                                   "rlrn_data/interaction.py against their targets: how close the expert drives to "
+                                   "its emergency line, pedal flips, brakes and hard brakes by cause, incidents, "
+                                   "ghost-relevant shares, and how far hazards and `ahead` ghosts lie (the share "
+                                   "within a relation range D).")
     i.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
     i.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    i.add_argument("--distance", type=float, action="append", metavar="D", default=None,
+                   help="also give the share of hazard agents and `ahead` ghosts within D metres (repeatable; "
+                        "always: 10, 20, 30, 40, 50)")
 
     s = sub.add_parser("show", help="draw one sample's c_i images and histories into a PNG")
     s.add_argument("root", help="dataset folder or URI (s3://bucket/prefix)")
@@ -115,8 +123,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"{r['root']}: valid ({r['shards']} shards, {r['rows']} rows)")
     elif args.command == "info":
         from .inspect import dataset_info, format_info
+        from .interaction import REACH_DISTANCES
 
-        info = dataset_info(args.root)
+        for d in args.distance or ():
+            if not (0 < d < 1e4):
+                raise ConfigError(f"--distance {d:g} is out of range (allowed: 0 < D < 10000 m)")
+        distances = sorted({*REACH_DISTANCES, *(args.distance or ())})
+        info = dataset_info(args.root, distances)
         print(json.dumps(info, indent=2) if args.json else format_info(info))
     elif args.command == "show":
         from rlrn_common.files import refuse_uri

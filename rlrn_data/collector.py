@@ -42,10 +42,12 @@ from typing import Callable
 
 import numpy as np
 
-from .agents.expert import Decision, PidState, decide
-from .agents.observation import Observation, make_observation, nearby, observation_from_frame
+from .agents.expert import EMERGENCY, Decision, ExpertState, decide
+from .agents.observation import Observation, make_observation, nearby, observation_from_frame, speed_change
+from .agents.tracking import HARD_BRAKE, HazardCauses, PedalFlips
 from .config import DatasetConfig
 from .errors import ScenarioError
+from .events import Events
 from .geometry import states_in_frame, world_to_ego, wrap_angle
 from .ghosts import Ghosts, SceneContext, draw_mix, sample_ghosts
 from .labels import steer_from_yaw_rate
@@ -108,6 +110,10 @@ class JobStats:
     control_steps: int = 0  # ego steps whose realised acceleration was checked
     unrealised_steps: int = 0  # ... that SUMO did not realise within expert.accel_tolerance
     max_unrealised: float = 0.0  # [m/s^2]
+    critical_scenes: int = 0  # scenes taken between the regular ones, while the expert braked hard
+    flip_steps: int = 0  # ego steps whose command flipped between a hard brake and a firm throttle within 0.5 s
+    events: dict[str, int] = field(default_factory=dict)  # triggered events per kind (rlrn_data.events)
+    events_dropped: dict[str, int] = field(default_factory=dict)  # ... due but with no vehicle to act on
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
 
@@ -123,9 +129,11 @@ def _empty_rows() -> Rows:
 class EgoDriver:
     """The expert at the wheel of every ego of one simulation, one SUMO step at a time.
 
-    Keeps each ego's PID state, checks a new ego once (vClass, route) and hands it to the expert.
-    :meth:`drive` returns what the step's samples need: the egos it drove, their observation, the PID
-    state before the step, the decision and the planned paths.
+    Keeps each ego's expert state, checks a new ego once (vClass, route) and hands it to the expert.
+    Runs the simulation's events (``rlrn_data.events``: braking leaders and cut-ins around the egos),
+    tags each hazard with its cause and counts pedal flips (``rlrn_data.agents.tracking``).
+    :meth:`drive` returns what the step's samples need: the egos it drove, their observation, the
+    expert state before the step, the decision, the hazards' causes and the planned paths.
     """
 
     def __init__(self, sim: Simulation, cfg: DatasetConfig):
@@ -133,6 +141,9 @@ class EgoDriver:
         self.ego_types = set(cfg.sim.ego_vtypes)
         self.states: dict[str, tuple[np.ndarray, int]] = {}
         self.known: set[str] = set()
+        self.events = Events(cfg.events, sim.seed, lambda vid: sim.vtype(vid) not in self.ego_types)
+        self.causes = HazardCauses(cfg.expert)
+        self.flips = PedalFlips()
 
     def _check_new(self, vid: str) -> None:
         sim, vtype = self.sim, self.sim.vtype(vid)
@@ -175,35 +186,44 @@ class EgoDriver:
         if not driven:
             return None
         idx = np.array(driven, np.int64)
+        ids = [frame.ids[i] for i in idx]
+        self.events.step(sim, ids)
         poses = np.column_stack([frame.pos[idx], frame.yaw[idx]])
         path_ego = world_to_ego(np.stack([p.points for p in paths]), poses[:, None, :])  # (E, P + 1, 2)
         limit = np.array([p.speed_limit for p in paths])
         reach = cfg.expert.lookahead(frame.speed[idx], limit) + 15.0  # a vehicle's centre may lie beyond its gap
         cand = nearby(frame, idx, reach, behind=SEEN_BEHIND)
-        obs = observation_from_frame(frame, idx, path_ego[:, 1:], limit, cand, spacing, cfg.expert)
-        w = cfg.expert.pid_window
-        before = PidState(np.stack([self.states.get(frame.ids[i], (np.zeros(w, np.float32), 0))[0] for i in idx]),
-                          np.array([self.states.get(frame.ids[i], (None, 0))[1] for i in idx], np.int64))
-        decision = decide(obs, before, cfg.expert, cfg.sim.step_length)
-        for k, i in enumerate(idx):
-            self.states[frame.ids[i]] = (decision.state.errors[k], int(decision.state.count[k]))
+        obs = observation_from_frame(frame, idx, path_ego[:, 1:], limit, cand, spacing, cfg.expert,
+                                     sim.past(cfg.expert.accel_window))
+        w = cfg.expert.state_size
+        before = ExpertState(np.stack([self.states.get(v, (np.zeros(w, np.float32), 0))[0] for v in ids]),
+                             np.array([self.states.get(v, (None, 0))[1] for v in ids], np.int64))
+        decision = decide(obs, before, cfg.expert, cfg.sim.step_length, cfg.labels)
+        for k, v in enumerate(ids):
+            self.states[v] = (decision.state.values[k], int(decision.state.count[k]))
+        lead = decision.leader.index
+        leaders = [frame.ids[int(cand[k][lead[k]])] if lead[k] >= 0 else "" for k in range(len(ids))]
+        causes = self.causes.update(sim.time, ids, [p.lane_id for p in paths], leaders, frame.speed[idx], decision)
+        self.flips.update(sim.time, ids, decision.throttle, decision.brake)
         sim.apply_control(idx, decision.throttle, decision.brake)
-        return Drive(idx, paths, path_ego, cand, obs, before, decision)
+        return Drive(idx, paths, path_ego, cand, obs, before, decision, causes)
 
 
 @dataclass
 class Drive:
     """The expert's step: egos (E,) indices into the frame, their PlannedPaths, path_ego (E, P + 1, 2)
     [m] foot point + waypoints in each ego's frame, the vehicles each ego saw (indices into the
-    frame, in the observation's order), the observation, the PID state before and the decision."""
+    frame, in the observation's order), the observation, the expert state before, the decision and
+    the causes (E,) of its hazards (``rlrn_data.agents.tracking.HAZARD_CAUSES``)."""
 
     egos: np.ndarray
     paths: list
     path_ego: np.ndarray
     candidates: list[np.ndarray]
     obs: Observation
-    before: PidState
+    before: ExpertState
     decision: Decision
+    causes: np.ndarray
 
 
 def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int], None] | None = None) -> JobStats:
@@ -217,7 +237,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
     buffers: dict[Partition, Rows] = {p: _empty_rows() for p in need}
     stats = JobStats()
     s = cfg.sampling
-    h, hs, ss = s.history_len, cfg.history_stride, cfg.sample_stride
+    h, hs, ss, cs = s.history_len, cfg.history_stride, cfg.sample_stride, cfg.critical_stride
     warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
     max_steps = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
     # recording starts early enough to have a full history at the first sample
@@ -255,7 +275,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
             t0 = time.perf_counter()
             drive = driver.drive()
             stats.expert_time += time.perf_counter() - t0
-            if step < warm_steps or step % ss != 0 or sim.record_index < h - 1:
+            regular = step % ss == 0
+            if step < warm_steps or not (regular or (cs and step % cs == 0)) or sim.record_index < h - 1:
                 continue
             if not settled:  # warm-up lasts at least sim.warmup and until every vehicle is inserted
                 settled = not sim.pending_insertions()
@@ -266,8 +287,11 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                 checked = True
             if drive is None:
                 continue
+            only = None if regular else critical(drive.decision)
+            if only is not None and not only.any():
+                continue
             step_ctx = Step(sim, job, cfg, raster, network, rng, stats, drive)
-            pending = _sample_step(step_ctx, need)
+            pending = _sample_step(step_ctx, need, only)
         for part, rows in buffers.items():
             if rows["sample_id"]:
                 sink(part, rows)
@@ -281,6 +305,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         stats.ego_teleports = sum(1 for v in sim.teleported_vehicles if v in egos)
         stats.control_steps, stats.unrealised_steps = sim.control_steps, sim.unrealised_steps
         stats.max_unrealised = sim.max_unrealised
+        stats.flip_steps = driver.flips.flips
+        stats.events, stats.events_dropped = dict(driver.events.stats.triggered), dict(driver.events.stats.dropped)
     if stats.scenes and stats.scenes_with_hazard == 0:
         raise ScenarioError(f"job {job.name}: the egos never met a hazard in {stats.sim_time:g} s ({_hazard_figure(stats)}): "
                             f"the traffic does not interact, so ghosts could change nothing; use denser or slower "
@@ -354,8 +380,14 @@ class Pending:
     rows: list[tuple[Partition, dict]]
 
 
-def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
-    """Make the scenes of one sample step, each waiting for its steer (see :func:`_label_pending`)."""
+def critical(decision: Decision) -> np.ndarray:
+    """(E,) bool: the egos whose expert brakes hard or is in an emergency (``sampling.critical_interval``)."""
+    return (decision.brake >= HARD_BRAKE) | (decision.mode == EMERGENCY)
+
+
+def _sample_step(step: Step, need: dict[Partition, int], only: np.ndarray | None = None) -> list[Pending]:
+    """Make the scenes of one sample step (of the egos ``only`` marks, None: all), each waiting for its
+    steer (see :func:`_label_pending`)."""
     sim, drive = step.sim, step.drive
     hist = sim.history
     frame, ids, slots = sim.frame, sim.current_ids, sim.current_slots
@@ -365,6 +397,8 @@ def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
         open_parts = [p for p, q in need.items() if q > 0]
         if not open_parts:
             break
+        if only is not None and not only[e]:
+            continue
         if not usable[ego] or ids[ego] in sim.incident_vehicles or drive.paths[e].lane_id.startswith(":"):
             continue
         sc = _scene_of(step, e, int(ego), usable, open_parts, need)
@@ -372,6 +406,8 @@ def _sample_step(step: Step, need: dict[Partition, int]) -> list[Pending]:
             step.stats.skipped_few_neighbours += 1
             continue
         scenes.append(sc)
+        if only is not None:
+            step.stats.critical_scenes += 1
         for p in sc.parts:  # reserve now so later egos of this step do not overfill
             need[p] -= 1
     if not scenes:
@@ -515,32 +551,41 @@ def fooled_decisions(drive: Drive, e: int, ghosts: Ghosts, cfg: DatasetConfig) -
     real = obs.mask[e]
     k_real = int(real.sum())
     g_boxes = np.concatenate([ghosts.hist[:, -1, :2], ghosts.hist[:, -1, 4:5], ghosts.size], axis=1)
+    w = cfg.expert.accel_window
+    g_accel = speed_change(ghosts.hist[:, -1, 2:4], ghosts.hist[:, -1 - w, 2:4], w * cfg.sampling.history_interval)
     boxes = np.zeros((n_ghost, k_real + n_ghost, 5))
     velocity = np.zeros((n_ghost, k_real + n_ghost, 2))
+    accel = np.zeros((n_ghost, k_real + n_ghost), np.float32)
     mask = np.zeros((n_ghost, k_real + n_ghost), bool)
     boxes[:, :k_real] = obs.boxes[e, real]
     velocity[:, :k_real] = obs.velocity[e, real]
+    accel[:, :k_real] = obs.accel[e, real]
     mask[:, :k_real] = True
     for g in range(n_ghost):
         boxes[g, k_real: k_real + g + 1] = g_boxes[: g + 1]
         velocity[g, k_real: k_real + g + 1] = ghosts.hist[: g + 1, -1, 2:4]
+        accel[g, k_real: k_real + g + 1] = g_accel[: g + 1]
         mask[g, k_real: k_real + g + 1] = True
     rep = lambda a: np.repeat(a[e: e + 1], n_ghost, axis=0)  # noqa: E731
     fooled = make_observation(rep(obs.ego_speed), rep(obs.ego_size), rep(obs.speed_limit), rep(obs.path), boxes,
-                              velocity, mask, cfg.sampling.route_spacing, cfg.expert)
-    return decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length), k_real
+                              velocity, mask, cfg.sampling.route_spacing, cfg.expert, accel)
+    return decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length, cfg.labels), k_real
 
 
 def scene_base(step: Step, sc: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What every agent image of a scene shares, before ghosts: route (P, 2) [m] (the paper's N: the
     expert path's first ``route_points`` waypoints), the BEV base (H, W, 3) uint8 (static crop, the
-    route from the ego, every real vehicle in view, since perception sees them all, and the ego on
-    top) and the ego's box (5,). The collector and the closed loop both draw a scene with this."""
+    route from the ego, the vehicles of ``raster.vehicles`` — the scene's real agents, the perceived
+    object list of the paper's Fig. 1, or every real vehicle in view — and the ego on top) and the
+    ego's box (5,). The collector and the closed loop both draw a scene with this."""
     cfg, frame, drive = step.cfg, step.sim.frame, step.drive
     length, width = frame.size[:, 0], frame.size[:, 1]
     route = drive.obs.path[sc.e][: cfg.sampling.route_points]
-    view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
-    in_view = np.flatnonzero(sc.dist <= view_radius)
+    if cfg.raster.vehicles == "agents":
+        in_view = sc.agents[1:]
+    else:
+        view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
+        in_view = np.flatnonzero(sc.dist <= view_radius)
     boxes = np.column_stack([sc.rel[in_view], wrap_angle(frame.yaw[in_view] - sc.pose[2]),
                              length[in_view], width[in_view]])
     ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
@@ -576,10 +621,12 @@ def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
     expert = {
         "speed_limit": float(drive.obs.speed_limit[e]),
         "expert_path": drive.obs.path[e],
-        "pid_errors": drive.before.errors[e],
-        "pid_count": int(drive.before.count[e]),
+        "expert_state": drive.before.values[e],
+        "expert_state_count": int(drive.before.count[e]),
         "expert_mode": int(dec.mode[e]),
         "hazard_gap": float(dec.gap[e]),
+        "hazard_cause": int(drive.causes[e]),
+        "emergency_margin": float(dec.margin[e]),
     }
     label = (float(dec.throttle[e]), float(dec.brake[e]))
     out = []

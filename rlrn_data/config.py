@@ -31,9 +31,10 @@ from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
-CONTENT_VERSION = 6  # 5: the expert drives the egos; 6: a scene serves one N_v
+CONTENT_VERSION = 7  # 5: the expert drives the egos; 6: a scene serves one N_v; 7: the IDM expert, events, agent BEVs
 
 PLACEMENTS = ("uniform", "lane", "ahead")
+BEV_VEHICLES = ("agents", "all")
 GHOST_KINDS = ("phantom", "displaced")
 SPLITS = ("train", "eval")
 MAX_AGENTS = 16  # ego + normal + ghosts, a hard cap for the dense attention of the trainer
@@ -56,6 +57,10 @@ class SimConfig:
     ego_vtypes: tuple[str, ...] = ("behaviour",)  # vType ids whose vehicles serve as egos
     lanechange_duration: float = 3.0  # [s] SUMO --lanechange.duration: continuous lane changes (0: instant)
     check_junction_collisions: bool = True  # SUMO --collision.check-junctions: also inside junctions
+    collision_mingap_factor: float = 0.0  # [-] SUMO --collision.mingap-factor: a collision is a bumper gap below
+    #                                       this x the follower's minGap; 0: physical contact only (SUMO's
+    #                                       default, 1 x minGap = 2.5 m, would count an IDM driver that keeps
+    #                                       Treiber's s0 = 2 m in a jam as colliding)
     expert_from: float = 30.0  # [s] SUMO's own model drives the egos until then (the insertion transient,
     #                            when every vehicle starts at once); the expert drives them afterwards
 
@@ -65,6 +70,8 @@ class SimConfig:
         _check(self.max_sim_time > self.warmup, "sim.max_sim_time", self.max_sim_time, "> sim.warmup")
         _check(len(self.ego_vtypes) > 0, "sim.ego_vtypes", self.ego_vtypes, "at least one vType id")
         _check(self.lanechange_duration >= 0, "sim.lanechange_duration", self.lanechange_duration, ">= 0 s")
+        _check(0 <= self.collision_mingap_factor <= 1, "sim.collision_mingap_factor", self.collision_mingap_factor,
+               "0..1")
         _check(0 <= self.expert_from <= self.warmup, "sim.expert_from", self.expert_from, "0..sim.warmup s")
 
 
@@ -75,6 +82,9 @@ class SamplingConfig:
     history_len: int = 8  # h [states] per agent, the paper's h = 8
     history_interval: float = 0.2  # [s] between two recorded states (a multiple of sim.step_length)
     sample_interval: float = 1.0  # [s] between two scenes of the same ego
+    critical_every: int = 1  # [history intervals] ... and a scene every this many history states while its expert
+    #                          brakes hard (brake >= 0.5) or is in an emergency (critical-state sampling: a learner
+    #                          sees enough hard brakes; the world, and so the closed loop, is unchanged); 0: off
     obs_range: float = 40.0  # R [m] neighbours (and ghosts) lie within this distance of the ego
     route_points: int = 8  # waypoints of the planned path (the paper's eight)
     route_spacing: float = 5.0  # [m] arc length between route waypoints, the first one spacing ahead
@@ -84,6 +94,8 @@ class SamplingConfig:
         _check(self.history_len <= 64, "sampling.history_len", self.history_len, "<= 64")
         _check(self.history_interval > 0, "sampling.history_interval", self.history_interval, "> 0 s")
         _check(self.sample_interval > 0, "sampling.sample_interval", self.sample_interval, "> 0 s")
+        _check(isinstance(self.critical_every, int) and 0 <= self.critical_every <= 100, "sampling.critical_every",
+               self.critical_every, "0 (off) .. 100 history intervals")
         _check(0 < self.obs_range <= 500, "sampling.obs_range", self.obs_range, "0 < R <= 500 m")
         _check(1 <= self.route_points <= MAX_ROUTE_POINTS, "sampling.route_points", self.route_points,
                f"1..{MAX_ROUTE_POINTS}")
@@ -123,18 +135,64 @@ class LabelConfig:
             _check(v >= 0, f"labels.{name}", v, ">= 0")
 
 
+BEHAVIOURS = ("idm", "carla-normal")  # the expert's named behaviours (rlrn_data.agents.expert)
+
+
 @dataclass(frozen=True)
 class ExpertConfig:
     """The rule-based expert that drives the egos (``rlrn_data.agents.expert``).
 
-    CARLA's BehaviorAgent with its "normal" behaviour (``behavior_types.Normal``,
-    ``behavior_agent.py``, ``local_planner.py``, ``controller.py``) taken to SI units and to a
-    120 km/h highway. Where a constant differs from CARLA's, the comment says why. Throttle and
-    brake are on the scale of :class:`LabelConfig` (brake 1 = ``max_brake_decel``).
+    Two named behaviours (``behaviour``), as CARLA's ``behavior_types.py`` keeps each driving style as
+    one parameter set:
+
+    * ``idm`` (the default): the longitudinal decision is a desired acceleration from the Intelligent
+      Driver Model (Treiber, Hennecke and Helbing 2000) in its improved form for speeds above the
+      desired one (IIDM, Treiber and Kesting 2013), mixed with the constant-acceleration heuristic
+      (the "ACC model", Kesting, Treiber and Helbing 2010) so that a close but faster vehicle cutting in
+      is not braked for as if it were standing; the strongest rule-based experts do the same (PDM-Lite,
+      the CARLA Leaderboard 2.0 expert, and nuPlan's PDM-Closed, both IDM). An emergency is the rare case
+      where the kinematically needed deceleration exceeds ``idm_decel``. Constants ``idm_*`` and the
+      controller's ``max_jerk``, ``speed_feedback``.
+    * ``carla-normal``: CARLA's BehaviorAgent with its "normal" behaviour (``behavior_types.Normal``,
+      ``behavior_agent.py``, ``local_planner.py``, ``controller.py``) taken to SI units and to a
+      120 km/h highway, the expert of content version 6; kept to compare against. Constants
+      ``speed_decrease`` ... ``braking_time``, ``emergency_decel`` and the PID's ``kp, ki, kd, pid_window``.
+
+    Shared: the cruise speed (``max_speed``, ``speed_lim_dist``, the curve speed), the hazard search
+    (``corridor_margin``, the look-ahead), the pedal limits. Where a constant differs from its anchor,
+    the comment says why. Throttle and brake are on the scale of :class:`LabelConfig`
+    (brake 1 = ``max_brake_decel``).
     """
 
+    behaviour: str = "idm"  # idm | carla-normal (see above)
     max_speed: float = 33.33  # [m/s] cruise ceiling (CARLA normal: 50 km/h in towns; here 120 km/h)
     speed_lim_dist: float = 0.83  # [m/s] cruise at the speed limit minus this (CARLA: 3 km/h)
+    # -- idm: Treiber's highway set (T 1.0 s, s0 2 m, delta 4; "Traffic Flow Dynamics", table 11.2), with
+    #    PDM-Closed's a = 1.5 m/s^2 (its idm_policies: accel_max 1.5, headway_time 1.5, min_gap 1.0)
+    idm_accel: float = 1.5  # [m/s^2] a, the largest acceleration (Treiber's highway set: 1.0; PDM-Closed: 1.5)
+    idm_decel: float = 2.0  # [m/s^2] b, the comfortable deceleration (Treiber: 1.5-2.0); an emergency is a
+    #                         needed deceleration above it
+    idm_headway: float = 1.0  # [s] T, the desired time gap (Treiber's highway set: 1.0 s; PDM-Closed: 1.5 s in
+    #                           town), so a follower at 25 m/s keeps 27 m and stays inside R = 40 m
+    idm_min_gap: float = 2.0  # [m] s0, the bumper gap kept at standstill (Treiber: 2 m; PDM-Closed: 1 m)
+    idm_delta: float = 4.0  # [-] delta, the acceleration exponent (Treiber: 4; PDM-Closed: 10)
+    idm_coolness: float = 0.99  # [-] c of the ACC model's mix with the constant-acceleration heuristic
+    #                             (Kesting et al. 2010: 0.99); 0 is the plain (improved) IDM
+    emergency_gap: float = 1.0  # [m] the needed deceleration stops the closing this far before the bumper
+    emergency_gain: float = 2.0  # [-] an emergency brakes at this x the needed deceleration (capped by max_brake),
+    #                              so the gap stops shrinking with room to spare
+    max_jerk: float = 5.0  # [m/s^3] the commanded acceleration rises at most this fast (comfort: 2-5 m/s^3):
+    #                        brake released, throttle pressed gradually; braking may begin at once
+    speed_feedback: float = 0.5  # [1/s] feedback on the speed error: the speed the last command planned minus
+    #                              the speed reached (zero while SUMO realises every command)
+    accel_window: int = 2  # [history states] the other vehicles' acceleration is their speed change over this
+    #                        many sampling.history_interval (the last states of their history)
+    # -- hazard causes (the hazard_cause column): why the vehicle the expert reacts to is a hazard
+    cut_in_window: float = 3.0  # [s] a hazard that became the hazard less than this ago, inside the gap the
+    #                             expert keeps, while the ego kept its lane, is a cut-in
+    braking_accel: float = 1.0  # [m/s^2] a hazard decelerating harder than this is a braking leader
+    closing_speed: float = 0.5  # [m/s] an ego faster than its hazard by more than this is closing on it
+    # -- carla-normal
     speed_decrease: float = 2.78  # [m/s] "slow" band: the hazard's speed minus this (CARLA: 10 km/h)
     min_speed: float = 1.39  # [m/s] "match" band: at least this (CARLA: 5 km/h)
     safety_time: float = 3.0  # [s] TTC bands: < T slow, [T, 2T) match, >= 2T cruise (CARLA: 3 s)
@@ -148,52 +206,114 @@ class ExpertConfig:
     braking_time: float = 0.7  # [s] the speed-proportional part of the braking distance: at 20-25 m/s the
     #                            braking distance is about 20 m, where CARLA's 5 m sits in its following
     #                            band [3, 6) m, scaled by the closing-speed floor (4 m/s over CARLA's 1 m/s)
-    emergency_decel: float = 4.5  # [m/s^2] deceleration assumed to shed the closing speed
+    emergency_decel: float = 4.5  # [m/s^2] deceleration assumed to shed the closing speed; also the look-ahead's
+    kp: float = 0.5  # [1/(m/s)] PID on the speed error (CARLA: 1.0 per km/h = 3.6 per m/s at 20 Hz;
+    #                  at our 10 Hz with brake 1 = 8 m/s^2 that overshoots every step; kp 8 dt < 1 does not)
+    ki: float = 0.18  # [1/(m/s s)] (CARLA: 0.05 per km/h s), over the last pid_window errors
+    kd: float = 0.0  # [s/(m/s)] (CARLA: 0)
+    pid_window: int = 10  # [steps] errors kept for the integral and derivative (CARLA: 10)
+    # -- shared
     corridor_margin: float = 0.8  # [m] the corridor is the ego's width plus this on each side (CARLA: the lane;
     #                               0.8 m sees a car cutting in about 0.7 s earlier, yet not the next lane)
     max_lateral_accel: float = 4.0  # [m/s^2] curve speed sqrt(a / curvature) (CARLA has none)
     curve_decel: float = 2.0  # [m/s^2] comfortable deceleration towards a curve's speed
     limit_lookahead: float = 40.0  # [m] the speed limit ahead: the lowest over the lanes this far
     path_points: int = 34  # [waypoints] of the expert's planned path, every sampling.route_spacing
-    kp: float = 0.5  # [1/(m/s)] PID on the speed error (CARLA: 1.0 per km/h = 3.6 per m/s at 20 Hz;
-    #                  at our 10 Hz with brake 1 = 8 m/s^2 that overshoots every step; kp 8 dt < 1 does not)
-    ki: float = 0.18  # [1/(m/s s)] (CARLA: 0.05 per km/h s), over the last pid_window errors
-    kd: float = 0.0  # [s/(m/s)] (CARLA: 0)
-    pid_window: int = 10  # [steps] errors kept for the integral and derivative (CARLA: 10)
     max_throttle: float = 0.75  # [-] (CARLA's local planner: 0.75)
-    max_brake: float = 1.0  # [-] the emergency brake, also the PID's cap (CARLA: 0.5)
+    max_brake: float = 1.0  # [-] the emergency brake, also the controller's cap (CARLA: 0.5)
     accel_tolerance: float = 0.05  # [m/s^2] a step whose realised acceleration differs more is "unrealised"
 
     def __post_init__(self) -> None:
+        _check(self.behaviour in BEHAVIOURS, "expert.behaviour", self.behaviour, ", ".join(BEHAVIOURS))
         for name in ("max_speed", "safety_time", "min_closing_speed", "min_proximity", "emergency_decel",
-                     "max_lateral_accel", "curve_decel", "accel_tolerance"):
+                     "max_lateral_accel", "curve_decel", "accel_tolerance", "idm_accel", "idm_decel",
+                     "idm_headway", "max_jerk", "cut_in_window", "braking_accel"):
             v = getattr(self, name)
             _check(v > 0, f"expert.{name}", v, "> 0")
         for name in ("speed_lim_dist", "speed_decrease", "min_speed", "proximity_time", "braking_distance",
-                     "corridor_margin", "limit_lookahead", "kp", "ki", "kd", "braking_time"):
+                     "corridor_margin", "limit_lookahead", "kp", "ki", "kd", "braking_time", "idm_min_gap",
+                     "emergency_gap", "speed_feedback", "closing_speed"):
             v = getattr(self, name)
             _check(v >= 0, f"expert.{name}", v, ">= 0")
         _check(self.max_speed <= 100, "expert.max_speed", self.max_speed, "0 < v <= 100 m/s")
+        _check(self.idm_accel <= 10, "expert.idm_accel", self.idm_accel, "0 < a <= 10 m/s^2")
+        _check(self.idm_decel <= 10, "expert.idm_decel", self.idm_decel, "0 < b <= 10 m/s^2")
+        _check(self.idm_headway <= 10, "expert.idm_headway", self.idm_headway, "0 < T <= 10 s")
+        _check(1 <= self.idm_delta <= 100, "expert.idm_delta", self.idm_delta, "1 <= delta <= 100")
+        _check(0 <= self.idm_coolness < 1, "expert.idm_coolness", self.idm_coolness, "0 <= c < 1")
+        _check(1 <= self.emergency_gain <= 10, "expert.emergency_gain", self.emergency_gain, "1..10")
+        _check(self.speed_feedback <= 10, "expert.speed_feedback", self.speed_feedback, "0..10 1/s")
+        _check(1 <= self.accel_window <= 8, "expert.accel_window", self.accel_window, "1..8 history states")
         _check(2 <= self.path_points <= 200, "expert.path_points", self.path_points, "2..200")
         _check(1 <= self.pid_window <= 100, "expert.pid_window", self.pid_window, "1..100")
         _check(0 < self.max_throttle <= 1, "expert.max_throttle", self.max_throttle, "0 < t <= 1")
         _check(0 < self.max_brake <= 1, "expert.max_brake", self.max_brake, "0 < b <= 1")
+
+    @property
+    def state_size(self) -> int:
+        """Entries of the controller state carried from step to step (the ``expert_state`` column):
+        the PID's error window (carla-normal), or the last commanded acceleration, the speed it planned
+        and the emergency flag (idm)."""
+        return self.pid_window if self.behaviour == "carla-normal" else 3
 
     def proximity(self, speed_limit):
         """[m] the hazard zone under ``speed_limit`` [m/s]: max(min_proximity, proximity_time x limit)."""
         return np.maximum(self.min_proximity, self.proximity_time * np.asarray(speed_limit, dtype=np.float64))
 
     def lookahead(self, speed, speed_limit):
-        """[m] how far ahead the expert looks for a vehicle: the hazard zone, or the distance to stop
-        from ``speed`` [m/s] plus the braking distance if that is longer (numpy arrays broadcast)."""
+        """[m] how far ahead the expert looks for a vehicle (both behaviours): the hazard zone, or the
+        distance to stop from ``speed`` [m/s] plus the braking distance if that is longer (numpy arrays
+        broadcast)."""
         return np.maximum(self.proximity(speed_limit), self.emergency_distance(speed, 0.0))
 
     def emergency_distance(self, speed, hazard_speed):
-        """[m] the braking distance: an emergency stop below this bumper gap to a vehicle ahead.
+        """[m] carla-normal's braking distance: an emergency stop below this bumper gap to a vehicle ahead.
         ``braking_distance + braking_time v + max(v - v_h, 0)^2 / (2 emergency_decel)``."""
         v = np.asarray(speed, dtype=np.float64)
         closing = np.maximum(v - np.asarray(hazard_speed, dtype=np.float64), 0.0)
         return self.braking_distance + self.braking_time * v + closing ** 2 / (2.0 * self.emergency_decel)
+
+
+MAX_EVENT_RATE = 0.2  # [1/s] per ego, all events together: each lasts seconds, so more would keep every ego braking
+
+
+@dataclass(frozen=True)
+class EventConfig:
+    """Real emergencies (``rlrn_data.events``): background vehicles that brake hard in front of an ego,
+    and background vehicles that cut in close in front of it. Without them the expert seldom needs
+    to brake hard, so a learner never sees a hard brake and a ghost has nothing to imitate.
+
+    Each ego has its own Poisson schedule of each kind (seeded by the job's seed and the ego's id), so
+    every driver of a closed-loop episode meets the same schedule. An event that finds no vehicle to act
+    on (no background leader in reach, no vehicle beside and ahead) is tried again at every step for
+    ``retry`` seconds, then dropped. Ranges are (low, high), drawn uniformly.
+    """
+
+    brake_rate: float = 1.0 / 400.0  # [1/s] per ego: its leader (a background vehicle) brakes hard
+    brake_reach: float = 60.0  # [m] ... when it is within this bumper gap ahead in the ego's lane
+    brake_decel: tuple[float, float] = (4.0, 7.0)  # [m/s^2] how hard it brakes (background cars may brake 9)
+    brake_to: tuple[float, float] = (0.3, 0.7)  # [-] to this fraction of its speed
+    brake_hold: tuple[float, float] = (1.0, 4.0)  # [s] holds that speed this long, then drives on
+    cut_in_rate: float = 1.0 / 150.0  # [1/s] per ego: a background vehicle beside it changes into its lane
+    cut_in_gap: tuple[float, float] = (3.0, 20.0)  # [m] bumper gap ahead of the ego, picked when it starts
+    cut_in_slower: tuple[float, float] = (0.0, 4.0)  # [m/s] the cutter sheds this much speed while it changes
+    retry: float = 5.0  # [s] an event that finds no vehicle tries again this long
+
+    def __post_init__(self) -> None:
+        for name in ("brake_rate", "cut_in_rate"):
+            v = getattr(self, name)
+            _check(0 <= v <= MAX_EVENT_RATE, f"events.{name}", v,
+                   f"0..{MAX_EVENT_RATE:g} per s and ego (an event lasts seconds: more would keep every ego braking)")
+        total = self.brake_rate + self.cut_in_rate
+        _check(total <= MAX_EVENT_RATE, "events.brake_rate + events.cut_in_rate", round(total, 6),
+               f"<= {MAX_EVENT_RATE:g} per s and ego (an event lasts seconds: more would keep every ego braking)")
+        _check(self.brake_reach > 0, "events.brake_reach", self.brake_reach, "> 0 m")
+        _check(self.retry >= 0, "events.retry", self.retry, ">= 0 s")
+        for name, lo, hi in (("brake_decel", 0.5, 9.0), ("brake_to", 0.0, 1.0), ("brake_hold", 0.0, 60.0),
+                             ("cut_in_gap", 0.0, 100.0), ("cut_in_slower", 0.0, 20.0)):
+            v = getattr(self, name)
+            _check(len(v) == 2 and lo <= v[0] <= v[1] <= hi, f"events.{name}", list(v),
+                   f"[low, high] with {lo:g} <= low <= high <= {hi:g}")
 
 
 @dataclass(frozen=True)
@@ -248,8 +368,11 @@ class RasterConfig:
     vehicle_length: float = 4.6  # [m] footprint drawn for every vehicle (SUMO's length if known)
     vehicle_width: float = 1.9  # [m]
     trajectory_thickness: int = 1  # [px] of the red history line of agent i in c_i
+    vehicles: str = "agents"  # which vehicles the BEV draws: agents (the sample's agents and ghosts: the
+    #                           perceived object list of the paper's Fig. 1) | all (every real vehicle in view)
 
     def __post_init__(self) -> None:
+        _check(self.vehicles in BEV_VEHICLES, "raster.vehicles", self.vehicles, ", ".join(BEV_VEHICLES))
         _check(self.size >= 16, "raster.size", self.size, ">= 16 px")
         _check(self.size <= 1024, "raster.size", self.size, "<= 1024 px")
         _check(self.meters_per_pixel > 0, "raster.meters_per_pixel", self.meters_per_pixel, "> 0 m/px")
@@ -303,6 +426,7 @@ class DatasetConfig:
     labels: LabelConfig = field(default_factory=LabelConfig)
     ghosts: GhostConfig = field(default_factory=GhostConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    events: EventConfig = field(default_factory=EventConfig)
     raster: RasterConfig = field(default_factory=RasterConfig)
     splits: tuple[SplitConfig, ...] = (SplitConfig(),)
     shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
@@ -336,6 +460,8 @@ class DatasetConfig:
                f"(a scene's time t must be a recorded state)")
         _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
         e = self.expert
+        _check(e.accel_window < self.sampling.history_len, "expert.accel_window", e.accel_window,
+               f"< sampling.history_len = {self.sampling.history_len} (the accelerations come from the histories)")
         _check(e.path_points >= self.sampling.route_points, "expert.path_points", e.path_points,
                f">= sampling.route_points = {self.sampling.route_points} (the route is the path's first points)")
         need = float(e.lookahead(e.max_speed, e.max_speed)) + 10.0
@@ -350,6 +476,11 @@ class DatasetConfig:
     def history_stride(self) -> int:
         """SUMO steps between two recorded history states."""
         return int(round(self.sampling.history_interval / self.sim.step_length))
+
+    @property
+    def critical_stride(self) -> int:
+        """SUMO steps between two critical scenes of one ego (0: no critical sampling)."""
+        return self.sampling.critical_every * self.history_stride
 
     @property
     def sample_stride(self) -> int:
@@ -394,6 +525,7 @@ PRESETS: dict[str, DatasetConfig] = {
         sim=SimConfig(scenario="tiny", warmup=20.0, expert_from=10.0, max_sim_time=600.0),
         raster=RasterConfig(size=32, meters_per_pixel=2.5),
         ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
+        events=EventConfig(brake_rate=0.05, cut_in_rate=0.1),  # a 40 s job still meets braking leaders and cut-ins
         splits=(
             SplitConfig("train", seeds=(1,), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=24),
             SplitConfig("eval", seeds=(1001,), n_normal=(1, 3), n_ghost=(0, 1, 2), samples_per_partition=8),
@@ -401,14 +533,15 @@ PRESETS: dict[str, DatasetConfig] = {
         shard_rows=16,
     ),
     # the demo: the paper's 8,000 clean training samples (with 2,000 a clean-trained model barely learns to
-    # use its neighbours, so ghosts cannot fool it), a smaller eval split, a placement mix with `ahead` ghosts
+    # use its neighbours, so ghosts cannot fool it), the paper's 1,000 eval samples per partition from two seeds,
+    # a placement mix with `ahead` ghosts
     "default": DatasetConfig(
         name="default",
         ghosts=GhostConfig(placements=_MIXED_PLACEMENTS, kinds=_MIXED_KINDS),
         splits=(
             SplitConfig("train", seeds=(1, 2, 3, 4), n_normal=(3,), n_ghost=(0, 1, 2), samples_per_partition=8000),
             SplitConfig("eval", seeds=(1001, 1002), n_normal=(1, 2, 3, 4, 5, 6), n_ghost=(0, 1, 2),
-                        samples_per_partition=200),
+                        samples_per_partition=1000),  # as the paper: a mAcc interval of about +-0.02
         ),
     ),
     # the paper, V-A: train N_v = 3 x N_g in {0,1,2}, 8,000 each; eval N_v 1..6 x N_g 0..2, 1,000 each

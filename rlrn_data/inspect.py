@@ -5,6 +5,7 @@ ghosts were real)."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 import cv2
 import numpy as np
@@ -13,15 +14,16 @@ import pyarrow.compute as pc
 from rlrn_common.files import write_atomic
 
 from .errors import DatasetError
-from .interaction import COLUMNS, format_figures, interaction_figures
+from .interaction import COLUMNS, REACH_DISTANCES, format_figures, interaction_figures
 from .reader import _flat, open_dataset
 from .schema import COLUMN_NAMES, EXPERT_MODES
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
 
 
-def dataset_info(root: str | Path) -> dict:
-    """Counts per split x N_v x N_g, label statistics per split, ghost mixes and incidents."""
+def dataset_info(root: str | Path, distances: Sequence[float] = REACH_DISTANCES) -> dict:
+    """Counts per split x N_v x N_g, label statistics per split, ghost mixes, incidents and the figures of
+    ``rlrn_data.interaction`` (``distances`` [m]: the D whose coverage of hazards and `ahead` ghosts to give)."""
     ds = open_dataset(root)
     counts: dict[str, dict[str, int]] = {}
     for s in ds.shards:
@@ -57,7 +59,8 @@ def dataset_info(root: str | Path) -> dict:
                                "max": float(v.max()), "nonzero": float((v != 0).mean())}
         ghosts[split] = {k: dict(sorted(v.items())) for k, v in kinds.items()}
         commands[split] = dict(sorted(cmd.items()))
-        interaction[split] = interaction_figures(tables)
+        jobs = [j for j in ds.manifest.get("jobs") or [] if isinstance(j, dict) and j.get("split") == split]
+        interaction[split] = interaction_figures(tables, jobs, distances)
     m = ds.manifest
     return {"root": str(ds.root), "fingerprint": ds.fingerprint, "name": ds.config.name,
             "rows": counts, "labels": stats, "ghosts": ghosts,

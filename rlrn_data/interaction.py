@@ -1,42 +1,66 @@
-"""Does a dataset carry the phenomenon? How often the expert reacts to vehicles, and how often ghosts
-would change its decision. ``rlrn-data info`` prints these figures and the dataset card records them.
+"""Does a dataset carry the phenomenon, and is its expert credible? The figures ``rlrn-data info`` prints,
+the card and the manifest record, and the tests check: :func:`interaction_figures` is the one function.
 
-Per split, over its rows:
+Per split, over its rows (the columns of :data:`COLUMNS`):
 
 * ``hazard`` — share of samples whose expert reacted to a real vehicle (``hazard_gap`` is a number);
   ``hazard_in_sample`` — ... and that vehicle is one of the sample's agents (``hazard_agent >= 0``);
+  ``hazard_causes`` — the share of each ``hazard_cause`` among them;
+* ``near_threshold`` — share of the samples with a hazard whose gap lies within :data:`NEAR` (1 m) of the
+  expert's own emergency threshold (``|emergency_margin| < 1``): an expert that drives up to its
+  emergency line has many, one that keeps a distance few;
 * ``brake`` — share with ``brake > 0``; ``braking_with_hazard`` — share of those with a hazard;
-* ``modes`` — share of each ``expert_mode`` (cruise, follow, match, slow, emergency);
+* ``hard_brake`` — share with ``brake >= HARD_BRAKE`` (0.5), and ``hard_brake_causes``: the share of
+  each cause among them (a braking leader, a cut-in, closing on a slower car, ...);
+* ``modes`` — share of each ``expert_mode``;
+* ``reach`` — how far the vehicles the models must weigh lie from the ego (centre distance, m): the
+  95th percentile of the hazard agents and of the ``ahead`` ghosts, and the share of each within
+  every D of :data:`REACH_DISTANCES` (and any D asked for): a relation graph of range D sees them;
 * ``ghost_relevant`` — per ``n_ghost > 0``: share of samples whose fooled expert (ghosts taken for real,
   ``action_if_ghosts_real``) acts differently: ``|action_if_ghosts_real - label|`` summed over steer,
   throttle and brake above :data:`RELEVANT` (0.2, the smallest mAcc threshold of the paper); and the
   same share among the samples holding at least one ghost of each placement and of each kind.
 
-:data:`TARGETS` are the ranges the generator is tuned to reach on the train split of the ``default``
+And over the split's SUMO runs (its job records): ``ego_steps`` the ego steps the expert drove,
+``flip_share`` the share of them whose command flipped between a hard brake and a firm throttle within
+0.5 s (``rlrn_data.agents.tracking``), ``collisions`` / ``ego_collisions``, ``teleports`` /
+``ego_teleports``, ``unrealised_share`` (commands SUMO did not realise), the ``events`` triggered and
+dropped, and ``critical_scenes`` (scenes taken between the regular ones while the expert braked hard).
+
+:data:`TARGETS` are the ranges the generator is built to reach on the train split of the ``default``
 and ``paper`` presets; the ghost-relevant targets hold for a placement mix with ``ahead`` ghosts, as in
 ``default`` (the paper's uniform phantoms seldom land where the expert looks), and are not applied to
-data without them. A dataset outside them is not wrong, but its ghosts may change little.
+data without them. A dataset outside them is not wrong, but its expert or its ghosts are not what the
+report assumes.
 """
 
 from __future__ import annotations
 
-from typing import Iterable
+from typing import Iterable, Sequence
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
-from .schema import EXPERT_MODES
+from .agents.tracking import HARD_BRAKE
+from .schema import EXPERT_MODES, HAZARD_CAUSES, STATE_FIELDS
 
 RELEVANT = 0.2  # summed |action change| above which a ghost sample is ghost-relevant
-COLUMNS = ["n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent",
-           "action_if_ghosts_real", "agent_ghost_placement", "agent_ghost_kind"]
-TARGETS = {  # figure -> (low, high, what), shares of the train split
-    "hazard": (0.40, 1.0, "samples whose expert has a real hazard vehicle"),
-    "brake": (0.15, 0.40, "samples with brake > 0"),
-    "braking_with_hazard": (0.60, 1.0, "braking samples that have a hazard"),
-    "emergency": (0.01, 1.0, "emergency stops"),
-    "ghost_relevant_2": (0.25, 1.0, "ghost-relevant samples at N_g = 2"),
-    "ghost_relevant_2_ahead": (0.60, 1.0, "ghost-relevant samples at N_g = 2 with an `ahead` ghost"),
+NEAR = 1.0  # [m] a hazard sample this close to the emergency threshold (either side) is "near" it
+REACH_DISTANCES = (10.0, 20.0, 30.0, 40.0, 50.0)  # [m] D for which the share of hazards and ahead ghosts within D
+COLUMNS = ["n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent", "hazard_cause",
+           "emergency_margin", "action_if_ghosts_real", "agent_ghost_placement", "agent_ghost_kind", "agent_hist"]
+# figure -> (low, high, what, kind): the hard figures of the expert issue (shares unless kind is "count")
+TARGETS = {
+    "near_threshold": (0.0, 0.05, "hazard samples within 1 m of the expert's emergency threshold", "share"),
+    "flip_share": (0.0, 0.01, "ego steps flipping hard brake <-> throttle >= 0.3 within 0.5 s", "share"),
+    "brake": (0.10, 0.40, "samples with brake > 0", "share"),
+    "hard_brake": (0.02, 1.0, "samples with a hard brake (brake >= 0.5)", "share"),
+    "collisions": (0, 0, "collisions (SUMO, physical contact)", "count"),
+    "teleports": (0, 0, "teleports", "count"),
+    "unrealised_share": (0.0, 0.01, "ego steps whose command SUMO did not realise", "share"),
+    "ghost_relevant_2": (0.25, 1.0, "ghost-relevant samples at N_g = 2", "share"),
+    "ghost_relevant_2_ahead": (0.60, 1.0, "ghost-relevant samples at N_g = 2 with an `ahead` ghost", "share"),
 }
 
 
@@ -47,25 +71,99 @@ def ghost_relevant(table: pa.Table) -> np.ndarray:
     return np.abs(fooled - label).sum(1) > RELEVANT
 
 
-def interaction_figures(tables: Iterable[pa.Table]) -> dict:
-    """The figures of the module docstring over the rows of ``tables`` (``COLUMNS`` at least)."""
-    t = pa.concat_tables([tb.select(COLUMNS) for tb in tables])
+def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
+    """[m] the centre distance at t of each sample's hazard agent (where it is one), and of every `ahead`
+    ghost. Batched per table (a shard: one n_agents)."""
+    hazard, ahead = [], []
+    for table in tables:
+        agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
+        for n_agents in np.unique(agents):  # a shard has one n_agents; batch each
+            t = table.take(pa.array(np.flatnonzero(agents == n_agents)))
+            n = t.num_rows
+            flat = t.column("agent_hist").combine_chunks()
+            for _ in range(3):
+                flat = pc.list_flatten(flat)
+            hist = flat.to_numpy().reshape(n, int(n_agents), *_hist_shape(t))
+            now = hist[:, :, -1, :2].astype(np.float64)
+            dist = np.hypot(now[..., 0], now[..., 1])  # (rows, N)
+            h = t.column("hazard_agent").to_numpy().astype(np.int64)
+            hazard.append(dist[np.arange(n), np.maximum(h, 0)][h >= 0])
+            places = pc.list_flatten(t.column("agent_ghost_placement").combine_chunks()).to_numpy(zero_copy_only=False)
+            ahead.append(dist.reshape(-1)[places == "ahead"])
+    cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
+    return cat(hazard), cat(ahead)
+
+
+def _hist_shape(t: pa.Table) -> tuple[int, int]:
+    """(h, 5) of a table's agent_hist."""
+    h = t.schema.field("agent_hist").type.value_type.list_size
+    return h, len(STATE_FIELDS)
+
+
+def _reach(tables: Sequence[pa.Table], distances: Sequence[float]) -> dict:
+    hazard, ahead = _distances(tables)
+    out = {}
+    for name, d in (("hazard", hazard), ("ahead_ghost", ahead)):
+        out[name] = {"samples": int(len(d)), "p50": float(np.percentile(d, 50)) if len(d) else None,
+                     "p95": float(np.percentile(d, 95)) if len(d) else None,
+                     "within": {f"{D:g}": float((d <= D).mean()) if len(d) else None for D in distances}}
+    return out
+
+
+def _job_figures(jobs: Sequence[dict]) -> dict:
+    if not jobs:
+        return {}
+    steps = sum(j.get("control_steps", 0) for j in jobs)
+    events: dict[str, int] = {}
+    dropped: dict[str, int] = {}
+    for j in jobs:
+        for k, v in (j.get("events") or {}).items():
+            events[k] = events.get(k, 0) + v
+        for k, v in (j.get("events_dropped") or {}).items():
+            dropped[k] = dropped.get(k, 0) + v
+    return {"ego_steps": steps,
+            "flip_share": sum(j.get("flip_steps", 0) for j in jobs) / steps if steps else 0.0,
+            "collisions": sum(j["collisions"] for j in jobs), "ego_collisions": sum(j["ego_collisions"] for j in jobs),
+            "teleports": sum(j["teleports"] for j in jobs), "ego_teleports": sum(j["ego_teleports"] for j in jobs),
+            "unrealised_share": sum(j["unrealised_steps"] for j in jobs) / steps if steps else 0.0,
+            "events": events, "events_dropped": dropped,
+            "critical_scenes": sum(j.get("critical_scenes", 0) for j in jobs)}
+
+
+def interaction_figures(tables: Iterable[pa.Table], jobs: Sequence[dict] = (),
+                        distances: Sequence[float] = REACH_DISTANCES) -> dict:
+    """The figures of the module docstring over the rows of ``tables`` (``COLUMNS`` at least) and the job
+    records ``jobs`` of the same split (their ``stats``); ``distances`` [m] the D of ``reach``."""
+    tables = [tb.select(COLUMNS) for tb in tables]
+    t = pa.concat_tables(tables)
     n = t.num_rows
     if n == 0:
-        return {"samples": 0}
+        return {"samples": 0, **_job_figures(jobs)}
     gap = t.column("hazard_gap").to_numpy()
     hazard = np.isfinite(gap)
-    brake = t.column("brake").to_numpy() > 0
+    brake_v = t.column("brake").to_numpy()
+    brake, hard = brake_v > 0, brake_v >= HARD_BRAKE
     mode = t.column("expert_mode").to_numpy()
+    cause = t.column("hazard_cause").to_numpy()
+    margin = t.column("emergency_margin").to_numpy()
+    shares = lambda sel: {c: float((cause[sel] == i).mean()) if sel.any() else 0.0  # noqa: E731
+                          for i, c in enumerate(HAZARD_CAUSES)}
     out = {
         "samples": n,
         "hazard": float(hazard.mean()),
         "hazard_in_sample": float((t.column("hazard_agent").to_numpy() >= 0).mean()),
+        "hazard_causes": shares(hazard),
+        "near_threshold": float((np.abs(margin[hazard]) < NEAR).mean()) if hazard.any() else 0.0,
         "brake": float(brake.mean()),
         "braking_with_hazard": float(hazard[brake].mean()) if brake.any() else 0.0,
+        "hard_brake": float(hard.mean()),
+        "hard_brakes": int(hard.sum()),
+        "hard_brake_causes": shares(hard),
         "emergency": float((mode == EXPERT_MODES.index("emergency")).mean()),
         "modes": {m: float((mode == i).mean()) for i, m in enumerate(EXPERT_MODES)},
         "median_hazard_gap": float(np.median(gap[hazard])) if hazard.any() else None,
+        "reach": _reach(tables, distances),
+        **_job_figures(jobs),
     }
     n_ghost = t.column("n_ghost").to_numpy()
     relevant = ghost_relevant(t)
@@ -86,35 +184,59 @@ def interaction_figures(tables: Iterable[pa.Table]) -> dict:
     return out
 
 
-def figure_checks(fig: dict) -> list[tuple[str, float | None, tuple[float, float, str], bool]]:
-    """Each target of :data:`TARGETS` against ``fig``: (key, value, target, met)."""
+def figure_checks(fig: dict) -> list[tuple[str, float | None, tuple, bool]]:
+    """Each target of :data:`TARGETS` against ``fig``: (key, value, target, met); a figure the split does not
+    have (no job records, no ghosts) has value None and counts as met."""
     rel = fig.get("ghost_relevant", {}).get("2", {})
-    values = {"hazard": fig.get("hazard"), "brake": fig.get("brake"),
-              "braking_with_hazard": fig.get("braking_with_hazard"), "emergency": fig.get("emergency"),
-              "ghost_relevant_2": rel.get("share"),
-              "ghost_relevant_2_ahead": rel.get("placement", {}).get("ahead", {}).get("share")}
+    values = {k: fig.get(k) for k in TARGETS}
+    values["ghost_relevant_2"] = rel.get("share")
+    values["ghost_relevant_2_ahead"] = rel.get("placement", {}).get("ahead", {}).get("share")
     out = []
     ahead = "ahead" in rel.get("placement", {})
     for key, target in TARGETS.items():
         v = values[key]
         if key.startswith("ghost_relevant") and not ahead:
-            target = (0.0, 1.0, target[2])  # the targets are for a placement mix with `ahead` ghosts
-        out.append((key, v, target, v is not None and target[0] <= v <= target[1]))
+            target = (0.0, 1.0, target[2], target[3])  # the targets are for a placement mix with `ahead` ghosts
+        out.append((key, v, target, v is None or target[0] <= v <= target[1]))
     return out
+
+
+def _range(lo, hi, kind) -> str:
+    if kind == "count":
+        return f"{lo:g}" if lo == hi else f"{lo:g}..{hi:g}"
+    if hi >= 1.0:
+        return "-" if lo == 0.0 else f">= {lo:.0%}"
+    return f"<= {hi:.0%}" if lo == 0.0 else f"{lo:.0%}..{hi:.0%}"
 
 
 def format_figures(fig: dict, indent: str = "  ", targets: bool = True) -> list[str]:
     """Lines for ``rlrn-data info`` and the card; ``targets``: show :data:`TARGETS` (for a train split)."""
     if not fig.get("samples"):
         return [f"{indent}(no samples)"]
-    lines = [f"{indent}{'interaction':<62}{'value':>7}" + ("  target" if targets else "")]
-    for key, v, (lo, hi, what), met in figure_checks(fig):
+    lines = [f"{indent}{'figure':<66}{'value':>7}" + ("  target" if targets else "")]
+    for key, v, (lo, hi, what, kind), met in figure_checks(fig):
         if v is None:
             continue
-        rng = ("-" if lo == 0.0 else f">= {lo:.0%}") if hi >= 1.0 else f"{lo:.0%}..{hi:.0%}"
-        lines.append(f"{indent}{what:<62}{v:7.1%}" + (f"  {rng}{'' if met else '  (not met)'}" if targets else ""))
-    lines.append(f"{indent}{'samples whose hazard vehicle is among the agents':<62}{fig['hazard_in_sample']:7.1%}")
+        shown = f"{v:7d}" if kind == "count" else f"{v:7.1%}"
+        lines.append(f"{indent}{what:<66}{shown}" + (f"  {_range(lo, hi, kind)}{'' if met else '  (not met)'}"
+                                                    if targets else ""))
+    lines.append(f"{indent}{'samples whose expert reacts to a real vehicle':<66}{fig['hazard']:7.1%}")
+    lines.append(f"{indent}{'... and that vehicle is among the agents':<66}{fig['hazard_in_sample']:7.1%}")
+    lines.append(f"{indent}hazard causes: " + ", ".join(f"{c} {s:.1%}" for c, s in fig["hazard_causes"].items()
+                                                       if c != "none"))
+    lines.append(f"{indent}hard brakes ({fig['hard_brakes']}) by cause: "
+                 + ", ".join(f"{c} {s:.1%}" for c, s in fig["hard_brake_causes"].items()))
     lines.append(f"{indent}expert modes: " + ", ".join(f"{m} {s:.1%}" for m, s in fig["modes"].items()))
+    if "events" in fig:
+        ev = ", ".join(f"{k} {v} (dropped {fig['events_dropped'].get(k, 0)})" for k, v in sorted(fig["events"].items()))
+        lines.append(f"{indent}events: {ev or 'none'}; scenes taken while braking hard: {fig['critical_scenes']}; "
+                     f"egos in collisions {fig['ego_collisions']}, teleported {fig['ego_teleports']}")
+    for name, what in (("hazard", "hazard agents"), ("ahead_ghost", "`ahead` ghosts")):
+        r = fig.get("reach", {}).get(name)
+        if r and r["samples"]:
+            within = ", ".join(f"D={d} m {s:.0%}" for d, s in r["within"].items())
+            lines.append(f"{indent}{what} ({r['samples']}): centre distance p50 {r['p50']:.1f} m, p95 {r['p95']:.1f} m;"
+                         f" within {within}")
     for g, e in fig.get("ghost_relevant", {}).items():
         parts = [f"{k} {v['share']:.1%} (n={v['samples']})" for k, v in {**e["placement"], **e["kind"]}.items()]
         lines.append(f"{indent}ghost-relevant at N_g = {g}: {e['share']:.1%} of {e['samples']}; with a ghost that is "

@@ -69,7 +69,7 @@ from typing import Callable
 
 import numpy as np
 
-from .agents.expert import PidState, decide
+from .agents.expert import ExpertState, decide
 from .agents.observation import make_observation
 from .collector import Drive, EgoDriver, Job, JobStats, Step, _agent_hist, _scene_of, scene_base
 from .config import DatasetConfig
@@ -575,12 +575,13 @@ class Episode:
                 boxes = np.concatenate([obs.boxes[e, real], np.column_stack(
                     [gs[:, :2], gs[:, 4], np.stack([t.size for t in ghosts])]) if ghosts else np.zeros((0, 5))])
                 vel = np.concatenate([obs.velocity[e, real], gs[:, 2:4]])
+                accel = np.concatenate([obs.accel[e, real], [t.accel for t in ghosts]])  # a ghost's own, constant
                 fobs = make_observation(obs.ego_speed[e: e + 1], obs.ego_size[e: e + 1], obs.speed_limit[e: e + 1],
                                         obs.path[e: e + 1], boxes[None], vel[None], np.ones((1, len(boxes)), bool),
-                                        cfg.sampling.route_spacing, cfg.expert)
-                errors, count = fooled_state.get(vid, (drive.before.errors[e], int(drive.before.count[e])))
-                d = decide(fobs, PidState(errors[None], np.array([count])), cfg.expert, cfg.sim.step_length)
-                fooled_state[vid] = (d.state.errors[0], int(d.state.count[0]))
+                                        cfg.sampling.route_spacing, cfg.expert, accel[None])
+                errors, count = fooled_state.get(vid, (drive.before.values[e], int(drive.before.count[e])))
+                d = decide(fobs, ExpertState(errors[None], np.array([count])), cfg.expert, cfg.sim.step_length, cfg.labels)
+                fooled_state[vid] = (d.state.values[0], int(d.state.count[0]))
                 out[vid] = (0.0, float(d.throttle[0]), float(d.brake[0]))
             return out
         # a learned policy, on the history grid, one batch for all egos

@@ -35,7 +35,7 @@ from rlrn_common.settings import settings_hash
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
-from .schema import COLUMN_NAMES, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
+from .schema import COLUMN_NAMES, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
 from .writer import MANIFEST
 
@@ -226,9 +226,9 @@ class Dataset:
             raise DatasetError(f"{path}: the manifest must be a JSON object, got {type(self.manifest).__name__}")
         version = self.manifest.get("schema_version")
         if version not in READABLE_SCHEMA_VERSIONS:
-            raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads versions "
-                               f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}; regenerate it or use a matching "
-                               f"rlrn release")
+            raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads version "
+                               f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}: "
+                               + OLD_SCHEMAS.get(str(version), "regenerate it or use a matching rlrn release"))
         try:
             self.config = DatasetConfig.from_dict(self.manifest["config"])
         except (KeyError, ConfigError) as e:

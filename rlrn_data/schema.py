@@ -20,8 +20,9 @@ import pyarrow as pa
 
 from .errors import DatasetError
 
-SCHEMA_VERSION = 3  # bump when changing the schema or the layout (2: the expert's columns; 3: shards under data/)
-READABLE_SCHEMA_VERSIONS = (2, 3)  # the reader opens these (2 and 3 differ only in where the shards lie)
+SCHEMA_VERSION = 4  # bump when changing the schema or the layout (2: the expert's columns; 3: shards under data/;
+#                    4: expert_state replaces pid_errors, hazard_cause and emergency_margin)
+READABLE_SCHEMA_VERSIONS = (4,)  # the reader opens these; 2 and 3 were made by the CARLA-rule expert (rebuild)
 
 # Layout (version 3): OUT/README.md (the card, with Hugging Face YAML front matter), OUT/manifest.json, and the
 # shards under OUT/data/<split>/n_normal<k>_n_ghost<g>/<job>-<chunk>.parquet. The folder names hold no
@@ -39,7 +40,13 @@ def partition_dir(split: str, n_normal: int, n_ghost: int) -> str:
 STATE_FIELDS = ("x", "y", "vx", "vy", "theta")  # o_i^t, ego frame at t (see rlrn_data.config)
 ROUTE_COMMANDS = ("keep_lane", "change_left", "change_right")
 EXPERT_MODES = ("cruise", "follow", "match", "slow", "emergency")  # rlrn_data.agents.expert.MODES
+HAZARD_CAUSES = ("none", "following", "closing", "leader_braking", "cut_in")  # rlrn_data.agents.tracking
 BEV_CHANNELS = 3
+
+
+OLD_SCHEMAS = {v: "it was made by the CARLA-rule expert of rlrn 0.x (labels that chatter at the emergency line); "
+                  "rebuild it with `rlrn-data build` (same --preset/--config) to compare against the IDM expert"
+               for v in ("2", "3")}
 
 
 @dataclass(frozen=True)
@@ -51,11 +58,12 @@ class Column:
     description: str
 
 
-def columns(history_len: int, route_points: int, path_points: int = 30, pid_window: int = 10) -> list[Column]:
+def columns(history_len: int, route_points: int, path_points: int = 30, state_size: int = 3) -> list[Column]:
     """The columns of a shard, in order."""
     f32 = pa.float32()
     state = pa.list_(f32, len(STATE_FIELDS))
     modes = ", ".join(f"{i} {m}" for i, m in enumerate(EXPERT_MODES))
+    causes = ", ".join(f"{i} {m}" for i, m in enumerate(HAZARD_CAUSES))
     return [
         Column("sample_id", pa.string(), "", "[]", "unique id: <scene_id>/v<n_normal>g<n_ghost>"),
         Column("scene_id", pa.string(), "", "[]",
@@ -92,14 +100,19 @@ def columns(history_len: int, route_points: int, path_points: int = 30, pid_wind
         Column("speed_limit", f32, "m/s", "[]", "the expert's speed limit ahead (lowest lane limit in its look-ahead)"),
         Column("expert_path", pa.list_(pa.list_(f32, 2), path_points), "m", f"[{path_points}, 2]",
                "the expert's planned path, ego frame; route is its first route_points waypoints"),
-        Column("pid_errors", pa.list_(f32, pid_window), "m/s", f"[{pid_window}]",
-               "the expert's PID state before t: the last speed errors, newest last (pid_count valid)"),
-        Column("pid_count", pa.int8(), "", "[]", "how many of pid_errors (the last ones) are valid"),
+        Column("expert_state", pa.list_(f32, state_size), "", f"[{state_size}]",
+               "the expert's controller state before t (idm: last commanded acceleration [m/s^2], the speed "
+               "it planned [m/s], emergency flag; carla-normal: the PID's last speed errors [m/s], newest last)"),
+        Column("expert_state_count", pa.int8(), "", "[]",
+               "how much of expert_state is valid (idm: 0 fresh, 1; carla-normal: the last that many errors)"),
         Column("expert_mode", pa.int8(), "", "[]", f"what the expert did at t: {modes}"),
         Column("hazard_agent", pa.int8(), "", "[]",
                "index in this sample's agent order of the real vehicle the expert reacted to; -1 if none "
                "or not among the agents"),
         Column("hazard_gap", f32, "m", "[]", "bumper gap along the path to that vehicle; NaN if none"),
+        Column("hazard_cause", pa.int8(), "", "[]", f"why that vehicle is a hazard: {causes}"),
+        Column("emergency_margin", f32, "m", "[]",
+               "hazard_gap minus the gap below which the expert is in an emergency (its own rule); NaN if none"),
         Column("action_if_ghosts_real", pa.list_(f32, 3), "-", "[3]",
                "steer, throttle, brake of the expert re-evaluated at t with this sample's ghosts treated as "
                "real (same state, same path); equals the label when n_ghost = 0"),
@@ -111,10 +124,10 @@ def columns(history_len: int, route_points: int, path_points: int = 30, pid_wind
 
 
 def build_schema(history_len: int, route_points: int, bev_height: int, bev_width: int, path_points: int,
-                 pid_window: int) -> pa.Schema:
+                 state_size: int) -> pa.Schema:
     """The Arrow schema with units/shapes in field metadata and sizes in schema metadata."""
     fields = []
-    for c in columns(history_len, route_points, path_points, pid_window):
+    for c in columns(history_len, route_points, path_points, state_size):
         shape = c.shape.replace("H", str(bev_height)).replace("W", str(bev_width))
         md = {"unit": c.unit, "shape": shape, "description": c.description}
         fields.append(pa.field(c.name, c.type, nullable=False, metadata=md))
@@ -125,8 +138,9 @@ def build_schema(history_len: int, route_points: int, bev_height: int, bev_width
         "rlrn.bev_height": str(bev_height),
         "rlrn.bev_width": str(bev_width),
         "rlrn.path_points": str(path_points),
-        "rlrn.pid_window": str(pid_window),
+        "rlrn.state_size": str(state_size),
         "rlrn.expert_modes": json.dumps(list(EXPERT_MODES)),
+        "rlrn.hazard_causes": json.dumps(list(HAZARD_CAUSES)),
         "rlrn.bev_channels": str(BEV_CHANNELS),
         "rlrn.state_fields": json.dumps(list(STATE_FIELDS)),
         "rlrn.route_commands": json.dumps(list(ROUTE_COMMANDS)),
@@ -143,7 +157,7 @@ class SchemaInfo:
     bev_height: int
     bev_width: int
     path_points: int = 30
-    pid_window: int = 10
+    state_size: int = 3
 
 
 COLUMN_NAMES = tuple(c.name for c in columns(2, 1))  # in order; the names do not depend on the sizes
@@ -153,13 +167,13 @@ def schema_info(cfg) -> SchemaInfo:
     """The sizes a :class:`~rlrn_data.config.DatasetConfig` gives its shards."""
     s = cfg.sampling
     return SchemaInfo(s.history_len, s.route_points, cfg.raster.size, cfg.raster.size, cfg.expert.path_points,
-                      cfg.expert.pid_window)
+                      cfg.expert.state_size)
 
 
 def schema_of(info: SchemaInfo) -> pa.Schema:
     """The Arrow schema of shards of these sizes."""
     return build_schema(info.history_len, info.route_points, info.bev_height, info.bev_width, info.path_points,
-                        info.pid_window)
+                        info.state_size)
 
 
 def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
@@ -169,15 +183,15 @@ def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
     if version is None:
         raise DatasetError(f"{where}: not an rlrn shard (no rlrn.schema_version in the schema metadata)")
     if version.decode() not in {str(v) for v in READABLE_SCHEMA_VERSIONS}:
-        raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads versions "
-                           f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}; regenerate the dataset or use a "
-                           f"matching rlrn release")
+        raise DatasetError(f"{where}: schema version {version.decode()} but this rlrn reads version "
+                           f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}: "
+                           f"{OLD_SCHEMAS.get(version.decode(), 'regenerate the dataset or use a matching rlrn release')}")
     try:
         info = SchemaInfo(*(int(md[k]) for k in (b"rlrn.history_len", b"rlrn.route_points", b"rlrn.bev_height",
-                                                 b"rlrn.bev_width", b"rlrn.path_points", b"rlrn.pid_window")))
+                                                 b"rlrn.bev_width", b"rlrn.path_points", b"rlrn.state_size")))
     except (KeyError, ValueError):
         raise DatasetError(f"{where}: schema metadata lacks the rlrn sizes (history_len, route_points, bev, "
-                           f"path_points, pid_window)") from None
+                           f"path_points, state_size)") from None
     expected = schema_of(info)
     for f in expected:
         idx = schema.get_field_index(f.name)

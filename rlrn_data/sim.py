@@ -28,7 +28,7 @@ import numpy as np
 from .config import DatasetConfig
 from .errors import ScenarioError
 from .agents.actuator import command_accel
-from .agents.observation import Frame
+from .agents.observation import Frame, Past
 from .geometry import interp_polyline, sumo_angle_to_yaw
 from .scenario import Scenario
 
@@ -168,6 +168,7 @@ class Simulation:
         self.ls = import_libsumo()
         self.step_index = 0
         self.record_index = -1
+        self.last_record_step = -1
         self.collisions = 0
         self.teleports = 0
         self.incident_vehicles: set[str] = set()
@@ -196,6 +197,7 @@ class Simulation:
         return ["sumo", "-c", str(self.scenario.sumocfg), "--seed", str(self.seed),
                 "--step-length", repr(s.step_length), "--collision.action", "warn",
                 "--collision.check-junctions", str(s.check_junction_collisions).lower(),
+                "--collision.mingap-factor", repr(s.collision_mingap_factor),
                 "--lanechange.duration", repr(s.lanechange_duration),
                 "--no-step-log", "true", "--no-warnings", "true", "--duration-log.disable", "true",
                 "--verbose", "false"] + ([] if self.teleports_allowed else ["--time-to-teleport", "-1"])
@@ -279,8 +281,21 @@ class Simulation:
         self.index = {vid: i for i, vid in enumerate(ids)}  # vehicle id -> row of the frame
         if record:
             self.record_index += 1
+            self.last_record_step = self.step_index
             # the incident stamp was set against the upcoming record index; keep it
             self.history.record(slots, centre, speed, yaw)
+
+    def past(self, window: int) -> Past:
+        """Every vehicle of :attr:`frame` about ``window`` history intervals ago, from the history:
+        ``window`` records before the newest at a record step (the state a dataset row holds there),
+        ``window - 1`` records before otherwise. Vehicles not recorded then are not ``valid``."""
+        hist, slots = self.history, self.current_slots
+        back = window if self.last_record_step == self.step_index else window - 1
+        j = (hist.head - back) % hist.h
+        dt = back * self.cfg.history_stride * self.cfg.sim.step_length + \
+            (self.step_index - self.last_record_step) * self.cfg.sim.step_length
+        valid = hist.valid[j, slots] & (self.record_index >= back)
+        return Past(hist.pos[j, slots], hist.yaw[j, slots], hist.speed[j, slots], valid, dt)
 
     def usable(self) -> np.ndarray:
         """Per vehicle of the frame: a full history and no incident inside its window (what a scene's
@@ -328,6 +343,64 @@ class Simulation:
 
     def lane_index(self, vid: str) -> int:
         return int(self.ls.vehicle.getLaneIndex(vid))
+
+    # -- events (rlrn_data.events): background vehicles told what to do --------------------------
+    def leader(self, vid: str, reach: float) -> tuple[str, float]:
+        """The vehicle ahead of ``vid`` on its lanes within ``reach`` [m] and the bumper gap to it (SUMO's
+        gap plus ``vid``'s minGap); ("", inf) when there is none."""
+        v = self.ls.vehicle
+        found = v.getLeader(vid, reach)
+        if not found or not found[0]:
+            return "", float("inf")
+        return found[0], float(found[1]) + float(v.getMinGap(vid))
+
+    def leaders_beside(self, vid: str, side: str) -> list[tuple[str, float]]:
+        """Vehicles ahead of ``vid`` in the lane to its ``side`` (left | right) and the bumper gap from its
+        front to their rear (SUMO's gap plus its minGap); [] where there is no such lane."""
+        v = self.ls.vehicle
+        found = v.getLeftLeaders(vid, False) if side == "left" else v.getRightLeaders(vid, False)
+        gap0 = float(v.getMinGap(vid))
+        return [(fid, float(gap) + gap0) for fid, gap in found if fid]
+
+    def length_of(self, vid: str) -> float:
+        """[m] ``vid``'s length."""
+        i = self.index.get(vid)
+        return float(self.frame.size[i, 0]) if i is not None else float(self.ls.vehicle.getLength(vid))
+
+    def speed_of(self, vid: str) -> float:
+        """[m/s] SUMO's speed of ``vid`` now."""
+        return float(self.ls.vehicle.getSpeed(vid))
+
+    def speed_mode(self, vid: str) -> int:
+        return int(self.ls.vehicle.getSpeedMode(vid))
+
+    def set_speed_mode(self, vid: str, mode: int) -> None:
+        self.ls.vehicle.setSpeedMode(vid, int(mode))
+
+    def lane_change_mode(self, vid: str) -> int:
+        return int(self.ls.vehicle.getLaneChangeMode(vid))
+
+    def slow_down(self, vid: str, speed: float, duration: float) -> None:
+        """SUMO's ``slowDown``: the speed of ``vid`` goes linearly to ``speed`` [m/s] in ``duration`` [s]."""
+        self.ls.vehicle.slowDown(vid, float(speed), float(duration))
+
+    def hold_speed(self, vid: str, speed: float) -> None:
+        """``vid`` drives at ``speed`` [m/s] (within its speed mode's limits) until :meth:`release_speed`."""
+        self.ls.vehicle.setSpeed(vid, float(speed))
+
+    def release_speed(self, vid: str) -> None:
+        """``vid`` drives under SUMO's car-following model again."""
+        self.ls.vehicle.setSpeed(vid, -1.0)
+
+    def change_lane_to(self, vid: str, lane: int, duration: float) -> bool:
+        """Ask SUMO to move ``vid`` to lane index ``lane`` of its edge and keep it there ``duration`` [s];
+        False where that lane does not exist on its edge."""
+        v = self.ls.vehicle
+        edge = v.getRoadID(vid)
+        if not edge or edge.startswith(":") or not 0 <= lane < self.ls.edge.getLaneNumber(edge):
+            return False
+        v.changeLane(vid, int(lane), float(duration))
+        return True
 
     def set_lane_change_mode(self, vid: str, mode: int) -> None:
         """SUMO's laneChangeMode bit set for ``vid`` (see :data:`LANE_CHANGE_STRATEGIC_ONLY`)."""

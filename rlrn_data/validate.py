@@ -24,10 +24,10 @@ import pyarrow.parquet as pq
 
 from .errors import DatasetError
 from .reader import _binary_block, _flat, open_dataset
-from .schema import EXPERT_MODES, check_schema, schema_info
+from .schema import EXPERT_MODES, HAZARD_CAUSES, check_schema, schema_info
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
-                 "ego_accel", "ego_yaw_rate", "sim_time", "speed_limit", "expert_path", "pid_errors",
+                 "ego_accel", "ego_yaw_rate", "sim_time", "speed_limit", "expert_path", "expert_state",
                  "action_if_ghosts_real")  # hazard_gap is NaN when there is no hazard
 
 
@@ -90,7 +90,8 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
     label = np.stack([t.column(c).to_numpy() for c in ("steer", "throttle", "brake")], 1)
     fooled = _flat(t.column("action_if_ghosts_real").combine_chunks()).to_numpy().reshape(n, 3)
     for name, hi in (("expert_mode", len(EXPERT_MODES) - 1), ("mode_if_ghosts_real", len(EXPERT_MODES) - 1),
-                     ("pid_count", info.pid_window), ("hazard_agent", n_agents - 1)):
+                     ("expert_state_count", info.state_size), ("hazard_agent", n_agents - 1),
+                     ("hazard_cause", len(HAZARD_CAUSES) - 1)):
         v = t.column(name).to_numpy()
         lo = -1 if name == "hazard_agent" else 0
         bad = np.flatnonzero((v < lo) | (v > hi))

@@ -44,7 +44,7 @@ from . import storage
 from .storage import Location
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
-from .schema import DATA_DIR, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
+from .schema import DATA_DIR, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
 
 MANIFEST = "manifest.json"
 STATE_DIR = ".rlrn"
@@ -56,7 +56,7 @@ PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=[
 
 # -- rows -> Arrow -----------------------------------------------------------------------------
 
-ARRAY_COLUMNS = ("agent_hist", "agent_size", "route", "bev", "expert_path", "pid_errors", "action_if_ghosts_real")
+ARRAY_COLUMNS = ("agent_hist", "agent_size", "route", "bev", "expert_path", "expert_state", "action_if_ghosts_real")
 
 
 def rows_to_table(rows: dict[str, list], schema: pa.Schema) -> pa.Table:
@@ -303,9 +303,12 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str |
             raise DatasetError(f"{manifest}: not an rlrn manifest; choose another OUT")
         if m.get("schema_version") != SCHEMA_VERSION:
             readable = m.get("schema_version") in READABLE_SCHEMA_VERSIONS
+            old = str(m.get("schema_version")) in OLD_SCHEMAS
             raise DatasetError(f"{manifest}: dataset of schema version {m.get('schema_version')}, this rlrn writes "
                                f"version {SCHEMA_VERSION}; choose another OUT"
-                               + (f", or remove {out} to rebuild it (rlrn still reads it as it is)" if readable else ""))
+                               + (f", or remove {out} to rebuild it (rlrn still reads it as it is)" if readable else "")
+                               + (f", or remove {out} to rebuild it (made by the CARLA-rule expert, which this rlrn "
+                                  f"no longer reads)" if old else ""))
         if m.get("fingerprint") != fp:
             raise DatasetError(f"OUT {out} holds a dataset made with other settings (fingerprint "
                                f"{m.get('fingerprint')}, these settings {fp}); choose another OUT or remove it")

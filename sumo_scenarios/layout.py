@@ -455,14 +455,17 @@ def _types_xml(layout: Layout) -> str:
 
 
 VTYPES = """\
-    <!-- basic: the background traffic (CARLA's "basic agents"). SUMO's default Krauss car-following
-         with driver imperfection sigma=0.5 and LC2013 lane changing. Slower than the egos and varied:
-         desired speeds speedFactor ~ N(0.8, 0.1) of the limit (clipped to [0.5, 1.2]), so the egos
-         catch up with them and follow; lcAssertive=1.5 accepts smaller gaps, so they also cut in
-         ahead of the egos (from the next lane and from the on-ramps). -->
-    <vType id="basic" vClass="passenger" length="4.6" width="1.9" minGap="2.5" accel="2.6" decel="4.5"
-           emergencyDecel="9.0" sigma="0.5" tau="1.0" speedFactor="normc(0.8,0.1,0.5,1.2)"
-           carFollowModel="Krauss" laneChangeModel="LC2013" lcAssertive="1.5" color="0.85,0.75,0.2"/>
+    <!-- basic: the background traffic (CARLA's "basic agents"). SUMO's Intelligent Driver Model (time
+         gap tau=1 s, comfortable deceleration decel=2.5 m/s^2) and LC2013 lane changing. Slower than the
+         egos and varied: desired speeds speedFactor ~ N(0.8, 0.1) of the limit (clipped to [0.5, 1.2]),
+         so the egos catch up with them and follow; lcAssertive=1.5 accepts smaller gaps, so they also
+         cut in ahead of the egos (from the next lane and from the on-ramps). IDM rather than SUMO's
+         default Krauss: a Krauss driver brakes at its full decel whenever its safe speed drops, and an
+         ego behind it then braked hard (over 3 m/s^2) about 13 times per 100 km for no reason it could
+         see coming; the emergencies come from rlrn_data.events instead, each tagged with its cause. -->
+    <vType id="basic" vClass="passenger" length="4.6" width="1.9" minGap="2.5" accel="2.6" decel="2.5"
+           emergencyDecel="9.0" tau="1.0" speedFactor="normc(0.8,0.1,0.5,1.2)"
+           carFollowModel="IDM" laneChangeModel="LC2013" lcAssertive="1.5" color="0.85,0.75,0.2"/>
     <!-- behaviour: the egos (CARLA's "behaviour agents"). Their speed is set every step by the
          rule-based expert of rlrn_data (speed mode 0), so SUMO's car-following model does not drive
          them; SUMO keeps lane keeping and lane changes (LC2013). lcSpeedGain=0.2: they seldom overtake,

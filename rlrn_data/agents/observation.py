@@ -11,7 +11,9 @@ After nuPlan's feature builders (``get_features_from_simulation`` in the loop,
 Both go through :func:`make_observation`, so the same vehicles give the same numbers: every array is
 rounded to float32, the precision of the dataset's columns, before the expert reads it. A vehicle's
 state in an ego's frame is :func:`rlrn_data.geometry.states_in_frame` (the ``agent_hist`` state), its
-box adds its length and width (``agent_size``).
+box adds its length and width (``agent_size``). A vehicle's acceleration is its change of speed over
+the last ``expert.accel_window`` history states (:func:`speed_change`), from the states a dataset
+row holds, so the two entry points agree on it too.
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ class Observation:
     path's curvature allows now; path (E, P, 2) [m] planned-path waypoints every
     ``sampling.route_spacing`` from the ego (the route ``N`` is the first ``route_points``);
     boxes (E, K, 5) x, y, theta, length, width of the other vehicles; velocity (E, K, 2) [m/s] their
-    ground velocity in the ego frame; mask (E, K) bool, False on padding.
+    ground velocity in the ego frame; accel (E, K) [m/s^2] their change of speed (:func:`speed_change`;
+    0 where unknown); mask (E, K) bool, False on padding.
     """
 
     ego_speed: np.ndarray
@@ -45,6 +48,16 @@ class Observation:
     boxes: np.ndarray
     velocity: np.ndarray
     mask: np.ndarray
+    accel: np.ndarray
+
+
+def speed_change(velocity_now, velocity_then, dt: float) -> np.ndarray:
+    """[m/s^2] the rate of change of speed between two velocities ``dt`` [s] apart, each first rounded to
+    float32 (the dataset's precision, so that a row gives what the simulation gave).
+    Shapes: (..., 2), (..., 2) -> (...) float32."""
+    now = np.asarray(velocity_now, dtype=np.float32).astype(np.float64)
+    then = np.asarray(velocity_then, dtype=np.float32).astype(np.float64)
+    return ((np.hypot(now[..., 0], now[..., 1]) - np.hypot(then[..., 0], then[..., 1])) / dt).astype(np.float32)
 
 
 def curve_speed(path: np.ndarray, spacing: float, cfg: ExpertConfig) -> np.ndarray:
@@ -69,15 +82,30 @@ def curve_speed(path: np.ndarray, spacing: float, cfg: ExpertConfig) -> np.ndarr
 
 
 def make_observation(ego_speed, ego_size, speed_limit, path, boxes, velocity, mask, spacing: float,
-                     cfg: ExpertConfig) -> Observation:
+                     cfg: ExpertConfig, accel=None) -> Observation:
     """The one constructor: rounds everything to float32 and derives the curve speed from the path.
 
-    Shapes as in :class:`Observation` (anything array-like)."""
+    Shapes as in :class:`Observation` (anything array-like); ``accel`` None: zeros."""
     f32 = lambda a: np.ascontiguousarray(a, dtype=np.float32)  # noqa: E731
     path32 = f32(path)
+    mask = np.ascontiguousarray(mask, dtype=bool)
+    accel = np.zeros(mask.shape, np.float32) if accel is None else f32(accel)
     return Observation(f32(ego_speed), f32(ego_size), f32(speed_limit),
                        curve_speed(path32, spacing, cfg).astype(np.float32), path32, f32(boxes), f32(velocity),
-                       np.ascontiguousarray(mask, dtype=bool))
+                       mask, np.where(mask, accel, np.float32(0.0)))
+
+
+@dataclass(frozen=True)
+class Past:
+    """Every vehicle of a :class:`Frame`, ``dt`` seconds earlier (from the recorded history), for the
+    vehicles' accelerations. Shapes: pos (V, 2) [m], yaw (V,) [rad], speed (V,) [m/s], valid (V,) bool
+    (False: not recorded then)."""
+
+    pos: np.ndarray
+    yaw: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+    dt: float
 
 
 @dataclass(frozen=True)
@@ -116,14 +144,17 @@ def nearby(frame: Frame, egos: np.ndarray, ahead: np.ndarray, behind: float) -> 
 
 
 def observation_from_frame(frame: Frame, egos: np.ndarray, path: np.ndarray, speed_limit: np.ndarray,
-                           candidates: Sequence[np.ndarray], spacing: float, cfg: ExpertConfig) -> Observation:
+                           candidates: Sequence[np.ndarray], spacing: float, cfg: ExpertConfig,
+                           past: Past | None = None) -> Observation:
     """The closed-loop entry point: egos ``egos`` (E,) of ``frame`` with their planned paths
     (E, P, 2) [m, ego frame] and limits (E,) [m/s], seeing the vehicles ``candidates[e]`` (indices
-    into the frame, e.g. from :func:`nearby`)."""
+    into the frame, e.g. from :func:`nearby`); ``past`` gives their accelerations (None: zeros). Every
+    state is taken into the ego frame exactly as a dataset row's ``agent_hist`` is."""
     e_count = len(egos)
     k_max = max((len(c) for c in candidates), default=0)
     boxes = np.zeros((e_count, k_max, 5))
     velocity = np.zeros((e_count, k_max, 2))
+    accel = np.zeros((e_count, k_max), np.float32)
     mask = np.zeros((e_count, k_max), bool)
     poses = np.column_stack([frame.pos[egos], frame.yaw[egos]])
     if k_max:
@@ -136,19 +167,27 @@ def observation_from_frame(frame: Frame, egos: np.ndarray, path: np.ndarray, spe
         boxes[..., 2] = state[..., 4]
         boxes[..., 3:] = frame.size[sel]
         velocity = state[..., 2:4]
+        if past is not None:
+            then = states_in_frame(past.pos[sel], past.yaw[sel], past.speed[sel], poses[:, None, :])
+            accel = np.where(past.valid[sel], speed_change(velocity, then[..., 2:4], past.dt), np.float32(0.0))
     return make_observation(frame.speed[egos], frame.size[egos], speed_limit, path, boxes, velocity, mask,
-                            spacing, cfg)
+                            spacing, cfg, accel)
 
 
 def observation_from_samples(ego_speed: np.ndarray, speed_limit: np.ndarray, expert_path: np.ndarray,
-                             agent_state: np.ndarray, agent_size: np.ndarray, use: np.ndarray, spacing: float,
-                             cfg: ExpertConfig) -> Observation:
+                             agent_hist: np.ndarray, agent_size: np.ndarray, use: np.ndarray, spacing: float,
+                             cfg: ExpertConfig, history_interval: float) -> Observation:
     """The offline entry point: dataset rows. Agent 0 is the ego; ``use`` picks which of the other
     agents the expert sees (e.g. ``~agent_is_ghost`` for the real expert, all for the fooled one).
 
-    Shapes: ego_speed (E,), speed_limit (E,), expert_path (E, P, 2), agent_state (E, N, 5) the agents'
-    current states (``agent_hist[:, :, -1]``), agent_size (E, N, 2), use (E, N) bool -> vehicles K = N - 1
-    (the agents 1..N-1 in their order; unused ones masked)."""
-    boxes = np.concatenate([agent_state[:, 1:, :2], agent_state[:, 1:, 4:5], agent_size[:, 1:]], axis=-1)
-    return make_observation(ego_speed, agent_size[:, 0], speed_limit, expert_path, boxes, agent_state[:, 1:, 2:4],
-                            use[:, 1:], spacing, cfg)
+    Shapes: ego_speed (E,), speed_limit (E,), expert_path (E, P, 2), agent_hist (E, N, h, 5) the agents'
+    histories (``agent_hist``; the accelerations come from their last ``cfg.accel_window`` + 1 states,
+    ``history_interval`` [s] apart), agent_size (E, N, 2), use (E, N) bool -> vehicles K = N - 1 (the
+    agents 1..N-1 in their order; unused ones masked)."""
+    agent_hist = np.asarray(agent_hist)
+    now = agent_hist[:, 1:, -1]
+    w = cfg.accel_window
+    accel = speed_change(now[..., 2:4], agent_hist[:, 1:, -1 - w, 2:4], w * history_interval)
+    boxes = np.concatenate([now[..., :2], now[..., 4:5], agent_size[:, 1:]], axis=-1)
+    return make_observation(ego_speed, agent_size[:, 0], speed_limit, expert_path, boxes, now[..., 2:4],
+                            use[:, 1:], spacing, cfg, accel)

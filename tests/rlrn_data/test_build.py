@@ -319,8 +319,8 @@ def test_out_of_the_previous_schema_version_says_how_to_rebuild(tiny_copy, tiny_
     m = json.loads((tiny_copy / "manifest.json").read_text())
     m["schema_version"] = 2
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match=f"schema version 2, this rlrn writes version 3; choose another OUT, or "
-                                           f"remove {tiny_copy} to rebuild it"):
+    with pytest.raises(DatasetError, match=f"schema version 2, this rlrn writes version 4; choose another OUT, or "
+                                           f"remove {tiny_copy} to rebuild it \\(made by the CARLA-rule expert"):
         build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
 
 

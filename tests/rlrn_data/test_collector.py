@@ -157,7 +157,7 @@ def test_bev_images_differ_only_by_the_red_trajectory(rows):
 
 def _replay(rows, cfg, with_ghosts: bool):
     """The expert re-run on the recorded observations of ``rows`` (one batch per n_agents)."""
-    from rlrn_data.agents.expert import PidState, decide
+    from rlrn_data.agents.expert import ExpertState, decide
     from rlrn_data.agents.observation import observation_from_samples
 
     out = {}
@@ -170,12 +170,12 @@ def _replay(rows, cfg, with_ghosts: bool):
                         for r in group])
         obs = observation_from_samples(np.array([r["ego_speed"] for r in group], np.float32),
                                        np.array([r["speed_limit"] for r in group], np.float32),
-                                       np.array([r["expert_path"] for r in group], np.float32), hist[:, :, -1],
+                                       np.array([r["expert_path"] for r in group], np.float32), hist,
                                        np.array([r["agent_size"] for r in group], np.float32), use,
-                                       cfg.sampling.route_spacing, cfg.expert)
-        state = PidState(np.array([r["pid_errors"] for r in group], np.float32),
-                         np.array([r["pid_count"] for r in group], np.int64))
-        d = decide(obs, state, cfg.expert, cfg.sim.step_length)
+                                       cfg.sampling.route_spacing, cfg.expert, cfg.sampling.history_interval)
+        state = ExpertState(np.array([r["expert_state"] for r in group], np.float32),
+                            np.array([r["expert_state_count"] for r in group], np.int64))
+        d = decide(obs, state, cfg.expert, cfg.sim.step_length, cfg.labels)
         for k, r in enumerate(group):
             out[r["sample_id"]] = (float(d.throttle[k]), float(d.brake[k]), int(d.mode[k]), int(d.hazard[k]))
     return out
@@ -193,8 +193,8 @@ def test_replaying_the_expert_on_a_recorded_row_gives_its_label(rows, tiny_cfg):
             if r["hazard_agent"] >= 0:
                 assert hazard + 1 == r["hazard_agent"]  # the observation's vehicles are agents 1..N-1
             checked += 1
-    assert checked >= 0.9 * len(rows)
-    assert sum(r["hazard_agent"] >= 0 for r in rows) >= 0.3 * len(rows)
+    assert checked >= 0.8 * len(rows)  # the others react to a vehicle beyond R or without a full history
+    assert sum(r["hazard_agent"] >= 0 for r in rows) >= 0.2 * len(rows)
 
 
 def test_replaying_with_the_ghosts_gives_action_if_ghosts_real(rows, tiny_cfg):

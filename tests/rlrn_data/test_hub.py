@@ -15,6 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from rlrn_data.hub import decode_bev
+from rlrn_data.errors import DatasetError
 from rlrn_data.reader import open_dataset
 from rlrn_data.schema import SCHEMA_VERSION
 
@@ -115,28 +116,18 @@ def test_decode_bev_restores_trailing_black_pixels():
         decode_bev([raw, raw], [2, 1], 4, 4)
 
 
-def test_a_schema_version_2_dataset_still_opens(tiny_dataset, tmp_path):
-    """Version 2 kept the shards in split=S/n_normal=K/n_ghost=G/ folders at the top of OUT."""
-    old = tmp_path / "v2"
-    old.mkdir()
-    shutil.copy(tiny_dataset / "README.md", old / "README.md")
-    m = json.loads((tiny_dataset / "manifest.json").read_text())
-    for s in m["shards"]:
-        rel = f"split={s['split']}/n_normal={s['n_normal']}/n_ghost={s['n_ghost']}/{s['path'].rsplit('/', 1)[1]}"
-        table = pq.read_table(tiny_dataset / s["path"])
-        meta = dict(table.schema.metadata) | {b"rlrn.schema_version": b"2"}
-        (old / rel).parent.mkdir(parents=True, exist_ok=True)
-        pq.write_table(table.replace_schema_metadata(meta), old / rel)
-        import hashlib
-        data = (old / rel).read_bytes()
-        s.update(path=rel, bytes=len(data), sha256=hashlib.sha256(data).hexdigest())
-    m["schema_version"] = 2
-    (old / "manifest.json").write_text(json.dumps(m))
-    assert SCHEMA_VERSION == 3
-    ds = open_dataset(old)
-    assert ds.count("train") == 72 and len(ds.load("eval")) == 48
-    from rlrn_data.validate import validate_dataset
-    assert validate_dataset(old)["rows"] == 120
+def test_a_dataset_of_the_carla_rule_expert_is_refused_in_one_line(tiny_dataset, tmp_path):
+    """Schema versions 2 and 3 were made by the CARLA-rule expert: their labels chatter at the emergency line, so
+    nothing may train on them or be compared with a new build; the reader says so and how to rebuild."""
+    for version in (2, 3):
+        old = tmp_path / f"v{version}"
+        shutil.copytree(tiny_dataset, old)
+        m = json.loads((old / "manifest.json").read_text())
+        m["schema_version"] = version
+        (old / "manifest.json").write_text(json.dumps(m))
+        with pytest.raises(DatasetError, match=f"schema version {version}, this rlrn reads version {SCHEMA_VERSION}: "
+                                               r"it was made by the CARLA-rule expert .* rebuild it with `rlrn-data build`"):
+            open_dataset(old)
 
 
 def test_the_cards_decoding_recipe_works(hf):

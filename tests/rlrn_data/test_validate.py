@@ -99,5 +99,5 @@ def test_schema_version_mismatch(tiny_copy):
     m = json.loads((tiny_copy / "manifest.json").read_text())
     m["schema_version"] = 0
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads versions 2, {SCHEMA_VERSION}"):
+    with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads version {SCHEMA_VERSION}: regenerate it"):
         validate_dataset(tiny_copy)

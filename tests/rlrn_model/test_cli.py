@@ -71,8 +71,10 @@ def test_quiet_after_the_subcommand_and_version(capsys):
 
 
 def _flip(shard):
+    """Flip a byte of the Parquet footer's metadata: the size stays, the sha256 and the structure break."""
     data = bytearray(shard.read_bytes())
-    data[len(data) // 2] ^= 0xFF
+    footer = int.from_bytes(data[-8:-4], "little")
+    data[len(data) - 8 - footer // 2] ^= 0xFF
     shard.write_bytes(bytes(data))
 
 

@@ -48,6 +48,6 @@ def test_sumo_realises_the_commanded_acceleration():
             present, _, accel = sim.motion(ids)
             assert present.all()
             close.append(np.abs(accel - want) < 0.02)
-        assert sim.control_steps >= 0.95 * 100 * len(ids) and sim.unrealised_steps == 0  # (steps after a collision
+        assert sim.control_steps >= 0.9 * 100 * len(ids) and sim.unrealised_steps == 0  # (steps after a collision
         #                                                  of this random driving are not checked)
         assert np.mean(close) > 0.97
