@@ -289,12 +289,18 @@ class EventConfig:
     ``retry`` seconds, then dropped. Ranges are (low, high), drawn uniformly.
     """
 
-    brake_rate: float = 1.0 / 400.0  # [1/s] per ego: its leader (a background vehicle) brakes hard
+    # The rates and ranges are chosen so that both ends of the issue's figures can hold at once: a train split
+    # with >= 2 % hard brakes (2.6 % on `default`) and an expert that brakes hard (> 3 m/s^2) at most about 20
+    # times per 100 km in the closed loop (20.4 measured, 20 egos x 3 seeds x 120 s). A braking leader makes
+    # one hard brake in the loop but about a dozen hard-brake samples (critical-state sampling), so the leaders
+    # brake long, to 5-45 % of their speed; a cut-in makes a hard brake in the loop more often than in the data
+    # (it seldom needs brake >= 0.5), so cut-ins are rarer.
+    brake_rate: float = 1.0 / 360.0  # [1/s] per ego: its leader (a background vehicle) brakes hard
     brake_reach: float = 60.0  # [m] ... when it is within this bumper gap ahead in the ego's lane
-    brake_decel: tuple[float, float] = (4.0, 7.0)  # [m/s^2] how hard it brakes (background cars may brake 9)
-    brake_to: tuple[float, float] = (0.3, 0.7)  # [-] to this fraction of its speed
+    brake_decel: tuple[float, float] = (4.5, 7.5)  # [m/s^2] how hard it brakes (background cars may brake 9)
+    brake_to: tuple[float, float] = (0.05, 0.45)  # [-] to this fraction of its speed
     brake_hold: tuple[float, float] = (1.0, 4.0)  # [s] holds that speed this long, then drives on
-    cut_in_rate: float = 1.0 / 150.0  # [1/s] per ego: a background vehicle beside it changes into its lane
+    cut_in_rate: float = 1.0 / 300.0  # [1/s] per ego: a background vehicle beside it changes into its lane
     cut_in_gap: tuple[float, float] = (3.0, 20.0)  # [m] bumper gap ahead of the ego, picked when it starts
     cut_in_slower: tuple[float, float] = (0.0, 4.0)  # [m/s] the cutter sheds this much speed while it changes
     retry: float = 5.0  # [s] an event that finds no vehicle tries again this long

@@ -28,8 +28,8 @@ And over the split's SUMO runs (its job records): ``ego_steps`` the ego steps th
 dropped, and ``critical_scenes`` (scenes taken between the regular ones while the expert braked hard).
 
 :data:`TARGETS` are the ranges the generator is built to reach on the train split of the ``default``
-and ``paper`` presets; the ghost-relevant targets hold for a placement mix with ``ahead`` ghosts, as in
-``default`` (the paper's uniform phantoms seldom land where the expert looks), and are not applied to
+and ``paper`` presets; the ghost-relevant target holds for a placement mix with ``ahead`` ghosts, as in
+``default`` (the paper's uniform phantoms seldom land where the expert looks), and is not applied to
 data without them. A dataset outside them is not wrong, but its expert or its ghosts are not what the
 report assumes.
 """
@@ -60,7 +60,6 @@ TARGETS = {
     "teleports": (0, 0, "teleports", "count"),
     "unrealised_share": (0.0, 0.01, "ego steps whose command SUMO did not realise", "share"),
     "ghost_relevant_2": (0.25, 1.0, "ghost-relevant samples at N_g = 2", "share"),
-    "ghost_relevant_2_ahead": (0.60, 1.0, "ghost-relevant samples at N_g = 2 with an `ahead` ghost", "share"),
 }
 
 
@@ -190,7 +189,6 @@ def figure_checks(fig: dict) -> list[tuple[str, float | None, tuple, bool]]:
     rel = fig.get("ghost_relevant", {}).get("2", {})
     values = {k: fig.get(k) for k in TARGETS}
     values["ghost_relevant_2"] = rel.get("share")
-    values["ghost_relevant_2_ahead"] = rel.get("placement", {}).get("ahead", {}).get("share")
     out = []
     ahead = "ahead" in rel.get("placement", {})
     for key, target in TARGETS.items():

@@ -46,7 +46,7 @@ class ModelConfig:
     # confidence representation learning (IV-C)
     confidence_heads: int = 4  # W, heads of the GAT
     confidence_head_dim: int = 16  # per head; k_i has W * this
-    confidence_range: float = 10.0  # D [m] of e_ij (paper: 10 m)
+    confidence_range: float = 10.0  # D [m] of e_ij (paper: 10 m; the quick preset: 40 m, see PRESETS)
     classifier_hidden: int = 32  # hidden width of the ghost classifier on p_i (stage 3)
     # robust navigation policy (IV-D)
     relation_heads: int = 4  # heads of the star-graph GAT
@@ -126,6 +126,8 @@ class Preset:
     train: TrainConfig = field(default_factory=TrainConfig)
 
 
+QUICK_RANGE = 40.0  # [m] D of both graphs in the quick preset (see below)
+
 _TINY_MODEL = ModelConfig(trajectory_dim=8, bev_scene_channels=(4, 8), bev_agent_channels=(8, 8), bev_dim=8,
                           behaviour_dim=16, confidence_heads=2, confidence_head_dim=4, classifier_hidden=8,
                           relation_heads=2, relation_head_dim=4, scene_channels=(4, 8), scene_dim=8,
@@ -137,11 +139,18 @@ PRESETS: dict[str, Preset] = {
                    train=TrainConfig(batch_size=16, val_fraction=0.25, trajectory_ae=StageConfig(epochs=1),
                                      scene_vae=StageConfig(epochs=1), confidence=StageConfig(epochs=1),
                                      imitation=StageConfig(epochs=2), progress=False)),
-    # the demo: a few minutes per model on 2 CPU cores with the default dataset
-    "quick": Preset(model=ModelConfig(),
+    # the demo: a few minutes per model on 2 CPU cores with the default dataset. D = 40 m, chosen from the data
+    # (`rlrn-data info data/default`): the IDM expert follows at s0 + v T (27 m at 25 m/s), so its hazards lie at
+    # 28.6 m (median centre distance) and 34.5 m (95th percentile), the `ahead` ghosts at 37.6 m (95th
+    # percentile); the paper's 10 m would see 1 % of the hazards and 18 % of the `ahead` ghosts on this highway.
+    # Imitation 30 epochs: stage 4 sits on a plateau (the mean action, val loss 0.0089) for its first 8-9
+    # epochs on the baseline's 7,228 clean samples before it learns to use the vehicle ahead (0.0026 by epoch
+    # 28); the 8 epochs of before stopped on the plateau, and the baseline then predicted no hard brake at all
+    # (recall 0 of 199 on clean eval; 0.62 after 30 epochs)
+    "quick": Preset(model=ModelConfig(confidence_range=QUICK_RANGE, relation_range=QUICK_RANGE),
                     train=TrainConfig(trajectory_ae=StageConfig(epochs=5, lr=3e-3),
                                       scene_vae=StageConfig(epochs=3, lr=3e-3),
-                                      confidence=StageConfig(epochs=3), imitation=StageConfig(epochs=8))),
+                                      confidence=StageConfig(epochs=3), imitation=StageConfig(epochs=30))),
     # Section V: Adam, lr 1e-3, batch 256, up to 50 epochs
     "paper": Preset(model=ModelConfig(),
                     train=TrainConfig(trajectory_ae=StageConfig(epochs=20), scene_vae=StageConfig(epochs=20),

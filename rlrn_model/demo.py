@@ -6,7 +6,7 @@ one line per stage with the time elapsed and an estimate of the time left (from 
 shares of the whole, rescaled by how fast the finished ones went). Every stage resumes: a dataset
 that exists is kept, a finished run is not trained again, predictions are reused by the report.
 
-    python -m rlrn_model.demo                          # make demo: default data, 5 models, quick
+    python -m rlrn_model.demo                          # make demo: default data, 5 models, quick, rlrn-t at D = 10 m
     python -m rlrn_model.demo --data-preset paper --train-preset paper --models all --seeds 3   # make reproduce
 """
 
@@ -49,6 +49,11 @@ def stages(args: argparse.Namespace) -> list[tuple[str, str, list[str]]]:
             out.append((m, f"train {m} ({args.train_preset} preset, seed {seed})",
                         [_exe("rlrn-train"), "fit", "--model", m, "--data", data, "--preset", args.train_preset,
                          "--seed", str(seed), "--resume", "--out", args.runs]))
+    for d in args.distances:  # rlrn-t at other D: the report's sensitivity to D
+        out.append(("rlrn-t", f"train rlrn-t with D = {d:g} m ({args.train_preset} preset)",
+                    [_exe("rlrn-train"), "fit", "--model", "rlrn-t", "--data", data, "--preset", args.train_preset,
+                     "--resume", "--out", args.runs, "--run-id", f"{args.train_preset}-D{d:g}",
+                     "--set", f"model.confidence_range={d:g}", "--set", f"model.relation_range={d:g}"]))
     out.append(("report", "write the report", [_exe("rlrn-train"), "report", "--data", data, "--runs", args.runs,
                                                "--out", args.reports]))
     return out
@@ -62,11 +67,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--models", nargs="+", default=list(DEMO_MODELS),
                    help=f"models to train, or 'all' (default: {' '.join(DEMO_MODELS)})")
     p.add_argument("--seeds", type=int, default=1, help="seeds per model, 0..N-1 (default: 1)")
+    p.add_argument("--distances", type=float, nargs="*", default=None, metavar="D",
+                   help="also train rlrn-t with these D [m] for the report's sensitivity to D (default: the paper's "
+                        "10 m when the training preset's D is another, else none)")
     p.add_argument("--runs", default="runs", help="folder of the runs (default: runs)")
     p.add_argument("--reports", default="reports", help="folder of the reports (default: reports)")
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds {args.seeds}: must be >= 1")
+    if args.distances is None:
+        from .config import PRESETS
+
+        preset = PRESETS.get(args.train_preset)
+        args.distances = [10.0] if preset is not None and preset.model.relation_range != 10.0 else []
+    for d in args.distances:
+        if not 0 < d < 1e4:
+            p.error(f"--distances {d:g}: must be > 0 and < 10000 m")
     plan = stages(args)
     total = sum(WEIGHT.get(k, 1.0) for k, _, _ in plan)
     done_w, t0 = 0.0, time.perf_counter()

@@ -95,9 +95,18 @@ def _without(cfg: dict, *paths: tuple[str, str]) -> str:
     return json.dumps(c, sort_keys=True)
 
 
-def group_runs(found: dict[str, list[Run]], default_distance: float = 10.0) -> dict[str, Any]:
+def main_distance(found: dict[str, list[Run]]) -> float:
+    """[m] the D of the main runs: the most common D among the newest run of each model (ties: the larger),
+    so a preset's D (10 m in ``paper``, 40 m in ``quick``) wins over an rlrn-t run of the D sweep."""
+    newest = [runs[0].distance for runs in found.values() if runs]
+    return max(set(newest), key=lambda d: (newest.count(d), d)) if newest else 10.0
+
+
+def group_runs(found: dict[str, list[Run]], default_distance: float | None = None) -> dict[str, Any]:
     """main run per model, its seeds, and rlrn-t's D variants (see the module docstring)."""
     main, seeds, distances = {}, {}, {}
+    if default_distance is None:
+        default_distance = main_distance(found)
     for model, runs in found.items():
         at_d = [r for r in runs if r.distance == default_distance] or runs
         m = at_d[0]
@@ -229,6 +238,8 @@ def compute(main: dict[str, T.Scored], seeds: dict[str, list[T.Scored]], distanc
         "phantom_brakes": {m: T.phantom_brakes(s) for m, s in main.items()},
         "ghost_detection": {m: d for m, s in main.items() if (d := T.ghost_detection(s)) is not None},
         "claims": T.claims(t1, t3, paired1, {m: t1[m] for m in abl_models}),
+        "checks": T.robustness_checks(main),
+        "hard_brakes": {m: {g: T.hard_brakes(s, g) for g in (0, 1, 2)} for m, s in main.items()},
     }
     out["seeds"] = {}
     for m, runs in seeds.items():
@@ -289,6 +300,19 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
     md += ["## The paper's claims", *_md_table(["claim", "on this data", "numbers"], [
         [c["claim"], {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]], c["numbers"]]
         for c in r["claims"]])]
+    if r["checks"]:
+        md += ["## Hard brakes and the ghost effect: the checks of the credible expert",
+               "Every N_v of the eval split, N_g 0 -> 2 (the paired change at N_v = 3). A hard brake is brake >= 0.5, "
+               "a phantom brake brake >= 0.5 where the expert brakes below 0.05.", "",
+               *_md_table(["check", "required", "value", "on this data"], [
+                   [c["check"], c["required"], "-" if c["value"] is None else f"{c['value']:.3f}",
+                    {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]]] for c in r["checks"]])]
+        md += ["**Hard brakes** per model and N_g: the expert's, the model's, both, and recall / precision.", "",
+               *_md_table(["model", *[f"N_g={g}" for g in (0, 1, 2)]], [
+                   [m, *[f"{v['expert']} / {v['model']} / {v['both']}: "
+                         f"{'-' if v['recall'] is None else format(v['recall'], '.2f')} / "
+                         f"{'-' if v['precision'] is None else format(v['precision'], '.2f')}" for v in per.values()]]
+                   for m, per in r["hard_brakes"].items()])]
     for key, title, paper in (("table1", "Table I: mAcc on ghost data (N_g in {1, 2}) per N_v", T.PAPER_TABLE1),
                               ("table1_relevant", "Table I on ghost-relevant samples only", None)):
         nvs = sorted({k for row in r[key].values() for k in row})
@@ -365,8 +389,8 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                      "mean d brake [95 %]"], rows)
     write_atomic(folder / "paired_effect.csv", _csv(csv_rows))
     gs = sorted({g for v in r["phantom_brakes"].values() for g in v})
-    md += ["**Phantom brakes** (N_v = 3): the share of samples where the model brakes (> 0.5) and the expert "
-           "does not (< 0.1).", "", *_md_table(["model", *[f"N_g={g}" for g in gs]], [
+    md += ["**Phantom brakes** (N_v = 3): the share of samples where the model brakes (>= 0.5) and the expert "
+           "does not (< 0.05).", "", *_md_table(["model", *[f"N_g={g}" for g in gs]], [
                [m, *[f"{v[g]['rate']:.3f} (n={v[g]['n']})" if g in v else "-" for g in gs]]
                for m, v in r["phantom_brakes"].items()])]
     write_atomic(folder / "phantom_brakes.csv", _csv([["model", "n_ghost", "rate", "n"]] + [

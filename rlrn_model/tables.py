@@ -21,7 +21,8 @@ from .evaluation import ACTIONS, Predictions
 from .metrics import THRESHOLDS, auroc
 
 BOOTSTRAP = 1000  # [replicates] of every confidence interval
-PHANTOM_BRAKE = (0.5, 0.1)  # the model brakes above 0.5 while the expert brakes below 0.1
+HARD_BRAKE = 0.5  # [-] a brake of at least this is a hard brake (rlrn_data.agents.tracking.HARD_BRAKE)
+PHANTOM_BRAKE = (HARD_BRAKE, 0.05)  # a phantom brake: the model brakes at least 0.5 while the expert brakes below 0.05
 MB_RISE = 0.005  # [-] mB "rises" when it grows by more than this, with a 95 % interval above 0
 MAIN_MODELS = ("baseline", "cil-net", "rlrn-s", "rlrn-t")  # the rows of the paper's tables
 ABLATIONS = ("rlrn-wo-c", "rlrn-wo-r", "rlrn-f")
@@ -223,15 +224,80 @@ def paired(s: Scored, n_normal: int, n_ghost: int, name: str) -> dict:
     return out
 
 
-def phantom_brakes(s: Scored, n_normal: int = 3) -> dict:
-    """Share of samples where the model brakes (> 0.5) while the expert does not (< 0.1), per N_g."""
+def _phantom(s: Scored, m: np.ndarray) -> dict:
     model_th, expert_th = PHANTOM_BRAKE
+    ph = (s.p.pred[m, 2] >= model_th) & (s.p.target[m, 2] < expert_th)
+    return {"rate": float(ph.mean()) if m.any() else None, "n": int(m.sum())}
+
+
+def phantom_brakes(s: Scored, n_normal: int | None = 3) -> dict:
+    """Share of samples where the model brakes (>= 0.5) while the expert does not (< 0.05), per N_g, at one
+    N_v (None: every N_v)."""
     out = {}
     for g in sorted(set(s.p.n_ghost.tolist())):
-        m = _at(s, n_normal, g)
+        m = (s.p.n_ghost == g) if n_normal is None else _at(s, n_normal, g)
         if m.any():
-            ph = (s.p.pred[m, 2] > model_th) & (s.p.target[m, 2] < expert_th)
-            out[g] = {"rate": float(ph.mean()), "n": int(m.sum())}
+            out[g] = _phantom(s, m)
+    return out
+
+
+def hard_brakes(s: Scored, n_ghost: int = 0) -> dict:
+    """Over the samples with ``n_ghost`` ghosts (every N_v): how many hard brakes (brake >= 0.5) the expert made
+    and the model predicted, the recall (the expert's that the model also made) and the precision (the model's
+    that the expert also made); None where there is none to divide by."""
+    m = s.p.n_ghost == n_ghost
+    expert, model = s.p.target[m, 2] >= HARD_BRAKE, s.p.pred[m, 2] >= HARD_BRAKE
+    both = int((expert & model).sum())
+    return {"expert": int(expert.sum()), "model": int(model.sum()), "both": both, "n": int(m.sum()),
+            "recall": both / int(expert.sum()) if expert.any() else None,
+            "precision": both / int(model.sum()) if model.any() else None}
+
+
+def _mask_g(s: Scored, g: int, relevant: bool = False) -> np.ndarray:
+    m = s.p.n_ghost == g
+    return m & s.scene_relevant if relevant else m
+
+
+def robustness_checks(main: dict[str, Scored]) -> list[dict]:
+    """Does the baseline learn the expert's hard brakes, do ghosts fool it, and does RLRN-T resist them? Each
+    check {"check", "required", "value", "holds"} on every N_v of the eval split (the paired change at N_v = 3),
+    N_g 0 -> 2; holds None where a model was not trained or a figure has no samples."""
+    out = []
+
+    def add(check: str, required: str, value: float | None, ok) -> None:
+        out.append({"check": check, "required": required, "value": value,
+                    "holds": None if value is None else bool(ok(value))})
+
+    base, rlrn = main.get("baseline"), main.get("rlrn-t")
+    if base is not None:
+        hb = hard_brakes(base, 0)
+        add("baseline, clean: hard-brake recall (brake >= 0.5 where the expert's is)", ">= 0.6", hb["recall"],
+            lambda v: v >= 0.6)
+        add("baseline, clean: hard-brake precision (the expert's brake >= 0.5 where the model's is)", ">= 0.6",
+            hb["precision"], lambda v: v >= 0.6)
+        for relevant, need in ((False, 0.10), (True, 0.25)):
+            c0 = cell(base, _mask_g(base, 0, relevant), f"check/base/0/{relevant}")["mAcc"]
+            c2 = cell(base, _mask_g(base, 2, relevant), f"check/base/2/{relevant}")["mAcc"]
+            add(f"baseline: mAcc falls from N_g = 0 to 2{' on ghost-relevant scenes' if relevant else ''}",
+                f">= {need:.2f}", None if c0 is None or c2 is None else c0 - c2, lambda v, n=need: v >= n)
+        pe = paired(base, 3, 2, "check/base/paired")
+        add("baseline: paired mean |d brake|, N_v = 3, N_g 0 -> 2", ">= 0.05",
+            pe.get("abs_d_brake") if pe.get("scenes") else None, lambda v: v >= 0.05)
+        ph_base = _phantom(base, _mask_g(base, 2))["rate"]
+        add("baseline: phantom-brake rate at N_g = 2 (brake >= 0.5 where the expert's < 0.05)", ">= 0.05", ph_base,
+            lambda v: v >= 0.05)
+    if rlrn is not None:
+        c0 = cell(rlrn, _mask_g(rlrn, 0), "check/rlrn/0")["mAcc"]
+        c2 = cell(rlrn, _mask_g(rlrn, 2), "check/rlrn/2")["mAcc"]
+        add("rlrn-t: mAcc at N_g = 2 over its clean mAcc", ">= 0.90", None if c0 is None or c2 is None else c2 / c0,
+            lambda v: v >= 0.9)
+        if base is not None:
+            b2 = cell(base, _mask_g(base, 2), "check/base/2/False")["mAcc"]
+            add("rlrn-t minus baseline: mAcc at N_g = 2", ">= 0.05", None if c2 is None or b2 is None else c2 - b2,
+                lambda v: v >= 0.05)
+            ph = _phantom(rlrn, _mask_g(rlrn, 2))["rate"]
+            add("rlrn-t: phantom-brake rate at N_g = 2 over the baseline's", "<= 1/3",
+                None if ph is None or not ph_base else ph / ph_base, lambda v: v <= 1 / 3)
     return out
 
 

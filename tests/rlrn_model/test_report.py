@@ -79,3 +79,21 @@ def test_the_report_carries_the_closed_loop_table_of_rlrn_train_drive(trained, t
     assert text.count("## Closed loop") == 1 and "| fooled-expert | on |" in text
     path.write_text("{damaged")  # a damaged closed_loop.json leaves the section out, the rest is written
     assert "## Closed loop" not in build_report(ds, root / "runs", out, device="cpu").read_text()
+
+
+def test_the_main_runs_are_those_of_the_presets_d_not_of_the_d_sweep(tmp_path):
+    """quick trains every model at D = 40 m and rlrn-t also at the paper's 10 m (newest): the main rlrn-t run
+    is the 40 m one, the 10 m one goes to the sensitivity to D; a paper-preset set of runs keeps 10 m."""
+    from rlrn_model.report import Run, group_runs, main_distance
+
+    def run(model, run_id, d, mtime):
+        return Run(model, run_id, tmp_path / model / run_id, 0, d,
+                   {"model": {"confidence_range": d, "relation_range": d}, "train": {"seed": 0}}, 8, mtime)
+
+    found = {"baseline": [run("baseline", "q", 40.0, 1)], "cil-net": [run("cil-net", "q", 40.0, 2)],
+             "rlrn-t": [run("rlrn-t", "quick-D10", 10.0, 4), run("rlrn-t", "q", 40.0, 3)]}
+    assert main_distance(found) == 40.0
+    groups = group_runs(found)
+    assert groups["main"]["rlrn-t"].run_id == "q" and set(groups["distances"]) == {10.0, 40.0}
+    paper = {"baseline": [run("baseline", "p", 10.0, 1)], "rlrn-t": [run("rlrn-t", "p", 10.0, 2)]}
+    assert main_distance(paper) == 10.0 and group_runs(paper)["main"]["rlrn-t"].run_id == "p"

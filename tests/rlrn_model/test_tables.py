@@ -116,3 +116,45 @@ def test_claims_hold_or_not_with_numbers(scored):
     assert c["holds"] is False and "rlrn-t 1.000 > baseline 0.750" in c["numbers"]
     missing = T.claims({}, {}, {}, {})
     assert all(c["holds"] is None and "not checked" in c["numbers"] for c in missing)
+
+
+def _hard(model: str, pred_brake, target_brake):
+    """One clean sample per (pred, target) brake pair at N_v = 3."""
+    n = len(pred_brake)
+    pred = np.array([[0.0, 0.0, b] for b in pred_brake])
+    target = np.array([[0.0, 0.0, b] for b in target_brake])
+    p = Predictions(model, f"{model}.parquet", np.array([f"s{i}/v3g0" for i in range(n)]),
+                    np.array([f"s{i}" for i in range(n)]), np.full(n, 3), np.zeros(n, int), pred, target, target)
+    return T.score(p, [["", "", "", ""]] * n, [["", "", "", ""]] * n)
+
+
+def test_hard_brake_recall_and_precision():
+    s = _hard("baseline", pred_brake=[0.6, 0.2, 0.9, 0.5, 0.0], target_brake=[0.7, 0.8, 0.1, 0.5, 0.0])
+    hb = T.hard_brakes(s, 0)
+    assert (hb["expert"], hb["model"], hb["both"]) == (3, 3, 2)  # brake >= 0.5 on each side; 0.5 counts
+    assert hb["recall"] == pytest.approx(2 / 3) and hb["precision"] == pytest.approx(2 / 3)
+    none = T.hard_brakes(_hard("baseline", [0.1], [0.2]), 0)
+    assert none["recall"] is None and none["precision"] is None
+    # a phantom brake: the model's >= 0.5 where the expert's < 0.05: none here (the expert brakes 0.1 under 0.9)
+    assert T.phantom_brakes(s, n_normal=None)[0]["rate"] == 0.0
+    assert T.phantom_brakes(_hard("baseline", [0.5, 0.6], [0.04, 0.05]), n_normal=None)[0]["rate"] == 0.5
+
+
+def test_robustness_checks_on_a_fooled_baseline_and_a_robust_rlrn_t(scored):
+    """The synthetic baseline takes every relevant ghost for real (brake 1 where the expert brakes 0), rlrn-t never
+    does: the baseline falls, phantom-brakes and changes its brake; rlrn-t keeps its mAcc and never phantom-brakes."""
+    checks = {c["check"]: c for c in T.robustness_checks(scored)}
+    fall = checks["baseline: mAcc falls from N_g = 0 to 2"]
+    assert fall["value"] == pytest.approx(1.0 - (20 * 0.25 + 20 * 1.0) / 40) and fall["holds"]  # 1 - 0.625
+    rel = checks["baseline: mAcc falls from N_g = 0 to 2 on ghost-relevant scenes"]
+    assert rel["value"] == pytest.approx(0.75) and rel["holds"]
+    assert checks["baseline: paired mean |d brake|, N_v = 3, N_g 0 -> 2"]["value"] == pytest.approx(0.5)
+    ph = checks["baseline: phantom-brake rate at N_g = 2 (brake >= 0.5 where the expert's < 0.05)"]
+    assert ph["value"] == pytest.approx(0.5) and ph["holds"]
+    assert checks["rlrn-t: mAcc at N_g = 2 over its clean mAcc"]["value"] == 1.0
+    assert checks["rlrn-t minus baseline: mAcc at N_g = 2"]["value"] == pytest.approx(0.375)
+    assert checks["rlrn-t: phantom-brake rate at N_g = 2 over the baseline's"]["value"] == 0.0
+    recall = checks["baseline, clean: hard-brake recall (brake >= 0.5 where the expert's is)"]
+    assert recall["value"] is None and recall["holds"] is None  # the synthetic expert never brakes hard
+    only_base = T.robustness_checks({"baseline": scored["baseline"]})
+    assert not any(c["check"].startswith("rlrn-t") for c in only_base)
