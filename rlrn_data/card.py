@@ -95,7 +95,8 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- Route: {s.route_points} waypoints every {s.route_spacing:g} m along the ego's best lanes (the first of",
         f"  the expert's {e.path_points}-point planned path `expert_path`); `route_command` 0 keep lane, 1 change",
         "  left, 2 change right.",
-        f"- Collisions seen: {coll} (SUMO `--collision.action warn`, counted once per step while they last; "
+        f"- Collisions seen: {coll} (physical contact, SUMO `--collision.mingap-factor "
+        f"{cfg.sim.collision_mingap_factor:g}` `--collision.action warn`, counted once per step while they last; "
         f"egos involved: {ego_coll}); teleports: {tele} (egos: {ego_tele}).",
         f"- Ego steps whose acceleration SUMO did not realise within {e.accel_tolerance:g} m/s^2 of the command: "
         f"{unrealised:.3%}.",

@@ -1,16 +1,20 @@
 """The collector: one SUMO run (a *job*: one split, one seed) -> samples for its partitions.
 
-Per job: start SUMO with the seed; from the first step the **expert** (``rlrn_data.agents.expert``)
-drives every ego (vehicles of ``sim.ego_vtypes``): each SUMO step, the observation builder turns the
-states of every vehicle into each ego's :class:`~rlrn_data.agents.observation.Observation`, the
-expert decides throttle and brake for all egos at once, and the actuator applies them
+Per job: start SUMO with the seed; from ``sim.expert_from`` the **expert** (``rlrn_data.agents.expert``)
+drives every ego (vehicles of ``sim.ego_vtypes``): each SUMO step the events act on the background
+(``rlrn_data.events``: braking leaders, cut-ins), the observation builder turns the states of every
+vehicle into each ego's :class:`~rlrn_data.agents.observation.Observation` (their accelerations from
+the recorded history), the expert decides throttle and brake for all egos at once, each hazard is
+tagged with its cause, and the actuator applies the commands
 (:meth:`~rlrn_data.sim.Simulation.apply_control`); SUMO keeps steering and lane changes.
 
 After the warm-up (``sim.warmup`` seconds and until no vehicle waits for insertion), every
-``sampling.sample_interval`` each ego (sorted by id) that has a full history, is on a normal lane and
-was never in a collision or teleport makes a *scene*: its state at t, its real neighbours within R
-(each with a full history and no incident inside the history window), the planned path, the
-expert's command at t and why (hazard, gap, mode, PID state), and up to ``max(n_ghost)`` ghosts
+``sampling.sample_interval`` — and every ``sampling.critical_every`` history steps while its expert
+brakes hard or is in an emergency (critical-state sampling) — each ego (sorted by id) that has a full
+history, is on a normal lane and was never in a collision or teleport makes a *scene*: its state at
+t, its real neighbours within R (each with a full history and no incident inside the history
+window), the planned path, the expert's command at t and why (hazard, gap, mode, cause, emergency
+margin, the expert's state before t), and up to ``max(n_ghost)`` ghosts
 drawn once per scene. **Which neighbours:** the vehicle the expert reacted to (its hazard) first,
 when it is a usable neighbour within R, then the others nearest first; so a sample with N_v
 neighbours holds the hazard whenever there is one in range (``hazard_agent`` gives its index).
@@ -25,13 +29,13 @@ variant g+1 adds one ghost to variant g.
 **Labels.** ``throttle`` and ``brake`` are the expert's command at t; ``steer`` is the bicycle-model
 steer of the yaw rate realised over the next SUMO step (read after it, with ``ego_accel``).
 **Counterfactual.** For each variant with ghosts the expert is evaluated again at t on the same
-observation plus that variant's ghosts, treated as real vehicles, with the same PID state:
+observation plus that variant's ghosts, treated as real vehicles, with the same expert state:
 ``action_if_ghosts_real`` (steer unchanged: the expert does not steer), ``mode_if_ghosts_real`` and
 ``ghost_hazard``. With no ghosts it is the label itself.
 
-The BEV of a scene is drawn once (static crop + route + every real vehicle in view + the ego); each
-ghost variant adds its ghosts' boxes; each agent image adds one red trajectory. Geometry is batched
-across all egos of a step.
+The BEV of a scene is drawn once (static crop + route + the scene's real agents, or every real vehicle in
+view with ``raster.vehicles = all``, + the ego); each ghost variant adds its ghosts' boxes; each agent
+image adds one red trajectory. Geometry is batched across all egos of a step.
 """
 
 from __future__ import annotations

@@ -121,6 +121,13 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
     bad = np.flatnonzero(np.isfinite(gap) & (gap < 0))
     if len(bad):
         _fail(path, t, int(bad[0]), f"hazard_gap = {gap[bad[0]]} is negative")
+    margin = t.column("emergency_margin").to_numpy()
+    cause = t.column("hazard_cause").to_numpy()
+    bad = np.flatnonzero((np.isfinite(margin) != np.isfinite(gap)) | (np.isfinite(gap) != (cause != 0)))
+    if len(bad):
+        k = int(bad[0])
+        _fail(path, t, k, f"emergency_margin = {margin[k]}, hazard_cause = {cause[k]} do not fit hazard_gap = {gap[k]} "
+                          f"(a margin and a cause exactly when the expert reacted to a vehicle)")
     route = _flat(t.column("route").combine_chunks()).to_numpy().reshape(n, info.route_points, 2)
     path_ = _flat(t.column("expert_path").combine_chunks()).to_numpy().reshape(n, info.path_points, 2)
     bad = np.flatnonzero((route != path_[:, : info.route_points]).any((1, 2)))

@@ -84,3 +84,27 @@ def test_config_file_errors(tmp_path):
 def test_sample_time_must_be_a_recorded_state():
     with pytest.raises(ConfigError, match="a multiple of sampling.history_interval"):
         get_preset("tiny").with_overrides({"sampling.sample_interval": 0.5, "sampling.history_interval": 0.3})
+
+
+@pytest.mark.parametrize("overrides, match", [
+    ({"events.brake_rate": 1.5}, r"events.brake_rate = 1.5 is out of range \(allowed: 0..0.2 per s and ego \(an event "
+                                 r"lasts seconds: more would keep every ego braking\)\)"),
+    ({"events.brake_rate": 0.15, "events.cut_in_rate": 0.1},
+     r"events.brake_rate \+ events.cut_in_rate = 0.25 is out of range \(allowed: <= 0.2 per s and ego"),
+    ({"events.cut_in_rate": -0.1}, r"events.cut_in_rate = -0.1 is out of range"),
+    ({"events.brake_decel": [8, 4]}, r"events.brake_decel = \[8.0, 4.0\] is out of range \(allowed: \[low, high\] with "
+                                     r"0.5 <= low <= high <= 9\)"),
+    ({"events.brake_to": [0.5, 1.5]}, r"events.brake_to = \[0.5, 1.5\] is out of range"),
+    ({"events.rate": 1}, r"unknown setting 'events.rate'"),
+    ({"sampling.critical_every": -1}, r"sampling.critical_every = -1 is out of range \(allowed: 0 \(off\) .. 100"),
+    ({"raster.vehicles": "some"}, r"raster.vehicles = 'some' is out of range \(allowed: agents, all\)"),
+    ({"sim.collision_mingap_factor": 2}, r"sim.collision_mingap_factor = 2.0 is out of range \(allowed: 0..1\)"),
+])
+def test_bad_event_sampling_and_raster_settings_name_the_key_and_limit(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config("default", overrides=overrides)
+
+
+def test_events_can_be_turned_off():
+    cfg = load_config("default", overrides={"events.brake_rate": 0, "events.cut_in_rate": 0})
+    assert cfg.events.brake_rate == 0 and cfg.fingerprint() != load_config("default").fingerprint()

@@ -101,3 +101,26 @@ def test_schema_version_mismatch(tiny_copy):
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(DatasetError, match=f"schema version 0, this rlrn reads version {SCHEMA_VERSION}: regenerate it"):
         validate_dataset(tiny_copy)
+
+
+@pytest.mark.parametrize("column, value, match", [
+    ("hazard_cause", 7, r"column hazard_cause = 7 is out of range \[0, 4\]"),
+    ("expert_state_count", 9, r"column expert_state_count = 9 is out of range \[0, 3\]"),
+])
+def test_the_expert_columns_out_of_range(tiny_copy, column, value, match):
+    p = _rewrite(tiny_copy, lambda t: _set(t, column, [value] + t.column(column).to_pylist()[1:]))
+    with pytest.raises(DatasetError, match=f"{p}: row 0 .*{match}"):
+        validate_dataset(tiny_copy)
+
+
+def test_a_margin_or_cause_without_a_hazard_is_refused(tiny_copy):
+    def lose_gap(t):
+        gaps = t.column("hazard_gap").to_pylist()
+        k = next(i for i, g in enumerate(gaps) if g == g)  # a row with a hazard
+        modes = t.column("expert_mode").to_pylist()
+        gaps[k], modes[k] = float("nan"), 0
+        return _set(_set(_set(t, "hazard_gap", gaps), "expert_mode", modes), "mode_if_ghosts_real", modes)
+
+    _rewrite(tiny_copy, lose_gap)
+    with pytest.raises(DatasetError, match=r"emergency_margin = .*, hazard_cause = .* do not fit hazard_gap = nan"):
+        validate_dataset(tiny_copy)

@@ -112,3 +112,21 @@ def test_outputs_given_as_uris_are_refused_before_any_work(argv, what, tmp_path,
     assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err, err
     assert "outputs are written to a local folder; a URI is for datasets only" in err and "Sekrit" not in err
     assert list(tmp_path.iterdir()) == []  # no folder named s3: here
+
+
+def test_fit_and_report_refuse_a_dataset_of_the_carla_rule_expert(tiny_copy, tmp_path, capsys):
+    """Schema 3 was the CARLA-rule expert's: fit and report say so in one line (exit 3) and write nothing."""
+    import json
+
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    m["schema_version"] = 3
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    capsys.readouterr()
+    assert cli.main(["-q", "fit", "--model", "baseline", "--data", str(tiny_copy), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--cache", str(tmp_path / "cache"), "--device", "cpu"]) == 3
+    _one_line_error(capsys, "schema version 3, this rlrn reads version 4: it was made by the CARLA-rule expert")
+    assert cli.main(["-q", "report", "--data", str(tiny_copy), "--runs", str(tmp_path / "runs"), "--out",
+                     str(tmp_path / "reports")]) == 3
+    _one_line_error(capsys, "rebuild it with `rlrn-data build`")
+    assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").rglob("*.json"))
+    assert not (tmp_path / "reports").exists()
