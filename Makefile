@@ -25,7 +25,7 @@ WORKERS_ARG := $(if $(WORKERS),--workers $(WORKERS),)
 .PHONY: help install test dataset demo reproduce report bench scenarios train train-all drive clean-venv
 
 help:
-	@echo "make demo                      default dataset, 5 models (quick), the report (installs first; ~10 min)"
+	@echo "make demo                      default dataset, 5 models (quick) + rlrn-t at D = 10 m, the report (installs first; ~32 min)"
 	@echo "make report [DATA=...] [RUNS=runs] [SEEDS=3] [DISTANCES=\"30 50\"]   tables, claims, ghost diagnostics"
 	@echo "                               -> reports/<data>/ (SEEDS, DISTANCES: train the missing runs first)"
 	@echo "make reproduce                 the paper presets: all models, 3 seeds, the report (hours on a CPU)"

@@ -79,11 +79,6 @@ class Events:
         rate = self.rates[key[1]]
         self._due[key] = now + (self._rng[key].exponential(1.0 / rate) if rate > 0 else np.inf)
 
-    def under_event(self, vid: str) -> str | None:
-        """The kind of the event ``vid`` is in, if any."""
-        a = self._active.get(vid)
-        return a.kind if a is not None else None
-
     def step(self, sim, egos: list[str]) -> None:
         """Advance the running events and start the due ones for ``egos`` (vehicle ids)."""
         now = sim.time

@@ -60,7 +60,8 @@ SETTINGS_THAT_MUST_MATCH = (  # (config path, what it is): a model only works on
     ("sampling.history_len", "history length h"), ("sampling.history_interval", "history interval [s]"),
     ("sampling.route_points", "route points"), ("sampling.route_spacing", "route spacing [m]"),
     ("sampling.obs_range", "observation range R [m]"), ("raster.size", "BEV size [px]"),
-    ("raster.meters_per_pixel", "BEV resolution [m/px]"), ("sim.step_length", "SUMO step [s]"))
+    ("raster.meters_per_pixel", "BEV resolution [m/px]"), ("raster.vehicles", "vehicles the BEV draws"),
+    ("sim.step_length", "SUMO step [s]"))
 
 
 @dataclass(frozen=True)

@@ -77,6 +77,8 @@ def test_a_run_is_checked_against_the_loop_settings(tiny_run, tiny_cfg):
     with pytest.raises(ConfigError, match=r"sampling.history_interval = 0.2 .* has 0.5"):
         D.check_run_fits(tiny_run, rec, replace(tiny_cfg, sampling=replace(tiny_cfg.sampling, history_interval=0.5)),
                          "x")
+    with pytest.raises(ConfigError, match=r"raster.vehicles = 'agents' \(vehicles the BEV draws\) but x has 'all'"):
+        D.check_run_fits(tiny_run, rec, replace(tiny_cfg, raster=replace(tiny_cfg.raster, vehicles="all")), "x")
 
 
 @pytest.fixture(scope="module")
