@@ -7,8 +7,10 @@ import errno
 import fcntl
 import hashlib
 import json
+import math
 import os
 import re
+import tempfile
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -39,9 +41,18 @@ def _write_file(path: Path, blob: bytes) -> None:
 def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a hidden temporary beside ``path`` for the block to write; ``os.replace`` it into place when
     the block succeeds. On any failure the temporary is removed and ``path`` is untouched; an ``OSError``
-    (disk full, read-only folder) is raised as a one-line :class:`WriteError` naming ``path``."""
+    (disk full, read-only folder) is raised as a one-line :class:`WriteError` naming ``path``.
+
+    The temporary is unique to this writer (``mkstemp`` in the same folder, ``.NAME.<random>.tmp``), so two
+    processes writing the same file never write into each other's temporary: the last to finish wins."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        os.close(fd)
+        os.chmod(name, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets what the user's umask gives
+    except OSError as e:
+        raise write_error(path, e) from None
+    tmp = Path(name)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -53,6 +64,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
     """Write ``data`` (text is UTF-8) through :func:`atomic_path`, fsynced: a reader sees the old file or
     the new one, never half of one."""
@@ -61,9 +78,31 @@ def write_atomic(path: str | os.PathLike, data: bytes | str) -> None:
         _write_file(tmp, blob)
 
 
+def json_text(data: Any, indent: int | None = 2, sort_keys: bool = False, default=None) -> str:
+    """``data`` as strict JSON: NaN and infinities become ``null`` (Python's ``json`` would write ``NaN``,
+    which no other JSON reader accepts); numpy scalars and arrays become numbers and lists; anything else
+    goes through ``default`` if given."""
+    def clean(x: Any) -> Any:
+        if isinstance(x, (str, bool, type(None))):
+            return x
+        if isinstance(x, float):
+            return x if math.isfinite(x) else None
+        if isinstance(x, int):
+            return x
+        if isinstance(x, dict):
+            return {k: clean(v) for k, v in x.items()}
+        if isinstance(x, (list, tuple)):
+            return [clean(v) for v in x]
+        if hasattr(x, "tolist"):  # a numpy scalar or array
+            return clean(x.tolist())
+        return clean(default(x)) if default is not None else x
+
+    return json.dumps(clean(data), indent=indent, sort_keys=sort_keys, allow_nan=False)
+
+
 def write_json_atomic(path: str | os.PathLike, data: Any, indent: int = 2) -> None:
-    """``data`` as indented JSON (and a final newline) through :func:`write_atomic`."""
-    write_atomic(path, json.dumps(data, indent=indent) + "\n")
+    """``data`` as indented strict JSON (:func:`json_text`, and a final newline) through :func:`write_atomic`."""
+    write_atomic(path, json_text(data, indent=indent) + "\n")
 
 
 def sha256_file(path: str | os.PathLike) -> str:

@@ -130,13 +130,28 @@ def run(args: argparse.Namespace) -> int:
                 raise ConfigError(f"--distance {d:g} is out of range (allowed: 0 < D < 10000 m)")
         distances = sorted({*REACH_DISTANCES, *(args.distance or ())})
         info = dataset_info(args.root, distances)
-        print(json.dumps(info, indent=2) if args.json else format_info(info))
+        from rlrn_common.files import json_text
+
+        print(json_text(info) if args.json else format_info(info))
     elif args.command == "show":
         from rlrn_common.files import refuse_uri
 
         from .inspect import show_sample
 
+        from pathlib import Path
+
+        from rlrn_common.files import WriteError
+
+        from .reader import dataset_above
+
+        if not args.out.strip():
+            raise ConfigError("show --out '': give the PNG file to write")
         refuse_uri(args.out, "show --out")
+        above = dataset_above(Path(args.out).parent)
+        if above is not None:
+            raise WriteError(f"show --out {args.out} lies inside the dataset folder {above}; write it outside (a "
+                             f"dataset holds only what rlrn-data build wrote, and its readers would break on "
+                             f"anything else)")
         sid = show_sample(args.root, args.out, args.sample)
         print(f"wrote {args.out} (sample {sid})")
     elif args.command == "merge":

@@ -56,7 +56,7 @@ from typing import Any, Iterator, Union
 import pyarrow as pa
 import pyarrow.fs as pafs
 
-from rlrn_common.files import Locked, exclusive_lock, sha256_file
+from rlrn_common.files import Locked, exclusive_lock, json_text, sha256_file
 from rlrn_common.files import write_atomic as _write_atomic_local
 
 from .errors import ConfigError, DatasetError
@@ -365,7 +365,7 @@ def write_atomic(path, data: bytes | str) -> None:
 
 def write_json(path, data: Any, indent: int = 2) -> None:
     """``data`` as indented JSON (and a final newline) through :func:`write_atomic`."""
-    write_atomic(path, json.dumps(data, indent=indent) + "\n")
+    write_atomic(path, json_text(data, indent=indent) + "\n")
 
 
 def sha256(path) -> str:

@@ -117,6 +117,7 @@ def check_out_dir(out: Location) -> bool:
     except OSError as e:
         raise DatasetError(f"OUT {out} cannot be read ({os_reason(e)})") from None
     if not created:
+        _refuse_links(out)
         ours = (out / MANIFEST).is_file() and _is_rlrn_manifest(out / MANIFEST) or (out / STATE_DIR).is_dir()
         if entries and not ours:
             shown = ", ".join(entries[:5]) + (f" and {len(entries) - 5} more" if len(entries) > 5 else "")
@@ -133,6 +134,25 @@ def check_out_dir(out: Location) -> bool:
     except OSError as e:
         raise DatasetError(f"OUT {out} is not writable ({os_reason(e)})") from None
     return created
+
+
+def _refuse_links(out: Location) -> None:
+    """OUT's own folders (``.rlrn/``, ``data/`` and the folders under it) and files (the card, the manifest)
+    must be real: a symbolic link would make a build write, or delete, through it, outside OUT."""
+    if isinstance(out, storage.ObjectPath):
+        return
+    inside = [out / STATE_DIR, out / MANIFEST, out / "README.md", out / DATA_DIR]
+    data = out / DATA_DIR
+    if data.is_dir() and not data.is_symlink():
+        for split in data.iterdir():
+            inside.append(split)
+            if split.is_dir() and not split.is_symlink():
+                inside += list(split.iterdir())
+    for p in inside:
+        if p.is_symlink():
+            raise DatasetError(f"{p} is a symbolic link; a build writes only into folders and files of its own, so "
+                               f"it would write through it, outside OUT: replace it by a real folder or file, or "
+                               f"choose another OUT (nothing was changed)")
 
 
 def os_reason(e: OSError) -> str:
@@ -327,6 +347,7 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str |
                                f"over by removing {state} and {out / DATA_DIR} (its partial shards), or choose another OUT")
     elif (out / DATA_DIR).exists() and m is None:
         raise DatasetError(f"OUT {out} holds shards that no rlrn build recorded; choose another OUT or remove it")
+    ours_to_remove = _shards_of_ours(out, cfg)  # refuses a file this build did not write, before changing anything
     state.mkdir(exist_ok=True)
     storage.write_json(build, {"fingerprint": fp, "schema_version": SCHEMA_VERSION, "build_id": build_id})
     remove_temporaries(out)  # of killed writers
@@ -352,10 +373,38 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str |
             log(f"rlrn-data: job record {rec_path.name} does not match its shards; that job is made again")
             rec_path.unlink()
     keep = {s["path"] for rec in valid.values() for s in rec["shards"]} | set(protected)
-    for shard in out.glob(SHARD_GLOB):
+    for shard in ours_to_remove:  # a killed job's published shards, which its rerun writes again
         if shard.relative_to(out).as_posix() not in keep:
             shard.unlink()
     return valid
+
+
+def shard_names(cfg: DatasetConfig) -> set[str]:
+    """The folders and name prefixes a build of ``cfg`` writes shards under: ``(partition folder, job name)``
+    for every job of its plan (shards are ``<partition folder>/<job>-<k>.parquet``)."""
+    out = set()
+    for sp in cfg.splits:
+        for seed in sp.seeds:
+            for k, g in sp.partitions:
+                out.add((partition_dir(sp.name, k, g), f"{sp.name}-s{seed:06d}"))
+    return out
+
+
+def _shards_of_ours(out: Location, cfg: DatasetConfig) -> list:
+    """The shard files under OUT that a build of ``cfg`` writes (by folder and name), to keep or remove on a
+    resume; any other file where shards go is a user's: refused, named, and left alone."""
+    names = shard_names(cfg)
+    mine, foreign = [], []
+    for shard in out.glob(SHARD_GLOB):
+        folder = shard.parent.relative_to(out).as_posix()
+        job, _, chunk = shard.stem.rpartition("-")
+        (mine if (folder, job) in names and chunk.isdigit() and len(chunk) == 3 else foreign).append(shard)
+    if foreign:
+        extra = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""
+        raise DatasetError(f"{sorted(foreign)[0]}{extra}: a file that no build of these settings writes is where the "
+                           f"shards go; rlrn never removes a file it did not write: move it out of OUT, or choose "
+                           f"another OUT (nothing was changed)")
+    return mine
 
 
 class Superseded(DatasetError):

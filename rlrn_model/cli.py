@@ -23,6 +23,7 @@ import sys
 from typing import Sequence
 
 from rlrn_common.cli import add_common_options, run_cli
+from rlrn_common.files import json_text
 from rlrn_data.errors import RlrnDataError
 
 from .config import PRESETS, parse_override
@@ -73,7 +74,7 @@ def cmd_ghost_effect(args: argparse.Namespace) -> int:
     from .tables import format_ghost_effect, ghost_effect
 
     rows = [ghost_effect(load_predictions(p), n_normal=args.n_normal) for p in args.preds]
-    print(json.dumps(rows, indent=2) if args.json else format_ghost_effect(rows))
+    print(json_text(rows) if args.json else format_ghost_effect(rows))
     return 0
 
 
@@ -214,11 +215,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _outputs_are_local(args) -> int:
-    """Runs, caches, predictions and reports are local: a URI among them is refused before any work."""
-    from rlrn_common.files import refuse_uri
+    """Runs, caches, predictions and reports are local folders (or files) of their own, checked before any
+    work: a URI, an empty name or a place inside a dataset folder is refused in one line."""
+    from rlrn_common.files import WriteError, refuse_uri
+    from rlrn_data.reader import dataset_above
 
     for name in ("out", "cache", "runs"):
-        refuse_uri(getattr(args, name, None), f"{args.command} --{name}")
+        value = getattr(args, name, None)
+        if value is not None and not str(value).strip():
+            raise ConfigError(f"{args.command} --{name} '': give a folder name (or leave the option out for its "
+                              f"default)")
+        refuse_uri(value, f"{args.command} --{name}")
+        if name != "runs" and value is not None:  # --runs of report and drive is read, not written
+            above = dataset_above(pathlib.Path(value) if name != "out" or args.command != "predict"
+                                  else pathlib.Path(value).parent)
+            if above is not None:
+                raise WriteError(f"{args.command} --{name} {value} lies inside the dataset folder {above}; write it "
+                                 f"outside (a dataset holds only what rlrn-data build wrote, and its readers "
+                                 f"would break on anything else)")
     return args.func(args)
 
 

@@ -40,7 +40,7 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from rlrn_common.files import WriteError, check_writable_dir, write_atomic
+from rlrn_common.files import WriteError, check_writable_dir, json_text, write_atomic
 from rlrn_data.config import DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, EpisodeLog, GhostTrackConfig, LoopConfig
@@ -54,6 +54,7 @@ from .runs import MODEL_KEYS, load_run_model, resolve_device
 logger = logging.getLogger("rlrn_model")
 
 RESULTS_VERSION = 1  # bump when closed_loop.json changes shape
+VIDEO_TMP = ".tmp.mp4"  # a video is written to .<name>.tmp.mp4, moved into place when every episode is done
 MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
 MAX_EPISODES = 10_000
 SETTINGS_THAT_MUST_MATCH = (  # (config path, what it is): a model only works on the inputs it was trained on
@@ -367,6 +368,8 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     check_closed_loop_out(folder / "closed_loop.json")
     created = _missing_ancestor(folder)
     check_writable_dir(folder, "drive --out: the report folder")
+    for stale in folder.glob(f".drive-*{VIDEO_TMP}"):  # the video temporaries of a drive that was killed (SIGKILL)
+        stale.unlink(missing_ok=True)
     seeds = list(range(seed, seed + episodes))
     settings = loop_settings(loop, metrics, seeds, modes, cfg, dataset.fingerprint)
     previous = _previous(folder / "closed_loop.json", settings)
@@ -392,7 +395,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
                     parts.append(episode_metrics(log, metrics))
                     if want_video and log.frames:
                         final = folder / f"drive-{_slug(name)}.mp4"
-                        tmp = final.with_name(f".{final.stem}.tmp.mp4")
+                        tmp = final.with_name(f".{final.stem}{VIDEO_TMP}")
                         videos[name] = (write_video(tmp, log.frames, 1.0 / cfg.sampling.history_interval), final)
                 per_mode[mode] = aggregate(parts, metrics)
                 logger.info("%s, ghosts %s: %s", name, mode, _summary(per_mode[mode]))
@@ -406,7 +409,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
         for tmp, final in videos.values():
             tmp.replace(final)
         path = folder / "closed_loop.json"
-        write_atomic(path, (json.dumps(doc, indent=1, sort_keys=False, default=_jsonable) + "\n").encode())
+        write_atomic(path, (json_text(doc, indent=1, default=_jsonable) + "\n").encode())
         write_atomic(folder / "closed_loop.md", ("\n".join(md) + "\n").encode())
         splice_report(folder / "REPORT.md", md)
         done = True

@@ -33,7 +33,7 @@ import numpy as np
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
-from rlrn_common.files import write_atomic
+from rlrn_common.files import json_text, write_atomic
 from .errors import ConfigError
 from .evaluation import load_predictions
 
@@ -287,7 +287,7 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
     from .figures import ablation_figure, ghost_score_figure
 
     folder.mkdir(parents=True, exist_ok=True)
-    write_atomic(folder / "results.json", (json.dumps(r, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
+    write_atomic(folder / "results.json", (json_text(r, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
     md: list[str] = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
                      f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}` (settings), content "
                      f"`{r['provenance']['dataset']['content']}` (shards), git commit "

@@ -45,7 +45,7 @@ def disk_full_at(monkeypatch):
     names: set[str] = set()
 
     def write(path, blob):
-        if path.name.removeprefix(".").removesuffix(".tmp") in names:
+        if path.name.removeprefix(".").removesuffix(".tmp").rsplit(".", 1)[0] in names:  # .NAME.<random>.tmp
             with open(path, "wb") as fh:  # a partial temporary, as a real full disk leaves it
                 fh.write(blob[: len(blob) // 2])
             raise OSError(errno.ENOSPC, "No space left on device")

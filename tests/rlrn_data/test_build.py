@@ -76,6 +76,45 @@ def test_rerun_of_a_finished_dataset_keeps_it(tiny_copy, tiny_cfg):
     assert any("2 finished job(s) kept, 0 to run" in m for m in logs)
 
 
+def _tree(root):
+    """Every file under root (following no link) with its bytes."""
+    return {p.relative_to(root).as_posix(): p.read_bytes() for p in sorted(root.rglob("*"))
+            if p.is_file() and not p.is_symlink()}
+
+
+def test_a_rerun_never_removes_a_file_it_did_not_write(tiny_copy, tiny_cfg):
+    """A user's file where the shards go (a copy of a shard, say) once vanished, silently, on a rerun: now the
+    build refuses in one line that names it, and changes nothing."""
+    shard = next(tiny_copy.glob("data/train/*/*.parquet"))
+    mine = shard.with_name("mine.parquet")
+    mine.write_bytes(shard.read_bytes())
+    before = _tree(tiny_copy)
+    with pytest.raises(DatasetError, match=f"{mine}: a file that no build of these settings writes is where the "
+                                           f"shards go; rlrn never removes a file it did not write"):
+        build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
+    assert _tree(tiny_copy) == before
+
+
+@pytest.mark.parametrize("link", [".rlrn", "data", "data/train", "manifest.json"])
+def test_a_symbolic_link_inside_out_is_refused_and_nothing_is_written_through_it(tiny_copy, tiny_cfg, tmp_path,
+                                                                                link):
+    """A symlinked OUT/.rlrn once made a build overwrite a user's build.json, truncate their lock and delete
+    their jobs/config.json; a symlinked OUT/data let a rerun delete files outside OUT."""
+    elsewhere = tmp_path / "users"
+    target = tiny_copy / link
+    shutil.move(str(target), str(elsewhere))
+    target.symlink_to(elsewhere, target_is_directory=elsewhere.is_dir())
+    if link == ".rlrn":
+        (elsewhere / "build.json").write_text("the user's")
+    (tmp_path / "users-extra.parquet").write_bytes(b"x")
+    before, theirs = _tree(tiny_copy), (_tree(elsewhere) if elsewhere.is_dir() else elsewhere.read_bytes())
+    with pytest.raises(DatasetError, match=f"{target} is a symbolic link; a build writes only into folders and files "
+                                           f"of its own"):
+        build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
+    assert _tree(tiny_copy) == before
+    assert (_tree(elsewhere) if elsewhere.is_dir() else elsewhere.read_bytes()) == theirs
+
+
 def test_resume_after_a_killed_run(tiny_dataset, tiny_cfg, tmp_path):
     """SIGKILL the build right after its first job is published; the re-run keeps that job."""
     out = tmp_path / "killed"

@@ -265,3 +265,13 @@ def test_build_on_manifest_edge_cases_repairs_or_refuses_in_one_line(tiny_copy, 
     assert got == code and match in err and "Traceback" not in err
     if code == 0:
         assert json.loads(path.read_text())["shards"] == json.loads((tiny_dataset / "manifest.json").read_text())["shards"]
+
+
+def test_show_refuses_to_write_inside_a_dataset_or_to_no_file(tiny_copy, capsys):
+    """A PNG inside OUT/data once broke pd.read_parquet(OUT/data) while validate still said valid."""
+    png = tiny_copy / "data" / "look.png"
+    code, err = _run(["show", str(tiny_copy), "--out", str(png)], capsys)
+    assert code == 3 and f"show --out {png} lies inside the dataset folder {tiny_copy}" in err
+    assert not png.exists()
+    code, err = _run(["show", str(tiny_copy), "--out", ""], capsys)
+    assert code == 2 and "show --out '': give the PNG file to write" in err

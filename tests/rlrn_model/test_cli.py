@@ -130,3 +130,24 @@ def test_fit_and_report_refuse_a_dataset_of_the_carla_rule_expert(tiny_copy, tmp
     _one_line_error(capsys, "rebuild it with `rlrn-data build`")
     assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").rglob("*.json"))
     assert not (tmp_path / "reports").exists()
+
+
+@pytest.mark.parametrize("argv, code, match", [
+    (["fit", "--model", "baseline", "--data", "DATA", "--out", ""], 2, "fit --out '': give a folder name"),
+    (["fit", "--model", "baseline", "--data", "DATA", "--cache", ""], 2, "fit --cache '': give a folder name"),
+    (["report", "--data", "DATA", "--runs", ""], 2, "report --runs '': give a folder name"),
+    (["drive", "--data", "DATA", "--runs", "", "--model", "baseline"], 2, "drive --runs '': give a folder name"),
+    (["fit", "--model", "baseline", "--data", "DATA", "--out", "DATA/data/runs"], 3,
+     "fit --out DATA/data/runs lies inside the dataset folder DATA"),
+    (["fit", "--model", "baseline", "--data", "DATA", "--cache", "DATA/cache"], 3,
+     "fit --cache DATA/cache lies inside the dataset folder DATA"),
+    (["report", "--data", "DATA", "--out", "DATA/reports"], 3, "report --out DATA/reports lies inside the dataset"),
+])
+def test_outputs_must_be_named_and_outside_every_dataset(tiny_copy, capsys, argv, code, match):
+    """Runs, caches and reports inside a dataset once broke its readers; an empty --out was a traceback."""
+    argv = [a.replace("DATA", str(tiny_copy)) for a in argv]
+    before = sorted(p.relative_to(tiny_copy) for p in tiny_copy.rglob("*"))
+    capsys.readouterr()
+    assert cli.main(["-q", *argv]) == code
+    _one_line_error(capsys, match.replace("DATA", str(tiny_copy)))
+    assert sorted(p.relative_to(tiny_copy) for p in tiny_copy.rglob("*")) == before

@@ -90,6 +90,7 @@ def drove(tiny_run, tiny_dataset, tmp_path_factory):
     assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8",
                      "--egos", "2", "--video", "2", "--out", str(out), "--device", "cpu"]) == 0  # the experts alone
     first = json.loads((folder / "closed_loop.json").read_text())
+    (folder / ".drive-expert.tmp.mp4").write_bytes(b"left by a SIGKILLed drive")  # the next drive removes it
     assert cli.main(["-q", "drive", "--run", str(tiny_run), "--data", str(tiny_dataset), "--episodes", "1",
                      "--duration", "8", "--egos", "2", "--video", "2", "--out", str(out), "--device", "cpu"]) == 0
     return folder, first

@@ -64,3 +64,24 @@ def test_cli_table_and_bad_files(tmp_path, capsys):
     assert main(["ghost-effect", str(tmp_path / "none.parquet")]) == 2
     with pytest.raises(ConfigError, match="no samples with n_normal = 6"):
         ghost_effect(load_predictions(p), n_normal=6)
+
+
+def test_cli_json_is_strict_json(tmp_path, capsys, monkeypatch):
+    """A figure that is not a number (an empty group's mean, a diverged model's prediction) was written as
+    NaN by --json, which no JSON reader accepts: it is null now."""
+    import json
+
+    from rlrn_model import tables
+
+    p = write_preds(tmp_path / "p.parquet", [("b", 3, 0, GOOD, LABEL, LABEL), ("b", 3, 2, GOOD, LABEL, LABEL)])
+    real = tables.ghost_effect
+    monkeypatch.setattr(tables, "ghost_effect", lambda *a, **k: {**real(*a, **k), "odd": float("nan"),
+                                                              "far": float("inf")})
+    assert main(["ghost-effect", str(p), "--json"]) == 0
+    text = capsys.readouterr().out
+
+    def refuse(name):
+        raise ValueError(f"not JSON: {name}")
+
+    doc = json.loads(text, parse_constant=refuse)
+    assert doc[0]["odd"] is None and doc[0]["far"] is None and doc[0]["relevant"]["clean"]["n"] == 0
