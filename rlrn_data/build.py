@@ -236,10 +236,12 @@ def default_workers() -> int:
 
 
 def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int | None = None, progress: bool = True,
-                  log=None, timing: dict | None = None, executor: str = "local", ray_address: str | None = None) -> dict:
+                  log=None, timing: dict | None = None, executor: str = "local", ray_address: str | None = None,
+                  force: bool = False) -> dict:
     """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest.
 
-    ``executor``: ``local`` or ``ray`` (see the module docstring).
+    ``executor``: ``local`` or ``ray`` (see the module docstring). ``force``: write the card again even where
+    it was edited after the build (otherwise refused).
 
     ``timing``, if given, receives the summed wall and expert seconds of the jobs run now (the
     benchmark's expert share)."""
@@ -261,7 +263,7 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
         created = check_out_dir(out)
         with build_lock(out):
             try:
-                return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address, build_id)
+                return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address, build_id, force)
             except BaseException:
                 if owns(out, build_id):  # never clean up what another build now owns
                     with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
@@ -277,9 +279,9 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
 
 
 def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | None, progress: bool, log, timing,
-           executor: str = "local", ray_address: str | None = None, build_id: str = "") -> dict:
+           executor: str = "local", ray_address: str | None = None, build_id: str = "", force: bool = False) -> dict:
     """The build itself, under the lock of OUT."""
-    done = prepare_resume(out, cfg, log, build_id=build_id)
+    done = prepare_resume(out, cfg, log, build_id=build_id, force=force)
     jobs = [j for j in plan_jobs(cfg) if j.name not in done]
     if done:
         log(f"rlrn-data: resuming: {len(done)} finished job(s) kept, {len(jobs)} to run")
@@ -328,7 +330,7 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
     }
     if not owns(out, build_id):
         raise superseded(out, "this build")
-    write_card(out, cfg, ordered, extra)
+    extra["card_sha256"] = write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)
     if total:
         where = f"Ray at {ray_address}" if ray_address else (f"local Ray, {workers} CPU(s)" if executor == "ray"

@@ -11,6 +11,8 @@ CC BY 4.0, the usual choice for research datasets, and a team that builds its ow
 
 from __future__ import annotations
 
+import hashlib
+
 from pathlib import Path
 
 from .config import DatasetConfig
@@ -294,5 +296,9 @@ def _figures(figures: dict) -> list[str]:
     return out
 
 
-def write_card(out, cfg: DatasetConfig, records: list[dict], extra: dict) -> None:
-    write_atomic(out / "README.md", render_card(cfg, records, extra))
+def write_card(out, cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
+    """Write OUT/README.md; returns its sha256 (the manifest records it, so that a later build knows whether
+    the card is still the one it wrote)."""
+    text = render_card(cfg, records, extra)
+    write_atomic(out / "README.md", text)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()

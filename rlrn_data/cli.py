@@ -55,6 +55,8 @@ def make_parser() -> argparse.ArgumentParser:
                                                        "(ray://HEAD:10001 needs ray[client]); default: RAY_ADDRESS if "
                                                        "set, else a local Ray of --workers CPUs")
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.add_argument("--force", action="store_true", help="write the card (OUT/README.md) again even if it was edited "
+                                                        "after the build (otherwise the build refuses)")
 
     v = sub.add_parser("validate", help="check shards against the manifest and value ranges",
                        description="Check schema, sha256, counts, value ranges, NaN/inf and ghost labels. "
@@ -113,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.quiet or "WARNING" in msg:
                 print(msg, file=sys.stderr)
         m = build_dataset(cfg, args.out, workers=args.workers, progress=not (args.no_progress or args.quiet),
-                          log=log, executor=args.executor, ray_address=args.ray_address)
+                          log=log, executor=args.executor, ray_address=args.ray_address, force=args.force)
         print(f"dataset {cfg.name} ({m['total_rows']} rows, fingerprint {m['fingerprint']}) in {redact(args.out)}; "
               f"collisions {m['collisions']}, teleports {m['teleports']}")
     elif args.command == "validate":

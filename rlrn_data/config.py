@@ -508,9 +508,10 @@ class DatasetConfig:
         with settings.catching(ConfigError):
             return settings.from_dict(cls, data, "config")
 
-    def fingerprint(self) -> str:
-        """sha256 (16 hex digits) of every content-changing setting and the generator's version."""
-        return settings.settings_hash({"config": self.to_dict(), "content_version": CONTENT_VERSION})
+    def fingerprint(self, content_version: int = CONTENT_VERSION) -> str:
+        """sha256 (16 hex digits) of every content-changing setting and the generator's version (of the
+        version that made a dataset, to check its manifest)."""
+        return settings.settings_hash({"config": self.to_dict(), "content_version": content_version})
 
     def with_overrides(self, overrides: Mapping[str, Any]) -> "DatasetConfig":
         """A copy with dotted keys replaced, e.g. ``{"sampling.obs_range": 50}``;

@@ -197,7 +197,7 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
         "merged_from": [{"root": str(ds.root), "fingerprint": ds.fingerprint, "content": ds.content_id}
                         for ds in datasets],
     }
-    write_card(out, cfg, ordered, extra)
+    extra["card_sha256"] = write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)
     log(f"rlrn-data: merged {len(datasets)} datasets ({manifest['total_rows']} rows, fingerprint {manifest['fingerprint']}) "
         f"-> {out / MANIFEST}")

@@ -234,14 +234,22 @@ class Dataset:
         except (KeyError, ConfigError) as e:
             raise DatasetError(f"{path}: invalid config in the manifest ({e})") from None
         self.fingerprint: str = str(self.manifest.get("fingerprint", ""))
+        version = self.manifest.get("content_version")
+        if not isinstance(version, int) or self.config.fingerprint(version) != self.fingerprint:
+            raise DatasetError(f"{path}: its config does not give its fingerprint {self.fingerprint} (edited by hand?); "
+                               f"a dataset's settings cannot be changed after the build: rebuild it with the settings "
+                               f"you want")
         self.shards: list[dict] = check_manifest_shards(self.manifest.get("shards"), path)
         self.info = schema_info(self.config)
 
     @property
     def content_id(self) -> str:
-        """A hash of the shards' sha256 (16 hex digits): names what was trained on by its content, where the
-        fingerprint names only the settings."""
-        return settings_hash(sorted((s["path"], s["sha256"]) for s in self.shards))
+        """A hash (16 hex digits) of the settings' fingerprint and of every shard: its sha256 and what the
+        manifest says it is (split, partition, rows). It names what was trained on by its content, where
+        the fingerprint names only the settings: moving a shard from eval to train in the manifest alone
+        changes it."""
+        return settings_hash({"fingerprint": self.fingerprint, "shards": sorted(
+            (s["path"], s["sha256"], s["split"], s["n_normal"], s["n_ghost"], s["rows"]) for s in self.shards)})
 
     def select(self, split: str, n_normal=None, n_ghost=None) -> list[dict]:
         ks, gs = _as_set(n_normal), _as_set(n_ghost)
@@ -288,6 +296,15 @@ class Dataset:
         check_schema(pf.schema_arrow, str(path))
         if pf.metadata.num_rows != shard["rows"]:
             raise DatasetError(f"{path}: {pf.metadata.num_rows} rows, the manifest says {shard['rows']}; {hint}")
+        try:
+            keys = pf.read(columns=["split", "n_normal", "n_ghost"])
+        except (OSError, pa.ArrowInvalid) as e:
+            raise DatasetError(f"{path}: cannot decode shard ({str(e).splitlines()[0]}); {hint}") from None
+        for name in ("split", "n_normal", "n_ghost"):
+            found = set(keys.column(name).to_pylist())
+            if found - {shard[name]}:
+                raise DatasetError(f"{path}: rows of {name} = {sorted(found - {shard[name]})[0]!r}, the manifest says "
+                                   f"{shard[name]!r}; {hint}")
         return pf
 
     def _read(self, shard: dict, columns: list[str]) -> pa.Table:

@@ -302,7 +302,8 @@ class JobWriter:
         return record
 
 
-def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str | None = None) -> dict[str, dict]:
+def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str | None = None,
+                   force: bool = False) -> dict[str, dict]:
     """Check OUT against ``cfg``; clean what an interrupted build left; return valid job records.
     ``build_id`` names this build in ``.rlrn/build.json`` (see :func:`owns`).
 
@@ -332,6 +333,11 @@ def prepare_resume(out: Location, cfg: DatasetConfig, log=print, build_id: str |
         if m.get("fingerprint") != fp:
             raise DatasetError(f"OUT {out} holds a dataset made with other settings (fingerprint "
                                f"{m.get('fingerprint')}, these settings {fp}); choose another OUT or remove it")
+        card = out / "README.md"
+        if not force and m.get("card_sha256") and card.is_file() and storage.sha256(card) != m["card_sha256"]:
+            raise DatasetError(f"{card} was edited after the build (it is not the card the manifest records); move "
+                               f"your edits away, or pass --force to have the build write its card again (nothing "
+                               f"was changed)")
         for sh in m.get("shards") or []:
             if isinstance(sh, dict) and _shard_ok(out, sh):
                 protected[sh["path"]] = sh

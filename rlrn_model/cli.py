@@ -82,7 +82,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     from .report import build_report
 
     path = build_report(_open_dataset(args.data, not args.no_verify), runs_root=args.runs, out_root=args.out,
-                        device=args.device)
+                        device=args.device, force=args.force)
     print(f"wrote {path}")
     return 0
 
@@ -107,7 +107,7 @@ def cmd_drive(args: argparse.Namespace) -> int:
                       ghosts=GhostTrackConfig(rate=args.ghost_rate, lifetime_median=args.ghost_life))
     path = drive(runs, data=args.data, scenario=args.scenario, ghosts=args.ghosts, episodes=args.episodes,
                  seed=args.seed, loop=loop, out_root=args.out, video_seconds=args.video, device=args.device,
-                 progress=not args.quiet)
+                 progress=not args.quiet, force=args.force)
     table = [line for line in (path.parent / "closed_loop.md").read_text(encoding="utf-8").splitlines()
              if line.startswith("|")]
     print("\n".join([f"wrote {path}", *table]))
@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
     rp.add_argument("--device", default="auto")
     rp.add_argument("--no-verify", action="store_true", help=VERIFY_HELP)
+    rp.add_argument("--force", action="store_true",
+                    help="replace what is in OUT/<data folder> even if no earlier report of this dataset wrote it "
+                         "(a REPORT.md of yours, the report of another dataset with the same folder name)")
     rp.set_defaults(func=cmd_report)
 
     d = sub.add_parser("drive", help="closed loop in SUMO: trained policies, the expert and the fooled expert drive "
@@ -205,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--ghost-life", type=float, default=2.0, help="[s] median ghost lifetime (default: 2)")
     d.add_argument("--video", type=float, default=20.0, help="[s] of video per driver (0: none; default: 20)")
     d.add_argument("--out", default="reports", help="folder of the reports (default: reports)")
+    d.add_argument("--force", action="store_true",
+                   help="replace closed_loop.json, closed_loop.md and drive-*.mp4 in the report folder even if no "
+                        "earlier drive wrote them")
     d.add_argument("--device", default="auto")
     d.set_defaults(func=cmd_drive)
 

@@ -48,7 +48,7 @@ from rlrn_data.reader import dataset_above, open_dataset, reopenable
 from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
-from .report import _jsonable, discover_runs, git_commit
+from .report import REPORT_MARK, _jsonable, discover_runs, git_commit
 from .runs import MODEL_KEYS, load_run_model, resolve_device
 
 logger = logging.getLogger("rlrn_model")
@@ -309,7 +309,7 @@ def loop_settings(loop: LoopConfig, m: MetricsConfig, seeds: list[int], modes: l
 def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario: str | None = None,
           ghosts: str = "both", episodes: int = 3, seed: int = 2001, loop: LoopConfig = LoopConfig(),
           out_root: str | pathlib.Path = "reports", video_seconds: float = 20.0, device: str = "auto",
-          metrics: MetricsConfig = MetricsConfig(), progress: bool = True) -> pathlib.Path:
+          metrics: MetricsConfig = MetricsConfig(), progress: bool = True, force: bool = False) -> pathlib.Path:
     """Drive every run (and the expert and fooled expert) for ``episodes`` seeds from ``seed``, with
     and/or without ghosts; write the outputs (see the module docstring); returns closed_loop.json.
 
@@ -365,7 +365,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     if above is not None:
         raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
                          f"outside it (a dataset holds only what rlrn-data build wrote)")
-    check_closed_loop_out(folder / "closed_loop.json")
+    check_closed_loop_out(folder / "closed_loop.json", force)
     created = _missing_ancestor(folder)
     check_writable_dir(folder, "drive --out: the report folder")
     for stale in folder.glob(f".drive-*{VIDEO_TMP}"):  # the video temporaries of a drive that was killed (SIGKILL)
@@ -479,17 +479,28 @@ def _well_formed(doc: dict) -> bool:
     return True
 
 
-def check_closed_loop_out(path: pathlib.Path) -> None:
-    """A closed_loop.json in the way must be one that drive wrote: a user's file is never replaced."""
-    if not path.exists():
+def check_closed_loop_out(path: pathlib.Path, force: bool = False) -> None:
+    """What drive writes beside ``path`` (closed_loop.json, closed_loop.md, drive-*.mp4) must be its own when it
+    is in the way: written by an earlier drive, as that drive's closed_loop.json says (its table and the
+    videos it names). A user's file is never replaced, unless ``force``."""
+    if force:
         return
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
-        doc = None
-    if not _is_ours(doc):
-        raise WriteError(f"{path} exists and is not a closed-loop file of rlrn-train drive; move it away or choose "
-                         f"another --out")
+    doc = None
+    if path.exists():
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+            doc = None
+        if not _is_ours(doc):
+            raise WriteError(f"{path} exists and is not a closed-loop file of rlrn-train drive; move it away, "
+                             f"choose another --out, or pass --force to replace it")
+    ours = set()
+    if doc is not None:
+        ours = {"closed_loop.md"} | {d.get("video") for d in (doc.get("drivers") or {}).values() if isinstance(d, dict)}
+    for other in [path.with_name("closed_loop.md"), *sorted(path.parent.glob("drive-*.mp4"))]:
+        if other.exists() and other.name not in ours:
+            raise WriteError(f"{other} exists and was not written by an earlier rlrn-train drive here; move it away, "
+                             f"choose another --out, or pass --force to replace it")
 
 
 def _previous(path: pathlib.Path, settings: dict) -> dict:
@@ -497,8 +508,11 @@ def _previous(path: pathlib.Path, settings: dict) -> dict:
     experts are not driven again); {} otherwise (the file is then replaced)."""
     if not path.is_file():
         return {}
-    doc = json.loads(path.read_text(encoding="utf-8"))  # check_closed_loop_out read it already
-    if doc.get("version") != RESULTS_VERSION or not _well_formed(doc):
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError):
+        return {}  # a user's file that --force replaces
+    if not _is_ours(doc) or doc.get("version") != RESULTS_VERSION or not _well_formed(doc):
         logger.warning("%s is of another version or damaged; it is replaced", path)
         return {}
     if doc.get("settings") != json.loads(json.dumps(settings)):
@@ -558,7 +572,6 @@ def closed_loop_markdown(doc: dict) -> list[str]:
 
 
 CLOSED_LOOP_HEADING = "## Closed loop (`rlrn-train drive`)"
-REPORT_MARK = "Every number below is computed by `rlrn-train report`"  # what marks a REPORT.md as ours
 
 
 def splice_report(report: pathlib.Path, md: list[str]) -> bool:

@@ -115,7 +115,8 @@ def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eva
                 columns["ghost_score"] += [None] * len(mask)
     table = pa.table(columns, schema=PREDICTION_SCHEMA.with_metadata({
         "rlrn.model_name": str(meta.get("model_name")), "rlrn.run": str(run_dir), "rlrn.split": split,
-        "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.dataset_fingerprint": str(dataset.fingerprint),
+        "rlrn.checkpoint_epoch": str(meta.get("epoch")), "rlrn.checkpoint_sha256": str(meta.get("sha256")),
+        "rlrn.dataset_fingerprint": str(dataset.fingerprint),
         "rlrn.dataset_content": str(dataset.content_id)}))
     check_writable_dir(out.parent, "predict --out: the folder")
     buf = pa.BufferOutputStream()

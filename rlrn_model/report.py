@@ -33,7 +33,8 @@ import numpy as np
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
-from rlrn_common.files import json_text, write_atomic
+from rlrn_common.files import WriteError, json_text
+from rlrn_common.files import write_atomic as _write_atomic
 from .errors import ConfigError
 from .evaluation import load_predictions
 
@@ -125,18 +126,22 @@ def group_runs(found: dict[str, list[Run]], default_distance: float | None = Non
 
 
 def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, device: str) -> pathlib.Path:
-    """``folder/<model>__<run-id>.parquet``: reused when its run, epoch and dataset content match."""
+    """``folder/<model>__<run-id>.parquet``: reused when it came from the very checkpoint the run has now
+    (its sha256: a run deleted and trained again under the same id and epoch has other weights) and from
+    the same dataset content."""
     import pyarrow.parquet as pq
 
+    from .checkpoint import read_meta
     from .predict import predict
 
     out = folder / f"{run.model}__{run.run_id}.parquet"
     if out.is_file():
         try:
             md = pq.read_schema(out).metadata or {}
+            weights = str(read_meta(run.path / "best.json").get("sha256"))
             if (md.get(b"rlrn.run", b"").decode() == str(run.path)
                     and md.get(b"rlrn.dataset_content", b"").decode() == dataset.content_id
-                    and md.get(b"rlrn.checkpoint_epoch", b"").decode() == str(run.epoch)
+                    and md.get(b"rlrn.checkpoint_sha256", b"").decode() == weights
                     and "fooled_brake" in pq.read_schema(out).names):
                 return out
         except Exception:  # a damaged file is simply made again
@@ -170,15 +175,49 @@ def git_commit() -> str:
         return "unknown"
 
 
+REPORT_MARK = "Every number below is computed by `rlrn-train report`"  # what marks a REPORT.md as ours
+RESULTS_FORMAT = "rlrn-report"  # results.json says so, and lists the files the report wrote ("outputs")
+
+
+def check_report_folder(folder: pathlib.Path, dataset: DatasetLike, force: bool = False) -> list[str]:
+    """The report folder must hold nothing but an earlier report of this same dataset (same folder): a
+    REPORT.md that ``rlrn-train report`` did not write, a results.json of another tool or of another dataset
+    with the same folder name are refused (one line, before any work) unless ``force``. Returns the files
+    the earlier report wrote, so that those it does not write again can be removed."""
+    results, md = folder / "results.json", folder / "REPORT.md"
+    try:
+        if md.is_file() and REPORT_MARK not in md.read_text(encoding="utf-8", errors="replace") and not force:
+            raise WriteError(f"report --out: {md} was not written by rlrn-train report; pass --force to replace it, "
+                             f"or choose another --out")
+        if not results.exists():
+            return []
+        old = json.loads(results.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        old = None
+    if not isinstance(old, dict) or old.get("format") != RESULTS_FORMAT:
+        if force:
+            return []
+        raise WriteError(f"report --out: {results} was not written by rlrn-train report; pass --force to replace it, "
+                         f"or choose another --out")
+    root = (old.get("provenance") or {}).get("dataset", {}).get("root")
+    if root != reopenable(dataset.root) and not force:
+        raise WriteError(f"report --out: {folder} holds the report of another dataset with the same folder name "
+                         f"({root}); pass --force to replace it, or choose another --out")
+    return [str(f) for f in old.get("outputs") or [] if isinstance(f, str) and "/" not in f and f != ".."]
+
+
 def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", out_root: str | pathlib.Path = "reports",
-                 device: str = "auto") -> pathlib.Path:
-    """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md."""
+                 device: str = "auto", force: bool = False) -> pathlib.Path:
+    """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md. ``force``: replace
+    what is in the report folder even when an earlier report did not write it (see
+    :func:`check_report_folder`)."""
     found = discover_runs(runs_root, dataset.content_id)
     if not found:
         raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
                           f"{dataset.content_id}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
     groups = group_runs(found)
     folder = pathlib.Path(out_root) / dataset.root.resolve().name
+    earlier = check_report_folder(folder, dataset, force)
     preds_dir = folder / "preds"
     preds_dir.mkdir(parents=True, exist_ok=True)
     t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
@@ -201,7 +240,9 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
         "seeds": {m: [r.run_id for r in rs] for m, rs in groups["seeds"].items() if len(rs) > 1},
         "distances": {str(d): r.run_id for d, r in groups["distances"].items()},
     }
-    write_outputs(folder, results, score_distributions(main))
+    written = write_outputs(folder, results, score_distributions(main))
+    for name in set(earlier) - set(written):  # what an earlier report of this dataset wrote and this one did not
+        (folder / name).unlink(missing_ok=True)
     return folder / "REPORT.md"
 
 
@@ -281,13 +322,18 @@ def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
             *["| " + " | ".join(r) + " |" for r in rows], ""]
 
 
-def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> None:
-    """results.json, the CSVs, the figures and REPORT.md (each written atomically); ``scores``: the ghost
-    score distributions of :func:`score_distributions`, for their figure."""
+def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> list[str]:
+    """The CSVs, the figures, REPORT.md and results.json last (each written atomically; results.json lists
+    them all, and marks the folder as a report's); ``scores``: the ghost score distributions of
+    :func:`score_distributions`, for their figure. Returns the names of the files written."""
     from .figures import ablation_figure, ghost_score_figure
 
     folder.mkdir(parents=True, exist_ok=True)
-    write_atomic(folder / "results.json", (json_text(r, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
+    written: list[str] = []
+
+    def write_atomic(path: pathlib.Path, data: bytes) -> None:  # noqa: F811 - every write is recorded
+        _write_atomic(path, data)
+        written.append(path.name)
     md: list[str] = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
                      f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}` (settings), content "
                      f"`{r['provenance']['dataset']['content']}` (shards), git commit "
@@ -364,6 +410,7 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
         for g, v in row.items()]))
     if r["ablation"]:
         ablation_figure(r["ablation"], folder / "ablation.png")
+        written.append("ablation.png")
         md += ["## Ablations: mAcc on ghost data against N_v", "![ablation](ablation.png)", ""]
         write_atomic(folder / "ablation.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high"]] + [
             [m, k, c["mAcc"], *(c["ci"] or [None, None])] for m, row in r["ablation"].items() for k, c in row.items()]))
@@ -411,6 +458,7 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
             for k in ("placement", "kind") for n, x in v[k].items()]))
         if scores:
             ghost_score_figure(scores, folder / "ghost_scores.png")
+            written.append("ghost_scores.png")
             md += ["![ghost scores](ghost_scores.png)", ""]
     if r["distance"]:
         md += ["**Sensitivity to D** (RLRN-T; D is the range of both graphs, the paper's 10 m): mAcc at N_v = 3.", "",
@@ -430,10 +478,19 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
         from .drive import closed_loop_markdown
 
         try:
-            md += ["", *closed_loop_markdown(json.loads(closed_loop.read_text(encoding="utf-8")))]
+            loop_doc = json.loads(closed_loop.read_text(encoding="utf-8"))
+            drove_on = loop_doc["settings"]["dataset_fingerprint"]
+            if drove_on == r["provenance"]["dataset"]["fingerprint"]:
+                md += ["", *closed_loop_markdown(loop_doc)]
+            else:  # a drive of another dataset (same folder name) or of this folder before a rebuild
+                logger.warning("%s was driven on a dataset of other settings (fingerprint %s); REPORT.md leaves it "
+                               "out (run rlrn-train drive again)", closed_loop, drove_on)
         except (ValueError, KeyError, TypeError):
             logger.warning("%s is damaged; REPORT.md leaves out the closed loop (run rlrn-train drive again)", closed_loop)
     write_atomic(folder / "REPORT.md", ("\n".join(md) + "\n").encode())
+    doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*written, "results.json"})}
+    write_atomic(folder / "results.json", (json_text(doc, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
+    return sorted(set(written))
 
 
 def _jsonable(x: Any) -> Any:

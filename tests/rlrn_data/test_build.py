@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import os
 import shutil
@@ -376,3 +377,16 @@ def test_a_pool_worker_s_error_keeps_its_exit_code(tmp_path, tiny_cfg):
     assert status == "error" and payload[1] == 3 and "was taken over by another build" in payload[0]
     assert type(B._worker_error(payload)) is DatasetError
     assert type(B._worker_error(("no vehicle of vType", 2))) is RlrnDataError
+
+
+def test_a_rerun_never_replaces_an_edited_card_without_force(tiny_copy, tiny_cfg):
+    """A no-op rebuild once overwrote a card the user had edited: the manifest records the card's sha256."""
+    card = tiny_copy / "README.md"
+    assert json.loads((tiny_copy / "manifest.json").read_text())["card_sha256"] == hashlib.sha256(card.read_bytes()).hexdigest()
+    card.write_text(card.read_text() + "\nOur team's notes.\n")
+    edited = card.read_bytes()
+    with pytest.raises(DatasetError, match=f"{card} was edited after the build .* pass --force"):
+        build_dataset(tiny_cfg, tiny_copy, workers=1, **QUIET)
+    assert card.read_bytes() == edited
+    build_dataset(tiny_cfg, tiny_copy, workers=1, force=True, **QUIET)
+    assert b"Our team's notes." not in card.read_bytes()

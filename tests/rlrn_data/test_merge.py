@@ -60,6 +60,8 @@ def test_what_cannot_be_merged_is_one_line_and_leaves_nothing(tiny_dataset, tiny
         path = tiny_copy / "manifest.json"
         m = json.loads(path.read_text())
         m["config"]["sampling"]["obs_range"] = 35.0
+        from rlrn_data.config import DatasetConfig
+        m["fingerprint"] = DatasetConfig.from_dict(m["config"]).fingerprint(m["content_version"])  # as if built so
         path.write_text(json.dumps(m))
         inputs = [str(other_seeds), str(tiny_copy)]
     elif case == "one":

@@ -172,5 +172,33 @@ def test_a_shard_of_another_partition_is_one_error(tiny_copy):
     shutil.copy(tiny_copy / src["path"], tiny_copy / dst["path"])
     dst.update(bytes=src["bytes"], rows=src["rows"])
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(DatasetError, match=r"its content does not fit its partition n_normal=3 n_ghost=0"):
+    with pytest.raises(DatasetError, match=rf"{dst['path'].split('/')[-1]}: rows of n_ghost = 2, the manifest says 0"):
         open_dataset(tiny_copy, verify=False).load("train", n_ghost=0)
+
+
+def test_a_manifest_edit_that_moves_eval_rows_into_train_is_refused(tiny_copy, tiny_dataset):
+    """Setting an eval shard's split to train in manifest.json once had fit train on eval rows, with the same
+    content id: the content id covers what the manifest says of each shard, and the reader refuses a shard
+    whose rows disagree with it."""
+    import json
+
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    shard = next(s for s in m["shards"] if s["split"] == "eval" and s["n_normal"] == 3)
+    shard["split"] = "train"
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    ds = open_dataset(tiny_copy)
+    assert ds.content_id != open_dataset(tiny_dataset).content_id
+    with pytest.raises(DatasetError, match=rf"{shard['path'].split('/')[-1]}: rows of split = 'eval', the manifest "
+                                           r"says 'train'"):
+        ds.load("train", n_normal=3)
+
+
+def test_a_config_edited_without_its_fingerprint_is_refused(tiny_copy):
+    import json
+
+    m = json.loads((tiny_copy / "manifest.json").read_text())
+    m["config"]["sampling"]["obs_range"] = 60.0
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=r"manifest.json: its config does not give its fingerprint .* \(edited by "
+                                           r"hand\?\)"):
+        open_dataset(tiny_copy)

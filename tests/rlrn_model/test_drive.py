@@ -243,6 +243,21 @@ def test_a_users_files_are_never_replaced(tiny_dataset, tmp_path, capsys):
     assert "lies inside the dataset folder" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("name", ["closed_loop.md", "drive-expert.mp4"])
+def test_a_users_table_or_video_is_never_replaced_without_force(tiny_dataset, tmp_path, capsys, name):
+    """drive once overwrote a closed_loop.md or a drive-*.mp4 that no drive had written."""
+    folder = tmp_path / "tiny"
+    folder.mkdir()
+    (folder / name).write_text("mine")
+    capsys.readouterr()
+    assert _drive(tmp_path, tiny_dataset) == 3
+    assert f"{folder / name} exists and was not written by an earlier rlrn-train drive here" in capsys.readouterr().err
+    assert (folder / name).read_text() == "mine" and len(list(folder.iterdir())) == 1
+    assert _drive(tmp_path, tiny_dataset, "--force") == 0
+    assert (folder / "closed_loop.json").is_file()
+    assert _drive(tmp_path, tiny_dataset) == 0  # now they are the earlier drive's own
+
+
 def test_a_damaged_closed_loop_file_of_ours_is_replaced(tiny_dataset, tmp_path):
     assert _drive(tmp_path, tiny_dataset) == 0
     path = tmp_path / "tiny" / "closed_loop.json"

@@ -77,6 +77,10 @@ def test_the_report_carries_the_closed_loop_table_of_rlrn_train_drive(trained, t
     assert md.parent == path.parent
     text = md.read_text()
     assert text.count("## Closed loop") == 1 and "| fooled-expert | on |" in text
+    doc = json.loads(path.read_text())
+    doc["settings"]["dataset_fingerprint"] = "0123456789abcdef"  # driven on another dataset of this folder name
+    path.write_text(json.dumps(doc))
+    assert "## Closed loop" not in build_report(ds, root / "runs", out, device="cpu").read_text()
     path.write_text("{damaged")  # a damaged closed_loop.json leaves the section out, the rest is written
     assert "## Closed loop" not in build_report(ds, root / "runs", out, device="cpu").read_text()
 
@@ -97,3 +101,68 @@ def test_the_main_runs_are_those_of_the_presets_d_not_of_the_d_sweep(tmp_path):
     assert groups["main"]["rlrn-t"].run_id == "q" and set(groups["distances"]) == {10.0, 40.0}
     paper = {"baseline": [run("baseline", "p", 10.0, 1)], "rlrn-t": [run("rlrn-t", "p", 10.0, 2)]}
     assert main_distance(paper) == 10.0 and group_runs(paper)["main"]["rlrn-t"].run_id == "p"
+
+
+def test_a_retrained_run_is_predicted_again_even_with_the_same_id_and_epoch(tiny_dataset, tmp_path):
+    """fit, report, rm -rf the run, fit again with other settings (same run id, same best epoch), report: the
+    report once reused the first run's predictions. Predictions carry the sha256 of the checkpoint now."""
+    import shutil
+
+    import pyarrow.parquet as pq
+
+    ds = open_dataset(tiny_dataset)
+    runs, cache = tmp_path / "runs", tmp_path / "cache"
+    fit("baseline", ds, "tiny", out=runs, cache=cache, device="cpu", run_id="same")
+    md = build_report(ds, runs, tmp_path / "r", device="cpu")
+    pred = md.parent / "preds" / "baseline__same.parquet"
+    first = pq.read_table(pred).column("pred_brake").to_pylist()
+    shutil.rmtree(runs / "baseline" / "same")
+    fit("baseline", ds, "tiny", out=runs, cache=cache, device="cpu", run_id="same",
+        overrides={"model.policy_hidden": 24})
+    build_report(ds, runs, tmp_path / "r", device="cpu")
+    second = pq.read_table(pred)
+    weights = json.loads((runs / "baseline" / "same" / "best.json").read_text())["sha256"]
+    assert second.schema.metadata[b"rlrn.checkpoint_sha256"].decode() == weights
+    assert second.column("pred_brake").to_pylist() != first
+
+
+def test_a_report_never_replaces_what_no_report_of_this_dataset_wrote(trained, tmp_path, capsys):
+    """report once overwrote a REPORT.md it did not write, with results.json and the CSVs; and two datasets of
+    one folder name mixed their tables. Both are refused now (exit 3, nothing changed) unless --force."""
+    ds, root = trained
+    folder = tmp_path / "r" / ds.root.resolve().name
+    folder.mkdir(parents=True)
+    (folder / "REPORT.md").write_text("my notes\n")
+    capsys.readouterr()
+    args = ["-q", "report", "--data", str(ds.root), "--runs", str(root / "runs"), "--out", str(tmp_path / "r"),
+            "--device", "cpu"]
+    assert main(args) == 3
+    assert f"{folder / 'REPORT.md'} was not written by rlrn-train report; pass --force" in capsys.readouterr().err
+    assert (folder / "REPORT.md").read_text() == "my notes\n" and sorted(p.name for p in folder.iterdir()) == ["REPORT.md"]
+    assert main([*args, "--force"]) == 0
+    results = json.loads((folder / "results.json").read_text())
+    assert results["format"] == "rlrn-report" and "REPORT.md" in results["outputs"]
+    # another dataset with the same folder name: refused
+    results["provenance"]["dataset"]["root"] = "/elsewhere/tiny"
+    (folder / "results.json").write_text(json.dumps(results))
+    assert main(args) == 3
+    assert "holds the report of another dataset with the same folder name (/elsewhere/tiny)" in capsys.readouterr().err
+
+
+def test_a_report_removes_what_its_earlier_report_wrote_and_it_does_not(trained, tmp_path):
+    """A stale ablation.csv/.png of an earlier report stayed beside tables that no longer had ablations."""
+    import shutil
+
+    ds, root = trained
+    md = build_report(ds, root / "runs", tmp_path / "r", device="cpu")
+    folder = md.parent
+    assert (folder / "ablation.csv").is_file() and (folder / "ablation.png").is_file()
+    runs = tmp_path / "runs"
+    shutil.copytree(root / "runs", runs)
+    shutil.rmtree(runs / "rlrn-wo-c")  # no ablation, no sensitivity to D this time
+    shutil.rmtree(runs / "rlrn-t")
+    (folder / "mine.txt").write_text("kept")
+    build_report(ds, runs, tmp_path / "r", device="cpu")
+    for stale in ("ablation.csv", "ablation.png", "distance.csv", "ghost_detection.csv", "ghost_scores.png"):
+        assert not (folder / stale).exists(), stale
+    assert (folder / "mine.txt").read_text() == "kept"  # not ours: never touched
