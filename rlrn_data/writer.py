@@ -403,7 +403,7 @@ def _shards_of_ours(out: Location, cfg: DatasetConfig) -> list:
     mine, foreign = [], []
     for shard in out.glob(SHARD_GLOB):
         folder = shard.parent.relative_to(out).as_posix()
-        job, _, chunk = shard.stem.rpartition("-")
+        job, _, chunk = shard.name.removesuffix(".parquet").rpartition("-")  # an ObjectPath has no .stem
         (mine if (folder, job) in names and chunk.isdigit() and len(chunk) == 3 else foreign).append(shard)
     if foreign:
         extra = f" (and {len(foreign) - 1} more)" if len(foreign) > 1 else ""

@@ -49,7 +49,7 @@ from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
 from .report import REPORT_MARK, _jsonable, discover_runs, git_commit
-from .runs import MODEL_KEYS, load_run_model, resolve_device
+from .runs import MODEL_KEYS, check_inputs, load_run_model, resolve_device
 
 logger = logging.getLogger("rlrn_model")
 
@@ -57,13 +57,6 @@ RESULTS_VERSION = 1  # bump when closed_loop.json changes shape
 VIDEO_TMP = ".tmp.mp4"  # a video is written to .<name>.tmp.mp4, moved into place when every episode is done
 MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
 MAX_EPISODES = 10_000
-SETTINGS_THAT_MUST_MATCH = (  # (config path, what it is): a model only works on the inputs it was trained on
-    ("sampling.history_len", "history length h"), ("sampling.history_interval", "history interval [s]"),
-    ("sampling.route_points", "route points"), ("sampling.route_spacing", "route spacing [m]"),
-    ("sampling.obs_range", "observation range R [m]"), ("raster.size", "BEV size [px]"),
-    ("raster.meters_per_pixel", "BEV resolution [m/px]"), ("raster.vehicles", "vehicles the BEV draws"),
-    ("sim.step_length", "SUMO step [s]"))
-
 
 @dataclass(frozen=True)
 class MetricsConfig:
@@ -76,12 +69,6 @@ class MetricsConfig:
 
 
 # -- policies ---------------------------------------------------------------------------------------
-
-
-def _get(cfg: Any, path: str) -> Any:
-    for part in path.split("."):
-        cfg = getattr(cfg, part)
-    return cfg
 
 
 def run_record(run_dir: pathlib.Path) -> dict:
@@ -116,19 +103,7 @@ def run_record(run_dir: pathlib.Path) -> dict:
 def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, where: str) -> None:
     """A run drives only with the inputs it was trained on: its dataset's history, route and BEV
     settings must be those of the loop's ``cfg`` (from ``where``)."""
-    trained = record.get("dataset", {}).get("root")
-    train_cfg = None
-    if trained:
-        try:
-            train_cfg = open_dataset(trained, verify=False).config
-        except DatasetError:
-            train_cfg = None
-    if train_cfg is not None:
-        for path, what in SETTINGS_THAT_MUST_MATCH:
-            a, b = _get(train_cfg, path), _get(cfg, path)
-            if a != b:
-                raise ConfigError(f"--run {run_dir}: trained with {path} = {a!r} ({what}) but {where} has {b!r}; "
-                                  f"drive it on the settings it was trained on")
+    check_inputs(run_dir, record, cfg, where, "drive it")
     model_cfg = record.get("config", {}).get("model", {})
     info = schema_info(cfg)
     for key in ("history_len", "route_points", "bev_height", "bev_width"):

@@ -16,6 +16,49 @@ from .models import get_spec
 
 logger = logging.getLogger("rlrn_model")
 MODEL_KEYS = ("agent_hist", "agent_mask", "bev", "route", "route_command")  # what a model reads of a batch
+INPUT_SETTINGS = (  # (config path, what it is): a model only works on the inputs it was trained on
+    ("sampling.history_len", "history length h"), ("sampling.history_interval", "history interval [s]"),
+    ("sampling.route_points", "route points"), ("sampling.route_spacing", "route spacing [m]"),
+    ("sampling.obs_range", "observation range R [m]"), ("raster.size", "BEV size [px]"),
+    ("raster.meters_per_pixel", "BEV resolution [m/px]"), ("raster.vehicles", "vehicles the BEV draws"),
+    ("sim.step_length", "SUMO step [s]"))
+
+
+def _get(cfg: Any, path: str) -> Any:
+    for part in path.split("."):
+        cfg = getattr(cfg, part)
+    return cfg
+
+
+def input_settings(cfg: Any) -> dict[str, Any]:
+    """The settings of :data:`INPUT_SETTINGS` of a dataset config, as fit records them in run.json."""
+    return {path: _get(cfg, path) for path, _ in INPUT_SETTINGS}
+
+
+def check_inputs(run_dir: pathlib.Path, record: Mapping[str, Any], cfg: Any, where: str, use: str) -> None:
+    """A run is used (``use``: "drive it", "predict with it") only on the inputs it was trained on: the
+    settings of :data:`INPUT_SETTINGS` that fit recorded (or, for a run of before, those of its training
+    dataset when it is still there) must be those of ``cfg`` (from ``where``); a one-line ConfigError
+    naming the first that differs otherwise."""
+    trained = (record.get("dataset") or {}).get("inputs")
+    if not isinstance(trained, dict):
+        trained = None
+        root = (record.get("dataset") or {}).get("root")
+        if root:
+            from rlrn_data.errors import DatasetError
+            from rlrn_data.reader import open_dataset
+
+            try:
+                trained = input_settings(open_dataset(root, verify=False).config)
+            except DatasetError:
+                trained = None
+    if trained is None:
+        return
+    for path, what in INPUT_SETTINGS:
+        a, b = trained.get(path), _get(cfg, path)
+        if path in trained and a != b:
+            raise ConfigError(f"--run {run_dir}: trained with {path} = {a!r} ({what}) but {where} has {b!r}; "
+                              f"{use} on the settings it was trained on")
 
 
 def resolve_device(name: str = "auto") -> torch.device:

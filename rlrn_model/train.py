@@ -39,7 +39,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, write_atomic
+from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, json_text, write_atomic
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet, reopenable
@@ -51,7 +51,7 @@ from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, s
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
-from .runs import MODEL_KEYS, imitation_loss, resolve_device, to_device  # noqa: F401 (re-exported)
+from .runs import MODEL_KEYS, imitation_loss, input_settings, resolve_device, to_device  # noqa: F401 (re-exported)
 from .figures import training_curves
 
 logger = logging.getLogger("rlrn_model")
@@ -402,6 +402,8 @@ def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
             raise CheckpointError(f"cannot resume {run.root}: its {run.config.name} is not a run config (damaged?); "
                                   f"start a new run with --run-id NAME")
         new = json.loads(json.dumps(resolved))
+        if "inputs" not in (old.get("dataset") or {}):  # a run of before fit recorded its inputs
+            new.get("dataset", {}).pop("inputs", None)
         for key in RESUMABLE_CHANGES:
             section, *rest = key.split(".")
             for cfg in (old, new):
@@ -505,6 +507,12 @@ def fit(model_name: str, dataset: DatasetLike, preset: str = "quick", *, out: st
         D.shutdown(group)
 
 
+def _inputs_of(dataset: DatasetLike) -> dict | None:
+    """The input settings of the dataset (:func:`rlrn_model.runs.input_settings`), where it has a config."""
+    cfg = getattr(dataset, "config", None)
+    return json.loads(json_text(input_settings(cfg))) if cfg is not None else None
+
+
 def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, preset: str, model_name: str,
                out, cache, resume: bool, run_id: str | None, on_epoch_end, group: D.Group) -> dict[str, Any]:
     """:func:`fit` in one process of the group (the only one without --ddp)."""
@@ -514,7 +522,7 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
     run_id = check_run_id(run_id) if run_id is not None else default_run_id(preset, cfg.train.seed, dataset.content_id)
     resolved = {"model_name": model_name, "preset": preset, "config": to_dict(cfg),
                 "dataset": {"root": reopenable(dataset.root), "fingerprint": dataset.fingerprint,
-                            "content": dataset.content_id}}
+                            "content": dataset.content_id, "inputs": _inputs_of(dataset)}}
     if not group.main:  # rank 0 makes and locks the run folder; the others only read it
         if not D.broadcast_flag(False, group):  # rank 0's word that the run folder is ready
             raise CheckpointError(f"rank {group.rank}: rank 0 stopped before training (rank 0 says why)")

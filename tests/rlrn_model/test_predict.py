@@ -110,3 +110,50 @@ def test_disk_full_while_writing_predictions(trained, synthetic_dataset, tmp_pat
     with pytest.raises(WriteError, match="disk full while writing .*p.parquet"):
         predict(trained["cil-net"], synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
     assert list(tmp_path.iterdir()) == []
+
+
+class _OtherSettings:
+    """The tiny dataset as if it had been built with another BEV resolution (same shapes)."""
+
+    def __init__(self, ds, **raster):
+        from dataclasses import replace
+
+        self._ds = ds
+        self.config = replace(ds.config, raster=replace(ds.config.raster, **raster))
+
+    def __getattr__(self, name):
+        return getattr(self._ds, name)
+
+
+def test_a_run_predicts_only_on_the_inputs_it_was_trained_on(tiny_run, tiny_dataset, tmp_path):
+    from rlrn_data.reader import open_dataset
+    from rlrn_model.runs import INPUT_SETTINGS
+
+    record = json.loads((tiny_run / "run.json").read_text())
+    assert set(record["dataset"]["inputs"]) == {p for p, _ in INPUT_SETTINGS}
+    ds = open_dataset(tiny_dataset)
+    assert predict(tiny_run, ds, out=tmp_path / "p.parquet", device="cpu")["rows"] > 0
+    mpp = ds.config.raster.meters_per_pixel
+    other = _OtherSettings(ds, meters_per_pixel=mpp * 2)
+    with pytest.raises(ConfigError, match=rf"trained with raster.meters_per_pixel = {mpp!r} \(BEV resolution "
+                                          rf"\[m/px\]\) but .* has {mpp * 2!r}; predict with it on the settings"):
+        predict(tiny_run, other, out=tmp_path / "q.parquet", device="cpu")
+    assert not (tmp_path / "q.parquet").exists()
+
+
+def test_a_run_of_before_is_checked_against_its_training_dataset(tiny_run, tiny_dataset, tmp_path):
+    import shutil
+
+    from rlrn_data.reader import open_dataset
+    from rlrn_model.runs import check_inputs
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    record = json.loads((run / "run.json").read_text())
+    del record["dataset"]["inputs"]
+    ds = open_dataset(tiny_dataset)
+    check_inputs(run, record, ds.config, "x", "predict with it")
+    with pytest.raises(ConfigError, match=r"raster.vehicles = 'agents' .* but x has 'all'"):
+        check_inputs(run, record, _OtherSettings(ds, vehicles="all").config, "x", "predict with it")
+    record["dataset"]["root"] = str(tmp_path / "gone")  # nothing to check against: allowed, as before
+    check_inputs(run, record, _OtherSettings(ds, vehicles="all").config, "x", "predict with it")
