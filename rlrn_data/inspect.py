@@ -16,7 +16,7 @@ from rlrn_common.files import write_atomic
 from .errors import DatasetError
 from .interaction import COLUMNS, REACH_DISTANCES, format_figures, interaction_figures
 from .reader import _flat, open_dataset
-from .schema import COLUMN_NAMES, EXPERT_MODES
+from .schema import COLUMN_NAMES, EXPERT_MODES, ROUTE_COMMANDS
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
 
@@ -50,7 +50,7 @@ def dataset_info(root: str | Path, distances: Sequence[float] = REACH_DISTANCES)
                         d = kinds[key]
                         d[item["values"]] = d.get(item["values"], 0) + item["counts"]
             for item in pc.value_counts(t.column("route_command").combine_chunks()).to_pylist():
-                name = ("keep_lane", "change_left", "change_right")[item["values"]]
+                name = _command_name(item["values"])
                 cmd[name] = cmd.get(name, 0) + item["counts"]
         stats[split] = {}
         for c, parts in cols.items():
@@ -67,6 +67,14 @@ def dataset_info(root: str | Path, distances: Sequence[float] = REACH_DISTANCES)
             "route_commands": commands, "interaction": interaction, "collisions": m.get("collisions"),
             "teleports": m.get("teleports"), "ego_collisions": m.get("ego_collisions"),
             "ego_teleports": m.get("ego_teleports"), "unrealised_share": m.get("unrealised_share")}
+
+
+def _command_name(value) -> str:
+    """The name of a route_command value; an invalid one (out of range, null) is counted as such, not
+    crashed on nor taken for a valid one (``rlrn-data validate`` names its row)."""
+    if isinstance(value, int) and 0 <= value < len(ROUTE_COMMANDS):
+        return ROUTE_COMMANDS[value]
+    return f"invalid ({value})"
 
 
 def format_info(info: dict) -> str:
@@ -94,12 +102,48 @@ def _find_sample(ds, sample_id: str | None) -> dict:
     read through the dataset, so they are checked against the manifest."""
     if sample_id is None:
         shard = sorted(ds.shards, key=lambda s: (-s["n_ghost"], s["split"], s["path"]))[0]
-        return ds._read(shard, list(COLUMN_NAMES)).slice(0, 1).to_pylist()[0]
+        return _checked_row(ds, shard, ds._read(shard, list(COLUMN_NAMES)).slice(0, 1).to_pylist()[0])
     for s in ds.shards:
         idx = pc.index(ds._read(s, ["sample_id"]).column("sample_id"), sample_id).as_py()
         if idx >= 0:
-            return ds._read(s, list(COLUMN_NAMES)).slice(idx, 1).to_pylist()[0]
+            return _checked_row(ds, s, ds._read(s, list(COLUMN_NAMES)).slice(idx, 1).to_pylist()[0])
     raise DatasetError(f"{ds.root}: no sample with sample_id {sample_id!r}")
+
+
+def _checked_row(ds, shard: dict, row: dict) -> dict:
+    """``row`` if show can draw it: its lists as long as its agents, its BEVs of the dataset's size, its
+    modes in range, no nulls where drawn; a DatasetError naming the shard and the sample otherwise."""
+    n, size = row.get("n_agents"), ds.config.raster.size
+    problem = None
+    if not isinstance(n, int) or n < 1:
+        problem = f"n_agents = {n!r}"
+    elif any(not isinstance(row.get(c), list) or len(row[c]) != n for c in ("agent_hist", "agent_is_ghost", "agent_ids")):
+        problem = "its agent lists are not n_agents long"
+    elif not isinstance(row.get("bev"), bytes) or len(row["bev"]) != n * size * size * 3:
+        got = len(row["bev"]) if isinstance(row.get("bev"), bytes) else None
+        problem = f"bev has {got} bytes, expected {n * size * size * 3} ({n} images of {size}x{size}x3)"
+    else:
+        for c in ("expert_mode", "mode_if_ghosts_real"):
+            if not isinstance(row.get(c), int) or not 0 <= row[c] < len(EXPERT_MODES):
+                problem = f"{c} = {row.get(c)!r} is out of range [0, {len(EXPERT_MODES) - 1}]"
+                break
+        for c in ("steer", "throttle", "brake", "ego_speed", "hazard_gap", "route", "action_if_ghosts_real",
+                  "hazard_agent", "n_ghost"):
+            if problem is None and (row.get(c) is None or (isinstance(row[c], list) and None in _leaves(row[c]))):
+                problem = f"{c} holds a null"
+        if problem is None and None in _leaves(row["agent_hist"]):
+            problem = "agent_hist holds a null"
+    if problem:
+        raise DatasetError(f"{ds.root / shard['path']}: sample {row.get('sample_id')!r}: {problem}; run "
+                           f"`rlrn-data validate`")
+    return row
+
+
+def _leaves(values: list) -> list:
+    out = []
+    for v in values:
+        out += _leaves(v) if isinstance(v, list) else [v]
+    return out
 
 
 def render_sample(row: dict, size: int, scale: int | None = None) -> np.ndarray:

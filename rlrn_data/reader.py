@@ -70,13 +70,15 @@ def _flat(arr: pa.Array) -> pa.Array:
     return arr
 
 
-def _binary_block(arr: pa.Array, row_bytes: int) -> np.ndarray:
-    """The bytes of a binary array whose values all have ``row_bytes`` bytes: (rows, row_bytes) uint8."""
+def _binary_block(arr: pa.Array, row_bytes: int, where: str = "") -> np.ndarray:
+    """The bytes of a binary array whose values all have ``row_bytes`` bytes: (rows, row_bytes) uint8;
+    a DatasetError naming ``where`` (the shard) and the row otherwise."""
     n = len(arr)
     offsets = np.frombuffer(arr.buffers()[1], dtype=np.int32)[arr.offset: arr.offset + n + 1]
     if n and not np.all(np.diff(offsets) == row_bytes):
         bad = int(np.flatnonzero(np.diff(offsets) != row_bytes)[0])
-        raise DatasetError(f"bev of row {bad} has {int(offsets[bad + 1] - offsets[bad])} bytes, expected {row_bytes}")
+        raise DatasetError(f"{where + ': ' if where else ''}bev of row {bad} has "
+                           f"{int(offsets[bad + 1] - offsets[bad])} bytes, expected {row_bytes}")
     data = np.frombuffer(arr.buffers()[2], dtype=np.uint8)
     return data[offsets[0]: offsets[0] + n * row_bytes].reshape(n, row_bytes)
 

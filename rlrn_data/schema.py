@@ -199,4 +199,7 @@ def check_schema(schema: pa.Schema, where: str) -> SchemaInfo:
             raise DatasetError(f"{where}: column {f.name!r} is missing")
         if not schema.field(idx).type.equals(f.type):
             raise DatasetError(f"{where}: column {f.name!r} has type {schema.field(idx).type}, expected {f.type}")
+        if schema.field(idx).nullable != f.nullable:  # shards of one dataset must concatenate (info, readers)
+            raise DatasetError(f"{where}: column {f.name!r} is nullable, expected not null (written by another "
+                               f"tool?); every rlrn column is required")
     return info

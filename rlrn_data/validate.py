@@ -2,8 +2,9 @@
 
 Checks, stopping at the first problem with a message naming the shard (and row/column):
 manifest and schema version; every listed shard present, of the recorded size and sha256, readable,
-of the expected schema and row count; no extra shards; partition counts as configured; the values:
-no NaN/inf, labels in range and never throttle and brake at once, list lengths equal ``n_agents``,
+of the expected schema (every column required: no nullable field) and row count; no extra shards;
+partition counts as configured; every sample_id once in the dataset; the values: no null (inside lists
+too), no NaN/inf, route_command one of its commands, labels in range and never throttle and brake at once, list lengths equal ``n_agents``,
 the expert's columns (modes and indices in range; ``action_if_ghosts_real`` equal to the label without
 ghosts, with the label's steer; a ``hazard_gap`` exactly when the expert reacted to a real vehicle,
 and that vehicle neither the ego nor a ghost; ``route`` the first waypoints of ``expert_path``),
@@ -24,7 +25,7 @@ import pyarrow.parquet as pq
 
 from .errors import DatasetError
 from .reader import _binary_block, _flat, open_dataset
-from .schema import EXPERT_MODES, HAZARD_CAUSES, check_schema, schema_info
+from .schema import EXPERT_MODES, HAZARD_CAUSES, ROUTE_COMMANDS, check_schema, schema_info
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
                  "ego_accel", "ego_yaw_rate", "sim_time", "speed_limit", "expert_path", "expert_state",
@@ -42,6 +43,7 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
     for extra in sorted(on_disk - listed):
         raise DatasetError(f"{root / extra}: extra shard not in the manifest")
     pairing: dict[tuple[str, str, int], tuple[int, frozenset]] = {}
+    sample_ids: dict[str, str] = {}  # sample_id -> the shard that holds it
     totals: dict[tuple[str, int, int], int] = {}
     rows_checked = 0
     for s in ds.shards:
@@ -64,6 +66,7 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
         if table.num_rows != s["rows"]:
             raise DatasetError(f"{path}: {table.num_rows} rows, the manifest says {s['rows']}")
         _check_values(path, table, s, info, pairing)
+        _check_unique(path, table, sample_ids)
         key = (s["split"], s["n_normal"], s["n_ghost"])
         totals[key] = totals.get(key, 0) + table.num_rows
         rows_checked += table.num_rows
@@ -76,6 +79,28 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
                 raise DatasetError(f"{root}: split={split.name} n_normal={k} n_ghost={g} has {got} rows, "
                                    f"the config asks for {split.samples_per_partition}")
     return {"root": str(root), "shards": len(ds.shards), "rows": rows_checked, "fingerprint": ds.fingerprint}
+
+
+def _null_rows(arr: pa.Array) -> np.ndarray:
+    """The rows of ``arr`` with a null anywhere: the value itself, or inside its (nested) lists."""
+    rows = np.arange(len(arr))
+    bad = np.zeros(len(arr), bool)
+    while True:
+        nulls = arr.is_null().to_numpy(zero_copy_only=False)
+        bad[rows[nulls]] = True
+        if not (pa.types.is_list(arr.type) or pa.types.is_fixed_size_list(arr.type)):
+            return np.flatnonzero(bad)
+        rows = rows[pc.list_parent_indices(arr).to_numpy()]
+        arr = pc.list_flatten(arr)
+
+
+def _check_unique(path: Path, t: pa.Table, seen: dict[str, str]) -> None:
+    """Every sample_id once in the whole dataset (a reader keys predictions and pairings by it)."""
+    for row, sid in enumerate(t.column("sample_id").to_pylist()):
+        if sid in seen:
+            where = "this shard" if seen[sid] == str(path) else seen[sid]
+            _fail(path, t, row, f"sample_id {sid!r} is also in {where} (sample ids are unique)")
+        seen[sid] = str(path)
 
 
 def _fail(path: Path, table: pa.Table, row: int, msg: str) -> None:
@@ -91,7 +116,7 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
     fooled = _flat(t.column("action_if_ghosts_real").combine_chunks()).to_numpy().reshape(n, 3)
     for name, hi in (("expert_mode", len(EXPERT_MODES) - 1), ("mode_if_ghosts_real", len(EXPERT_MODES) - 1),
                      ("expert_state_count", info.state_size), ("hazard_agent", n_agents - 1),
-                     ("hazard_cause", len(HAZARD_CAUSES) - 1)):
+                     ("hazard_cause", len(HAZARD_CAUSES) - 1), ("route_command", len(ROUTE_COMMANDS) - 1)):
         v = t.column(name).to_numpy()
         lo = -1 if name == "hazard_agent" else 0
         bad = np.flatnonzero((v < lo) | (v > hi))
@@ -144,6 +169,10 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     n = t.num_rows
     N = 1 + s["n_normal"] + s["n_ghost"]
     h = info.history_len
+    for name in t.column_names:
+        rows = _null_rows(t.column(name).combine_chunks())
+        if len(rows):
+            _fail(path, t, int(rows[0]), f"column {name} holds a null (every rlrn value is required)")
     for name, want in (("split", s["split"]), ("n_normal", s["n_normal"]), ("n_ghost", s["n_ghost"]),
                        ("n_agents", N)):
         col = t.column(name).to_numpy(zero_copy_only=False)
@@ -187,7 +216,7 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     off = np.flatnonzero(np.abs(ego_now[:, [0, 1, 4]]).max(1) > 1e-3)
     if len(off):
         _fail(path, t, int(off[0]), "agent 0 is not at the ego-frame origin at t (x, y, theta must be 0)")
-    _binary_block(t.column("bev").combine_chunks(), N * info.bev_height * info.bev_width * 3)
+    _binary_block(t.column("bev").combine_chunks(), N * info.bev_height * info.bev_width * 3, str(path))
     ids = t.column("agent_ids").to_pylist()
     scenes = t.column("scene_id").to_pylist()
     for r in range(n):

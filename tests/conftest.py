@@ -75,3 +75,34 @@ class _S3:
 
     def __call__(self, prefix: str = "ds") -> str:
         return self._store.uri(prefix)
+
+
+@pytest.fixture
+def edit_shard():
+    """``edit_shard(root, fn, pattern)``: replace the first shard matching ``pattern`` by ``fn(its table)`` and
+    fix its manifest entry (bytes, sha256), so that only the checks of the values can fail; returns its
+    path. ``edit_shard.set(table, name, values)`` replaces one column, keeping its field."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from rlrn_common.files import sha256_file
+
+    def edit(root, fn, pattern="data/train/*/*.parquet"):
+        p = sorted(root.glob(pattern))[0]
+        pq.write_table(fn(pq.read_table(p)), p, compression="zstd")
+        m = json.loads((root / "manifest.json").read_text())
+        rel = p.relative_to(root).as_posix()
+        for s in m["shards"]:
+            if s["path"] == rel:
+                s["bytes"], s["sha256"] = p.stat().st_size, sha256_file(p)
+        (root / "manifest.json").write_text(json.dumps(m))
+        return p
+
+    def set_column(t, name, values):
+        i = t.schema.get_field_index(name)
+        return t.set_column(i, t.schema.field(i), pa.array(values, type=t.schema.field(i).type))
+
+    edit.set = set_column
+    return edit

@@ -10,7 +10,6 @@ import pytest
 from rlrn_data.errors import DatasetError
 from rlrn_data.schema import SCHEMA_VERSION
 from rlrn_data.validate import validate_dataset
-from rlrn_common.files import sha256_file
 
 
 def _first_shard(root, pattern="data/train/*/*.parquet"):
@@ -53,44 +52,25 @@ def test_extra_shard(tiny_copy):
         validate_dataset(tiny_copy)
 
 
-def _rewrite(root, fn, pattern="data/train/*/*.parquet"):
-    """Change a shard's table with fn and fix its manifest entry, so only the value check can fail."""
-    p = _first_shard(root, pattern)
-    t = fn(pq.read_table(p))
-    pq.write_table(t, p, compression="zstd")
-    m = json.loads((root / "manifest.json").read_text())
-    rel = p.relative_to(root).as_posix()
-    for s in m["shards"]:
-        if s["path"] == rel:
-            s["bytes"], s["sha256"] = p.stat().st_size, sha256_file(p)
-    (root / "manifest.json").write_text(json.dumps(m))
-    return p
-
-
-def _set(t, name, values):
-    i = t.schema.get_field_index(name)
-    return t.set_column(i, t.schema.field(i), pa.array(values, type=t.schema.field(i).type))
-
-
-def test_out_of_range_label(tiny_copy):
-    p = _rewrite(tiny_copy, lambda t: _set(t, "throttle", [1.5] + t.column("throttle").to_pylist()[1:]))
+def test_out_of_range_label(edit_shard, tiny_copy):
+    p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, "throttle", [1.5] + t.column("throttle").to_pylist()[1:]))
     with pytest.raises(DatasetError, match=f"{p}: row 0 .*column throttle = 1.5 is out of range \\[0, 1\\]"):
         validate_dataset(tiny_copy)
 
 
-def test_nan(tiny_copy):
-    p = _rewrite(tiny_copy, lambda t: _set(t, "ego_speed", [float("nan")] + t.column("ego_speed").to_pylist()[1:]))
+def test_nan(edit_shard, tiny_copy):
+    p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, "ego_speed", [float("nan")] + t.column("ego_speed").to_pylist()[1:]))
     with pytest.raises(DatasetError, match=f"{p}: row 0 .*column ego_speed holds NaN or inf"):
         validate_dataset(tiny_copy)
 
 
-def test_ghost_count_mismatch(tiny_copy):
+def test_ghost_count_mismatch(edit_shard, tiny_copy):
     def flip(t):
         rows = t.column("agent_is_ghost").to_pylist()
         rows[0] = [False] * len(rows[0])
-        return _set(t, "agent_is_ghost", rows)
+        return edit_shard.set(t, "agent_is_ghost", rows)
 
-    p = _rewrite(tiny_copy, flip, "data/train/n_normal3_n_ghost1/*.parquet")
+    p = edit_shard(tiny_copy, flip, "data/train/n_normal3_n_ghost1/*.parquet")
     with pytest.raises(DatasetError, match=f"{p}: row 0 .*agent_is_ghost marks 0 ghosts, n_ghost = 1"):
         validate_dataset(tiny_copy)
 
@@ -105,22 +85,87 @@ def test_schema_version_mismatch(tiny_copy):
 
 @pytest.mark.parametrize("column, value, match", [
     ("hazard_cause", 7, r"column hazard_cause = 7 is out of range \[0, 4\]"),
+    ("route_command", 3, r"column route_command = 3 is out of range \[0, 2\]"),
+    ("route_command", -1, r"column route_command = -1 is out of range \[0, 2\]"),
     ("expert_state_count", 9, r"column expert_state_count = 9 is out of range \[0, 3\]"),
 ])
-def test_the_expert_columns_out_of_range(tiny_copy, column, value, match):
-    p = _rewrite(tiny_copy, lambda t: _set(t, column, [value] + t.column(column).to_pylist()[1:]))
+def test_the_expert_columns_out_of_range(edit_shard, tiny_copy, column, value, match):
+    p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, column, [value] + t.column(column).to_pylist()[1:]))
     with pytest.raises(DatasetError, match=f"{p}: row 0 .*{match}"):
         validate_dataset(tiny_copy)
 
 
-def test_a_margin_or_cause_without_a_hazard_is_refused(tiny_copy):
+def test_a_margin_or_cause_without_a_hazard_is_refused(edit_shard, tiny_copy):
     def lose_gap(t):
         gaps = t.column("hazard_gap").to_pylist()
         k = next(i for i, g in enumerate(gaps) if g == g)  # a row with a hazard
         modes = t.column("expert_mode").to_pylist()
         gaps[k], modes[k] = float("nan"), 0
-        return _set(_set(_set(t, "hazard_gap", gaps), "expert_mode", modes), "mode_if_ghosts_real", modes)
+        S = edit_shard.set
+        return S(S(S(t, "hazard_gap", gaps), "expert_mode", modes), "mode_if_ghosts_real", modes)
 
-    _rewrite(tiny_copy, lose_gap)
+    edit_shard(tiny_copy, lose_gap)
     with pytest.raises(DatasetError, match=r"emergency_margin = .*, hazard_cause = .* do not fit hazard_gap = nan"):
+        validate_dataset(tiny_copy)
+
+
+@pytest.mark.parametrize("column", ["hazard_agent", "hazard_gap", "sample_id"])
+def test_a_null_is_refused(edit_shard, tiny_copy, column):
+    def null(t):  # a required column cannot hold one: the field must be loosened (as pandas writes them)
+        i = t.schema.get_field_index(column)
+        f = t.schema.field(i).with_nullable(True)
+        return t.set_column(i, f, pa.array([None] + t.column(column).to_pylist()[1:], f.type))
+
+    p = edit_shard(tiny_copy, null)
+    with pytest.raises(DatasetError, match=f"{p}: column '{column}' is nullable, expected not null"):
+        validate_dataset(tiny_copy)
+
+
+def test_a_null_inside_a_list_is_refused(edit_shard, tiny_copy):
+    def hole(t):
+        hist = t.column("agent_hist").to_pylist()
+        hist[2][0][0][1] = None
+        return edit_shard.set(t, "agent_hist", hist)
+
+    p = edit_shard(tiny_copy, hole)
+    with pytest.raises(DatasetError, match=f"{p}: row 2 .*column agent_hist holds a null"):
+        validate_dataset(tiny_copy)
+
+
+def test_duplicate_sample_ids_are_refused(edit_shard, tiny_copy):
+    ids = []
+
+    def dup(t):
+        ids[:] = t.column("sample_id").to_pylist()
+        return edit_shard.set(t, "sample_id", [ids[0], ids[0]] + ids[2:])
+
+    p = edit_shard(tiny_copy, dup)
+    with pytest.raises(DatasetError, match=f"{p}: row 1 .*sample_id '{ids[0]}' is also in this shard"):
+        validate_dataset(tiny_copy)
+
+
+def test_a_sample_id_of_another_shard_is_refused(edit_shard, tiny_copy):
+    second = sorted(tiny_copy.glob("data/train/*/*.parquet"))[1]
+    other = pq.read_table(second).column("sample_id")[0].as_py()
+    p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, "sample_id", [other] + t.column("sample_id").to_pylist()[1:]))
+    with pytest.raises(DatasetError, match=f"{second}: row 0 .*sample_id '{other}' is also in {p} "):
+        validate_dataset(tiny_copy)
+
+
+def test_nullable_fields_are_refused_by_validate_and_the_reader(edit_shard, tiny_copy):
+    from rlrn_data.inspect import dataset_info
+
+    def loosen(t):
+        return t.cast(pa.schema([f.with_nullable(True) for f in t.schema], metadata=t.schema.metadata))
+
+    p = edit_shard(tiny_copy, loosen)
+    with pytest.raises(DatasetError, match=f"{p}: column 'sample_id' is nullable, expected not null"):
+        validate_dataset(tiny_copy)
+    with pytest.raises(DatasetError, match="is nullable, expected not null"):  # info crashed on these
+        dataset_info(tiny_copy)
+
+
+def test_a_short_bev_names_its_shard(edit_shard, tiny_copy):
+    p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, "bev", [b"x"] + t.column("bev").to_pylist()[1:]))
+    with pytest.raises(DatasetError, match=f"{p}: bev of row 0 has 1 bytes, expected"):
         validate_dataset(tiny_copy)
