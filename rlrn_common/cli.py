@@ -11,10 +11,11 @@ and an exit code by kind (documented in the README):
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import sys
-from typing import Callable
+from typing import Any, Callable
 
 from .files import WriteError
 
@@ -29,12 +30,61 @@ def _on_sigterm(signum, frame):  # pragma: no cover - exercised by the SIGTERM t
     raise Terminated()
 
 
+class _Stdout:
+    """``sys.stdout`` that turns a failed write (a full disk or ``/dev/full``, a closed descriptor) into a
+    :class:`WriteError` naming stdout; a reader that left (EPIPE) stays a BrokenPipeError (exit 0)."""
+
+    def __init__(self, stream: Any):
+        self._stream = stream
+
+    def _failed(self, e: OSError) -> WriteError:
+        _silence_stdout()  # the buffered rest would fail again at the interpreter's exit
+        return WriteError("cannot write the output to stdout (" +
+                          ("disk full" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror or str(e)) + ")")
+
+    def write(self, text: str) -> int:
+        if self._stream is None:  # started with stdout closed (`>&-`)
+            raise self._failed(OSError(errno.EBADF, "stdout is closed"))
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as e:
+            raise self._failed(e) from None
+
+    def flush(self) -> None:
+        if self._stream is None:
+            return
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as e:
+            raise self._failed(e) from None
+
+    def __getattr__(self, name: str) -> Any:
+        if self._stream is None:
+            raise AttributeError(name)
+        return getattr(self._stream, name)
+
+
+def _silence_stdout() -> None:
+    """Point descriptor 1 at /dev/null, so that what is still buffered for it is dropped quietly."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), 1)
+    except OSError:  # pragma: no cover - nothing left to do about it
+        pass
+
+
 def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseException], ...],
             interrupted: str = "interrupted") -> int:
     """Run ``call`` and turn what it raises into one line ``PROG: error: ...`` and an exit code.
 
     ``handled`` are the user-facing error classes (their ``exit_code`` attribute, else 2)."""
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    real_stdout = sys.stdout
+    if not isinstance(real_stdout, _Stdout):
+        sys.stdout = _Stdout(real_stdout)
     try:
         code = call()
         sys.stdout.flush()  # here, so that a reader that left (`| head`) is seen inside the try
@@ -47,10 +97,11 @@ def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseExceptio
         print(f"{prog}: {interrupted}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except BrokenPipeError:  # `rlrn-data info DIR | head`: the reader left, which is not an error
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        _silence_stdout()
         return 0
     finally:
         signal.signal(signal.SIGTERM, previous)
+        sys.stdout = real_stdout
 
 
 def add_common_options(parser, subparsers=()) -> None:

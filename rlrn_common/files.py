@@ -1,4 +1,5 @@
-"""Writing files so that a reader never sees half of one, and their sha256. The one copy of each."""
+"""Writing files so that a reader never sees half of one, their sha256, and reading the files someone hands
+us (JSON, shards) with bounds: a regular file of a bounded size. The one copy of each."""
 
 from __future__ import annotations
 
@@ -10,9 +11,10 @@ import json
 import math
 import os
 import re
+import stat
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
 
 
 class WriteError(Exception):
@@ -100,6 +102,77 @@ def json_text(data: Any, indent: int | None = 2, sort_keys: bool = False, defaul
     return json.dumps(clean(data), indent=indent, sort_keys=sort_keys, allow_nan=False)
 
 
+MAX_JSON_BYTES = 64 * 2**20  # a manifest of 100,000 shards is ~30 MiB; run records and configs are KiB
+MAX_JSON_DEPTH = 64  # ours nest 5 deep; Python's parser would overflow its stack near 1,000
+
+
+def regular_file(path: str | os.PathLike, limit: int, error: Callable[[str], Exception]) -> int:
+    """The size of ``path`` if it is a regular file (after links) of at most ``limit`` bytes; ``error(message)``
+    naming it otherwise: a FIFO, a device such as /dev/zero, or a huge file is refused before it is read."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise error(f"{path}: no such file") from None
+    except (OSError, ValueError) as e:  # ValueError: a NUL in the path
+        raise error(f"{path}: cannot read it ({getattr(e, 'strerror', None) or e})") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise error(f"{path}: not a regular file") from None
+    if st.st_size > limit:
+        raise error(f"{path}: {st.st_size:,} bytes, more than the {limit:,} this file may have") from None
+    return st.st_size
+
+
+def read_bounded(path: str | os.PathLike, limit: int, error: Callable[[str], Exception]) -> bytes:
+    """The bytes of the regular file ``path`` of at most ``limit`` bytes (:func:`regular_file`); never more than
+    ``limit`` are read, even from a file that grows meanwhile."""
+    regular_file(path, limit, error)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise error(f"{path}: cannot read it ({e.strerror or e})") from None
+    if len(data) > limit:
+        raise error(f"{path}: more than the {limit:,} bytes this file may have") from None
+    return data
+
+
+def parse_json(data: bytes | str, where: str, error: Callable[[str], Exception]) -> Any:
+    """JSON ``data`` (from ``where``), with one-line errors: not UTF-8, not JSON, a number of more digits than
+    Python converts (4,300), nesting deeper than :data:`MAX_JSON_DEPTH`."""
+    try:
+        text = data.decode("utf-8") if isinstance(data, bytes) else data
+    except UnicodeDecodeError:
+        raise error(f"{where}: not a UTF-8 text file (damaged?)") from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{where}: not valid JSON ({e.msg} at line {e.lineno} column {e.colno})") from None
+    except ValueError as e:  # int('1' * 5000): Python refuses to convert it
+        raise error(f"{where}: a number too long to read ({str(e).split(';')[0].split(':')[0]})") from None
+    except RecursionError:
+        raise error(f"{where}: JSON nested more than {MAX_JSON_DEPTH} deep") from None
+    if _deeper_than(value, MAX_JSON_DEPTH):
+        raise error(f"{where}: JSON nested more than {MAX_JSON_DEPTH} deep") from None
+    return value
+
+
+def _deeper_than(value: Any, limit: int) -> bool:
+    """Whether lists and objects nest more than ``limit`` deep in ``value`` (iteratively: no recursion)."""
+    stack = [(value, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, (list, dict)):
+            if depth >= limit:
+                return True
+            stack.extend((child, depth + 1) for child in (node.values() if isinstance(node, dict) else node))
+    return False
+
+
+def read_json(path: str | os.PathLike, error: Callable[[str], Exception], limit: int = MAX_JSON_BYTES) -> Any:
+    """The JSON of the regular file ``path`` (:func:`read_bounded`, :func:`parse_json`)."""
+    return parse_json(read_bounded(path, limit, error), str(path), error)
+
+
 def write_json_atomic(path: str | os.PathLike, data: Any, indent: int = 2) -> None:
     """``data`` as indented strict JSON (:func:`json_text`, and a final newline) through :func:`write_atomic`."""
     write_atomic(path, json_text(data, indent=indent) + "\n")
@@ -126,6 +199,21 @@ def refuse_uri(path: str | os.PathLike | None, what: str) -> None:
     shown = re.sub(r"^([^:]+://)[^/@?#]*@", r"\1", str(path)).split("?", 1)[0]
     raise WriteError(f"{what} {shown}: outputs are written to a local folder; a URI is for datasets only "
                      f"(--data, rlrn-data build --out)")
+
+
+def refuse_non_utf8(path: str | os.PathLike | None, what: str) -> None:
+    """A one-line :class:`WriteError` when ``path`` (an output), made absolute, is not valid UTF-8 (a name
+    of bytes such as ``\\xff``, or such a current folder): pyarrow, safetensors and SUMO take file names
+    as UTF-8 text and would fail half-way through the work. Reading such a path works and is allowed."""
+    if path is None:
+        return
+    raw = os.fsencode(os.path.abspath(os.fspath(path)))
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        shown = raw.decode("utf-8", "backslashreplace")
+        raise WriteError(f"{what} {shown}: the path is not valid UTF-8; pyarrow, safetensors and SUMO take UTF-8 "
+                         f"file names: choose a name (and a folder) of UTF-8 text") from None
 
 
 def check_writable_dir(path: str | os.PathLike, what: str) -> Path:

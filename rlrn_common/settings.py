@@ -160,6 +160,11 @@ def parse_override(text: str) -> tuple[str, Any]:
     if not sep or not key.strip():
         raise SettingsError(f"--set {text!r}: expected KEY=VALUE, e.g. sampling.obs_range=50")
     try:
-        return key.strip(), json.loads(raw)
+        json.loads(raw)
     except json.JSONDecodeError:
         return key.strip(), raw
+    except (ValueError, RecursionError):  # a 5,000-digit number, brackets nested 10,000 deep: said below
+        pass
+    from .files import parse_json
+
+    return key.strip(), parse_json(raw, f"--set {key.strip()}", SettingsError)

@@ -12,6 +12,7 @@ CC BY 4.0, the usual choice for research datasets, and a team that builds its ow
 from __future__ import annotations
 
 import hashlib
+import json
 
 from pathlib import Path
 
@@ -45,8 +46,11 @@ def size_category(rows: int) -> str:
 
 
 def front_matter(cfg: DatasetConfig, total_rows: int) -> list[str]:
-    """The Hub's YAML header: one config whose splits are the dataset's, read from data/<split>/."""
-    lines = ["---", f"pretty_name: \"rlrn ghost-vehicle driving dataset ({cfg.name})\"", f"license: {DATA_LICENSE}",
+    """The Hub's YAML header: one config whose splits are the dataset's, read from data/<split>/. The one
+    free text, the name, is written as a JSON string, which is a YAML double-quoted scalar (``"`` and ``\\``
+    escaped); DatasetConfig refuses a name with a newline or another control character."""
+    title = json.dumps(f"rlrn ghost-vehicle driving dataset ({cfg.name})")
+    lines = ["---", f"pretty_name: {title}", f"license: {DATA_LICENSE}",
              "task_categories:", "- robotics", "tags:", "- autonomous-driving", "- imitation-learning",
              "- end-to-end-driving", "- false-positive-detection", "- ghost-vehicles", "- sumo", "- bird-eye-view",
              "size_categories:", f"- {size_category(total_rows)}", "configs:", "- config_name: default",

@@ -185,7 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     if argv is None and sys.modules.get("rlrn_data.build") is not None and sys.modules["rlrn_data.build"].ray_used:
         # Ray was stopped and the outputs are in place; Ray's C++ threads can crash the interpreter's
         # teardown after a Ctrl-C (exit 139 instead of 130), so the command ends here
-        sys.stdout.flush()
+        if sys.stdout is not None:
+            sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)
     return code

@@ -18,7 +18,6 @@ Coordinate conventions used throughout ``rlrn_data`` (the paper's, Section III):
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -26,6 +25,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from rlrn_common import settings
+from rlrn_common.files import read_json
 
 from .errors import ConfigError
 
@@ -39,6 +39,9 @@ GHOST_KINDS = ("phantom", "displaced")
 SPLITS = ("train", "eval")
 MAX_AGENTS = 16  # ego + normal + ghosts, a hard cap for the dense attention of the trainer
 MAX_ROUTE_POINTS = 64  # waypoints: 8x the paper's; each one is planned along the lane graph every sample
+
+
+MAX_NAME_CHARS = 100  # a dataset's name, shown in the card's title
 
 
 def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
@@ -438,6 +441,10 @@ class DatasetConfig:
     shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
 
     def __post_init__(self) -> None:
+        _check(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_CHARS and self.name.isprintable()
+               and "`" not in self.name, "name", self.name,
+               f"1..{MAX_NAME_CHARS} printable characters, no newline or other control character and no backtick "
+               f"(the name goes into the card's YAML and markdown)")
         names = [s.name for s in self.splits]
         _check(len(names) > 0, "splits", names, "at least one split (a dataset of no samples is refused)")
         _check(len(names) == len(set(names)), "splits", names, "each split name once")
@@ -572,22 +579,26 @@ def get_preset(name: str) -> DatasetConfig:
         raise ConfigError(f"unknown preset {name!r} (known: {', '.join(PRESETS)})") from None
 
 
+MAX_CONFIG_BYTES = 16 * 2**20  # a --config file: settings, KiB in practice
+
+
 def load_config(preset: str = "default", config_file: str | None = None,
                 overrides: Mapping[str, Any] | None = None) -> DatasetConfig:
     """Preset, then a JSON file of settings on top (a partial config), then dotted overrides."""
     cfg = get_preset(preset)
     if config_file is not None:
-        try:
-            with open(config_file, encoding="utf-8") as fh:
-                data = json.load(fh)
-        except OSError as e:
-            raise ConfigError(f"{config_file}: cannot read config ({e.strerror})") from None
-        except UnicodeDecodeError:
-            raise ConfigError(f"{config_file}: not a UTF-8 text file") from None
-        except json.JSONDecodeError as e:
-            raise ConfigError(f"{config_file}: not valid JSON ({e.msg} at line {e.lineno})") from None
+        data = read_json(config_file, lambda m: ConfigError(f"cannot read config {m}"), MAX_CONFIG_BYTES)
         if not isinstance(data, dict):
             raise ConfigError(f"{config_file}: must hold a JSON object")
+        splits = data.get("splits")
+        if isinstance(splits, list):
+            left_out = [s.name for s in cfg.splits
+                        if s.name not in {x.get("name") for x in splits if isinstance(x, dict)}]
+            if left_out:
+                raise ConfigError(
+                    f"{config_file}: its 'splits' list leaves out the preset's {' and '.join(left_out)} split, which "
+                    f"would drop it; to change a split give only what changes, by name, e.g. \"splits\": "
+                    f"{{\"{cfg.splits[0].name}\": {{\"samples_per_partition\": 100}}}}, or list every split you want")
         cfg = cfg.with_overrides(settings.flatten(data))
     if overrides:
         cfg = cfg.with_overrides(overrides)

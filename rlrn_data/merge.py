@@ -32,6 +32,7 @@ from .card import write_card
 from .collector import plan_jobs
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError, RlrnDataError
+from .manifest import shard_job
 from .reader import open_dataset
 from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, versions, write_manifest
 
@@ -163,8 +164,8 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
     for ds in datasets:
         by_job: dict[str, list[dict]] = {}
         for sh in ds.shards:
-            by_job.setdefault(Path(sh["path"]).name.rsplit("-", 1)[0], []).append(sh)
-        for job in ds.manifest.get("jobs") or []:
+            by_job.setdefault(shard_job(sh["path"]), []).append(sh)
+        for job in ds.manifest["jobs"]:  # checked by the reader: each shard belongs to one of them
             name = job["job"]
             shards = []
             for sh in by_job.get(name, []):

@@ -31,10 +31,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rlrn_common.files import parse_json, read_json, regular_file
 from rlrn_common.settings import settings_hash
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
+from .manifest import check_manifest
 from .schema import COLUMN_NAMES, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
 from .writer import MANIFEST
@@ -70,7 +72,7 @@ def _flat(arr: pa.Array) -> pa.Array:
     return arr
 
 
-def _binary_block(arr: pa.Array, row_bytes: int, where: str = "") -> np.ndarray:
+def binary_block(arr: pa.Array, row_bytes: int, where: str = "") -> np.ndarray:
     """The bytes of a binary array whose values all have ``row_bytes`` bytes: (rows, row_bytes) uint8;
     a DatasetError naming ``where`` (the shard) and the row otherwise."""
     n = len(arr)
@@ -174,26 +176,26 @@ class DatasetLike(Protocol):
     def columns(self, split: str, names: Sequence[str], n_normal=None, n_ghost=None) -> pa.Table: ...
 
 
-SHARD_FIELDS = {"path": str, "split": str, "n_normal": int, "n_ghost": int, "rows": int, "bytes": int, "sha256": str}
-
-
-def check_manifest_shards(shards, where: Path) -> list[dict]:
-    """The manifest's shard list, each entry with its fields of the right type and a path that stays
-    inside the dataset (relative, no ``..``); DatasetError naming the entry and the field otherwise."""
-    if not isinstance(shards, list):
-        raise DatasetError(f"{where}: 'shards' must be a list, got {type(shards).__name__}")
-    for i, sh in enumerate(shards):
-        if not isinstance(sh, dict):
-            raise DatasetError(f"{where}: shards[{i}] must be an object, got {type(sh).__name__}")
-        for key, typ in SHARD_FIELDS.items():
-            if key not in sh:
-                raise DatasetError(f"{where}: shards[{i}] has no {key!r}")
-            if not isinstance(sh[key], typ) or isinstance(sh[key], bool):
-                raise DatasetError(f"{where}: shards[{i}].{key} = {sh[key]!r} must be {typ.__name__}")
-        rel = Path(sh["path"])
-        if rel.is_absolute() or ".." in rel.parts or not sh["path"]:
-            raise DatasetError(f"{where}: shards[{i}].path = {sh['path']!r} leaves the dataset folder")
-    return shards
+def check_shard_file(root: Location, shard: dict, hint: str = "") -> None:
+    """A local shard is read only if it is a regular file inside the dataset (a link may point within it)
+    of the size the manifest records: a link to /dev/zero, a FIFO, or a file elsewhere is refused before
+    a byte is read (a reader would read until memory runs out, or hang). Objects in a store are files."""
+    if not isinstance(root, Path):
+        return
+    path = root / shard["path"]
+    tail = f"; {hint}" if hint else ""
+    try:
+        real, inside = path.resolve(), root.resolve()
+    except (OSError, RuntimeError, ValueError) as e:  # a loop of links, a NUL in the path
+        raise DatasetError(f"{path}: cannot resolve the shard ({e}){tail}") from None
+    if real != inside and inside not in real.parents:
+        raise DatasetError(f"{path}: the shard is a link to {real}, outside the dataset{tail}")
+    if not path.exists():
+        raise DatasetError(f"{path}: shard listed in the manifest is missing{tail}")
+    size = regular_file(path, 2**62, lambda m: DatasetError(f"{m}{tail}"))
+    if size != shard["bytes"]:
+        raise DatasetError(f"{path}: shard is {size} bytes, the manifest says {shard['bytes']} (truncated or "
+                           f"altered){tail}")
 
 
 class Dataset:
@@ -210,7 +212,7 @@ class Dataset:
         self.verify = verify
         path = root / MANIFEST
         try:
-            found, finished = root.is_dir(), path.is_file()
+            found, finished = root.is_dir(), path.is_file() or (isinstance(path, Path) and path.is_symlink())
         except OSError as e:  # an object store that cannot be reached, or refuses our credentials
             raise DatasetError(f"dataset {root} cannot be read ({' '.join(str(e).split())[:200]})") from None
         if not found:
@@ -218,15 +220,21 @@ class Dataset:
         if not finished:
             raise DatasetError(f"{root} is not a finished rlrn dataset: {MANIFEST} is missing "
                                f"(an interrupted build resumes with the same `rlrn-data build` command)")
-        try:
-            self.manifest = json.loads(path.read_bytes().decode("utf-8"))
-        except UnicodeDecodeError:
-            raise DatasetError(f"{path}: not a UTF-8 text file (damaged?); run `rlrn-data validate {as_argument(root)}`") from None
-        except (OSError, json.JSONDecodeError) as e:
-            raise DatasetError(f"{path}: unreadable manifest ({e})") from None
+        def error(message: str) -> DatasetError:
+            return DatasetError(f"{message}; run `rlrn-data validate {as_argument(root)}`")
+
+        if isinstance(path, Path):  # a regular file of bounded size: never /dev/zero or a FIFO
+            self.manifest = read_json(path, error)
+        else:
+            try:
+                self.manifest = parse_json(path.read_bytes(), str(path), error)
+            except OSError as e:
+                raise DatasetError(f"{path}: unreadable manifest ({e})") from None
         if not isinstance(self.manifest, dict):
             raise DatasetError(f"{path}: the manifest must be a JSON object, got {type(self.manifest).__name__}")
         version = self.manifest.get("schema_version")
+        if not isinstance(version, int) or isinstance(version, bool):
+            raise DatasetError(f"{path}: schema_version = {version!r} must be an int")
         if version not in READABLE_SCHEMA_VERSIONS:
             raise DatasetError(f"{path}: dataset of schema version {version}, this rlrn reads version "
                                f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))}: "
@@ -241,7 +249,7 @@ class Dataset:
             raise DatasetError(f"{path}: its config does not give its fingerprint {self.fingerprint} (edited by hand?); "
                                f"a dataset's settings cannot be changed after the build: rebuild it with the settings "
                                f"you want")
-        self.shards: list[dict] = check_manifest_shards(self.manifest.get("shards"), path)
+        self.shards: list[dict] = check_manifest(self.manifest, self.config, path)
         self.info = schema_info(self.config)
 
     @property
@@ -280,6 +288,7 @@ class Dataset:
         the schema: DatasetError naming it, what was expected and what was found, otherwise."""
         path = self.root / shard["path"]
         hint = f"run `rlrn-data validate {as_argument(self.root)}`"
+        check_shard_file(self.root, shard, hint)
         try:
             data = path.read_bytes()  # one read serves the checks and the decoding
             if len(data) != shard["bytes"]:
@@ -380,7 +389,7 @@ def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: S
     col = {name: t.column(name).combine_chunks() for name in t.column_names}
     heavy = {
         "agent_hist": _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
-        "bev": _binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
+        "bev": binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
     }
     light["agent_mask"][sl, :N] = True
     light["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)

@@ -56,7 +56,7 @@ from typing import Any, Iterator, Union
 import pyarrow as pa
 import pyarrow.fs as pafs
 
-from rlrn_common.files import Locked, exclusive_lock, json_text, sha256_file
+from rlrn_common.files import Locked, exclusive_lock, json_text, refuse_non_utf8, sha256_file
 from rlrn_common.files import write_atomic as _write_atomic_local
 
 from .errors import ConfigError, DatasetError
@@ -95,6 +95,8 @@ def location(where: "str | os.PathLike | ObjectPath", what: str = "dataset") -> 
         if typo and len(typo.group(1)) > 1:
             raise ConfigError(f"{what} {redact(text)}: a URI needs two slashes ({typo.group(1)}://...); for a local "
                                f"folder of that name write ./{redact(text)}")
+        if what == "OUT":  # written by pyarrow and SUMO, which take UTF-8 names
+            refuse_non_utf8(text, what)
         return Path(text)
     scheme = m.group(1).lower()
     tail = text[m.end():].split("?", 1)[0].split("#", 1)[0].rstrip("/")

@@ -24,7 +24,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .errors import DatasetError
-from .reader import _binary_block, _flat, open_dataset
+from .reader import _flat, binary_block, check_shard_file, open_dataset
 from .schema import EXPERT_MODES, HAZARD_CAUSES, ROUTE_COMMANDS, check_schema, schema_info
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
@@ -48,7 +48,9 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
     rows_checked = 0
     for s in ds.shards:
         path = root / s["path"]
-        if not path.is_file():
+        if isinstance(root, Path):
+            check_shard_file(root, s)  # there, a regular file inside the dataset, of the recorded size
+        elif not path.is_file():
             raise DatasetError(f"{path}: shard listed in the manifest is missing")
         data = path.read_bytes()  # one read serves the hash and the Parquet decoding
         if len(data) != s["bytes"]:
@@ -216,7 +218,7 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     off = np.flatnonzero(np.abs(ego_now[:, [0, 1, 4]]).max(1) > 1e-3)
     if len(off):
         _fail(path, t, int(off[0]), "agent 0 is not at the ego-frame origin at t (x, y, theta must be 0)")
-    _binary_block(t.column("bev").combine_chunks(), N * info.bev_height * info.bev_width * 3, str(path))
+    binary_block(t.column("bev").combine_chunks(), N * info.bev_height * info.bev_width * 3, str(path))
     ids = t.column("agent_ids").to_pylist()
     scenes = t.column("scene_id").to_pylist()
     for r in range(n):

@@ -44,6 +44,7 @@ from . import storage
 from .storage import Location
 from .config import CONTENT_VERSION, DatasetConfig
 from .errors import DatasetError
+from .manifest import shard_job
 from .schema import DATA_DIR, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SCHEMA_VERSION, SHARD_GLOB, TMP_GLOB, partition_dir, schema_info, schema_of
 
 MANIFEST = "manifest.json"
@@ -454,9 +455,9 @@ def _records_from_manifest(m: dict, protected: dict[str, dict], fp: str) -> list
         if not isinstance(job, dict) or "job" not in job:
             continue
         name = job["job"]
-        shards = [sh for path, sh in sorted(protected.items()) if Path(path).name.rsplit("-", 1)[0] == name]
+        shards = [sh for path, sh in sorted(protected.items()) if shard_job(path) == name]
         listed = [sh for sh in m.get("shards") or [] if isinstance(sh, dict)
-                  and Path(str(sh.get("path", ""))).name.rsplit("-", 1)[0] == name]
+                  and shard_job(str(sh.get("path", ""))) == name]
         if shards and len(shards) == len(listed):
             out.append({"job": name, "fingerprint": fp, "shards": shards,
                         "stats": {k: v for k, v in job.items() if k != "job"}})

@@ -19,11 +19,12 @@ import numpy as np
 import torch
 from safetensors.torch import load_file, save_file
 
-from rlrn_common.files import atomic_path, sha256_file, write_atomic
+from rlrn_common.files import atomic_path, read_json, sha256_file, write_atomic
 
 from .errors import CheckpointError
 
 FORMAT_VERSION = 1  # bump when changing the layout of the files
+MAX_META_BYTES = 16 * 2**20  # the JSON half: settings and a skeleton of names, KiB in practice
 logger = logging.getLogger("rlrn_model")
 
 
@@ -82,14 +83,14 @@ def save_checkpoint(directory: pathlib.Path, name: str, state: dict[str, Any], m
 
 def read_meta(json_path: pathlib.Path) -> dict[str, Any]:
     """The JSON half of a checkpoint (CheckpointError if missing or not JSON)."""
-    try:
-        doc = json.loads(pathlib.Path(json_path).read_text())
-    except FileNotFoundError:
-        raise CheckpointError(f"{json_path}: no such checkpoint") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise CheckpointError(f"{json_path}: damaged checkpoint metadata ({e})") from None
+    if not pathlib.Path(json_path).exists():
+        raise CheckpointError(f"{json_path}: no such checkpoint")
+    doc = read_json(json_path, lambda m: CheckpointError(f"damaged checkpoint metadata: {m}"), MAX_META_BYTES)
     if not isinstance(doc, dict) or doc.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(f"{json_path}: not an rlrn checkpoint of format {FORMAT_VERSION}")
+    name = doc.get("tensor_file")
+    if not isinstance(name, str) or not name or name in (".", "..") or "/" in name or "\\" in name or "\0" in name:
+        raise CheckpointError(f"{json_path}: tensor_file = {name!r} is not a file name beside it (damaged or forged)")
     return doc
 
 
@@ -98,7 +99,7 @@ def load_checkpoint(json_path: pathlib.Path, map_location: str | torch.device = 
     """(state, meta) of a checkpoint; CheckpointError when torn, damaged or tampered with."""
     json_path = pathlib.Path(json_path)
     meta = read_meta(json_path)
-    tensor_path = json_path.with_name(meta.get("tensor_file", ""))
+    tensor_path = json_path.with_name(meta["tensor_file"])  # a plain name: read_meta checked it
     if not tensor_path.is_file():
         raise CheckpointError(f"{json_path}: its tensor file {tensor_path.name} is missing")
     if sha256_file(tensor_path) != meta.get("sha256"):

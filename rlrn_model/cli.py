@@ -223,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _outputs_are_local(args) -> int:
     """Runs, caches, predictions and reports are local folders (or files) of their own, checked before any
     work: a URI, an empty name or a place inside a dataset folder is refused in one line."""
-    from rlrn_common.files import WriteError, refuse_uri
+    from rlrn_common.files import WriteError, refuse_non_utf8, refuse_uri
     from rlrn_data.reader import dataset_above
 
     for name in ("out", "cache", "runs"):
@@ -232,6 +232,8 @@ def _outputs_are_local(args) -> int:
             raise ConfigError(f"{args.command} --{name} '': give a folder name (or leave the option out for its "
                               f"default)")
         refuse_uri(value, f"{args.command} --{name}")
+        if name != "runs":
+            refuse_non_utf8(value, f"{args.command} --{name}")
         if name != "runs" and value is not None:  # --runs of report and drive is read, not written
             above = dataset_above(pathlib.Path(value) if name != "out" or args.command != "predict"
                                   else pathlib.Path(value).parent)

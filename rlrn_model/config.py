@@ -25,6 +25,10 @@ def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
         raise ConfigError(f"{what} = {value!r} is out of range (allowed: {allowed})")
 
 
+MAX_WIDTH = 4096  # [units] of any layer, heads x head size, and [px] of the BEV side
+MAX_CONVS = 8  # stride-2 convolutions of one CNN (a 256 px BEV is 1 px after 8)
+
+
 @dataclass(frozen=True)
 class ModelConfig:
     """Widths of every module of Section IV (the paper gives none but D; these are ours)."""
@@ -60,19 +64,24 @@ class ModelConfig:
     n_commands: int = 3  # CIL-Net branches: keep lane, change left, change right
 
     def __post_init__(self) -> None:
+        # bounds, so that a config someone hands over (a checkpoint's, --set) cannot ask for 275 GB: every
+        # width at most MAX_WIDTH, at most MAX_CONVS convolutions a CNN; the paper's sizes are far below
         for name in ("history_len", "route_points", "trajectory_dim", "bev_dim", "behaviour_dim",
                      "confidence_heads", "confidence_head_dim", "classifier_hidden", "relation_heads",
                      "relation_head_dim", "scene_dim", "route_hidden", "route_dim", "policy_hidden",
-                     "n_commands"):
+                     "n_commands", "bev_height", "bev_width"):
             v = getattr(self, name)
-            _check(isinstance(v, int) and v >= 1, f"model.{name}", v, "an integer >= 1")
+            _check(isinstance(v, int) and 1 <= v <= MAX_WIDTH, f"model.{name}", v, f"an integer in 1..{MAX_WIDTH}")
+        for heads, dim in (("confidence_heads", "confidence_head_dim"), ("relation_heads", "relation_head_dim")):
+            v = getattr(self, heads) * getattr(self, dim)
+            _check(v <= MAX_WIDTH, f"model.{heads} x model.{dim}", v, f"at most {MAX_WIDTH}")
         for name in ("position_scale", "speed_scale", "confidence_range", "relation_range"):
             v = getattr(self, name)
             _check(v > 0, f"model.{name}", v, "> 0")
         for name in ("bev_scene_channels", "bev_agent_channels", "scene_channels"):
             v = getattr(self, name)
-            _check(len(v) >= 1 and all(isinstance(c, int) and c >= 1 for c in v), f"model.{name}", v,
-                   "a non-empty list of positive integers")
+            _check(1 <= len(v) <= MAX_CONVS and all(isinstance(c, int) and 1 <= c <= MAX_WIDTH for c in v),
+                   f"model.{name}", v, f"a list of 1..{MAX_CONVS} integers in 1..{MAX_WIDTH}")
         stride = 2 ** (len(self.bev_scene_channels) + len(self.bev_agent_channels))
         for name in ("bev_height", "bev_width"):
             v = getattr(self, name)

@@ -49,7 +49,7 @@ from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
 from .report import REPORT_MARK, _jsonable, discover_runs, git_commit
-from .runs import MODEL_KEYS, check_inputs, load_run_model, resolve_device
+from .runs import MODEL_KEYS, check_inputs, load_run_model, read_run_json, resolve_device
 
 logger = logging.getLogger("rlrn_model")
 
@@ -76,12 +76,9 @@ def run_record(run_dir: pathlib.Path) -> dict:
     path = run_dir / "run.json"
     if not run_dir.is_dir():
         raise CheckpointError(f"--run {run_dir}: no such run folder (rlrn-train fit writes runs/MODEL/RUN-ID)")
-    try:
-        rec = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CheckpointError(f"--run {run_dir}: no run.json (is this a run folder of rlrn-train fit?)") from None
-    except (json.JSONDecodeError, UnicodeDecodeError, OSError) as e:
-        raise CheckpointError(f"{path}: damaged run record ({e.__class__.__name__}); train the run again") from None
+    if not path.exists():
+        raise CheckpointError(f"--run {run_dir}: no run.json (is this a run folder of rlrn-train fit?)")
+    rec = read_run_json(path)
     bad = None
     if not isinstance(rec, dict):
         bad = f"a JSON {type(rec).__name__}, not an object"

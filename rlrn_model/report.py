@@ -33,9 +33,9 @@ import numpy as np
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
-from rlrn_common.files import WriteError, json_text
+from rlrn_common.files import WriteError, check_writable_dir, json_text
 from rlrn_common.files import write_atomic as _write_atomic
-from .errors import ConfigError
+from .errors import CheckpointError, ConfigError
 from .evaluation import load_predictions
 
 logger = logging.getLogger("rlrn_model")
@@ -69,23 +69,41 @@ def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, l
         raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
     found: dict[str, list[Run]] = {}
     for record in sorted(root.glob("*/*/run.json")):
-        try:
-            rec = json.loads(record.read_text())
-        except (OSError, json.JSONDecodeError, UnicodeDecodeError):
-            rec = None
-        if not isinstance(rec, dict) or not isinstance(rec.get("dataset", {}), dict):
-            logger.warning("skipping %s: unreadable run record", record)
-            continue
-        if rec.get("status") != "finished" or rec.get("dataset", {}).get("content") != content_id:
-            continue
-        cfg = rec.get("config", {})
-        run = Run(str(rec.get("model_name")), record.parent.name, record.parent, int(cfg.get("train", {}).get("seed", 0)),
-                  float(cfg.get("model", {}).get("confidence_range", 10.0)), cfg, rec.get("best", {}).get("epoch"),
-                  record.stat().st_mtime)
-        found.setdefault(run.model, []).append(run)
+        run = _run_of(record, content_id)
+        if run is not None:
+            found.setdefault(run.model, []).append(run)
     for runs in found.values():
         runs.sort(key=lambda r: (-r.mtime, r.run_id))
     return found
+
+
+def _run_of(record: pathlib.Path, content_id: str) -> Run | None:
+    """The finished run of ``record`` (a run.json) if trained on ``content_id``; None otherwise, with a
+    warning naming it when it is damaged (one bad run.json must not stop the report of every other run)."""
+    from .runs import read_run_json  # torch: only where runs are read
+
+    try:
+        rec = read_run_json(record)
+        if not isinstance(rec, dict):
+            raise CheckpointError(f"{record}: a JSON {type(rec).__name__}, not a run record")
+        dataset = rec.get("dataset", {})
+        if not isinstance(dataset, dict):
+            raise CheckpointError(f"{record}: dataset is a JSON {type(dataset).__name__}, not an object")
+        if rec.get("status") != "finished" or dataset.get("content") != content_id:
+            return None
+        cfg, best = rec.get("config", {}), rec.get("best", {})
+        seed, distance = cfg.get("train", {}).get("seed", 0), cfg.get("model", {}).get("confidence_range", 10.0)
+        if (not isinstance(seed, int) or isinstance(seed, bool) or not isinstance(distance, (int, float))
+                or not isinstance(best, dict) or not isinstance(rec.get("model_name"), str)):
+            raise CheckpointError(f"{record}: model_name, config.train.seed, config.model.confidence_range or best "
+                                  f"of the wrong kind")
+        return Run(rec["model_name"], record.parent.name, record.parent, seed, float(distance), cfg,
+                   best.get("epoch"), record.stat().st_mtime)
+    except CheckpointError as e:
+        logger.warning("skipping a run: %s", e)
+    except (AttributeError, OSError) as e:  # AttributeError: a list where an object belongs
+        logger.warning("skipping a run: %s: damaged run record (%s)", record, type(e).__name__)
+    return None
 
 
 def _without(cfg: dict, *paths: tuple[str, str]) -> str:
@@ -218,8 +236,7 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
     groups = group_runs(found)
     folder = pathlib.Path(out_root) / dataset.root.resolve().name
     earlier = check_report_folder(folder, dataset, force)
-    preds_dir = folder / "preds"
-    preds_dir.mkdir(parents=True, exist_ok=True)
+    preds_dir = check_writable_dir(folder / "preds", "report --out: the report folder")  # a file in the way
     t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
     agents = dict(zip(t.column("sample_id").to_pylist(),
                       zip(t.column("agent_ghost_placement").to_pylist(), t.column("agent_ghost_kind").to_pylist())))

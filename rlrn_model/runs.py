@@ -9,6 +9,8 @@ from typing import Any, Iterable, Mapping
 
 import torch
 
+from rlrn_common.files import read_json
+
 from . import checkpoint as ckpt
 from .config import DATA_SIZES, Preset, from_dict
 from .errors import CheckpointError, ConfigError
@@ -22,6 +24,16 @@ INPUT_SETTINGS = (  # (config path, what it is): a model only works on the input
     ("sampling.obs_range", "observation range R [m]"), ("raster.size", "BEV size [px]"),
     ("raster.meters_per_pixel", "BEV resolution [m/px]"), ("raster.vehicles", "vehicles the BEV draws"),
     ("sim.step_length", "SUMO step [s]"))
+
+
+MAX_RUN_JSON_BYTES = 16 * 2**20  # run.json and config.json: settings and a history of epochs, KiB in practice
+
+
+def read_run_json(path: pathlib.Path) -> Any:
+    """The JSON of a run's run.json or config.json (bounded: :func:`rlrn_common.files.read_json`); a one-line
+    CheckpointError naming it otherwise."""
+    return read_json(path, lambda m: CheckpointError(f"damaged run record: {m}; train the run again"),
+                     MAX_RUN_JSON_BYTES)
 
 
 def _get(cfg: Any, path: str) -> Any:
@@ -102,7 +114,10 @@ def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
         logger.warning("%s has no best checkpoint yet; using %s", run_dir, path.name)
     name = meta.get("model_name")
     spec = get_spec(str(name))
-    cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
+    try:  # bounded widths: a forged config is refused before a byte is allocated
+        cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
+    except ConfigError as e:
+        raise CheckpointError(f"{run_dir}: its checkpoint's config is not one this rlrn builds ({e})") from None
     for key in DATA_SIZES:
         want, have = getattr(cfg, key), int(getattr(info, key))
         if want != have:

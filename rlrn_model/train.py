@@ -51,7 +51,7 @@ from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, s
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
-from .runs import MODEL_KEYS, imitation_loss, input_settings, resolve_device, to_device  # noqa: F401 (re-exported)
+from .runs import MODEL_KEYS, imitation_loss, input_settings, read_run_json, resolve_device, to_device  # noqa: F401 (re-exported)
 from .figures import training_curves
 
 logger = logging.getLogger("rlrn_model")
@@ -395,8 +395,8 @@ def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
                           f"for a new one")
     if has_ckpt and run.config.is_file():
         try:
-            old = json.loads(run.config.read_bytes().decode("utf-8"))
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            old = read_run_json(run.config)
+        except CheckpointError:
             old = None
         if not isinstance(old, dict):
             raise CheckpointError(f"cannot resume {run.root}: its {run.config.name} is not a run config (damaged?); "

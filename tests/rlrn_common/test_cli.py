@@ -37,3 +37,21 @@ def test_success_and_an_unhandled_bug():
     assert run_cli("prog", lambda: 0, ()) == 0
     with pytest.raises(ZeroDivisionError):  # a bug keeps its traceback
         run_cli("prog", lambda: 1 / 0, (Usage,))
+
+
+@pytest.mark.parametrize("command", [["rlrn_data.cli", "presets"], ["rlrn_model.cli", "models"]])
+@pytest.mark.parametrize("stdout", ["full", "closed"])
+def test_an_output_that_cannot_be_written_is_one_line_and_exit_3(command, stdout):
+    """`rlrn-data presets > /dev/full` and `rlrn-train models >&-` (a full disk, a closed descriptor):
+    one line naming stdout, exit 3, and no "Exception ignored" when the interpreter exits."""
+    import os
+    import subprocess
+    import sys
+
+    with open(os.devnull if stdout == "closed" else "/dev/full", "w") as sink:
+        p = subprocess.run([sys.executable, "-m", *command], stdout=sink, stderr=subprocess.PIPE, text=True,
+                           preexec_fn=(lambda: os.close(1)) if stdout == "closed" else None, timeout=120)
+    lines = [line for line in p.stderr.splitlines() if "pyarrow" not in line]  # libsumo's version warning
+    assert p.returncode == 3, p.stderr
+    assert lines == [f"{'rlrn-data' if 'data' in command[0] else 'rlrn-train'}: error: cannot write the output to "
+                     f"stdout ({'disk full' if stdout == 'full' else 'stdout is closed'})"]

@@ -99,3 +99,57 @@ def _write_many(path: str, text: str, n: int) -> int:
         except Exception:  # noqa: BLE001 - counted
             failures += 1
     return failures
+
+
+# -- bounded reading of what someone hands us --------------------------------------------------------
+
+def test_parse_json_says_what_is_wrong_in_one_line():
+    from rlrn_common.files import MAX_JSON_DEPTH, parse_json
+
+    def error(m):
+        return ValueError(m)
+
+    assert parse_json(b'{"a": "[[[["}', "w", error) == {"a": "[[[["}
+    assert parse_json("[" * MAX_JSON_DEPTH + "]" * MAX_JSON_DEPTH, "w", error)
+    for text, match in ((b"\xff", "w: not a UTF-8 text file"), ("{oops", r"w: not valid JSON \(.* line 1 column 2\)"),
+                        ("1" * 5000, "w: a number too long to read"),
+                        ("[" * (MAX_JSON_DEPTH + 1) + "]" * (MAX_JSON_DEPTH + 1), f"nested more than {MAX_JSON_DEPTH}"),
+                        ("[" * 100_000 + "]" * 100_000, f"nested more than {MAX_JSON_DEPTH}")):
+        with pytest.raises(ValueError, match=match):
+            parse_json(text, "w", error)
+
+
+def test_read_json_refuses_devices_fifos_folders_and_huge_files(tmp_path):
+    from rlrn_common.files import read_json
+
+    def error(m):
+        return ValueError(m)
+
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)  # opening it would block until a writer comes: it is never opened
+    big = tmp_path / "big.json"
+    big.write_text("[" + "0," * 600 + "0]")
+    link = tmp_path / "zero.json"
+    link.symlink_to("/dev/zero")
+    for path, match in ((link, "not a regular file"), (fifo, "not a regular file"), (tmp_path, "not a regular file"),
+                        (tmp_path / "none", "no such file"), (big, "1,203 bytes, more than the 1,000"),
+                        (f"{tmp_path}/a\0b", "cannot read it")):
+        with pytest.raises(ValueError, match=match):
+            read_json(path, error, limit=1000)
+    assert read_json(big, error) == [0] * 601
+
+
+def test_an_output_path_that_is_not_utf8_is_refused(tmp_path, monkeypatch):
+    import os
+
+    from rlrn_common.files import refuse_non_utf8
+
+    refuse_non_utf8(tmp_path / "fine-é", "OUT")  # UTF-8 text, accents included
+    refuse_non_utf8(None, "OUT")
+    with pytest.raises(WriteError, match=r"OUT .*\\xff: the path is not valid UTF-8"):
+        refuse_non_utf8(os.fsdecode(b"\xff"), "OUT")
+    odd = tmp_path / os.fsdecode(b"caf\xe9")  # Latin-1 bytes: the current folder, then a relative name
+    odd.mkdir()
+    monkeypatch.chdir(odd)
+    with pytest.raises(WriteError, match=r"caf\\xe9/out: the path is not valid UTF-8"):
+        refuse_non_utf8("out", "fit --out")

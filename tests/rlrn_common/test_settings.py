@@ -69,3 +69,11 @@ def test_first_difference_names_the_path_and_both_values():
     assert first_difference(a, {**a, "splits": [{"seeds": [1]}, {"seeds": [3]}]}) == ("splits[1].seeds[0]", 2, 3)
     assert first_difference({"x": [1]}, {"x": [1, 2]}) == ("x", [1], [1, 2])  # lists of other lengths as a whole
     assert first_difference({"x": 1}, {}) == ("x", 1, None)
+
+
+@pytest.mark.parametrize("text, match", [("a=" + "1" * 5000, "--set a: a number too long to read"),
+                                         ("a=" + "[" * 5000 + "]" * 5000, "--set a: JSON nested more than 64 deep")])
+def test_an_override_too_long_or_too_deep_is_one_line(text, match):
+    with pytest.raises(SettingsError, match=match):
+        parse_override(text)
+    assert parse_override("a=[") == ("a", "[")  # not JSON: a bare word, as before

@@ -275,3 +275,16 @@ def test_show_refuses_to_write_inside_a_dataset_or_to_no_file(tiny_copy, capsys)
     assert not png.exists()
     code, err = _run(["show", str(tiny_copy), "--out", ""], capsys)
     assert code == 2 and "show --out '': give the PNG file to write" in err
+
+
+def test_build_and_merge_refuse_an_out_path_that_is_not_utf8(tiny_dataset, tmp_path, monkeypatch, capsys):
+    """pyarrow and SUMO take UTF-8 names: before, the build's workers failed with a UnicodeEncodeError."""
+    import os
+
+    monkeypatch.chdir(tmp_path)
+    out = os.fsdecode(b"\xff\xfe")
+    assert main(["-q", "build", "--preset", "tiny", "--out", out]) == 3
+    assert main(["-q", "merge", out, str(tiny_dataset), str(tiny_dataset)]) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all("OUT" in line and "is not valid UTF-8" in line for line in err), err
+    assert list(tmp_path.iterdir()) == []

@@ -108,3 +108,29 @@ def test_bad_event_sampling_and_raster_settings_name_the_key_and_limit(overrides
 def test_events_can_be_turned_off():
     cfg = load_config("default", overrides={"events.brake_rate": 0, "events.cut_in_rate": 0})
     assert cfg.events.brake_rate == 0 and cfg.fingerprint() != load_config("default").fingerprint()
+
+
+def test_a_config_file_is_read_with_bounds(tmp_path):
+    for text, match in (("{\"seed\": " + "9" * 5000 + "}", "a number too long to read"),
+                        ("[" * 200 + "]" * 200, "JSON nested more than 64 deep")):
+        f = tmp_path / "c.json"
+        f.write_text(text)
+        with pytest.raises(ConfigError, match=f"cannot read config {f}: {match}"):
+            load_config("tiny", str(f))
+    with pytest.raises(ConfigError, match="cannot read config /dev/zero: not a regular file"):
+        load_config("tiny", "/dev/zero")
+
+
+def test_a_partial_config_cannot_drop_a_split_silently(tmp_path):
+    f = tmp_path / "c.json"
+    f.write_text(json.dumps({"splits": [{"name": "train", "seeds": [5], "samples_per_partition": 3}]}))
+    with pytest.raises(ConfigError, match=r"its 'splits' list leaves out the preset's eval split, which would drop "
+                                          r"it; to change a split give only what changes, by name"):
+        load_config("tiny", str(f))
+    f.write_text(json.dumps({"splits": {"train": {"samples_per_partition": 3}}}))  # by name: eval is kept
+    cfg = load_config("tiny", str(f))
+    assert [s.name for s in cfg.splits] == ["train", "eval"] and cfg.splits[0].samples_per_partition == 3
+    assert cfg.splits[1] == get_preset("tiny").splits[1]
+    both = [{"name": "train", "seeds": [5], "samples_per_partition": 3}, {"name": "eval", "seeds": [6]}]
+    f.write_text(json.dumps({"splits": both}))  # every split listed: the list replaces them
+    assert [s.seeds for s in load_config("tiny", str(f)).splits] == [(5,), (6,)]

@@ -134,3 +134,25 @@ def test_the_cards_decoding_recipe_works(hf):
     rows = hf["train"].with_format("numpy")[0:8]
     bevs = [decode_bev(b, n, H, H) for b, n in zip(rows["bev"], rows["n_agents"])]
     assert [b.shape[0] for b in bevs] == [int(n) for n in rows["n_agents"]]
+
+
+@pytest.mark.parametrize("name", ['my "best" run', r"C:\data\d1", "ünïcode: yes # not a comment"])
+def test_the_card_front_matter_keeps_any_allowed_name_as_text(tiny_cfg, name):
+    """A name with `"`, `\\d` or `: ` went unescaped into the YAML header, which the Hub then failed to read."""
+    yaml = pytest.importorskip("yaml")
+    from dataclasses import replace
+
+    from rlrn_data.card import front_matter
+
+    lines = front_matter(replace(tiny_cfg, name=name), 120)
+    meta = yaml.safe_load("\n".join(lines[1:lines.index("---", 1)]))
+    assert meta["pretty_name"] == f"rlrn ghost-vehicle driving dataset ({name})"
+    assert [c["split"] for c in meta["configs"][0]["data_files"]] == ["train", "eval"]
+
+
+@pytest.mark.parametrize("name", ["a\ntrain: x", "tab\there", "back`tick", "", "x" * 101])
+def test_a_name_that_would_break_the_card_is_refused(tiny_cfg, name):
+    from rlrn_data.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^name = .* is out of range \(allowed: 1\.\.100 printable characters"):
+        tiny_cfg.with_overrides({"name": name})

@@ -178,17 +178,29 @@ def test_a_shard_of_another_partition_is_one_error(tiny_copy):
 
 def test_a_manifest_edit_that_moves_eval_rows_into_train_is_refused(tiny_copy, tiny_dataset):
     """Setting an eval shard's split to train in manifest.json once had fit train on eval rows, with the same
-    content id: the content id covers what the manifest says of each shard, and the reader refuses a shard
-    whose rows disagree with it."""
+    content id. Now the manifest check refuses the edit (the path is not one of a train shard); a forgery
+    that also moves and renames the file and fixes every count changes the content id, and the reader
+    refuses the shard, whose rows disagree with the manifest."""
     import json
 
     m = json.loads((tiny_copy / "manifest.json").read_text())
     shard = next(s for s in m["shards"] if s["split"] == "eval" and s["n_normal"] == 3)
     shard["split"] = "train"
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=r"is not a shard path of its entry \(data/train/n_normal3_n_ghost"):
+        open_dataset(tiny_copy)
+    old = tiny_copy / shard["path"]
+    shard["path"] = f"data/train/n_normal3_n_ghost{shard['n_ghost']}/train-s000001-099.parquet"
+    (tiny_copy / shard["path"]).parent.mkdir(parents=True, exist_ok=True)
+    old.rename(tiny_copy / shard["path"])
+    key = f"n_normal=3/n_ghost={shard['n_ghost']}"
+    m["rows"]["eval"][key] -= shard["rows"]
+    m["rows"]["train"][key] += shard["rows"]
+    m["rows"]["eval"] = {k: v for k, v in m["rows"]["eval"].items() if v}
+    (tiny_copy / "manifest.json").write_text(json.dumps(m))
     ds = open_dataset(tiny_copy)
     assert ds.content_id != open_dataset(tiny_dataset).content_id
-    with pytest.raises(DatasetError, match=rf"{shard['path'].split('/')[-1]}: rows of split = 'eval', the manifest "
+    with pytest.raises(DatasetError, match=r"train-s000001-099.parquet: rows of split = 'eval', the manifest "
                                            r"says 'train'"):
         ds.load("train", n_normal=3)
 
@@ -201,4 +213,57 @@ def test_a_config_edited_without_its_fingerprint_is_refused(tiny_copy):
     (tiny_copy / "manifest.json").write_text(json.dumps(m))
     with pytest.raises(DatasetError, match=r"manifest.json: its config does not give its fingerprint .* \(edited by "
                                            r"hand\?\)"):
+        open_dataset(tiny_copy)
+
+
+@pytest.fixture
+def no_hang():
+    """Fail (not hang) a test whose code would block on a FIFO or read /dev/zero forever."""
+    import signal
+
+    def stop(signum, frame):
+        raise AssertionError("the reader blocked or read without end")
+
+    old = signal.signal(signal.SIGALRM, stop)
+    signal.alarm(20)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda p, root: p.symlink_to("/dev/zero"), "the shard is a link to /dev/zero, outside the dataset"),
+    (lambda p, root: p.symlink_to(root.parent / "elsewhere.parquet"), "the shard is a link to .*, outside the dataset"),
+    (lambda p, root: __import__("os").mkfifo(p), "not a regular file"),
+])
+def test_a_shard_that_is_no_file_of_the_dataset_is_refused_before_reading(tiny_copy, no_hang, make, match):
+    from rlrn_data.validate import validate_dataset
+
+    shard = sorted(tiny_copy.glob("data/train/*/*.parquet"))[0]
+    (tiny_copy.parent / "elsewhere.parquet").write_bytes(shard.read_bytes())
+    shard.unlink()
+    make(shard, tiny_copy)
+    with pytest.raises(DatasetError, match=f"{shard}: {match}"):
+        open_dataset(tiny_copy).load("train")
+    with pytest.raises(DatasetError, match=f"{shard}: {match}"):
+        validate_dataset(tiny_copy)
+
+
+def test_a_link_to_another_file_inside_the_dataset_is_read(tiny_copy):
+    shard = sorted(tiny_copy.glob("data/train/*/*.parquet"))[0]
+    keep = tiny_copy / "data" / "kept.bin"
+    shard.rename(keep)
+    shard.symlink_to(keep)
+    assert len(open_dataset(tiny_copy).load("train")) > 0
+
+
+def test_a_manifest_that_is_a_device_or_too_deep_is_one_line(tiny_copy, no_hang):
+    manifest = tiny_copy / "manifest.json"
+    text = manifest.read_text()
+    manifest.write_text(text[:-1].rstrip().rstrip("}") + ', "x": ' + "[" * 100 + "]" * 100 + "}")
+    with pytest.raises(DatasetError, match="manifest.json: JSON nested more than 64 deep; run `rlrn-data validate"):
+        open_dataset(tiny_copy)
+    manifest.unlink()
+    manifest.symlink_to("/dev/zero")
+    with pytest.raises(DatasetError, match="manifest.json: not a regular file"):
         open_dataset(tiny_copy)

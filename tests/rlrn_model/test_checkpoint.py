@@ -74,3 +74,50 @@ def test_other_files_are_refused(tmp_path):
         ckpt.load_checkpoint(tmp_path / "x.json")
     with pytest.raises(CheckpointError, match="no such checkpoint"):
         ckpt.load_checkpoint(tmp_path / "missing.json")
+
+
+@pytest.mark.parametrize("tensor_file", ["../..", "..", "/etc/passwd", "sub/x.safetensors", 7, None, ""])
+def test_a_tensor_file_that_is_no_name_beside_the_checkpoint_is_refused(tmp_path, tensor_file):
+    path = ckpt.save_checkpoint(tmp_path, "ckpt-e0001", _state(), {"model_name": "rlrn-t"})
+    doc = json.loads(path.read_text())
+    doc["tensor_file"] = tensor_file
+    path.write_text(json.dumps(doc))
+    with pytest.raises(CheckpointError, match=f"tensor_file = {tensor_file!r} is not a file name beside it"):
+        ckpt.load_checkpoint(path)
+
+
+def test_a_missing_tensor_file_is_named(tmp_path):
+    path = ckpt.save_checkpoint(tmp_path, "ckpt-e0001", _state(), {"model_name": "rlrn-t"})
+    (tmp_path / "ckpt-e0001.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="its tensor file ckpt-e0001.safetensors is missing"):
+        ckpt.load_checkpoint(path)
+
+
+@pytest.mark.parametrize("text, match", [('{"format_version": ' + "1" * 5000 + "}", "a number too long to read"),
+                                         ("[" * 500 + "]" * 500, "JSON nested more than 64 deep")])
+def test_checkpoint_metadata_is_read_with_bounds(tmp_path, text, match):
+    path = tmp_path / "ckpt-e0001.json"
+    path.write_text(text)
+    with pytest.raises(CheckpointError, match=f"damaged checkpoint metadata: {path}: {match}"):
+        ckpt.read_meta(path)
+
+
+def test_a_run_whose_config_asks_for_huge_widths_is_refused_before_building(tiny_run, tiny_dataset, tmp_path,
+                                                                          monkeypatch):
+    import shutil
+
+    from rlrn_data.reader import open_dataset
+    from rlrn_model import runs
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    best = json.loads((run / "best.json").read_text())
+    best["config"]["model"]["policy_hidden"] = 2**31 - 1  # 275 GB of weights
+    (run / "best.json").write_text(json.dumps(best))
+    from types import SimpleNamespace
+
+    monkeypatch.setattr(runs, "get_spec", lambda name: SimpleNamespace(build=lambda cfg: pytest.fail("built it")))
+    with pytest.raises(CheckpointError, match=r"its checkpoint's config is not one this rlrn builds \(model."
+                                              r"policy_hidden = 2147483647 is out of range \(allowed: an integer in "
+                                              r"1..4096\)\)"):
+        runs.load_run_model(run, open_dataset(tiny_dataset).info, torch.device("cpu"))

@@ -114,6 +114,21 @@ def test_outputs_given_as_uris_are_refused_before_any_work(argv, what, tmp_path,
     assert list(tmp_path.iterdir()) == []  # no folder named s3: here
 
 
+@pytest.mark.parametrize("argv, what", [
+    (["fit", "--model", "baseline", "--data", "d", "--out", "\udcff"], "fit --out"),
+    (["fit", "--model", "baseline", "--data", "d", "--cache", "c\udcfe"], "fit --cache"),
+    (["report", "--data", "d", "--out", "\udcff"], "report --out"),
+    (["drive", "--model", "rlrn-t", "--out", "\udcff"], "drive --out"),
+])
+def test_outputs_whose_path_is_not_utf8_are_refused_before_any_work(argv, what, tmp_path, monkeypatch, capsys):
+    """safetensors and pyarrow take UTF-8 names: a name of bytes such as \\xff would fail half-way through."""
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err and "is not valid UTF-8" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_fit_and_report_refuse_a_dataset_of_the_carla_rule_expert(tiny_copy, tmp_path, capsys):
     """Schema 3 was the CARLA-rule expert's: fit and report say so in one line (exit 3) and write nothing."""
     import json
@@ -151,3 +166,17 @@ def test_outputs_must_be_named_and_outside_every_dataset(tiny_copy, capsys, argv
     assert cli.main(["-q", *argv]) == code
     _one_line_error(capsys, match.replace("DATA", str(tiny_copy)))
     assert sorted(p.relative_to(tiny_copy) for p in tiny_copy.rglob("*")) == before
+
+
+@pytest.mark.parametrize("command", ["report", "drive"])
+def test_an_out_that_is_a_file_is_one_line_and_exit_3(tiny_run, tiny_dataset, tmp_path, capsys, command):
+    """report --out FILE used to end in NotADirectoryError; the file is left as it was."""
+    blocker = tmp_path / "afile"
+    blocker.write_text("mine")
+    argv = ["-q", command, "--data", str(tiny_dataset), "--runs", str(tiny_run.parent.parent), "--out", str(blocker)]
+    if command == "drive":
+        argv += ["--model", "cil-net", "--episodes", "1", "--duration", "1", "--video", "0", "--device", "cpu"]
+    capsys.readouterr()
+    assert cli.main(argv) == 3
+    _one_line_error(capsys, f"{command} --out: the report folder {blocker}/")
+    assert blocker.read_text() == "mine"

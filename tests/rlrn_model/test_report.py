@@ -166,3 +166,23 @@ def test_a_report_removes_what_its_earlier_report_wrote_and_it_does_not(trained,
     for stale in ("ablation.csv", "ablation.png", "distance.csv", "ghost_detection.csv", "ghost_scores.png"):
         assert not (folder / stale).exists(), stale
     assert (folder / "mine.txt").read_text() == "kept"  # not ours: never touched
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "{oops", '{"status": "finished", "best": ' + "9" * 5000 + "}",
+                                  "[" * 300 + "]" * 300, '{"status": "finished", "dataset": [], "config": 3}',
+                                  '{"status": "finished", "dataset": {"content": "C"}, "config": []}',
+                                  '{"status": "finished", "dataset": {"content": "C"}, "model_name": "baseline", '
+                                  '"config": {"train": {"seed": "x"}}}'])
+def test_a_damaged_run_record_is_skipped_with_a_warning_naming_it(trained, tmp_path, caplog, text):
+    import shutil
+
+    ds, root = trained
+    runs = tmp_path / "runs"
+    shutil.copytree(root / "runs", runs)
+    bad = runs / "baseline" / "broken" / "run.json"
+    bad.parent.mkdir()
+    bad.write_text(text.replace('"C"', json.dumps(ds.content_id)))
+    with caplog.at_level("WARNING", logger="rlrn_model"):
+        found = discover_runs(runs, ds.content_id)
+    assert set(found) == {"baseline", "rlrn-t", "rlrn-wo-c"} and len(found["baseline"]) == 2
+    assert "skipping a run: " in caplog.text and str(bad) in caplog.text

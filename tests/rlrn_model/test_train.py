@@ -205,3 +205,33 @@ def test_ctrl_c_in_fit_is_one_line_exit_130_and_resumes(synthetic_dataset, tmp_p
     monkeypatch.setattr(train_mod, "train_epoch", real)
     assert cli.main([*args, "--resume"]) == 0
     assert json.loads((tmp_path / "runs/rlrn-t/c/run.json").read_text())["status"] == "finished"
+
+
+def test_parallel_fits_that_share_a_cache_both_finish_with_one_entry(tiny_dataset, tmp_path):
+    """Two fits started together on one --cache both train stages 1-2 and save them at once (issue 16: with
+    one fixed temporary name, such writers failed each other). Each writer has a temporary of its own: both
+    finish, the cache holds one entry per stage and no temporaries, and a third fit loads that entry."""
+    import os
+    import subprocess
+    import sys
+
+    def fit_cmd(out):
+        return [sys.executable, "-m", "rlrn_model.cli", "-q", "fit", "--model", "rlrn-t", "--data", str(tiny_dataset),
+                "--preset", "tiny", "--out", str(tmp_path / out), "--cache", str(tmp_path / "cache"), "--device",
+                "cpu", "--set", "train.imitation.epochs=1"]
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    procs = [subprocess.Popen(fit_cmd(out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
+             for out in ("a", "b")]
+    for p in procs:
+        _, err = p.communicate(timeout=600)
+        assert p.returncode == 0, err
+    files = sorted(f.name for f in (tmp_path / "cache" / "pretrain").iterdir())
+    stems = sorted({f.rsplit(".", 1)[0] for f in files})
+    assert len(stems) == 2 and files == sorted(f"{s}.{ext}" for s in stems for ext in ("json", "safetensors")), files
+    (a,), (b,) = ((tmp_path / out / "rlrn-t").iterdir() for out in ("a", "b"))
+    assert (a / "best.safetensors").read_bytes() == (b / "best.safetensors").read_bytes()  # same seed, same model
+    assert subprocess.run(fit_cmd("c"), capture_output=True, env=env, timeout=600).returncode == 0
+    (c,) = (tmp_path / "c" / "rlrn-t").iterdir()
+    stages = json.loads((c / "run.json").read_text())["stages"]
+    assert stages["scene_vae"]["cached"] and stages["trajectory_ae"]["cached"]
