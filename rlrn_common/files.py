@@ -190,6 +190,15 @@ def sha256_file(path: str | os.PathLike) -> str:
 _URI_LIKE = re.compile(r"^[A-Za-z][A-Za-z0-9+.-]+:/")
 
 
+def json_default(x: Any) -> Any:
+    """``json.dumps(default=...)`` for numpy scalars (``np.float32(1.5)`` -> 1.5), without importing numpy:
+    a 0-d value with ``item()``; TypeError for anything else, as json does."""
+    item = getattr(x, "item", None)
+    if callable(item) and getattr(x, "shape", None) == ():
+        return item()
+    raise TypeError(f"not JSON: {type(x).__name__}")
+
+
 def refuse_uri(path: str | os.PathLike | None, what: str) -> None:
     """A one-line :class:`WriteError` when ``path`` (an output: runs, predictions, reports, a PNG) looks like
     a URI (``s3://...``, or ``s3:/...`` with a slash missing): those are written to local folders only;

@@ -57,7 +57,7 @@ RAY_KILL_ONCE_ENV = "RLRN_TEST_RAY_KILL_ONCE"
 
 
 def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, build_pid: int | None = None,
-              build_id: str | None = None) -> dict:
+              build_id: str | None = None, control_factory=None) -> dict:
     """Run one job and publish its shards; on any failure publish nothing of it.
 
     ``build_pid``: in a pool worker, the pid of the build that holds the lock. A worker whose
@@ -75,7 +75,8 @@ def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, b
             last[0], last[1] = now, 0
 
     try:
-        stats = run_job(job, cfg, writer.write, progress)
+        control = control_factory(job, cfg) if control_factory is not None else None
+        stats = run_job(job, cfg, writer.write, progress, control)
     except BaseException:
         writer.discard()
         raise
@@ -106,9 +107,9 @@ def _init_worker(q, build_pid: int) -> None:
 
 
 def _pool_job(args):
-    job, cfg, out, build_id = args
+    job, cfg, out, build_id, control_factory = args
     try:
-        return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID, build_id)
+        return "ok", _job_main(job, cfg, out, _Q, _BUILD_PID, build_id, control_factory)
     except RlrnDataError as e:
         return "error", (str(e), e.exit_code)
 
@@ -237,8 +238,12 @@ def default_workers() -> int:
 
 def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int | None = None, progress: bool = True,
                   log=None, timing: dict | None = None, executor: str = "local", ray_address: str | None = None,
-                  force: bool = False) -> dict:
+                  force: bool = False, control_factory=None) -> dict:
     """Make (or resume) the dataset of ``cfg`` in ``out``; return the manifest.
+
+    ``control_factory(job, cfg)``: for a dataset whose egos a policy drives with the expert
+    (``cfg.rollout.run``, DAgger), the job's control (``rlrn_data.drivers.MixtureControl``); a picklable
+    callable, made again in each worker process (``rlrn-train dagger`` passes one that loads the run).
 
     ``executor``: ``local`` or ``ray`` (see the module docstring). ``force``: write the card again even where
     it was edited after the build (otherwise refused).
@@ -257,13 +262,19 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
         address = ray_address or os.environ.get("RAY_ADDRESS")
         if address:
             _check_reachable(address)
+    if cfg.rollout.run and control_factory is None:
+        raise RlrnDataError(f"rollout.run = {cfg.rollout.run!r}: a dataset of a policy's rollouts is made by "
+                            f"`rlrn-train dagger`, which loads the policy (rlrn-data builds the expert's datasets)")
+    if control_factory is not None and executor == "ray":
+        raise RlrnDataError("--executor ray does not run policy rollouts (rlrn-train dagger): use the local executor")
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
     build_id = uuid.uuid4().hex
     try:
         created = check_out_dir(out)
         with build_lock(out):
             try:
-                return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address, build_id, force)
+                return _build(cfg, out, scenario, workers, progress, log, timing, executor, ray_address, build_id, force,
+                              control_factory)
             except BaseException:
                 if owns(out, build_id):  # never clean up what another build now owns
                     with contextlib.suppress(OSError):  # best effort: the error that got us here is what counts
@@ -279,7 +290,8 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
 
 
 def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | None, progress: bool, log, timing,
-           executor: str = "local", ray_address: str | None = None, build_id: str = "", force: bool = False) -> dict:
+           executor: str = "local", ray_address: str | None = None, build_id: str = "", force: bool = False,
+           control_factory=None) -> dict:
     """The build itself, under the lock of OUT."""
     done = prepare_resume(out, cfg, log, build_id=build_id, force=force)
     jobs = [j for j in plan_jobs(cfg) if j.name not in done]
@@ -300,13 +312,13 @@ def _build(cfg: DatasetConfig, out: storage.Location, scenario, workers: int | N
         elif workers == 1:
             q = _ListQueue(bar)
             for job in jobs:
-                rec = _job_main(job, cfg, out, q, build_id=build_id)
+                rec = _job_main(job, cfg, out, q, build_id=build_id, control_factory=control_factory)
                 records[job.name] = rec
         else:
             ctx = mp.get_context("spawn")
             progress_q = ctx.Queue()
             with ctx.Pool(workers, initializer=_init_worker, initargs=(progress_q, os.getpid())) as pool:
-                pending = pool.imap_unordered(_pool_job, [(j, cfg, out, build_id) for j in jobs])
+                pending = pool.imap_unordered(_pool_job, [(j, cfg, out, build_id, control_factory) for j in jobs])
                 results = _drain(pending, progress_q, bar, len(jobs))
             for status, payload in results:
                 if status == "error":

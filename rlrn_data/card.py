@@ -61,20 +61,27 @@ def front_matter(cfg: DatasetConfig, total_rows: int) -> list[str]:
 
 
 def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
-    s, g, lab, r = cfg.sampling, cfg.ghosts, cfg.labels, cfg.raster
+    """The dataset card (``OUT/README.md``): the Hub's YAML header, how the data was made, its labels,
+    figures, ghosts, BEV, rows, columns, how to load it, licence and citation."""
     rows: dict[tuple[str, int, int], int] = {}
     for rec in records:
         for sh in rec["shards"]:
             key = (sh["split"], sh["n_normal"], sh["n_ghost"])
             rows[key] = rows.get(key, 0) + sh["rows"]
     jobs = [rec["stats"] for rec in records]
+    lines = [*front_matter(cfg, sum(rows.values())), *_intro_lines(cfg, jobs), *_made_lines(cfg, jobs, extra),
+             *_expert_lines(cfg), "", *_event_lines(cfg), "", *_label_lines(cfg),
+             *_figure_section(extra), *_ghost_lines(cfg), *_bev_lines(cfg), *_row_lines(cfg, rows),
+             *_column_lines(cfg), *_loading_lines(cfg), *_licence_lines()]
+    return "\n".join(lines)
+
+
+def _intro_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
+    """The title, what the data is for, and any warning about its incidents."""
     coll, tele = sum(j["collisions"] for j in jobs), sum(j["teleports"] for j in jobs)
     ego_coll, ego_tele = sum(j["ego_collisions"] for j in jobs), sum(j["ego_teleports"] for j in jobs)
     unrealised = unrealised_share(jobs)
-    e = cfg.expert
-    n_agents_max = max(1 + k + g for sp in cfg.splits for k, g in sp.partitions)
-    lines = [
-        *front_matter(cfg, sum(rows.values())),
+    return [
         f"# rlrn dataset `{cfg.name}` (fingerprint `{cfg.fingerprint()}`, schema version {SCHEMA_VERSION})",
         "",
         "Samples for learning end-to-end driving that is robust to *ghosts* (false-positive detections),",
@@ -83,7 +90,29 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "settings are in `manifest.json` (`config`), with versions, seeds, incidents and every shard's sha256.",
         "",
         *_warnings(coll, tele, ego_coll, ego_tele, unrealised),
+    ]
+
+
+def _rollout_lines(cfg: DatasetConfig) -> list[str]:
+    """For a dataset of DAgger's rollouts, who drove (the states are the mixture's, the labels the expert's)."""
+    ro = cfg.rollout
+    if not ro.run:
+        return []
+    return [f"- **DAgger round {ro.round}**: from the end of the warm-up on, each ego was driven for each "
+            f"{ro.segment:g} s segment by the expert with probability beta = {ro.beta:g}, else by the policy of the run "
+            f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
+            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011)."]
+
+
+def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
+    """How it was made: scenario, egos, neighbours, route, incidents."""
+    s, e = cfg.sampling, cfg.expert
+    coll, tele = sum(j["collisions"] for j in jobs), sum(j["teleports"] for j in jobs)
+    ego_coll, ego_tele = sum(j["ego_collisions"] for j in jobs), sum(j["ego_teleports"] for j in jobs)
+    unrealised = unrealised_share(jobs)
+    return [
         "## How it was made",
+        *_rollout_lines(cfg),
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "
@@ -107,10 +136,13 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         f"- Ego steps whose acceleration SUMO did not realise within {e.accel_tolerance:g} m/s^2 of the command: "
         f"{unrealised:.3%}.",
         "",
-        *_expert_lines(cfg),
-        "",
-        *_event_lines(cfg),
-        "",
+    ]
+
+
+def _label_lines(cfg: DatasetConfig) -> list[str]:
+    """The labels and the counterfactual."""
+    lab = cfg.labels
+    return [
         "## Labels",
         "- `throttle`, `brake`: the expert's command at t. SUMO realises it (speed mode 0, `setSpeed`) through",
         f"  the longitudinal model F = m a + 0.5 rho cdA v^2 + c_rr m g (m = {lab.mass:g} kg, cdA = {lab.drag_area} "
@@ -126,9 +158,22 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "  `n_ghost` = 0. A ghost sample is *ghost-relevant* when the two differ by more than 0.2 (summed over",
         "  steer, throttle, brake), the smallest mAcc threshold of the paper.",
         "",
+    ]
+
+
+def _figure_section(extra: dict) -> list[str]:
+    """The data figures (rlrn_data/interaction.py)."""
+    return [
         "## Does it carry the phenomenon?",
         *_figures(extra.get("interaction", {})),
         "",
+    ]
+
+
+def _ghost_lines(cfg: DatasetConfig) -> list[str]:
+    """How the ghosts are drawn."""
+    g = cfg.ghosts
+    return [
         "## Ghosts",
         f"- Up to {g.max_ghosts} per scene; speed ~ N(local mean, {g.speed_sigma} m/s), heading ~ N(local circular "
         f"mean, {g.heading_sigma} deg), averages over real vehicles within {g.context_range:g} m of the ego.",
@@ -140,6 +185,13 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "- Ghosts are shuffled among the neighbours (`agent_is_ghost` marks them). The N_g variants of one scene",
         "  share `scene_id`, the normal neighbours and the label; variant g+1 adds one ghost to variant g.",
         "",
+    ]
+
+
+def _bev_lines(cfg: DatasetConfig) -> list[str]:
+    """What the BEV images hold."""
+    r = cfg.raster
+    return [
         "## BEV",
         f"- `bev`: N images of {r.size}x{r.size} RGB uint8 at {r.meters_per_pixel} m/px, ego at the centre heading",
         "  up; drivable area (70,70,70), lane markings (200,200,200), route (0,200,0), vehicles (0,128,255) —",
@@ -150,6 +202,12 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
          " ghosts (`raster.vehicles = all`)."),
         "  Stored as raw C-order bytes of shape [N, H, W, 3] (`n_agents` = N) in a zstd-compressed binary column.",
         "",
+    ]
+
+
+def _row_lines(cfg: DatasetConfig, rows: dict[tuple[str, int, int], int]) -> list[str]:
+    """Rows per split and partition, and the seeds."""
+    return [
         "## Rows",
         "| split | n_normal | n_ghost | rows |",
         "|---|---|---|---|",
@@ -158,12 +216,27 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "Train and eval come from disjoint SUMO seeds: " + "; ".join(
             f"{sp.name} {list(sp.seeds)}" for sp in cfg.splits) + ".",
         "",
+    ]
+
+
+def _column_lines(cfg: DatasetConfig) -> list[str]:
+    """Every column, with type, unit and shape."""
+    s = cfg.sampling
+    return [
         "## Columns",
         "| column | type | unit | shape | description |",
         "|---|---|---|---|---|",
         *[f"| `{c.name}` | {c.type} | {c.unit} | {c.shape} | {c.description} |"
           for c in columns(s.history_len, s.route_points, cfg.expert.path_points, cfg.expert.state_size)],
         "",
+    ]
+
+
+def _loading_lines(cfg: DatasetConfig) -> list[str]:
+    """How common readers open the data."""
+    r = cfg.raster
+    n_agents_max = max(1 + k + g for sp in cfg.splits for k, g in sp.partitions)
+    return [
         "## Loading",
         f"The shards lie under `{DATA_DIR}/<split>/n_normal<k>_n_ghost<g>/`; every shard holds its own `split`,",
         "`n_normal` and `n_ghost` columns (the folder names hold no `key=value`, so no reader adds them twice).",
@@ -196,6 +269,12 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "The trainer's reader: `rlrn_data.reader.open_dataset('OUT').load('train', n_normal=3).batches(256)`;",
         "a torch `Dataset` with a collate function: `rlrn_data.torch_dataset.ShardDataset('OUT', 'train')`.",
         "",
+    ]
+
+
+def _licence_lines() -> list[str]:
+    """The licence and the citation."""
+    return [
         "## Licence and citation",
         f"The data: [CC BY 4.0](https://creativecommons.org/licenses/by/4.0/) (`{DATA_LICENSE}`). It is SUMO",
         "simulation output of this project's scenario; the rlrn code that made it is MIT-licensed. If you use it,",
@@ -205,7 +284,6 @@ def render_card(cfg: DatasetConfig, records: list[dict], extra: dict) -> str:
         "```",
         "",
     ]
-    return "\n".join(lines)
 
 
 def _expert_lines(cfg: DatasetConfig) -> list[str]:

@@ -46,23 +46,21 @@ from typing import Callable
 
 import numpy as np
 
-from .agents.expert import EMERGENCY, Decision, ExpertState, decide
-from .agents.observation import Observation, make_observation, nearby, observation_from_frame, speed_change
-from .agents.tracking import HARD_BRAKE, HazardCauses, PedalFlips
+from .agents.expert import EMERGENCY, Decision, decide
+from .agents.observation import speed_change, with_ghosts
+from .agents.tracking import HARD_BRAKE
 from .config import DatasetConfig
+from .egos import Drive, EgoDriver
 from .errors import ScenarioError
-from .events import Events
-from .geometry import states_in_frame, world_to_ego, wrap_angle
-from .ghosts import Ghosts, SceneContext, draw_mix, sample_ghosts
+from .ghosts import Ghosts, draw_mix, sample_ghosts
 from .labels import steer_from_yaw_rate
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
+from .scene import Partition, Scene, SceneStep, agent_hist, ghost_boxes, ghost_context, scene_base, scene_of
 from .schema import COLUMN_NAMES
-from .sim import CAR_CLASSES, Simulation
-
-Partition = tuple[int, int]  # (n_normal, n_ghost)
-SEEN_BEHIND = 10.0  # [m] the expert sees vehicles this far behind it (alongside, cutting in), and all ahead
+from .geometry import wrap_angle
+from .sim import Simulation
 
 
 @dataclass(frozen=True)
@@ -120,6 +118,7 @@ class JobStats:
     events_dropped: dict[str, int] = field(default_factory=dict)  # ... due but with no vehicle to act on
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
+    rollout: dict[str, int] = field(default_factory=dict)  # ego steps driven by the expert and by the policy (DAgger)
 
 
 Rows = dict[str, list]
@@ -130,108 +129,13 @@ def _empty_rows() -> Rows:
     return {name: [] for name in COLUMN_NAMES}
 
 
-class EgoDriver:
-    """The expert at the wheel of every ego of one simulation, one SUMO step at a time.
+def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int], None] | None = None,
+            control: Callable[[SceneStep, bool], None] | None = None) -> JobStats:
+    """Simulate one job and hand each partition's rows to ``sink`` (in chunks of shard_rows).
 
-    Keeps each ego's expert state, checks a new ego once (vClass, route) and hands it to the expert.
-    Runs the simulation's events (``rlrn_data.events``: braking leaders and cut-ins around the egos),
-    tags each hazard with its cause and counts pedal flips (``rlrn_data.agents.tracking``).
-    :meth:`drive` returns what the step's samples need: the egos it drove, their observation, the
-    expert state before the step, the decision, the hazards' causes and the planned paths.
-    """
-
-    def __init__(self, sim: Simulation, cfg: DatasetConfig):
-        self.sim, self.cfg = sim, cfg
-        self.ego_types = set(cfg.sim.ego_vtypes)
-        self.states: dict[str, tuple[np.ndarray, int]] = {}
-        self.known: set[str] = set()
-        self.events = Events(cfg.events, sim.seed, lambda vid: sim.vtype(vid) not in self.ego_types)
-        self.causes = HazardCauses(cfg.expert)
-        self.flips = PedalFlips()
-
-    def _check_new(self, vid: str) -> None:
-        sim, vtype = self.sim, self.sim.vtype(vid)
-        vclass = sim.vehicle_class(vid)
-        if vclass not in CAR_CLASSES:
-            raise ScenarioError(f"{sim.scenario.sumocfg}: the egos of vType {vtype!r} have vClass {vclass!r}, "
-                                f"which the expert cannot drive (allowed: {', '.join(CAR_CLASSES)}); "
-                                f"change the vType or sim.ego_vtypes")
-        edges = sim.route_edges(vid)
-        if len(edges) < 2:
-            raise ScenarioError(f"{sim.scenario.sumocfg}: ego {vid!r} of vType {vtype!r} has a route of "
-                                f"{len(edges)} edge(s) ({' '.join(edges) or 'none'}); the egos need routes that "
-                                f"keep them driving (e.g. a loop with repeat=...)")
-        self.known.add(vid)
-
-    def egos(self) -> list[int]:
-        """Rows of the frame that are egos, in the frame's order; a new ego is checked once (its vClass
-        and route)."""
-        sim = self.sim
-        index = sim.index
-        for vid in sim.new_vehicles:
-            if sim.vtype(vid) in self.ego_types and vid not in self.known:
-                self._check_new(vid)
-        return sorted(index[v] for v in self.known if v in index)
-
-    def drive(self) -> "Drive | None":
-        sim, cfg = self.sim, self.cfg
-        frame = sim.frame
-        egos = self.egos()
-        sim.take_control([frame.ids[i] for i in egos])
-        for gone in [v for v in self.states if v not in sim.index]:
-            del self.states[gone]
-        spacing, count = cfg.sampling.route_spacing, cfg.expert.path_points
-        driven, paths = [], []
-        for i in egos:
-            p = sim.planned_path(frame.ids[i], spacing, count)
-            if p is not None:
-                driven.append(i)
-                paths.append(p)
-        if not driven:
-            return None
-        idx = np.array(driven, np.int64)
-        ids = [frame.ids[i] for i in idx]
-        self.events.step(sim, ids)
-        poses = np.column_stack([frame.pos[idx], frame.yaw[idx]])
-        path_ego = world_to_ego(np.stack([p.points for p in paths]), poses[:, None, :])  # (E, P + 1, 2)
-        limit = np.array([p.speed_limit for p in paths])
-        reach = cfg.expert.lookahead(frame.speed[idx], limit) + 15.0  # a vehicle's centre may lie beyond its gap
-        cand = nearby(frame, idx, reach, behind=SEEN_BEHIND)
-        obs = observation_from_frame(frame, idx, path_ego[:, 1:], limit, cand, spacing, cfg.expert,
-                                     sim.past(cfg.expert.accel_window))
-        w = cfg.expert.state_size
-        before = ExpertState(np.stack([self.states.get(v, (np.zeros(w, np.float32), 0))[0] for v in ids]),
-                             np.array([self.states.get(v, (None, 0))[1] for v in ids], np.int64))
-        decision = decide(obs, before, cfg.expert, cfg.sim.step_length, cfg.labels)
-        for k, v in enumerate(ids):
-            self.states[v] = (decision.state.values[k], int(decision.state.count[k]))
-        lead = decision.leader.index
-        leaders = [frame.ids[int(cand[k][lead[k]])] if lead[k] >= 0 else "" for k in range(len(ids))]
-        causes = self.causes.update(sim.time, ids, [p.lane_id for p in paths], leaders, frame.speed[idx], decision)
-        self.flips.update(sim.time, ids, decision.throttle, decision.brake)
-        sim.apply_control(idx, decision.throttle, decision.brake)
-        return Drive(idx, paths, path_ego, cand, obs, before, decision, causes)
-
-
-@dataclass
-class Drive:
-    """The expert's step: egos (E,) indices into the frame, their PlannedPaths, path_ego (E, P + 1, 2)
-    [m] foot point + waypoints in each ego's frame, the vehicles each ego saw (indices into the
-    frame, in the observation's order), the observation, the expert state before, the decision and
-    the causes (E,) of its hazards (``rlrn_data.agents.tracking.HAZARD_CAUSES``)."""
-
-    egos: np.ndarray
-    paths: list
-    path_ego: np.ndarray
-    candidates: list[np.ndarray]
-    obs: Observation
-    before: ExpertState
-    decision: Decision
-    causes: np.ndarray
-
-
-def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int], None] | None = None) -> JobStats:
-    """Simulate one job and hand each partition's rows to ``sink`` (in chunks of shard_rows)."""
+    ``control(step, record)``: from the end of the warm-up on, called every step after the expert has
+    decided and applied its commands, to drive the egos otherwise (DAgger's mixture,
+    :class:`rlrn_data.drivers.MixtureControl`); the rows keep the expert's decisions as labels."""
     t_wall = time.perf_counter()
     scenario = resolve_scenario(cfg.sim.scenario)
     network = RoadNetwork.from_file(scenario.net_file)
@@ -255,22 +159,14 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         pending: list[Pending] = []  # scenes of the last sample step, waiting for their realised motion
         while any(v > 0 for v in need.values()) or pending:
             if step >= max_steps:
-                short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
-                raise ScenarioError(
-                    f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}); "
-                    f"the scenario has too few egos with enough neighbours within R = {s.obs_range:g} m "
-                    f"({_hazard_figure(stats)}) — raise sim.max_sim_time or sampling.obs_range, or ask for fewer "
-                    f"samples")
+                raise _quota_not_met(job, cfg, need, stats)
             step += 1
             record = step >= first_record and step % hs == 0
             sim.step(record)
             if pending:  # the steer at t is the yaw rate realised from t to t + dt
                 n_new = _label_pending(sim, cfg, pending, buffers, need)
                 pending = []
-                for part, rows in buffers.items():
-                    if len(rows["sample_id"]) >= cfg.shard_rows:
-                        sink(part, rows)
-                        buffers[part] = _empty_rows()
+                _flush(buffers, sink, cfg.shard_rows)
                 if progress is not None and n_new:
                     progress(n_new)
             if sim.time < cfg.sim.expert_from:
@@ -279,6 +175,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
             t0 = time.perf_counter()
             drive = driver.drive()
             stats.expert_time += time.perf_counter() - t0
+            if control is not None and drive is not None and step >= warm_steps:
+                control(SceneStep(sim, cfg, raster, network, drive), record)
             regular = step % ss == 0
             if step < warm_steps or not (regular or (cs and step % cs == 0)) or sim.record_index < h - 1:
                 continue
@@ -294,29 +192,50 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
             only = None if regular else critical(drive.decision)
             if only is not None and not only.any():
                 continue
-            step_ctx = Step(sim, job, cfg, raster, network, rng, stats, drive)
+            step_ctx = Step(sim, cfg, raster, network, drive, job=job, rng=rng, stats=stats)
             pending = _sample_step(step_ctx, need, only)
-        for part, rows in buffers.items():
-            if rows["sample_id"]:
-                sink(part, rows)
-        stats.steps = step
-        stats.sim_time = sim.time
-        stats.collisions = sim.collisions
-        stats.teleports = sim.teleports
-        stats.incident_vehicles = len(sim.incident_vehicles)
-        egos = driver.known
-        stats.ego_collisions = sum(1 for v in sim.collided_vehicles if v in egos)
-        stats.ego_teleports = sum(1 for v in sim.teleported_vehicles if v in egos)
-        stats.control_steps, stats.unrealised_steps = sim.control_steps, sim.unrealised_steps
-        stats.max_unrealised = sim.max_unrealised
-        stats.flip_steps = driver.flips.flips
-        stats.events, stats.events_dropped = dict(driver.events.stats.triggered), dict(driver.events.stats.dropped)
+        _flush(buffers, sink, 1)
+        _count_run(stats, sim, driver, step)
+        if control is not None:
+            stats.rollout = dict(getattr(control, "steps", {}))
     if stats.scenes and stats.scenes_with_hazard == 0:
         raise ScenarioError(f"job {job.name}: the egos never met a hazard in {stats.sim_time:g} s ({_hazard_figure(stats)}): "
                             f"the traffic does not interact, so ghosts could change nothing; use denser or slower "
                             f"background traffic")
     stats.wall_time = time.perf_counter() - t_wall
     return stats
+
+
+def _flush(buffers: dict[Partition, Rows], sink: SinkFn, at_least: int) -> None:
+    """Hand every partition's buffered rows to ``sink`` once it holds ``at_least`` rows (1: all that are left)."""
+    for part, rows in buffers.items():
+        if rows["sample_id"] and len(rows["sample_id"]) >= at_least:
+            sink(part, rows)
+            buffers[part] = _empty_rows()
+
+
+def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], stats: JobStats) -> ScenarioError:
+    short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
+    return ScenarioError(
+        f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}); "
+        f"the scenario has too few egos with enough neighbours within R = {cfg.sampling.obs_range:g} m "
+        f"({_hazard_figure(stats)}) — raise sim.max_sim_time or sampling.obs_range, or ask for fewer samples")
+
+
+def _count_run(stats: JobStats, sim: Simulation, driver: EgoDriver, steps: int) -> None:
+    """The run's figures into ``stats``: steps, incidents (all, and the egos'), actuation, flips, events."""
+    stats.steps = steps
+    stats.sim_time = sim.time
+    stats.collisions = sim.collisions
+    stats.teleports = sim.teleports
+    stats.incident_vehicles = len(sim.incident_vehicles)
+    egos = driver.known
+    stats.ego_collisions = sum(1 for v in sim.collided_vehicles if v in egos)
+    stats.ego_teleports = sum(1 for v in sim.teleported_vehicles if v in egos)
+    stats.control_steps, stats.unrealised_steps = sim.control_steps, sim.unrealised_steps
+    stats.max_unrealised = sim.max_unrealised
+    stats.flip_steps = driver.flips.flips
+    stats.events, stats.events_dropped = dict(driver.events.stats.triggered), dict(driver.events.stats.dropped)
 
 
 def _hazard_figure(stats: JobStats) -> str:
@@ -335,42 +254,12 @@ def _check_usable(sim: Simulation, ego_types: set[str], sumocfg) -> None:
 
 
 @dataclass
-class Step:
-    """What every scene of one sample step shares: the run's objects and the expert's step."""
+class Step(SceneStep):
+    """A sample step of a job: the scene step, and the job, its generator (ghosts, shuffles) and counts."""
 
-    sim: Simulation
     job: Job
-    cfg: DatasetConfig
-    raster: BevRasterizer
-    network: RoadNetwork
     rng: np.random.Generator
     stats: JobStats
-    drive: Drive
-
-
-@dataclass
-class Scene:
-    """One ego at one step, built by :func:`_scene_of` from the expert's step.
-
-    ``e``: row of the ego in the drive; ``agents`` (1+K,) frame indices of the ego and its K usable
-    neighbours (hazard first, then nearest); hist (1+K, h, 5); path (P + 1, 2) [m] foot point and
-    waypoints in the ego frame; rel (V, 2), dist (V,) every vehicle in the ego's frame."""
-
-    e: int
-    ego: int
-    ego_id: str
-    pose: np.ndarray
-    rel: np.ndarray
-    dist: np.ndarray
-    agents: np.ndarray
-    hazard_id: str | None
-    parts: list[Partition]
-    path: np.ndarray
-    command: int
-    lane_id: str
-    hist: np.ndarray | None = None
-    static: np.ndarray | None = None
-    speed: float = 0.0  # [m/s] over ground at t
 
 
 @dataclass
@@ -405,7 +294,7 @@ def _sample_step(step: Step, need: dict[Partition, int], only: np.ndarray | None
             continue
         if not usable[ego] or ids[ego] in sim.incident_vehicles or drive.paths[e].lane_id.startswith(":"):
             continue
-        sc = _scene_of(step, e, int(ego), usable, open_parts, need)
+        sc = scene_of(step, e, int(ego), usable, open_parts, need)
         if sc is None:
             step.stats.skipped_few_neighbours += 1
             continue
@@ -420,7 +309,7 @@ def _sample_step(step: Step, need: dict[Partition, int], only: np.ndarray | None
     poses = np.stack([sc.pose for sc in scenes])
     counts = [len(sc.agents) for sc in scenes]
     owner = np.repeat(np.arange(len(scenes)), counts)
-    hists = np.split(_agent_hist(hist, slots[np.concatenate([sc.agents for sc in scenes])], hist.order(),
+    hists = np.split(agent_hist(hist, slots[np.concatenate([sc.agents for sc in scenes])], hist.order(),
                                  poses[owner]), np.cumsum(counts)[:-1])
     statics = step.raster.static(poses)
     pending = []
@@ -428,46 +317,6 @@ def _sample_step(step: Step, need: dict[Partition, int], only: np.ndarray | None
         sc.hist, sc.static, sc.speed = hists[k], statics[k], float(frame.speed[sc.ego])
         pending.append(Pending(sc.ego_id, float(sc.pose[2]), sc.speed, _make_scene(step, sc)))
     return pending
-
-
-def scene_partitions(open_parts: list[Partition], neighbours: int, need: dict[Partition, int]) -> list[Partition]:
-    """The partitions one scene fills: one N_v, every N_g of it that still needs rows.
-
-    Of the N_v values the scene can serve (at least N_v usable neighbours) and that still need rows, the
-    one with the most rows missing (ties: the smallest). One N_v per scene spreads a split over time,
-    rather than filling every N_v from the same few seconds of traffic, and keeps the N_g variants of a
-    scene together (the paired comparisons need them)."""
-    fits = [p for p in open_parts if p[0] <= neighbours]
-    if not fits:
-        return []
-    missing: dict[int, int] = {}
-    for k, g in fits:
-        missing[k] = missing.get(k, 0) + need[(k, g)]
-    best = min(missing, key=lambda k: (-missing[k], k))
-    return [p for p in fits if p[0] == best]
-
-
-def _scene_of(step: Step, e: int, ego: int, usable: np.ndarray, open_parts: list[Partition],
-              need: dict[Partition, int]) -> Scene | None:
-    """The scene of the drive's ego ``e`` (frame index ``ego``), or None with too few neighbours."""
-    frame, drive, s = step.sim.frame, step.drive, step.cfg.sampling
-    pose = frame.pose(ego)
-    rel = world_to_ego(frame.pos, pose)  # (V, 2)
-    dist = np.hypot(rel[:, 0], rel[:, 1])
-    dist[ego] = np.inf
-    cand = np.flatnonzero(usable & (dist <= s.obs_range))
-    cand = cand[np.argsort(dist[cand], kind="stable")]
-    k = int(drive.decision.hazard[e])
-    hazard = int(drive.candidates[e][k]) if k >= 0 else -1
-    if hazard >= 0 and hazard in cand:  # the expert's hazard first, then the nearest
-        cand = np.concatenate([[hazard], cand[cand != hazard]])
-    parts = scene_partitions(open_parts, len(cand), need)
-    if not parts:
-        return None
-    agents = np.concatenate([[ego], cand[: max(p[0] for p in parts)]]).astype(np.int64)
-    p = drive.paths[e]
-    return Scene(e, ego, frame.ids[ego], pose, rel, dist, agents, frame.ids[hazard] if hazard >= 0 else None, parts,
-                 drive.path_ego[e], p.command, p.lane_id)
 
 
 def _label_pending(sim: Simulation, cfg: DatasetConfig, pending: list[Pending], buffers: dict[Partition, Rows],
@@ -506,36 +355,14 @@ def _label_pending(sim: Simulation, cfg: DatasetConfig, pending: list[Pending], 
     return added
 
 
-def _agent_hist(hist, slots_sel: np.ndarray, order: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """States of vehicles over the ring (oldest first), each in its own ego's frame at t.
-
-    Shapes: slots_sel (K,), order (h,), pose (K, 3) the ego pose of each vehicle's scene -> (K, h, 5)."""
-    ix = np.ix_(order, slots_sel)  # gather only the K columns of the ring
-    out = states_in_frame(hist.pos[ix], hist.yaw[ix], hist.speed[ix], pose[None])  # (h, K, 5)
-    return np.ascontiguousarray(out.transpose(1, 0, 2))
-
-
 def _scene_ghosts(step: Step, sc: Scene, agent_size: np.ndarray, n: int) -> Ghosts:
     """The scene's n ghosts, drawn from the local traffic around the ego (rlrn_data.ghosts)."""
     cfg, s = step.cfg, step.cfg.sampling
     h = s.history_len
     if n == 0:
         return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
-    frame = step.sim.frame
-    in_ctx = sc.dist <= cfg.ghosts.context_range
-    in_ctx[sc.ego] = True
     mix = draw_mix(n, cfg.ghosts, step.rng)
-    lane_idx = step.network.points_within(sc.pose[:2], s.obs_range) if "lane" in mix[1] else np.zeros(0, np.int64)
-    ctx = SceneContext(
-        ego_speed=sc.speed,
-        context_heading=wrap_angle(frame.yaw[in_ctx] - sc.pose[2]),
-        context_speed=frame.speed[in_ctx],
-        neighbour_hist=sc.hist[1:],
-        neighbour_size=agent_size[1:],
-        lane_points=world_to_ego(step.network.lane_points[lane_idx], sc.pose).reshape(-1, 2),
-        lane_heading=wrap_angle(step.network.lane_point_heading[lane_idx] - sc.pose[2]),
-        path=sc.path,
-    )
+    ctx = ghost_context(step, sc, agent_size[1:], lanes="lane" in mix[1])
     ghosts = sample_ghosts(n, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
                            (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix)
     for kd, pl in zip(ghosts.kind, ghosts.placement):
@@ -545,55 +372,17 @@ def _scene_ghosts(step: Step, sc: Scene, agent_size: np.ndarray, n: int) -> Ghos
 
 
 def fooled_decisions(drive: Drive, e: int, ghosts: Ghosts, cfg: DatasetConfig) -> tuple[Decision, int]:
-    """The expert of the drive's ego ``e`` again, with the first g = 1..G ghosts treated as real.
-
-    Same observation (every real vehicle it saw), same PID state; the ghosts are appended after the
-    real vehicles, so a hazard index >= the real count is a ghost. Returns (a Decision of G rows, the
-    real count)."""
-    obs = drive.obs
+    """The expert of the drive's ego ``e`` again, with the first g = 1..G ghosts treated as real
+    (:func:`~rlrn_data.agents.observation.with_ghosts`), with the same PID state. Returns (a Decision of G
+    rows, the real count: a hazard index at or above it is a ghost)."""
     n_ghost = len(ghosts.kind)
-    real = obs.mask[e]
-    k_real = int(real.sum())
-    g_boxes = np.concatenate([ghosts.hist[:, -1, :2], ghosts.hist[:, -1, 4:5], ghosts.size], axis=1)
     w = cfg.expert.accel_window
-    g_accel = speed_change(ghosts.hist[:, -1, 2:4], ghosts.hist[:, -1 - w, 2:4], w * cfg.sampling.history_interval)
-    boxes = np.zeros((n_ghost, k_real + n_ghost, 5))
-    velocity = np.zeros((n_ghost, k_real + n_ghost, 2))
-    accel = np.zeros((n_ghost, k_real + n_ghost), np.float32)
-    mask = np.zeros((n_ghost, k_real + n_ghost), bool)
-    boxes[:, :k_real] = obs.boxes[e, real]
-    velocity[:, :k_real] = obs.velocity[e, real]
-    accel[:, :k_real] = obs.accel[e, real]
-    mask[:, :k_real] = True
-    for g in range(n_ghost):
-        boxes[g, k_real: k_real + g + 1] = g_boxes[: g + 1]
-        velocity[g, k_real: k_real + g + 1] = ghosts.hist[: g + 1, -1, 2:4]
-        accel[g, k_real: k_real + g + 1] = g_accel[: g + 1]
-        mask[g, k_real: k_real + g + 1] = True
-    rep = lambda a: np.repeat(a[e: e + 1], n_ghost, axis=0)  # noqa: E731
-    fooled = make_observation(rep(obs.ego_speed), rep(obs.ego_size), rep(obs.speed_limit), rep(obs.path), boxes,
-                              velocity, mask, cfg.sampling.route_spacing, cfg.expert, accel)
-    return decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length, cfg.labels), k_real
-
-
-def scene_base(step: Step, sc: Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """What every agent image of a scene shares, before ghosts: route (P, 2) [m] (the paper's N: the
-    expert path's first ``route_points`` waypoints), the BEV base (H, W, 3) uint8 (static crop, the
-    route from the ego, the vehicles of ``raster.vehicles`` — the scene's real agents, the perceived
-    object list of the paper's Fig. 1, or every real vehicle in view — and the ego on top) and the
-    ego's box (5,). The collector and the closed loop both draw a scene with this."""
-    cfg, frame, drive = step.cfg, step.sim.frame, step.drive
-    length, width = frame.size[:, 0], frame.size[:, 1]
-    route = drive.obs.path[sc.e][: cfg.sampling.route_points]
-    if cfg.raster.vehicles == "agents":
-        in_view = sc.agents[1:]
-    else:
-        view_radius = cfg.raster.size * cfg.raster.meters_per_pixel * 0.75 + cfg.raster.vehicle_length
-        in_view = np.flatnonzero(sc.dist <= view_radius)
-    boxes = np.column_stack([sc.rel[in_view], wrap_angle(frame.yaw[in_view] - sc.pose[2]),
-                             length[in_view], width[in_view]])
-    ego_box = np.array([0.0, 0.0, 0.0, length[sc.ego], width[sc.ego]])
-    return route, step.raster.draw_base(sc.static, np.vstack([[0.0, 0.0], route]), boxes, ego_box), ego_box
+    now = ghosts.hist[:, -1]
+    g_accel = speed_change(now[:, 2:4], ghosts.hist[:, -1 - w, 2:4], w * cfg.sampling.history_interval)
+    fooled = with_ghosts(drive.obs, e, ghost_boxes(now, ghosts.size), now[:, 2:4], g_accel, range(1, n_ghost + 1),
+                         cfg.sampling.route_spacing, cfg.expert)
+    return (decide(fooled, drive.before.take(np.full(n_ghost, e)), cfg.expert, cfg.sim.step_length, cfg.labels),
+            int(drive.obs.mask[e].sum()))
 
 
 def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
@@ -611,8 +400,7 @@ def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
     route, base, ego_box = scene_base(step, sc)
     bases = [base]
     for g in range(max_g):  # variant g+1 = variant g plus ghost g; the ego stays on top
-        gb = np.array([[*ghosts.hist[g, -1, :2], ghosts.hist[g, -1, 4], *ghosts.size[g]]])
-        bases.append(raster.add_boxes(bases[-1], gb, ego_box))
+        bases.append(raster.add_boxes(bases[-1], ghost_boxes(ghosts.hist[g: g + 1, -1], ghosts.size[g: g + 1]), ego_box))
     step.stats.scenes += 1
     scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{sc.ego_id}"
     # every agent of the scene once: ego, neighbours (hazard first), then ghosts

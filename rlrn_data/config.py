@@ -426,6 +426,32 @@ class SplitConfig:
 
 
 @dataclass(frozen=True)
+class RolloutConfig:
+    """Who drives the egos while the dataset is recorded: the expert (the default, a dataset of the expert's
+    own states), or DAgger's mixture of a trained policy and the expert (``rlrn-train dagger``, Ross et al.
+    2011: :class:`rlrn_data.drivers.MixtureDriver`). The labels are the expert's either way; only the
+    states differ. Left out of ``to_dict`` while it is the default, so no earlier fingerprint changes."""
+
+    run: str = ""  # the policy's run folder ("" = the expert drives)
+    checkpoint: str = ""  # sha256 of the run's best checkpoint: the fingerprint names the weights, not the path
+    round: int = 0  # [rounds] DAgger's round (1, 2, ...)
+    beta: float = 1.0  # [-] probability that the expert drives an ego for one segment
+    segment: float = 4.0  # [s] the mixture draws who drives each ego once per segment
+    neighbours: int = 3  # [vehicles] real neighbours the policy sees (its training N_v)
+
+    def __post_init__(self) -> None:
+        _check(bool(self.run) == bool(self.checkpoint), "rollout.checkpoint", self.checkpoint,
+               "the sha256 of rollout.run's checkpoint, given with rollout.run (both empty: the expert drives)")
+        _check(0 <= self.round <= MAX_ROUNDS, "rollout.round", self.round, f"0..{MAX_ROUNDS}")
+        _check(0.0 <= self.beta <= 1.0, "rollout.beta", self.beta, "[0, 1]")
+        _check(0.0 < self.segment < 1e6, "rollout.segment", self.segment, "> 0 s, finite")
+        _check(0 <= self.neighbours <= MAX_AGENTS - 1, "rollout.neighbours", self.neighbours, f"0..{MAX_AGENTS - 1}")
+
+
+MAX_ROUNDS = 20  # DAgger rounds
+
+
+@dataclass(frozen=True)
 class DatasetConfig:
     """Everything that changes a dataset's content; its hash names the dataset."""
 
@@ -439,6 +465,7 @@ class DatasetConfig:
     raster: RasterConfig = field(default_factory=RasterConfig)
     splits: tuple[SplitConfig, ...] = (SplitConfig(),)
     shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
+    rollout: RolloutConfig = field(default_factory=RolloutConfig)  # who drives while recording (default: the expert)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_CHARS and self.name.isprintable()
@@ -508,7 +535,10 @@ class DatasetConfig:
 
     # -- (de)serialisation: the project's one config toolkit (rlrn_common.settings) ---------
     def to_dict(self) -> dict[str, Any]:
-        return settings.to_dict(self)
+        d = settings.to_dict(self)
+        if self.rollout == RolloutConfig():  # the expert's own states: as before the section existed
+            d.pop("rollout")
+        return d
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "DatasetConfig":

@@ -15,7 +15,7 @@ from rlrn_common.files import write_atomic
 
 from .errors import DatasetError
 from .interaction import COLUMNS, REACH_DISTANCES, format_figures, interaction_figures
-from .reader import _flat, open_dataset
+from .reader import flat_values, open_dataset
 from .schema import COLUMN_NAMES, EXPERT_MODES, ROUTE_COMMANDS
 
 LABELS = ("steer", "throttle", "brake", "ego_speed", "ego_accel", "ego_yaw_rate")
@@ -45,7 +45,7 @@ def dataset_info(root: str | Path, distances: Sequence[float] = REACH_DISTANCES)
             for c in LABELS:
                 cols[c].append(t.column(c).to_numpy())
             for c, key in (("agent_ghost_kind", "kind"), ("agent_ghost_placement", "placement")):
-                for item in pc.value_counts(_flat(t.column(c).combine_chunks())).to_pylist():
+                for item in pc.value_counts(flat_values(t.column(c).combine_chunks())).to_pylist():
                     if item["values"]:
                         d = kinds[key]
                         d[item["values"]] = d.get(item["values"], 0) + item["counts"]

@@ -1,12 +1,14 @@
 """Closed loop: a driver at the wheel of egos of a SUMO run, ghosts that persist, and what happened.
 
 One *episode* is one SUMO run of the dataset's scenario with a seed. It steps exactly as a
-collector job does (:func:`rlrn_data.collector.run_job`): SUMO's own model drives until
-``sim.expert_from``, then the expert drives every ego. At the first history step after
+collector job does (:func:`rlrn_data.collector.run_job`, with the same
+:class:`~rlrn_data.egos.EgoDriver`): SUMO's own model drives until ``sim.expert_from``, then the
+expert drives every ego. At the first history step after
 ``sim.warmup`` with every vehicle inserted (the *handover*), the first ``loop.egos`` usable egos
 (by id) pass to the driver under test for ``loop.duration`` seconds; the other egos keep the expert.
 
-**Drivers** (:data:`DRIVERS`):
+**Drivers** (:mod:`rlrn_data.drivers`; any :class:`~rlrn_data.drivers.Driver`, or one of :data:`DRIVERS` by
+name): ``act(step) -> {ego: Action}`` for the handed-over egos; a new driver is a class, not a branch here.
 
 * ``expert`` — the rule-based expert on the real vehicles: the reference. Lateral control is SUMO's
   (LC2013), as in the dataset.
@@ -14,15 +16,15 @@ collector job does (:func:`rlrn_data.collector.run_job`): SUMO's own model drive
   PID state: the harm ghosts can do in the loop.
 * ``policy`` — a learned model, through a callable ``policy(inputs) -> (B, 3)`` actions (steer,
   throttle, brake) that the caller provides (:mod:`rlrn_model.drive` wraps a trained run). It sees
-  each ego through the collector's own scene code: :func:`rlrn_data.collector._scene_of` picks the
-  ego's real neighbours within R (the expert's hazard first, then the nearest, ``loop.neighbours`` of
-  them), :func:`rlrn_data.collector.scene_base` draws the BEV base, the ghosts are added to it with
-  ``add_boxes`` and every agent gets its history line with ``agent_images`` — the calls that write a
-  dataset row, so the same state gives the same row (``tests/rlrn_data/test_loop.py`` checks this
-  against a built dataset). The policy acts on the history's grid (every
-  ``sampling.history_interval``, when the newest history state is the current one, as in every
-  training row) and its command is held for the SUMO steps in between. All egos of a step go to the
-  policy in one batch.
+  each ego through the scene builder the collector uses (:mod:`rlrn_data.scene`):
+  :func:`~rlrn_data.scene.model_row` picks the ego's real neighbours within R (the expert's hazard
+  first, then the nearest, ``loop.neighbours`` of them), draws the BEV base, adds the ghosts' boxes and
+  gives every agent its history line — the calls that write a dataset row, so the same state gives the
+  same row (``tests/rlrn_data/test_loop.py`` checks this against a built dataset). The policy acts on
+  the history's grid (every ``sampling.history_interval``, when the newest history state is the
+  current one, as in every training row) and its command is held for the SUMO steps in between. All
+  egos of a step go to the policy in one batch.
+* :class:`~rlrn_data.drivers.MixtureDriver` — DAgger's mixture of the expert and a policy.
 
 **Actuation.** Every driver's throttle and brake go through the expert's actuator
 (:meth:`~rlrn_data.sim.Simulation.apply_control`). A policy's **steer** maps to lane keeping and
@@ -69,18 +71,21 @@ from typing import Callable
 
 import numpy as np
 
-from .agents.expert import ExpertState, decide
-from .agents.observation import make_observation
-from .collector import Drive, EgoDriver, Job, JobStats, Step, _agent_hist, _scene_of, scene_base
 from .config import DatasetConfig
+from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, PolicyDriver, PolicyFn, ghost_states,
+                      policy_inputs)
+from .egos import Drive, EgoDriver
 from .errors import ConfigError, ScenarioError
-from .geometry import ego_to_world, states_in_frame, world_to_ego, wrap_angle
-from .ghosts import SceneContext, draw_mix, sample_ghosts
+from .geometry import ego_to_world, world_to_ego, wrap_angle
+from .ghosts import draw_mix, sample_ghosts
 from .labels import steer_from_yaw_rate, yaw_rate_of_steer
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
+from .scene import SceneStep, ghost_boxes, ghost_context, loop_scene, model_row
 from .sim import LANE_CHANGE_STRATEGIC_ONLY, Simulation
+
+__all__ = ["DRIVERS", "Episode", "EpisodeLog", "GhostTrackConfig", "LoopConfig", "make_driver", "policy_inputs"]
 
 DRIVERS = ("expert", "fooled-expert", "policy")
 GHOST_MODES = ("none", "on")
@@ -319,143 +324,158 @@ class EpisodeLog:
         return {k: np.asarray(v) for k, v in self.steps.items()}
 
 
-PolicyFn = Callable[[dict[str, np.ndarray]], np.ndarray]
 FrameFn = Callable[[np.ndarray, dict], np.ndarray]  # (BEV c_0 (H, W, 3), what happened) -> a video frame
 
 
-def policy_inputs(rows: list[dict]) -> dict[str, np.ndarray]:
-    """A batch as a model reads it (``rlrn_model.runs.MODEL_KEYS``) from per-ego rows, agents padded:
-    agent_hist (B, N, h, 5) float32, agent_mask (B, N) bool, bev (B, N, H, W, 3) uint8, route (B, P, 2)
-    float32, route_command (B,) int64."""
-    n = max(len(r["agent_hist"]) for r in rows)
-    b = len(rows)
-    h = rows[0]["agent_hist"].shape[1]
-    hw = rows[0]["bev"].shape[1:]
-    hist = np.zeros((b, n, h, 5), np.float32)
-    bev = np.zeros((b, n, *hw), np.uint8)
-    mask = np.zeros((b, n), bool)
-    for i, r in enumerate(rows):
-        k = len(r["agent_hist"])
-        hist[i, :k], bev[i, :k], mask[i, :k] = r["agent_hist"], r["bev"], True
-    return {"agent_hist": hist, "agent_mask": mask, "bev": bev,
-            "route": np.stack([r["route"] for r in rows]).astype(np.float32),
-            "route_command": np.array([r["route_command"] for r in rows], np.int64)}
+def make_driver(name: str, policy: PolicyFn | None = None, steers: bool = False) -> Driver:
+    """The driver of :data:`DRIVERS` called ``name`` (``policy`` for the ``policy`` one)."""
+    if name not in DRIVERS:
+        raise ConfigError(f"unknown driver {name!r} (known: {', '.join(DRIVERS)})")
+    if name == "expert":
+        return ExpertDriver()
+    if name == "fooled-expert":
+        return FooledExpertDriver()
+    if policy is None:
+        raise ConfigError("the policy driver needs a policy")
+    return PolicyDriver(policy, steers)
+
+
+@dataclass
+class _Run:
+    """The state of one running episode that the steps share."""
+
+    sim: Simulation
+    expert: EgoDriver
+    raster: BevRasterizer
+    network: RoadNetwork
+    log: EpisodeLog
+    driven: list[str] = field(default_factory=list)
+    tracks: GhostTracks | None = None
+    lateral: dict[str, tuple[float, float]] = field(default_factory=dict)
+    lanes: dict[str, int] = field(default_factory=dict)
+    seen_pairs: set[tuple[str, str]] = field(default_factory=set)
+    prev_yaw: dict[str, float] = field(default_factory=dict)
 
 
 class Episode:
-    """One closed-loop episode (see the module docstring); :meth:`run` returns its :class:`EpisodeLog`."""
+    """One closed-loop episode (see the module docstring); :meth:`run` returns its :class:`EpisodeLog`.
 
-    def __init__(self, cfg: DatasetConfig, loop: LoopConfig, seed: int, driver: str, ghosts: str,
+    ``driver``: a :class:`~rlrn_data.drivers.Driver`, or the name of one of :data:`DRIVERS` (``policy``
+    with ``policy``). ``observe(step, ego, row)``: the model row of every driven ego at every history step."""
+
+    def __init__(self, cfg: DatasetConfig, loop: LoopConfig, seed: int, driver: str | Driver, ghosts: str,
                  policy: PolicyFn | None = None, observe: Callable[[int, str, dict], None] | None = None,  # (step, ego, row)
                  frame_fn: FrameFn | None = None, video_seconds: float = 0.0, progress: Callable[[int], None] | None = None,
                  name: str | None = None):
-        if driver not in DRIVERS:
-            raise ConfigError(f"unknown driver {driver!r} (known: {', '.join(DRIVERS)})")
+        if isinstance(driver, str):
+            driver = make_driver(driver, policy, steers=loop.steer == "lanes")
         if ghosts not in GHOST_MODES:
             raise ConfigError(f"--ghosts {ghosts!r} is not a ghost mode (known: {', '.join(GHOST_MODES)}, both)")
-        if driver == "policy" and policy is None:
-            raise ConfigError("the policy driver needs a policy")
         loop.check()
         self.cfg, self.loop, self.seed, self.driver, self.ghost_mode = cfg, loop, seed, driver, ghosts
-        self.policy, self.observe, self.frame_fn, self.progress = policy, observe, frame_fn, progress
-        self.name = name or driver  # shown in the video (e.g. the model's name)
+        self.observe, self.frame_fn, self.progress = observe, frame_fn, progress
+        self.name = name or driver.kind  # shown in the video (e.g. the model's name)
         self.video_frames = int(round(video_seconds / cfg.sampling.history_interval))
-        self._rows: dict[str, dict] = {}
 
     def run(self) -> EpisodeLog:
         cfg, loop = self.cfg, self.loop
-        s = cfg.sampling
         scenario = resolve_scenario(cfg.sim.scenario)
         network = RoadNetwork.from_file(scenario.net_file)
-        raster = BevRasterizer(network, cfg.raster)
-        dt = cfg.sim.step_length
-        h, hs = s.history_len, cfg.history_stride
+        dt, h, hs = cfg.sim.step_length, cfg.sampling.history_len, cfg.history_stride
         warm_steps = int(round(cfg.sim.warmup / dt))
         first_record = max(0, warm_steps - (h - 1) * hs - hs)  # as a collector job records
         drive_steps = int(round(loop.duration / dt))
         max_handover = int(round(cfg.sim.max_sim_time / dt))
-        log = EpisodeLog(self.seed, self.driver, self.ghost_mode, dt, [])
-        job = Job("loop", self.seed, ())
-        stats = JobStats()
         with Simulation(scenario, cfg, self.seed, teleports=False) as sim:
-            expert = EgoDriver(sim, cfg)
-            step, handover = 0, None
-            driven: list[str] = []
-            tracks: GhostTracks | None = None
-            held: dict[str, tuple[float, float, float]] = {}
-            fooled_state: dict[str, tuple[np.ndarray, int]] = {}
-            lateral = {}
-            lanes: dict[str, int] = {}
-            seen_pairs: set[tuple[str, str]] = set()
-            prev_yaw: dict[str, float] = {}
-            t_loop = 0.0
+            run = _Run(sim, EgoDriver(sim, cfg), BevRasterizer(network, cfg.raster), network,
+                       EpisodeLog(self.seed, self.driver.kind, self.ghost_mode, dt, []))
+            step, handover, t_loop = 0, None, 0.0
             while handover is None or step < handover + drive_steps - 1:  # drive_steps steps from the handover on
                 t0 = time.perf_counter()  # a step after the handover is timed whole: SUMO, expert, ghosts, policy
                 step += 1
                 record = step >= first_record and step % hs == 0
                 sim.step(record)
                 if sim.time < cfg.sim.expert_from:
-                    expert.egos()
+                    run.expert.egos()
                     continue
-                drive = expert.drive()  # the expert at every ego; the shadow expert of the driven ones
+                drive = run.expert.drive()  # the expert at every ego; the shadow expert of the driven ones
                 if handover is None:
                     if step > max_handover:
                         raise ScenarioError(f"episode seed {self.seed}: no handover within sim.max_sim_time = "
                                             f"{cfg.sim.max_sim_time:g} s (fewer than {loop.egos} usable egos)")
                     if step < warm_steps or not record or sim.record_index < h - 1 or drive is None \
-                            or sim.pending_insertions():
-                        continue
-                    driven = self._pick_egos(sim, drive, h)
-                    if driven is None:
+                            or sim.pending_insertions() or not self._hand_over(run, drive):
                         continue
                     handover = step
-                    log.egos = list(driven)
-                    tracks = GhostTracks(loop.ghosts, self.seed, len(driven), self.ghost_mode == "on",
-                                         s.history_interval)
-                    for vid in driven:
-                        lateral[vid] = (0.0, 0.0)
-                        lanes[vid] = sim.lane_index(vid)
-                        if self.driver == "policy" and loop.steer == "lanes":
-                            sim.set_lane_change_mode(vid, LANE_CHANGE_STRATEGIC_ONLY)
-                self._count_collisions(sim, driven, seen_pairs, log)
-                if drive is None:
-                    continue
-                tracks.step(sim.time, dt, record, h)
-                row_of = {sim.frame.ids[i]: e for e, i in enumerate(drive.egos)}
-                present = [(r, vid) for r, vid in enumerate(driven) if vid in row_of and vid in sim.index]
-                step_ctx = Step(sim, job, cfg, raster, network, np.random.default_rng(0), stats, drive)
-                if record:
-                    self._births(step_ctx, tracks, present, row_of)
-                decide_now = record if self.driver == "policy" else True
-                commands = self._commands(step_ctx, tracks, present, row_of, decide_now, held, fooled_state, log)
-                if commands:
-                    idx = np.array([sim.index[vid] for _, vid in present], np.int64)
-                    thr = np.array([commands[vid][1] for _, vid in present])
-                    brk = np.array([commands[vid][2] for _, vid in present])
-                    if self.driver != "expert":
-                        sim.apply_control(idx, thr, brk)
-                    if self.driver == "policy" and decide_now and loop.steer == "lanes":
-                        self._lateral(sim, present, row_of, drive, commands, lateral, lanes, log)
-                self._log(sim, drive, present, row_of, commands, decide_now, tracks, prev_yaw, log)
-                if self.observe is not None and record and self.driver != "policy":  # a policy's rows are seen above
-                    for r, vid in present:
-                        row, ids = self.scene_row(step_ctx, row_of[vid], self._visible(sim, tracks, r, row_of[vid], drive),
-                                                  np.random.default_rng([self.seed, r, sim.step_index]))
-                        self.observe(sim.step_index, vid, {**row, "agent_ids": ids})
-                if self.frame_fn is not None and record and present and present[0][0] == 0 \
-                        and len(log.frames) < self.video_frames:
-                    log.frames.append(self._frame(step_ctx, tracks, present[0][1], row_of, commands))
+                self._count_collisions(sim, run.driven, run.seen_pairs, run.log)
+                if drive is not None:
+                    self._step(run, drive, record)
                 t_loop += time.perf_counter() - t0
                 if self.progress is not None:
                     self.progress(1)
-            log.ghosts_born = tracks.born_total if tracks else 0
-            log.teleports = sum(1 for v in sim.teleported_vehicles if v in set(driven))
-            log.sim_steps = step
-            log.loop_time = t_loop
-        return log
+            run.log.ghosts_born = run.tracks.born_total if run.tracks else 0
+            run.log.teleports = sum(1 for v in sim.teleported_vehicles if v in set(run.driven))
+            run.log.sim_steps = step
+            run.log.loop_time = t_loop
+            run.log.policy_time = getattr(self.driver, "policy_time", 0.0)
+        return run.log
 
     # -- pieces of a step -------------------------------------------------------------------------
-    def _pick_egos(self, sim: Simulation, drive: Drive, h: int) -> list[str] | None:
+    def _hand_over(self, run: _Run, drive: Drive) -> bool:
+        """Pass the first ``loop.egos`` usable egos to the driver; False while there are too few."""
+        driven = self._pick_egos(run.sim, drive)
+        if driven is None:
+            return False
+        run.driven, run.log.egos = driven, list(driven)
+        run.tracks = GhostTracks(self.loop.ghosts, self.seed, len(driven), self.ghost_mode == "on",
+                                 self.cfg.sampling.history_interval)
+        for vid in driven:
+            run.lateral[vid] = (0.0, 0.0)
+            run.lanes[vid] = run.sim.lane_index(vid)
+            if self.driver.steers and self.loop.steer == "lanes":
+                run.sim.set_lane_change_mode(vid, LANE_CHANGE_STRATEGIC_ONLY)
+        return True
+
+    def _step(self, run: _Run, drive: Drive, record: bool) -> None:
+        """One SUMO step after the handover: ghosts, the driver's commands, their actuation, the log."""
+        sim, cfg = run.sim, self.cfg
+        run.tracks.step(sim.time, cfg.sim.step_length, record, cfg.sampling.history_len)
+        row_of = {sim.frame.ids[i]: e for e, i in enumerate(drive.egos)}
+        present = [(r, vid) for r, vid in enumerate(run.driven) if vid in row_of and vid in sim.index]
+        scene = SceneStep(sim, cfg, run.raster, run.network, drive)
+        if record:
+            self._births(scene, run.tracks, present, row_of)
+        rows: dict[str, tuple[dict, list[str]]] = {}
+
+        def ghosts(r: int, vid: str) -> list[GhostTrack]:
+            return run.tracks.visible(r, sim.frame.pose(int(drive.egos[row_of[vid]])), cfg.sampling.obs_range)
+
+        def row(r: int, vid: str) -> tuple[dict, list[str]]:
+            if vid not in rows:  # one shuffle per (episode, ego, step): every driver meets the same row
+                rows[vid] = model_row(scene, row_of[vid], self.loop.neighbours, ghosts(r, vid),
+                                      np.random.default_rng([self.seed, r, sim.step_index]))
+            return rows[vid]
+
+        commands = self.driver.act(DriverStep(scene, present, row_of, record, ghosts, row)) if present else {}
+        if commands:
+            applied = [vid for _, vid in present if not commands[vid].expert]  # the expert's own: applied already
+            if applied:
+                sim.apply_control(np.array([sim.index[vid] for vid in applied], np.int64),
+                                  np.array([commands[vid].throttle for vid in applied]),
+                                  np.array([commands[vid].brake for vid in applied]))
+            if self.driver.steers and record and self.loop.steer == "lanes":
+                self._lateral(run, present, row_of, drive, commands)
+        self._log(run, drive, present, row_of, commands)
+        if self.observe is not None and record:
+            for r, vid in present:
+                got, ids = row(r, vid)
+                self.observe(sim.step_index, vid, {**got, "agent_ids": ids})
+        if self.frame_fn is not None and record and present and present[0][0] == 0 \
+                and len(run.log.frames) < self.video_frames:
+            run.log.frames.append(self._frame(scene, ghosts(*present[0]), row(*present[0])[0], present[0][1], row_of,
+                                              commands))
+
+    def _pick_egos(self, sim: Simulation, drive: Drive) -> list[str] | None:
         usable = sim.usable()
         ok = sorted(sim.frame.ids[i] for e, i in enumerate(drive.egos)
                     if usable[i] and not drive.paths[e].lane_id.startswith(":")
@@ -480,20 +500,8 @@ class Episode:
                 seen.add((collider, victim))
                 log.collisions.append((rank[victim], "victim", collider))
 
-    def _visible(self, sim, tracks: GhostTracks, r: int, e: int, drive: Drive) -> list[GhostTrack]:
-        i = int(drive.egos[e])
-        return tracks.visible(r, sim.frame.pose(i),
-                              self.cfg.sampling.obs_range)
-
-    def _ghost_states(self, tracks: list[GhostTrack], pose: np.ndarray) -> np.ndarray:
-        """The current states (G, 5) of ghosts in an ego frame (x, y, vx, vy, theta)."""
-        if not tracks:
-            return np.zeros((0, 5))
-        pos = np.stack([t.now_pos for t in tracks])
-        return states_in_frame(pos, np.array([t.now_yaw for t in tracks]), np.array([t.now_speed for t in tracks]),
-                               pose)
-
-    def _births(self, step: Step, tracks: GhostTracks, present, row_of) -> None:
+    def _births(self, step: SceneStep, tracks: GhostTracks, present, row_of) -> None:
+        """New ghosts, drawn as the dataset draws them, in the scene of their ego at the birth."""
         sim, cfg = step.sim, step.cfg
         s = cfg.sampling
         for r, vid in present:
@@ -501,10 +509,10 @@ class Episode:
             if due is None:
                 continue
             life, k = due
-            sc = self._scene(step, row_of[vid], cfg.sampling.obs_range)
+            sc = loop_scene(step, row_of[vid], self.loop.neighbours)
             if sc is None:
                 continue
-            ctx = _context(step, sc)
+            ctx = ghost_context(step, sc, sim.frame.size[sc.agents[1:]])
             rng = tracks.birth_rng(r, k)
             mix = draw_mix(1, cfg.ghosts, rng)
             g = sample_ghosts(1, ctx, cfg.ghosts, s.obs_range, s.history_len, s.history_interval,
@@ -512,126 +520,32 @@ class Episode:
             tracks.add(r, track_from_sample(g.hist[0], g.size[0], g.kind[0], g.placement[0], sc.pose, sim.time,
                                             life, s.history_interval))
 
-    def _scene(self, step: Step, e: int, k_max: int | None = None):
-        """The collector's scene of the drive's ego ``e`` with up to ``loop.neighbours`` usable real
-        neighbours within R (hazard first); a scene with fewer has them all."""
-        sim = step.sim
-        hist, slots = sim.history, sim.current_slots
-        usable = sim.usable()
-        ego = int(step.drive.egos[e])
-        pose = sim.frame.pose(ego)
-        dist = np.hypot(*world_to_ego(sim.frame.pos, pose).T)
-        dist[ego] = np.inf
-        n_usable = int((usable & (dist <= step.cfg.sampling.obs_range)).sum())
-        k = min(self.loop.neighbours, n_usable)
-        sc = _scene_of(step, e, ego, usable, [(k, 0)], {(k, 0): 1})
-        if sc is None:
-            return None
-        sc.hist = _agent_hist(hist, slots[sc.agents], hist.order(), np.repeat(sc.pose[None], len(sc.agents), 0))
-        sc.speed = float(sim.frame.speed[ego])
-        return sc
-
-    def scene_row(self, step: Step, e: int, ghosts: list[GhostTrack], rng: np.random.Generator) -> tuple[dict, list[str]]:
-        """The model inputs of the drive's ego ``e`` now, as a dataset row would hold them (ego first,
-        then its neighbours and ghosts shuffled together), and the agents' ids."""
-        sc = self._scene(step, e)
-        sc.static = step.raster.static(sc.pose[None])[0]
-        route, base, ego_box = scene_base(step, sc)
-        h = step.cfg.sampling.history_len
-        g_hist = (np.stack([states_in_frame(t.pos, t.yaw, t.speed, sc.pose) for t in ghosts])
-                  if ghosts else np.zeros((0, h, 5)))
-        if ghosts:
-            g_now = g_hist[:, -1]
-            boxes = np.column_stack([g_now[:, :2], g_now[:, 4], np.stack([t.size for t in ghosts])])
-            base = step.raster.add_boxes(base, boxes, ego_box)
-        all_hist = np.concatenate([sc.hist, g_hist]).astype(np.float32)
-        ids = [step.sim.frame.ids[i] for i in sc.agents] + [f"ghost{j}" for j in range(len(ghosts))]
-        k = len(sc.agents)
-        members = np.arange(1, len(all_hist))
-        order = np.concatenate([[0], members[rng.permutation(len(members))]]).astype(np.int64)
-        row = {"agent_hist": all_hist[order], "bev": step.raster.agent_images(base, all_hist[order][:, :, :2]),
-               "route": route.astype(np.float32), "route_command": sc.command,
-               "agent_is_ghost": order >= k}
-        return row, [ids[i] for i in order]
-
-    def _commands(self, step: Step, tracks: GhostTracks, present, row_of, decide_now: bool, held, fooled_state,
-                  log: EpisodeLog) -> dict[str, tuple[float, float, float]]:
-        sim, cfg, drive = step.sim, step.cfg, step.drive
-        if not present:
-            return {}
-        dec = drive.decision
-        if self.driver == "expert":
-            return {vid: (0.0, float(dec.throttle[row_of[vid]]), float(dec.brake[row_of[vid]])) for _, vid in present}
-        if self.driver == "fooled-expert":
-            out = {}
-            for r, vid in present:
-                e = row_of[vid]
-                i = int(drive.egos[e])
-                pose = sim.frame.pose(i)
-                ghosts = tracks.visible(r, pose, cfg.sampling.obs_range)
-                gs = self._ghost_states(ghosts, pose)
-                obs = drive.obs
-                real = obs.mask[e]
-                boxes = np.concatenate([obs.boxes[e, real], np.column_stack(
-                    [gs[:, :2], gs[:, 4], np.stack([t.size for t in ghosts])]) if ghosts else np.zeros((0, 5))])
-                vel = np.concatenate([obs.velocity[e, real], gs[:, 2:4]])
-                accel = np.concatenate([obs.accel[e, real], [t.accel for t in ghosts]])  # a ghost's own, constant
-                fobs = make_observation(obs.ego_speed[e: e + 1], obs.ego_size[e: e + 1], obs.speed_limit[e: e + 1],
-                                        obs.path[e: e + 1], boxes[None], vel[None], np.ones((1, len(boxes)), bool),
-                                        cfg.sampling.route_spacing, cfg.expert, accel[None])
-                errors, count = fooled_state.get(vid, (drive.before.values[e], int(drive.before.count[e])))
-                d = decide(fobs, ExpertState(errors[None], np.array([count])), cfg.expert, cfg.sim.step_length, cfg.labels)
-                fooled_state[vid] = (d.state.values[0], int(d.state.count[0]))
-                out[vid] = (0.0, float(d.throttle[0]), float(d.brake[0]))
-            return out
-        # a learned policy, on the history grid, one batch for all egos
-        if decide_now:
-            rows = []
-            for r, vid in present:
-                e = row_of[vid]
-                i = int(drive.egos[e])
-                pose = sim.frame.pose(i)
-                ghosts = tracks.visible(r, pose, cfg.sampling.obs_range)
-                rng = np.random.default_rng([self.seed, r, sim.step_index])
-                row, ids = self.scene_row(step, e, ghosts, rng)
-                rows.append(row)
-                self._rows[vid] = row
-                if self.observe is not None:
-                    self.observe(sim.step_index, vid, {**row, "agent_ids": ids})
-            t0 = time.perf_counter()
-            action = np.asarray(self.policy(policy_inputs(rows)), np.float64)
-            log.policy_time += time.perf_counter() - t0
-            for k, (r, vid) in enumerate(present):
-                held[vid] = (float(action[k, 0]), float(np.clip(action[k, 1], 0, 1)), float(np.clip(action[k, 2], 0, 1)))
-        return {vid: held.get(vid, (0.0, 0.0, 0.0)) for _, vid in present}
-
-    def _lateral(self, sim, present, row_of, drive, commands, lateral, lanes, log) -> None:
-        cfg = self.cfg
+    def _lateral(self, run: _Run, present, row_of, drive, commands) -> None:
+        cfg, sim = self.cfg, run.sim
         es = np.array([row_of[vid] for _, vid in present])
         idx = drive.egos[es]
         curv = path_curvature(drive.obs.path[es], cfg.sampling.route_spacing)
-        steer = np.array([commands[vid][0] for _, vid in present])
-        state = np.array([lateral[vid] for _, vid in present], np.float64).reshape(-1, 2)
+        steer = np.array([commands[vid].steer for _, vid in present])
+        state = np.array([run.lateral[vid] for _, vid in present], np.float64).reshape(-1, 2)
         for k, (_, vid) in enumerate(present):  # SUMO moved the ego to another lane: the intent is spent
             lane = sim.lane_index(vid)
-            if lane != lanes[vid]:
+            if lane != run.lanes[vid]:
                 state[k] = 0.0
-                lanes[vid] = lane
+                run.lanes[vid] = lane
         req, heading, offset = lateral_step(steer, sim.frame.speed[idx], curv, state[:, 0], state[:, 1],
                                             cfg.sampling.history_interval, self.loop.lateral, cfg.labels)
         for k, (_, vid) in enumerate(present):
-            lateral[vid] = (float(heading[k]), float(offset[k]))
+            run.lateral[vid] = (float(heading[k]), float(offset[k]))
             if req[k]:
                 sim.change_lane(vid, int(req[k]), self.loop.lateral.hold)
-                log.lane_change_requests += 1
+                run.log.lane_change_requests += 1
 
-    def _log(self, sim, drive, present, row_of, commands, decided, tracks, prev_yaw, log: EpisodeLog) -> None:
+    def _log(self, run: _Run, drive, present, row_of, commands) -> None:
         if not present:
             return
-        dt = self.cfg.sim.step_length
-        vids = [vid for _, vid in present]
-        _, yaw, accel = sim.motion(vids)
-        st = log.steps
+        sim, dt = run.sim, self.cfg.sim.step_length
+        _, yaw, accel = sim.motion([vid for _, vid in present])
+        st = run.log.steps
         for k, (r, vid) in enumerate(present):
             e = row_of[vid]
             i = int(drive.egos[e])
@@ -643,59 +557,29 @@ class Episode:
                 if closing > 0:
                     ttc = max(gap, 0.0) / closing
             pose = sim.frame.pose(i)
-            yr = wrap_angle(yaw[k] - prev_yaw[vid]) / dt if vid in prev_yaw else 0.0
-            prev_yaw[vid] = float(yaw[k])
+            yr = wrap_angle(yaw[k] - run.prev_yaw[vid]) / dt if vid in run.prev_yaw else 0.0
+            run.prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
-            st["ego"].append(r)
-            st["t"].append(sim.time)
-            st["speed"].append(v)
-            st["accel"].append(float(accel[k]))
-            st["limit"].append(float(drive.obs.speed_limit[e]))
-            st["steer"].append(c[0])
-            st["throttle"].append(c[1])
-            st["brake"].append(c[2])
-            st["expert_throttle"].append(float(drive.decision.throttle[e]))
-            st["expert_brake"].append(float(drive.decision.brake[e]))
-            st["decided"].append(bool(decided))
-            st["ttc"].append(ttc)
-            st["ghosts"].append(len(tracks.visible(r, pose, self.cfg.sampling.obs_range)))
-            st["realised_steer"].append(float(steer_from_yaw_rate(np.array([yr]), np.array([v]), self.cfg.labels)[0]))
+            for key, value in (("ego", r), ("t", sim.time), ("speed", v), ("accel", float(accel[k])),
+                               ("limit", float(drive.obs.speed_limit[e])), ("steer", c.steer),
+                               ("throttle", c.throttle), ("brake", c.brake),
+                               ("expert_throttle", float(drive.decision.throttle[e])),
+                               ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
+                               ("ttc", ttc), ("ghosts", len(run.tracks.visible(r, pose, self.cfg.sampling.obs_range))),
+                               ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
+                                                                            self.cfg.labels)[0]))):
+                st[key].append(value)
 
-    def _frame(self, step: Step, tracks: GhostTracks, vid: str, row_of, commands) -> np.ndarray:
-        """One video frame of the first driven ego: its BEV c_0 as the policy sees it (drawn here for
-        the experts), the ghosts' boxes in the ego frame, and the pedals."""
-        sim, drive, cfg = step.sim, step.drive, step.cfg
+    def _frame(self, step: SceneStep, ghosts: list[GhostTrack], row: dict, vid: str, row_of, commands) -> np.ndarray:
+        """One video frame of the first driven ego: its BEV c_0 as a policy sees it, the ghosts' boxes in
+        the ego frame, and the pedals."""
+        sim, drive = step.sim, step.drive
         e = row_of[vid]
         i = int(drive.egos[e])
-        pose = sim.frame.pose(i)
-        ghosts = tracks.visible(0, pose, cfg.sampling.obs_range)
-        row = self._rows.get(vid) if self.driver == "policy" else None
-        if row is None:
-            row, _ = self.scene_row(step, e, ghosts, np.random.default_rng(0))
-        gs = self._ghost_states(ghosts, pose)
-        boxes = (np.column_stack([gs[:, :2], gs[:, 4], np.stack([t.size for t in ghosts])]) if ghosts
-                 else np.zeros((0, 5)))
+        now = ghost_states(ghosts, sim.frame.pose(i))
         c = commands[vid]
         return self.frame_fn(row["bev"][0], {
             "driver": self.name, "ghost_mode": self.ghost_mode, "seed": self.seed, "t": sim.time,
-            "speed": float(sim.frame.speed[i]), "steer": c[0], "throttle": c[1], "brake": c[2],
+            "speed": float(sim.frame.speed[i]), "steer": c.steer, "throttle": c.throttle, "brake": c.brake,
             "expert_throttle": float(drive.decision.throttle[e]), "expert_brake": float(drive.decision.brake[e]),
-            "ghost_boxes": boxes})
-
-
-def _context(step: Step, sc) -> SceneContext:
-    """The ghost-sampling context of a scene, as the collector builds it (``_scene_ghosts``)."""
-    cfg, s, frame = step.cfg, step.cfg.sampling, step.sim.frame
-    in_ctx = sc.dist <= cfg.ghosts.context_range
-    in_ctx[sc.ego] = True
-    lane_idx = step.network.points_within(sc.pose[:2], s.obs_range)
-    return SceneContext(
-        ego_speed=sc.speed,
-        context_heading=wrap_angle(frame.yaw[in_ctx] - sc.pose[2]),
-        context_speed=frame.speed[in_ctx],
-        neighbour_hist=sc.hist[1:],
-        neighbour_size=frame.size[sc.agents[1:]],
-        lane_points=world_to_ego(step.network.lane_points[lane_idx], sc.pose).reshape(-1, 2),
-        lane_heading=wrap_angle(step.network.lane_point_heading[lane_idx] - sc.pose[2]),
-        path=sc.path,
-    )
+            "ghost_boxes": ghost_boxes(now, np.stack([t.size for t in ghosts]) if ghosts else np.zeros((0, 2)))})

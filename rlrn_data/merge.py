@@ -30,36 +30,47 @@ from . import storage
 from .build import split_figures
 from .card import write_card
 from .collector import plan_jobs
-from .config import DatasetConfig
+from .config import DatasetConfig, RolloutConfig
 from .errors import ConfigError, DatasetError, RlrnDataError
 from .manifest import shard_job
 from .reader import open_dataset
 from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, versions, write_manifest
 
 
-def _without_seeds(cfg: DatasetConfig) -> dict[str, Any]:
+def _settings(cfg: DatasetConfig) -> tuple[dict[str, Any], dict[str, dict]]:
+    """What must agree between inputs: the settings without the splits (and without who drove, ``rollout``:
+    each input's is in ``merged_from``), and each split's without its seeds and size, by name."""
     d = cfg.to_dict()
-    for split in d["splits"]:
-        split.pop("seeds", None)
-        split.pop("samples_per_partition", None)
-    return d
+    d.pop("rollout", None)
+    splits = {sp["name"]: {k: v for k, v in sp.items() if k not in ("seeds", "samples_per_partition")}
+              for sp in d.pop("splits")}
+    return d, splits
 
 
 def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
     """The config of the merge of ``configs`` (see the module docstring), or a one-line error naming
-    the first setting that differs or the seed that two inputs share."""
-    base = _without_seeds(configs[0])
+    the first setting that differs or the seed that two inputs share. An input may lack a split of the
+    first (a DAgger round records train rows only); the first must have every split of the others."""
+    base, base_splits = _settings(configs[0])
     for cfg, root in zip(configs[1:], roots[1:]):
-        diff = first_difference(base, _without_seeds(cfg))
+        other, splits = _settings(cfg)
+        diff = first_difference(base, other)
+        for name, sp in splits.items():
+            if name not in base_splits:
+                raise ConfigError(f"{root} has a split {name!r} that {roots[0]} has not; give first the dataset "
+                                  f"that has every split")
+            diff = diff or first_difference(base_splits[name], sp, f"splits.{name}")
         if diff:
             raise ConfigError(f"{roots[0]} and {root} were built with other settings: {diff[0]} ({diff[1]!r} against "
                               f"{diff[2]!r}); only datasets that differ in their seeds can be merged")
     splits = []
-    for k, split in enumerate(configs[0].splits):
+    for split in configs[0].splits:
         owner: dict[int, storage.Location] = {}
         total = 0
         for cfg, root in zip(configs, roots):
-            s = cfg.splits[k]
+            s = next((x for x in cfg.splits if x.name == split.name), None)
+            if s is None:
+                continue
             for seed in s.seeds:
                 if seed in owner:
                     raise ConfigError(f"seed {seed} of split {s.name!r} is in both {owner[seed]} and {root}: the same "
@@ -68,7 +79,7 @@ def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
             total += s.samples_per_partition
         splits.append(replace(split, seeds=tuple(sorted(owner)), samples_per_partition=total))
     try:
-        return replace(configs[0], splits=tuple(splits))
+        return replace(configs[0], splits=tuple(splits), rollout=RolloutConfig())
     except ConfigError as e:
         raise ConfigError(f"the merged settings are not valid: {e}") from None
 
@@ -195,7 +206,8 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
         "versions": versions(),
         "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
                         for sp in cfg.splits},
-        "merged_from": [{"root": str(ds.root), "fingerprint": ds.fingerprint, "content": ds.content_id}
+        "merged_from": [{"root": str(ds.root), "fingerprint": ds.fingerprint, "content": ds.content_id,
+                         **({"rollout": ds.config.to_dict()["rollout"]} if ds.config.rollout.run else {})}
                         for ds in datasets],
     }
     extra["card_sha256"] = write_card(out, cfg, ordered, extra)

@@ -23,7 +23,6 @@ Batch keys and shapes (B rows, N agents, h history states, P route points)::
 from __future__ import annotations
 
 import hashlib
-import json
 from pathlib import Path
 from typing import Iterable, Iterator, Protocol, Sequence
 
@@ -65,7 +64,7 @@ def _as_set(x: int | Iterable[int] | None) -> set[int] | None:
     return {int(v) for v in x}
 
 
-def _flat(arr: pa.Array) -> pa.Array:
+def flat_values(arr: pa.Array) -> pa.Array:
     """Innermost values of a nested (fixed-size) list array, respecting offsets."""
     while pa.types.is_list(arr.type) or pa.types.is_fixed_size_list(arr.type) or pa.types.is_large_list(arr.type):
         arr = arr.flatten()
@@ -388,15 +387,15 @@ def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: S
     n, N = t.num_rows, 1 + s["n_normal"] + s["n_ghost"]
     col = {name: t.column(name).combine_chunks() for name in t.column_names}
     heavy = {
-        "agent_hist": _flat(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
+        "agent_hist": flat_values(col["agent_hist"]).to_numpy().reshape(n, N, h, 5),
         "bev": binary_block(col["bev"], N * H * W * 3).reshape(n, N, H, W, 3),
     }
     light["agent_mask"][sl, :N] = True
-    light["agent_is_ghost"][sl, :N] = _flat(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
-    light["route"][sl] = _flat(col["route"]).to_numpy().reshape(n, p, 2)
+    light["agent_is_ghost"][sl, :N] = flat_values(col["agent_is_ghost"]).to_numpy(zero_copy_only=False).reshape(n, N)
+    light["route"][sl] = flat_values(col["route"]).to_numpy().reshape(n, p, 2)
     light["route_command"][sl] = col["route_command"].to_numpy()
     light["action"][sl] = np.stack([col[c].to_numpy() for c in ("steer", "throttle", "brake")], 1)
-    light["action_if_ghosts_real"][sl] = _flat(col["action_if_ghosts_real"]).to_numpy().reshape(n, 3)
+    light["action_if_ghosts_real"][sl] = flat_values(col["action_if_ghosts_real"]).to_numpy().reshape(n, 3)
     light["hazard_agent"][sl] = col["hazard_agent"].to_numpy()
     light["expert_mode"][sl] = col["expert_mode"].to_numpy()
     light["n_normal"][sl] = col["n_normal"].to_numpy()

@@ -24,7 +24,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from .errors import DatasetError
-from .reader import _flat, binary_block, check_shard_file, open_dataset
+from .reader import flat_values, binary_block, check_shard_file, open_dataset
 from .schema import EXPERT_MODES, HAZARD_CAUSES, ROUTE_COMMANDS, check_schema, schema_info
 
 FLOAT_COLUMNS = ("agent_hist", "agent_size", "route", "steer", "throttle", "brake", "ego_speed",
@@ -115,7 +115,7 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
     ghosts, a hazard gap exactly when the expert reacted to a vehicle, the route inside the path."""
     n = t.num_rows
     label = np.stack([t.column(c).to_numpy() for c in ("steer", "throttle", "brake")], 1)
-    fooled = _flat(t.column("action_if_ghosts_real").combine_chunks()).to_numpy().reshape(n, 3)
+    fooled = flat_values(t.column("action_if_ghosts_real").combine_chunks()).to_numpy().reshape(n, 3)
     for name, hi in (("expert_mode", len(EXPERT_MODES) - 1), ("mode_if_ghosts_real", len(EXPERT_MODES) - 1),
                      ("expert_state_count", info.state_size), ("hazard_agent", n_agents - 1),
                      ("hazard_cause", len(HAZARD_CAUSES) - 1), ("route_command", len(ROUTE_COMMANDS) - 1)):
@@ -155,12 +155,12 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
         k = int(bad[0])
         _fail(path, t, k, f"emergency_margin = {margin[k]}, hazard_cause = {cause[k]} do not fit hazard_gap = {gap[k]} "
                           f"(a margin and a cause exactly when the expert reacted to a vehicle)")
-    route = _flat(t.column("route").combine_chunks()).to_numpy().reshape(n, info.route_points, 2)
-    path_ = _flat(t.column("expert_path").combine_chunks()).to_numpy().reshape(n, info.path_points, 2)
+    route = flat_values(t.column("route").combine_chunks()).to_numpy().reshape(n, info.route_points, 2)
+    path_ = flat_values(t.column("expert_path").combine_chunks()).to_numpy().reshape(n, info.path_points, 2)
     bad = np.flatnonzero((route != path_[:, : info.route_points]).any((1, 2)))
     if len(bad):
         _fail(path, t, int(bad[0]), "route is not the first waypoints of expert_path")
-    ghost_at = _flat(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, n_agents)
+    ghost_at = flat_values(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, n_agents)
     h = t.column("hazard_agent").to_numpy().astype(np.int64)
     bad = np.flatnonzero((h >= 0) & ghost_at[np.arange(n), np.maximum(h, 0)] | (h == 0))
     if len(bad):
@@ -188,7 +188,7 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
         if len(bad):
             _fail(path, t, int(bad[0]), f"column {name} has {lens[bad[0]]} agents, n_agents = {N}")
     for name in FLOAT_COLUMNS:
-        vals = _flat(t.column(name).combine_chunks()).to_numpy(zero_copy_only=False)
+        vals = flat_values(t.column(name).combine_chunks()).to_numpy(zero_copy_only=False)
         if not np.isfinite(vals).all():
             idx = int(np.flatnonzero(~np.isfinite(vals))[0])
             per = max(len(vals) // max(n, 1), 1)
@@ -206,14 +206,14 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     speed = t.column("ego_speed").to_numpy()
     if (speed < 0).any():
         _fail(path, t, int(np.flatnonzero(speed < 0)[0]), "column ego_speed is negative")
-    ghost = _flat(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, N)
+    ghost = flat_values(t.column("agent_is_ghost").combine_chunks()).to_numpy(zero_copy_only=False).reshape(n, N)
     counts = ghost.sum(1)
     bad = np.flatnonzero(counts != s["n_ghost"])
     if len(bad):
         _fail(path, t, int(bad[0]), f"agent_is_ghost marks {counts[bad[0]]} ghosts, n_ghost = {s['n_ghost']}")
     if ghost[:, 0].any():
         _fail(path, t, int(np.flatnonzero(ghost[:, 0])[0]), "agent 0 (the ego) is marked as a ghost")
-    hist = _flat(t.column("agent_hist").combine_chunks()).to_numpy().reshape(n, N, h, 5)
+    hist = flat_values(t.column("agent_hist").combine_chunks()).to_numpy().reshape(n, N, h, 5)
     ego_now = hist[:, 0, -1]
     off = np.flatnonzero(np.abs(ego_now[:, [0, 1, 4]]).max(1) > 1e-3)
     if len(off):

@@ -15,7 +15,6 @@ not fit; 1 for a NaN/inf loss; 130 for an interruption (``fit --resume`` continu
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import pathlib
@@ -111,6 +110,24 @@ def cmd_drive(args: argparse.Namespace) -> int:
     table = [line for line in (path.parent / "closed_loop.md").read_text(encoding="utf-8").splitlines()
              if line.startswith("|")]
     print("\n".join([f"wrote {path}", *table]))
+    return 0
+
+
+def cmd_dagger(args: argparse.Namespace) -> int:
+    from .dagger import dagger
+    from .drive import find_run
+
+    run = args.run
+    if run is None:
+        if not args.model or not args.data:
+            raise ConfigError("dagger needs --run RUN, or --model NAME --data DATA (its latest run on DATA)")
+        if args.model not in MODELS:
+            raise ConfigError(f"--model {args.model!r} is not a registered model (known: {', '.join(MODELS)})")
+        run = find_run(pathlib.Path(args.runs), args.model, _open_dataset(args.data, verify=False))
+    state = dagger(run, args.rounds, beta0=args.beta0, out=args.out, samples=args.samples, workers=args.workers,
+                   device=args.device, cache=args.cache, progress=not args.quiet)
+    for r in state["rounds"]:
+        print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
     return 0
 
 
@@ -214,9 +231,31 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--device", default="auto")
     d.set_defaults(func=cmd_drive)
 
+    g = sub.add_parser("dagger", help="DAgger rounds: drive the policy mixed with the expert, record the states "
+                                      "with the expert's labels, aggregate, retrain (rlrn_model/dagger.py)",
+                       description="Round k drives SUMO runs of the run's dataset settings with each ego driven by the "
+                                   "expert with probability beta0 / 2^(k-1) per segment, else by the policy; records "
+                                   "every scene as rows with the expert's labels (OUT/<model>-<run>/round-k/data); "
+                                   "merges them with the run's dataset and the earlier rounds (round-k/aggregate); "
+                                   "and trains the same model on it (runs/<model>/round-k). Rerunning resumes.",
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    g.add_argument("--run", default=None, help="the finished run to start from")
+    g.add_argument("--model", default=None, help="instead of --run: the latest run of this model on --data")
+    g.add_argument("--data", default=None, help="with --model: the dataset it was trained on")
+    g.add_argument("--runs", default="runs", help="with --model: the folder of the runs")
+    g.add_argument("--rounds", type=int, default=3, help="DAgger rounds (1 to 20)")
+    g.add_argument("--beta0", type=float, default=0.5, help="the expert's share in round 1, halved each round")
+    g.add_argument("--samples", type=int, default=None,
+                   help="rows per train partition per round (default: the run's dataset's)")
+    g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
+    g.add_argument("--out", default="dagger", help="folder of the rounds")
+    g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache")
+    g.add_argument("--device", default="auto")
+    g.set_defaults(func=cmd_dagger)
+
     m = sub.add_parser("models", help="list the registered models and their training data")
     m.set_defaults(func=cmd_models)
-    add_common_options(p, (f, r, e, rp, d, m))
+    add_common_options(p, (f, r, e, rp, d, g, m))
     return p
 
 

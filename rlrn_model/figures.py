@@ -97,3 +97,29 @@ def training_curves(history: Sequence[dict], stages: Mapping[str, Sequence[float
         fig.suptitle(title)
     fig.tight_layout()
     _save(fig, path)
+
+
+def closed_loop_figure(drivers: Mapping[str, dict], path: pathlib.Path) -> bool:
+    """Phantom brakes against at-fault collisions per 100 km, one point (with its 95 % intervals by
+    episode bootstrap) per driver and ghost setting of a closed-loop document's ``drivers``; a DAgger run
+    (``<model> (round-k)``) is one point per round. False (nothing drawn) without a rate to show."""
+    points = [(f"{name}, ghosts {mode}", r) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
+              if r.get("phantom_brakes_per_100km") is not None and r.get("at_fault_per_100km") is not None]
+    if not points:
+        return False
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    for label, r in points:
+        x, y = r["at_fault_per_100km"], r["phantom_brakes_per_100km"]
+        ci = r.get("ci") or {}
+        xe, ye = ci.get("at_fault_per_100km"), ci.get("phantom_brakes_per_100km")
+        ax.errorbar([x], [y], xerr=[[x - xe[0]], [xe[1] - x]] if xe else None,
+                    yerr=[[y - ye[0]], [ye[1] - y]] if ye else None, marker="o", capsize=3, label=label,
+                    linestyle="none")
+    ax.set_xlabel("at-fault collisions per 100 km")
+    ax.set_ylabel("phantom brakes per 100 km")
+    ax.set_title("Closed loop: braking for ghosts against running into real cars")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    _save(fig, path)
+    return True

@@ -24,86 +24,23 @@ import io
 import json
 import logging
 import pathlib
-import subprocess
-from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
-from rlrn_common.files import WriteError, check_writable_dir, json_text
+from rlrn_common.files import WriteError, check_writable_dir, json_default, json_text
 from rlrn_common.files import write_atomic as _write_atomic
-from .errors import CheckpointError, ConfigError
+from .errors import ConfigError
 from .evaluation import load_predictions
+
+if TYPE_CHECKING:
+    from .runs import Run
 
 logger = logging.getLogger("rlrn_model")
 D_KEYS = ("confidence_range", "relation_range")
-
-
-@dataclass(frozen=True)
-class Run:
-    """A finished run: ``runs/<model>/<run_id>/`` and what its record says."""
-
-    model: str
-    run_id: str
-    path: pathlib.Path
-    seed: int
-    distance: float  # D [m] of the confidence graph
-    config: dict
-    epoch: int | None
-    mtime: float
-
-    @property
-    def key(self) -> str:
-        return f"{self.model}/{self.run_id}"
-
-
-def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, list[Run]]:
-    """Finished runs trained on the dataset of ``content_id`` (its shards' hashes), per model, newest first."""
-    root = pathlib.Path(runs_root)
-    if root.exists() and not root.is_dir():
-        raise ConfigError(f"runs folder {root} is a file, not a folder of runs")
-    if not root.is_dir():
-        raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
-    found: dict[str, list[Run]] = {}
-    for record in sorted(root.glob("*/*/run.json")):
-        run = _run_of(record, content_id)
-        if run is not None:
-            found.setdefault(run.model, []).append(run)
-    for runs in found.values():
-        runs.sort(key=lambda r: (-r.mtime, r.run_id))
-    return found
-
-
-def _run_of(record: pathlib.Path, content_id: str) -> Run | None:
-    """The finished run of ``record`` (a run.json) if trained on ``content_id``; None otherwise, with a
-    warning naming it when it is damaged (one bad run.json must not stop the report of every other run)."""
-    from .runs import read_run_json  # torch: only where runs are read
-
-    try:
-        rec = read_run_json(record)
-        if not isinstance(rec, dict):
-            raise CheckpointError(f"{record}: a JSON {type(rec).__name__}, not a run record")
-        dataset = rec.get("dataset", {})
-        if not isinstance(dataset, dict):
-            raise CheckpointError(f"{record}: dataset is a JSON {type(dataset).__name__}, not an object")
-        if rec.get("status") != "finished" or dataset.get("content") != content_id:
-            return None
-        cfg, best = rec.get("config", {}), rec.get("best", {})
-        seed, distance = cfg.get("train", {}).get("seed", 0), cfg.get("model", {}).get("confidence_range", 10.0)
-        if (not isinstance(seed, int) or isinstance(seed, bool) or not isinstance(distance, (int, float))
-                or not isinstance(best, dict) or not isinstance(rec.get("model_name"), str)):
-            raise CheckpointError(f"{record}: model_name, config.train.seed, config.model.confidence_range or best "
-                                  f"of the wrong kind")
-        return Run(rec["model_name"], record.parent.name, record.parent, seed, float(distance), cfg,
-                   best.get("epoch"), record.stat().st_mtime)
-    except CheckpointError as e:
-        logger.warning("skipping a run: %s", e)
-    except (AttributeError, OSError) as e:  # AttributeError: a list where an object belongs
-        logger.warning("skipping a run: %s: damaged run record (%s)", record, type(e).__name__)
-    return None
 
 
 def _without(cfg: dict, *paths: tuple[str, str]) -> str:
@@ -183,16 +120,6 @@ def _scored(path: pathlib.Path, agents: dict) -> T.Scored:
     return T.score(p, place, kind, t.column("ghost_score").to_pylist(), t.column("agent_is_ghost").to_pylist())
 
 
-def git_commit() -> str:
-    """The commit of this code ("-dirty" when it has uncommitted changes), or "unknown" outside git."""
-    try:
-        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], capture_output=True,
-                             text=True, timeout=10, cwd=pathlib.Path(__file__).resolve().parent)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 REPORT_MARK = "Every number below is computed by `rlrn-train report`"  # what marks a REPORT.md as ours
 RESULTS_FORMAT = "rlrn-report"  # results.json says so, and lists the files the report wrote ("outputs")
 
@@ -229,6 +156,8 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
     """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md. ``force``: replace
     what is in the report folder even when an earlier report did not write it (see
     :func:`check_report_folder`)."""
+    from .runs import discover_runs, git_commit  # torch: imported where runs are read
+
     found = discover_runs(runs_root, dataset.content_id)
     if not found:
         raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
@@ -302,11 +231,11 @@ def compute(main: dict[str, T.Scored], seeds: dict[str, list[T.Scored]], distanc
     out["seeds"] = {}
     for m, runs in seeds.items():
         if len(runs) > 1:
-            clean = [float(s.score[T._at(s, 3, 0)].mean()) for s in runs if T._at(s, 3, 0).any()]
-            ghost = [float(s.score[T._at(s, 3, (1, 2))].mean()) for s in runs if T._at(s, 3, (1, 2)).any()]
+            clean = [float(s.score[T.rows_at(s, 3, 0)].mean()) for s in runs if T.rows_at(s, 3, 0).any()]
+            ghost = [float(s.score[T.rows_at(s, 3, (1, 2))].mean()) for s in runs if T.rows_at(s, 3, (1, 2)).any()]
             out["seeds"][m] = {"runs": len(runs), "mAcc_clean_nv3": _spread(clean), "mAcc_ghosts_nv3": _spread(ghost)}
-    out["distance"] = {str(d): {"mAcc_clean_nv3": T.cell(s, T._at(s, 3, 0), f"D/{d}/0")["mAcc"],
-                                "mAcc_ghosts_nv3": T.cell(s, T._at(s, 3, (1, 2)), f"D/{d}/12")["mAcc"],
+    out["distance"] = {str(d): {"mAcc_clean_nv3": T.cell(s, T.rows_at(s, 3, 0), f"D/{d}/0")["mAcc"],
+                                "mAcc_ghosts_nv3": T.cell(s, T.rows_at(s, 3, (1, 2)), f"D/{d}/12")["mAcc"],
                                 "ghost_auroc": (T.ghost_detection(s) or {}).get("auroc")}
                        for d, s in distances.items()}
     return out
@@ -339,19 +268,26 @@ def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
             *["| " + " | ".join(r) + " |" for r in rows], ""]
 
 
-def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> list[str]:
-    """The CSVs, the figures, REPORT.md and results.json last (each written atomically; results.json lists
-    them all, and marks the folder as a report's); ``scores``: the ghost score distributions of
-    :func:`score_distributions`, for their figure. Returns the names of the files written."""
-    from .figures import ablation_figure, ghost_score_figure
+class _Writer:
+    """Writes the report's files into its folder, each atomically, and records their names."""
 
-    folder.mkdir(parents=True, exist_ok=True)
-    written: list[str] = []
+    def __init__(self, folder: pathlib.Path):
+        self.folder, self.written = folder, []
 
-    def write_atomic(path: pathlib.Path, data: bytes) -> None:  # noqa: F811 - every write is recorded
-        _write_atomic(path, data)
-        written.append(path.name)
-    md: list[str] = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
+    def __call__(self, name: str, data: bytes) -> None:
+        _write_atomic(self.folder / name, data)
+        self.written.append(name)
+
+    def path(self, name: str) -> pathlib.Path:
+        return self.folder / name
+
+    def add(self, name: str) -> None:
+        self.written.append(name)
+
+
+def _header_md(r: dict) -> list[str]:
+    """The title, the provenance and the runs."""
+    md = [f"# Ghost robustness on `{r['provenance']['dataset']['root']}`", "",
                      f"Dataset fingerprint `{r['provenance']['dataset']['fingerprint']}` (settings), content "
                      f"`{r['provenance']['dataset']['content']}` (shards), git commit "
                      f"`{r['provenance']['git_commit']}`. Every number below is computed by `rlrn-train report` "
@@ -360,6 +296,12 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                      "## Runs", *_md_table(["model", "run", "epoch", "seed", "D [m]"], [
                          [m, v["run_id"], str(v["epoch"]), str(v["seed"]), f"{v['D']:g}"]
                          for m, v in r["provenance"]["runs"].items()])]
+    return md
+
+
+def _claims_md(r: dict) -> list[str]:
+    """The paper's claims, and the checks of the credible expert with its hard brakes."""
+    md: list[str] = []
     md += ["## The paper's claims", *_md_table(["claim", "on this data", "numbers"], [
         [c["claim"], {True: "holds", False: "does not hold", None: "not checked"}[c["holds"]], c["numbers"]]
         for c in r["claims"]])]
@@ -376,14 +318,26 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                          f"{'-' if v['recall'] is None else format(v['recall'], '.2f')} / "
                          f"{'-' if v['precision'] is None else format(v['precision'], '.2f')}" for v in per.values()]]
                    for m, per in r["hard_brakes"].items()])]
+    return md
+
+
+def _table1_md(r: dict, write: _Writer) -> list[str]:
+    """Table I, and Table I on ghost-relevant samples (with their CSVs)."""
+    md: list[str] = []
     for key, title, paper in (("table1", "Table I: mAcc on ghost data (N_g in {1, 2}) per N_v", T.PAPER_TABLE1),
                               ("table1_relevant", "Table I on ghost-relevant samples only", None)):
         nvs = sorted({k for row in r[key].values() for k in row})
         rows = [[m] + [_fmt(row.get(k), paper[m][k - 1] if paper and m in paper and 1 <= k <= 6 else None)
                        for k in nvs] for m, row in r[key].items()]
         md += [f"## {title}", *_md_table(["model", *[f"N_v={k}" for k in nvs]], rows)]
-        write_atomic(folder / f"{key}.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high", "n"]] + [
+        write(f"{key}.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high", "n"]] + [
             [m, k, c["mAcc"], *(c["ci"] or [None, None]), c["n"]] for m, row in r[key].items() for k, c in row.items()]))
+    return md
+
+
+def _table2_md(r: dict, write: _Writer) -> list[str]:
+    """Table II (and its CSV)."""
+    md: list[str] = []
     if r["table2"]:
         nvs = sorted({k for row in r["table2"].values() for k in row["mCE"]})
         rows = []
@@ -397,17 +351,29 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
             rows.append([m, *cells])
         md += ["## Table II: mAcc at N_v = 3 and mCE relative to Baseline (N_g in {1, 2})",
                *_md_table(["model", "mAcc N_v=3", *[f"mCE N_v={k}" for k in nvs]], rows)]
-        write_atomic(folder / "table2.csv", _csv([["model", "n_normal", "mCE"]] + [
+        write("table2.csv", _csv([["model", "n_normal", "mCE"]] + [
             [m, k, v] for m, row in r["table2"].items() for k, v in row["mCE"].items()]))
+    return md
+
+
+def _table3_md(r: dict, write: _Writer) -> list[str]:
+    """Table III, and on the ghost-relevant scenes (with their CSVs)."""
+    md: list[str] = []
     for key, title in (("table3", "Table III: mAcc for N_v in {3, 4} x N_g in {0, 1, 2}"),
                        ("table3_relevant", "Table III on the ghost-relevant scenes (with and without their ghosts)")):
         cols = ["3/0", "3/1", "3/2", "4/0", "4/1", "4/2"]
         rows = [[m] + [_fmt(row.get(c), T.PAPER_TABLE3[m][i] if key == "table3" and m in T.PAPER_TABLE3 else None)
                        for i, c in enumerate(cols)] for m, row in r[key].items()]
         md += [f"## {title}", *_md_table(["model", *[f"N_v={c[0]}, N_g={c[2]}" for c in cols]], rows)]
-        write_atomic(folder / f"{key}.csv", _csv([["model", "n_normal", "n_ghost", "mAcc", "ci_low", "ci_high", "n"]] + [
+        write(f"{key}.csv", _csv([["model", "n_normal", "n_ghost", "mAcc", "ci_low", "ci_high", "n"]] + [
             [m, c[0], c[2], v["mAcc"], *(v["ci"] or [None, None]), v["n"]] for m, row in r[key].items()
             for c, v in row.items()]))
+    return md
+
+
+def _table4_md(r: dict, write: _Writer) -> list[str]:
+    """Table IV (and its CSV)."""
+    md: list[str] = []
     rows = []
     for m, row in r["table4"].items():
         paper = T.PAPER_TABLE4.get(m)
@@ -422,15 +388,29 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                                for k in ("mA", "mB")]])
     md += ["## Table IV: mean throttle (mA) and brake (mB) at N_v = 3",
            *_md_table(["model", "mA N_g=0", "mB N_g=0", "mA N_g=1", "mB N_g=1"], rows)]
-    write_atomic(folder / "table4.csv", _csv([["model", "n_ghost", "mA", "mB", "expert_mA", "expert_mB", "n"]] + [
+    write("table4.csv", _csv([["model", "n_ghost", "mA", "mB", "expert_mA", "expert_mB", "n"]] + [
         [m, g, v["mA"], v["mB"], v["expert_mA"], v["expert_mB"], v["n"]] for m, row in r["table4"].items()
         for g, v in row.items()]))
+    return md
+
+
+def _ablation_md(r: dict, write: _Writer) -> list[str]:
+    """The ablation figure and its CSV."""
+    md: list[str] = []
     if r["ablation"]:
-        ablation_figure(r["ablation"], folder / "ablation.png")
-        written.append("ablation.png")
+        from .figures import ablation_figure
+
+        ablation_figure(r["ablation"], write.path("ablation.png"))
+        write.add("ablation.png")
         md += ["## Ablations: mAcc on ghost data against N_v", "![ablation](ablation.png)", ""]
-        write_atomic(folder / "ablation.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high"]] + [
+        write("ablation.csv", _csv([["model", "n_normal", "mAcc", "ci_low", "ci_high"]] + [
             [m, k, c["mAcc"], *(c["ci"] or [None, None])] for m, row in r["ablation"].items() for k, c in row.items()]))
+    return md
+
+
+def _paired_md(r: dict, write: _Writer) -> list[str]:
+    """Beyond the paper: the paired ghost effect and the phantom brakes (with their CSVs)."""
+    md: list[str] = []
     md += ["## Beyond the paper", "",
            "**Paired ghost effect** (N_v = 3): the same scenes with no ghost and with N_g ghosts; the mean change of "
            "each predicted action, and of the brake with its 95 % interval. Per placement and kind: the N_g = 1 "
@@ -451,14 +431,20 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                                  v["d_brake"], *v["d_brake_ci"]])
     md += _md_table(["model", "N_g", "ghosts", "scenes", "mean abs d steer", "d throttle", "d brake",
                      "mean d brake [95 %]"], rows)
-    write_atomic(folder / "paired_effect.csv", _csv(csv_rows))
+    write("paired_effect.csv", _csv(csv_rows))
     gs = sorted({g for v in r["phantom_brakes"].values() for g in v})
     md += ["**Phantom brakes** (N_v = 3): the share of samples where the model brakes (>= 0.5) and the expert "
            "does not (< 0.05).", "", *_md_table(["model", *[f"N_g={g}" for g in gs]], [
                [m, *[f"{v[g]['rate']:.3f} (n={v[g]['n']})" if g in v else "-" for g in gs]]
                for m, v in r["phantom_brakes"].items()])]
-    write_atomic(folder / "phantom_brakes.csv", _csv([["model", "n_ghost", "rate", "n"]] + [
+    write("phantom_brakes.csv", _csv([["model", "n_ghost", "rate", "n"]] + [
         [m, g, x["rate"], x["n"]] for m, v in r["phantom_brakes"].items() for g, x in v.items()]))
+    return md
+
+
+def _detection_md(r: dict, write: _Writer, scores: dict | None) -> list[str]:
+    """Ghost detection by the confidence module, and its figure."""
+    md: list[str] = []
     if r["ghost_detection"]:
         names = sorted({f"{k}={n}" for v in r["ghost_detection"].values() for k in ("placement", "kind") for n in v[k]})
         rows = [[m, "-" if v["auroc"] is None else f"{v['auroc']:.3f}",
@@ -469,20 +455,28 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                "(`ghost_score`), ghosts against the real non-ego agents of the eval split; per placement and kind, "
                "the ghosts of that placement or kind against every real agent.", "",
                *_md_table(["model", "AUROC", *names], rows)]
-        write_atomic(folder / "ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts"]] + [
+        write("ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts"]] + [
             [m, "all", v["auroc"], v["ghosts"]] for m, v in r["ghost_detection"].items()] + [
             [m, f"{k}={n}", x["auroc"], x["ghosts"]] for m, v in r["ghost_detection"].items()
             for k in ("placement", "kind") for n, x in v[k].items()]))
         if scores:
-            ghost_score_figure(scores, folder / "ghost_scores.png")
-            written.append("ghost_scores.png")
+            from .figures import ghost_score_figure
+
+            ghost_score_figure(scores, write.path("ghost_scores.png"))
+            write.add("ghost_scores.png")
             md += ["![ghost scores](ghost_scores.png)", ""]
+    return md
+
+
+def _spread_md(r: dict, write: _Writer) -> list[str]:
+    """Sensitivity to D and the spread across seeds."""
+    md: list[str] = []
     if r["distance"]:
         md += ["**Sensitivity to D** (RLRN-T; D is the range of both graphs, the paper's 10 m): mAcc at N_v = 3.", "",
                *_md_table(["D [m]", "mAcc N_g=0", "mAcc N_g in {1, 2}", "ghost AUROC"], [
                    [d, f"{v['mAcc_clean_nv3']:.3f}", f"{v['mAcc_ghosts_nv3']:.3f}",
                     "-" if v["ghost_auroc"] is None else f"{v['ghost_auroc']:.3f}"] for d, v in r["distance"].items()])]
-        write_atomic(folder / "distance.csv", _csv([["D", "mAcc_clean_nv3", "mAcc_ghosts_nv3", "ghost_auroc"]] + [
+        write("distance.csv", _csv([["D", "mAcc_clean_nv3", "mAcc_ghosts_nv3", "ghost_auroc"]] + [
             [d, v["mAcc_clean_nv3"], v["mAcc_ghosts_nv3"], v["ghost_auroc"]] for d, v in r["distance"].items()]))
     if r["seeds"]:
         md += ["**Spread across seeds** (N_v = 3): mean ± standard deviation [min, max] of the seeds' mAcc.", "",
@@ -490,9 +484,15 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                    [m, str(v["runs"]), *[f"{x['mean']:.3f} ± {x['std']:.3f} [{x['min']:.3f}, {x['max']:.3f}]"
                                          if x else "-" for x in (v["mAcc_clean_nv3"], v["mAcc_ghosts_nv3"])]]
                    for m, v in r["seeds"].items()])]
+    return md
+
+
+def _closed_loop_md(r: dict, folder: pathlib.Path) -> list[str]:
+    """The closed-loop section from the folder's closed_loop.json (a drive's), if driven on these settings."""
+    md: list[str] = []
     closed_loop = folder / "closed_loop.json"  # written by rlrn-train drive
     if closed_loop.is_file():
-        from .drive import closed_loop_markdown
+        from .closed_loop import closed_loop_markdown
 
         try:
             loop_doc = json.loads(closed_loop.read_text(encoding="utf-8"))
@@ -504,13 +504,19 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
                                "out (run rlrn-train drive again)", closed_loop, drove_on)
         except (ValueError, KeyError, TypeError):
             logger.warning("%s is damaged; REPORT.md leaves out the closed loop (run rlrn-train drive again)", closed_loop)
-    write_atomic(folder / "REPORT.md", ("\n".join(md) + "\n").encode())
-    doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*written, "results.json"})}
-    write_atomic(folder / "results.json", (json_text(doc, indent=1, sort_keys=True, default=_jsonable) + "\n").encode())
-    return sorted(set(written))
+    return md
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    raise TypeError(f"not JSON: {type(x).__name__}")
+def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> list[str]:
+    """The CSVs, the figures, REPORT.md and results.json last (each written atomically; results.json lists
+    them all, and marks the folder as a report's); ``scores``: the ghost score distributions of
+    :func:`score_distributions`, for their figure. Returns the names of the files written."""
+    folder.mkdir(parents=True, exist_ok=True)
+    write = _Writer(folder)
+    md = [*_header_md(r), *_claims_md(r), *_table1_md(r, write), *_table2_md(r, write), *_table3_md(r, write),
+          *_table4_md(r, write), *_ablation_md(r, write), *_paired_md(r, write), *_detection_md(r, write, scores),
+          *_spread_md(r, write), *_closed_loop_md(r, folder)]
+    write("REPORT.md", ("\n".join(md) + "\n").encode())
+    doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*write.written, "results.json"})}
+    write("results.json", (json_text(doc, indent=1, sort_keys=True, default=json_default) + "\n").encode())
+    return sorted(set(write.written))

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import logging
 import pathlib
+import subprocess
+from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
 
 import torch
@@ -130,3 +132,77 @@ def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
         raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({first})") from None
     model.eval()
     return model, meta
+
+
+# -- the runs under a folder -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Run:
+    """A finished run: ``runs/<model>/<run_id>/`` and what its record says."""
+
+    model: str
+    run_id: str
+    path: pathlib.Path
+    seed: int
+    distance: float  # D [m] of the confidence graph
+    config: dict
+    epoch: int | None
+    mtime: float
+
+    @property
+    def key(self) -> str:
+        return f"{self.model}/{self.run_id}"
+
+
+def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, list[Run]]:
+    """Finished runs trained on the dataset of ``content_id`` (its shards' hashes), per model, newest first."""
+    root = pathlib.Path(runs_root)
+    if root.exists() and not root.is_dir():
+        raise ConfigError(f"runs folder {root} is a file, not a folder of runs")
+    if not root.is_dir():
+        raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
+    found: dict[str, list[Run]] = {}
+    for record in sorted(root.glob("*/*/run.json")):
+        run = _run_of(record, content_id)
+        if run is not None:
+            found.setdefault(run.model, []).append(run)
+    for runs in found.values():
+        runs.sort(key=lambda r: (-r.mtime, r.run_id))
+    return found
+
+
+def _run_of(record: pathlib.Path, content_id: str) -> Run | None:
+    """The finished run of ``record`` (a run.json) if trained on ``content_id``; None otherwise, with a
+    warning naming it when it is damaged (one bad run.json must not stop the report of every other run)."""
+    try:
+        rec = read_run_json(record)
+        if not isinstance(rec, dict):
+            raise CheckpointError(f"{record}: a JSON {type(rec).__name__}, not a run record")
+        dataset = rec.get("dataset", {})
+        if not isinstance(dataset, dict):
+            raise CheckpointError(f"{record}: dataset is a JSON {type(dataset).__name__}, not an object")
+        if rec.get("status") != "finished" or dataset.get("content") != content_id:
+            return None
+        cfg, best = rec.get("config", {}), rec.get("best", {})
+        seed, distance = cfg.get("train", {}).get("seed", 0), cfg.get("model", {}).get("confidence_range", 10.0)
+        if (not isinstance(seed, int) or isinstance(seed, bool) or not isinstance(distance, (int, float))
+                or not isinstance(best, dict) or not isinstance(rec.get("model_name"), str)):
+            raise CheckpointError(f"{record}: model_name, config.train.seed, config.model.confidence_range or best "
+                                  f"of the wrong kind")
+        return Run(rec["model_name"], record.parent.name, record.parent, seed, float(distance), cfg,
+                   best.get("epoch"), record.stat().st_mtime)
+    except CheckpointError as e:
+        logger.warning("skipping a run: %s", e)
+    except (AttributeError, OSError) as e:  # AttributeError: a list where an object belongs
+        logger.warning("skipping a run: %s: damaged run record (%s)", record, type(e).__name__)
+    return None
+
+
+def git_commit() -> str:
+    """The commit of this code ("-dirty" when it has uncommitted changes), or "unknown" outside git."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], capture_output=True,
+                             text=True, timeout=10, cwd=pathlib.Path(__file__).resolve().parent)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"

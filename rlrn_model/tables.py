@@ -125,7 +125,7 @@ def cell(s: Scored, mask: np.ndarray, name: str) -> dict:
             "scenes": int(len(np.unique(s.p.scene_id[mask])))}
 
 
-def _at(s: Scored, n_normal: int, n_ghost) -> np.ndarray:
+def rows_at(s: Scored, n_normal: int, n_ghost) -> np.ndarray:
     g = (n_ghost,) if isinstance(n_ghost, int) else tuple(n_ghost)
     return (s.p.n_normal == n_normal) & np.isin(s.p.n_ghost, g)
 
@@ -143,7 +143,7 @@ def table1(scored: dict[str, Scored], subset: str = "all") -> dict:
     for model, s in scored.items():
         row = {}
         for k in sorted(set(s.p.n_normal.tolist())):
-            m = _at(s, k, (1, 2)) & (s.relevant if subset == "relevant" else True)
+            m = rows_at(s, k, (1, 2)) & (s.relevant if subset == "relevant" else True)
             row[k] = cell(s, m, f"t1/{subset}/{model}/{k}")
         out[model] = row
     return out
@@ -157,11 +157,11 @@ def table2(scored: dict[str, Scored], base: str = "baseline") -> dict:
     b = scored[base]
     out = {}
     for model, s in scored.items():
-        row = {"mAcc_nv3": cell(s, _at(s, 3, (1, 2)), f"t2/{model}/3")["mAcc"], "mCE": {}}
+        row = {"mAcc_nv3": cell(s, rows_at(s, 3, (1, 2)), f"t2/{model}/3")["mAcc"], "mCE": {}}
         for k in sorted(set(s.p.n_normal.tolist()) - {3}):
             errs, base_errs = [], []
             for g in (1, 2):
-                m, mb = _at(s, k, g), _at(b, k, g)
+                m, mb = rows_at(s, k, g), rows_at(b, k, g)
                 if m.any() and mb.any():
                     errs.append(1.0 - float(s.score[m].mean()))
                     base_errs.append(1.0 - float(b.score[mb].mean()))
@@ -178,7 +178,7 @@ def table3(scored: dict[str, Scored], subset: str = "all") -> dict:
         row = {}
         for k in (3, 4):
             for g in (0, 1, 2):
-                m = _at(s, k, g) & (s.scene_relevant if subset == "relevant" else True)
+                m = rows_at(s, k, g) & (s.scene_relevant if subset == "relevant" else True)
                 row[f"{k}/{g}"] = cell(s, m, f"t3/{subset}/{model}/{k}/{g}")
         out[model] = row
     return out
@@ -190,7 +190,7 @@ def table4(scored: dict[str, Scored]) -> dict:
     for model, s in scored.items():
         row = {}
         for g in (0, 1):
-            m = _at(s, 3, g)
+            m = rows_at(s, 3, g)
             if m.any():
                 row[g] = {"mA": float(s.p.pred[m, 1].mean()), "mB": float(s.p.pred[m, 2].mean()),
                           "expert_mA": float(s.p.target[m, 1].mean()), "expert_mB": float(s.p.target[m, 2].mean()),
@@ -235,7 +235,7 @@ def phantom_brakes(s: Scored, n_normal: int | None = 3) -> dict:
     N_v (None: every N_v)."""
     out = {}
     for g in sorted(set(s.p.n_ghost.tolist())):
-        m = (s.p.n_ghost == g) if n_normal is None else _at(s, n_normal, g)
+        m = (s.p.n_ghost == g) if n_normal is None else rows_at(s, n_normal, g)
         if m.any():
             out[g] = _phantom(s, m)
     return out
@@ -340,12 +340,12 @@ def ghost_effect(p: Predictions, n_normal: int = 3, relevant_ghosts: int = 2) ->
                           f"{sorted(set(p.n_normal.tolist()))})")
     out: dict = {"model": p.model, "n_normal": n_normal, "by_n_ghost": {}}
     for g in sorted(set(p.n_ghost[at].tolist())):
-        m = _at(s, n_normal, g)
+        m = rows_at(s, n_normal, g)
         out["by_n_ghost"][g] = {**cell(s, m, f"ge/{p.model}/{g}"), "mB": float(p.pred[m, 2].mean()),
                                 "expert_mB": float(p.target[m, 2].mean())}
     out["relevant"] = {"ghosts": relevant_ghosts,
-                       "clean": cell(s, _at(s, n_normal, 0) & s.scene_relevant, f"ge/{p.model}/rel0"),
-                       "ghosts_in": cell(s, _at(s, n_normal, relevant_ghosts) & s.scene_relevant, f"ge/{p.model}/rel")}
+                       "clean": cell(s, rows_at(s, n_normal, 0) & s.scene_relevant, f"ge/{p.model}/rel0"),
+                       "ghosts_in": cell(s, rows_at(s, n_normal, relevant_ghosts) & s.scene_relevant, f"ge/{p.model}/rel")}
     out["paired"] = paired(s, n_normal, relevant_ghosts, f"ge/{p.model}")
     return out
 

@@ -191,3 +191,29 @@ def observation_from_samples(ego_speed: np.ndarray, speed_limit: np.ndarray, exp
     boxes = np.concatenate([now[..., :2], now[..., 4:5], agent_size[:, 1:]], axis=-1)
     return make_observation(ego_speed, agent_size[:, 0], speed_limit, expert_path, boxes, now[..., 2:4],
                             use[:, 1:], spacing, cfg, accel)
+
+
+def with_ghosts(obs: Observation, e: int, boxes: np.ndarray, velocity: np.ndarray, accel: np.ndarray,
+                counts: Sequence[int], spacing: float, cfg: ExpertConfig) -> Observation:
+    """Ego ``e`` of ``obs`` again, once per entry of ``counts``, with its first ``counts[j]`` ghosts taken for
+    real vehicles: the fooled expert's observation (the collector's counterfactual, with counts 1..G, and
+    the closed loop's fooled expert, with every ghost in range).
+
+    Same real vehicles (every one it saw) and ego; the ghosts are appended after the real vehicles, so a
+    hazard index >= the real count is a ghost. Shapes: boxes (G, 5) x, y, theta, length, width in the
+    ego frame; velocity (G, 2); accel (G,) -> an Observation of len(counts) rows."""
+    real = obs.mask[e]
+    k_real, width = int(real.sum()), int(real.sum()) + (max(counts) if len(counts) else 0)
+    rows = len(counts)
+    b = np.zeros((rows, width, 5))
+    v = np.zeros((rows, width, 2))
+    a = np.zeros((rows, width), np.float32)
+    m = np.zeros((rows, width), bool)
+    b[:, :k_real], v[:, :k_real], a[:, :k_real], m[:, :k_real] = (obs.boxes[e, real], obs.velocity[e, real],
+                                                                  obs.accel[e, real], True)
+    for j, g in enumerate(counts):
+        b[j, k_real: k_real + g], v[j, k_real: k_real + g] = boxes[:g], velocity[:g]
+        a[j, k_real: k_real + g], m[j, k_real: k_real + g] = accel[:g], True
+    rep = lambda x: np.repeat(x[e: e + 1], rows, axis=0)  # noqa: E731
+    return make_observation(rep(obs.ego_speed), rep(obs.ego_size), rep(obs.speed_limit), rep(obs.path), b, v, m,
+                            spacing, cfg, a)

@@ -373,7 +373,7 @@ def test_a_pool_worker_s_error_keeps_its_exit_code(tmp_path, tiny_cfg):
     out = tmp_path / "taken"
     (out / ".rlrn").mkdir(parents=True)
     (out / ".rlrn" / "build.json").write_text(json.dumps({"build_id": "another-build"}))
-    status, payload = B._pool_job((plan_jobs(tiny_cfg)[1], tiny_cfg, out, "this-build"))
+    status, payload = B._pool_job((plan_jobs(tiny_cfg)[1], tiny_cfg, out, "this-build", None))
     assert status == "error" and payload[1] == 3 and "was taken over by another build" in payload[0]
     assert type(B._worker_error(payload)) is DatasetError
     assert type(B._worker_error(("no vehicle of vType", 2))) is RlrnDataError

@@ -242,7 +242,7 @@ def test_build_reports_no_collisions_teleports_or_unrealised_commands(tiny_datas
 
 
 def test_a_scene_serves_one_n_normal_with_all_its_n_ghost():
-    from rlrn_data.collector import scene_partitions
+    from rlrn_data.scene import scene_partitions
 
     need = {(1, 0): 5, (1, 1): 5, (3, 0): 9, (3, 1): 9, (6, 0): 20}
     parts = sorted(need)

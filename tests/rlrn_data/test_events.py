@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from rlrn_data.collector import EgoDriver
+from rlrn_data.egos import EgoDriver
 from rlrn_data.config import EventConfig, get_preset
 from rlrn_data.events import Events, schedule_seed
 from rlrn_data.scenario import resolve_scenario

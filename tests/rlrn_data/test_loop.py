@@ -15,7 +15,7 @@ from rlrn_data.errors import ConfigError, ScenarioError
 from rlrn_data.geometry import states_in_frame
 from rlrn_data.labels import steer_from_yaw_rate
 from rlrn_data.loop import (Episode, GhostTrackConfig, GhostTracks, LateralConfig, LoopConfig, lateral_step,
-                            path_curvature, policy_inputs, track_from_sample)
+                            path_curvature, track_from_sample)
 from rlrn_data.ghosts import phantom_history
 
 LAT = LateralConfig()
@@ -146,15 +146,6 @@ def test_ghosts_die_at_the_end_of_their_life_and_respect_max_alive():
     g.step(101.0, 0.1, False, 8)
     assert g.alive[0] == []
     assert g.due(0, 101.2) is not None
-
-
-def test_policy_inputs_pad_agents_and_keep_the_model_keys():
-    rows = [{"agent_hist": np.ones((k, 8, 5), np.float32), "bev": np.ones((k, 4, 4, 3), np.uint8),
-             "route": np.zeros((8, 2)), "route_command": 1} for k in (2, 4)]
-    b = policy_inputs(rows)
-    assert b["agent_hist"].shape == (2, 4, 8, 5) and b["bev"].shape == (2, 4, 4, 4, 3)
-    assert b["agent_mask"].tolist() == [[True, True, False, False], [True] * 4]
-    assert b["route"].dtype == np.float32 and b["route_command"].tolist() == [1, 1]
 
 
 # -- episodes on the tiny scenario ----------------------------------------------------------------------

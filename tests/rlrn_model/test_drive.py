@@ -115,6 +115,10 @@ def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
     table = [line for line in md.splitlines() if line.startswith("|")]
     assert len({line.count("|") for line in table}) == 1  # every row has the header's cells: the table renders
     assert not list(folder.glob(".*.tmp*"))
+    assert doc["figure"] == "closed_loop.png" and (folder / "closed_loop.png").read_bytes()[:4] == b"\x89PNG"
+    assert "](closed_loop.png)" in md  # phantom brakes against at-fault collisions, one point per driver
+    row = doc["drivers"]["cil-net"]["by_ghosts"]["on"]
+    assert row["at_fault_per_100km"] == 100.0 * row["collisions_at_fault"] / row["km"] and "ci" in row
 
 
 def test_a_second_drive_keeps_the_experts_of_the_same_settings(drove):
@@ -243,7 +247,7 @@ def test_a_users_files_are_never_replaced(tiny_dataset, tmp_path, capsys):
     assert "lies inside the dataset folder" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("name", ["closed_loop.md", "drive-expert.mp4"])
+@pytest.mark.parametrize("name", ["closed_loop.md", "drive-expert.mp4", "closed_loop.png"])
 def test_a_users_table_or_video_is_never_replaced_without_force(tiny_dataset, tmp_path, capsys, name):
     """drive once overwrote a closed_loop.md or a drive-*.mp4 that no drive had written."""
     folder = tmp_path / "tiny"

@@ -25,7 +25,7 @@ def test_predict_bench_and_report_do_not_import_train():
         assert ".train" not in imports and "rlrn_model.train" not in imports, name
 
 
-CLOSED_LOOP = {"drive.py", "bench.py", "cli.py"}  # rlrn-train drive and its benchmark run the loop of rlrn_data
+CLOSED_LOOP = {"drive.py", "closed_loop.py", "bench.py", "cli.py", "dagger.py"}  # the loop of rlrn_data
 
 
 def test_the_model_side_reads_only_the_reader_and_errors_of_rlrn_data():
@@ -35,5 +35,7 @@ def test_the_model_side_reads_only_the_reader_and_errors_of_rlrn_data():
 
 def test_the_closed_loop_uses_the_loop_its_settings_and_the_reader():
     used = {i for name in CLOSED_LOOP for i in _imports(ROOT / name) if i.startswith("rlrn_data")}
-    assert used <= {"rlrn_data.reader", "rlrn_data.errors", "rlrn_data.loop", "rlrn_data.config",
-                    "rlrn_data.schema", "rlrn_data.geometry"}, used
+    allowed = {"rlrn_data.reader", "rlrn_data.errors", "rlrn_data.loop", "rlrn_data.config", "rlrn_data.schema",
+               "rlrn_data.geometry"}
+    allowed |= {"rlrn_data.build", "rlrn_data.merge", "rlrn_data.drivers"}  # DAgger records rollouts as datasets
+    assert used <= allowed, used

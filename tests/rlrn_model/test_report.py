@@ -10,7 +10,8 @@ import pytest
 from rlrn_data.reader import open_dataset
 from rlrn_model.cli import main
 from rlrn_model.errors import ConfigError
-from rlrn_model.report import build_report, discover_runs
+from rlrn_model.report import build_report
+from rlrn_model.runs import discover_runs
 from rlrn_model.train import fit
 
 
@@ -88,7 +89,8 @@ def test_the_report_carries_the_closed_loop_table_of_rlrn_train_drive(trained, t
 def test_the_main_runs_are_those_of_the_presets_d_not_of_the_d_sweep(tmp_path):
     """quick trains every model at D = 40 m and rlrn-t also at the paper's 10 m (newest): the main rlrn-t run
     is the 40 m one, the 10 m one goes to the sensitivity to D; a paper-preset set of runs keeps 10 m."""
-    from rlrn_model.report import Run, group_runs, main_distance
+    from rlrn_model.report import group_runs, main_distance
+    from rlrn_model.runs import Run
 
     def run(model, run_id, d, mtime):
         return Run(model, run_id, tmp_path / model / run_id, 0, d,

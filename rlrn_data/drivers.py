@@ -1,0 +1,228 @@
+"""The drivers that the closed loop puts at the wheel of the egos it takes over from the expert
+(:class:`rlrn_data.egos.EgoDriver`, which drives every ego every step, in the collector and the loop).
+
+**Drivers** (:class:`Driver`): ``act(step) -> {vehicle id: Action}`` for the egos the
+loop hands over, on a :class:`DriverStep`. A new driver is a class, not a branch of the loop (a test
+writes one that always brakes 0.3):
+
+* :class:`ExpertDriver` — the expert's own command (the reference; nothing to apply again);
+* :class:`FooledExpertDriver` — the expert with the ego's ghosts taken for real, with its own PID state;
+* :class:`PolicyDriver` — a learned model, ``policy(inputs) -> (B, 3)`` on :func:`policy_inputs`, deciding
+  on the history grid (when the newest history state is the current one, as in every training row) and
+  holding its command in between; all egos of a step in one batch;
+* :class:`MixtureDriver` — DAgger's mixture (Ross et al., 2011): per ego and segment of ``segment`` seconds
+  the expert with probability ``beta``, else the policy; both act every step, so a switch never meets a
+  stale command. At beta = 1 it is the expert, at beta = 0 the policy.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from dataclasses import dataclass
+from typing import Callable, NamedTuple, Protocol
+
+import numpy as np
+
+from .agents.expert import ExpertState, decide
+from .agents.observation import with_ghosts
+from .geometry import states_in_frame
+from .scene import SceneStep, ghost_boxes, model_row
+
+# -- drivers of the closed loop ---------------------------------------------------------------------
+
+class Action(NamedTuple):
+    """One ego's command: steer, throttle [0, 1], brake [0, 1]; ``decided``: chosen this step (not held);
+    ``expert``: the expert's own command, which :class:`EgoDriver` applied already (the loop applies the others)."""
+
+    steer: float
+    throttle: float
+    brake: float
+    decided: bool = True
+    expert: bool = False
+
+
+@dataclass
+class DriverStep:
+    """One SUMO step of the closed loop as a driver sees it: the scene step (the expert's step included),
+    the driven egos present ``(rank, vehicle id)``, each one's row in the drive, whether this is a
+    history step, the ghosts in range of an ego (``ghosts(rank, vid)``) and its model row and agent ids
+    (``row(rank, vid)``, made once per step and ego)."""
+
+    scene: SceneStep
+    present: list[tuple[int, str]]
+    row_of: dict[str, int]
+    record: bool
+    ghosts: Callable[[int, str], list]
+    row: Callable[[int, str], tuple[dict, list[str]]]
+
+
+class Driver(Protocol):
+    """Drives the handed-over egos. ``kind`` names it in the log; ``steers``: its steer asks for lane
+    changes under ``loop.steer = lanes``."""
+
+    kind: str
+    steers: bool
+
+    def act(self, step: DriverStep) -> dict[str, Action]: ...
+
+
+class ExpertDriver:
+    """The rule-based expert on the real vehicles (its command is the one :class:`EgoDriver` applied)."""
+
+    kind, steers = "expert", False
+
+    def act(self, step: DriverStep) -> dict[str, Action]:
+        dec = step.scene.drive.decision
+        return {vid: Action(0.0, float(dec.throttle[step.row_of[vid]]), float(dec.brake[step.row_of[vid]]),
+                            expert=True) for _, vid in step.present}
+
+
+class FooledExpertDriver:
+    """The expert with every ghost in range of its ego taken for a real vehicle, with its own PID state
+    (started from the real expert's at the first step): the harm ghosts can do in the loop."""
+
+    kind, steers = "fooled-expert", False
+
+    def __init__(self) -> None:
+        self.state: dict[str, tuple[np.ndarray, int]] = {}
+
+    def act(self, step: DriverStep) -> dict[str, Action]:
+        sim, cfg, drive = step.scene.sim, step.scene.cfg, step.scene.drive
+        out = {}
+        for r, vid in step.present:
+            e = step.row_of[vid]
+            ghosts = step.ghosts(r, vid)
+            now = ghost_states(ghosts, sim.frame.pose(int(drive.egos[e])))
+            sizes = np.stack([t.size for t in ghosts]) if ghosts else np.zeros((0, 2))
+            obs = with_ghosts(drive.obs, e, ghost_boxes(now, sizes), now[:, 2:4],
+                              np.array([t.accel for t in ghosts], np.float64),  # a ghost's own, constant
+                              [len(ghosts)], cfg.sampling.route_spacing, cfg.expert)
+            errors, count = self.state.get(vid, (drive.before.values[e], int(drive.before.count[e])))
+            d = decide(obs, ExpertState(errors[None], np.array([count])), cfg.expert, cfg.sim.step_length, cfg.labels)
+            self.state[vid] = (d.state.values[0], int(d.state.count[0]))
+            out[vid] = Action(0.0, float(d.throttle[0]), float(d.brake[0]))
+        return out
+
+
+def ghost_states(tracks: list, pose: np.ndarray) -> np.ndarray:
+    """The current states (G, 5) x, y, vx, vy, theta of ghost tracks in an ego frame ``pose`` (3,)."""
+    if not tracks:
+        return np.zeros((0, 5))
+    pos = np.stack([t.now_pos for t in tracks])
+    return states_in_frame(pos, np.array([t.now_yaw for t in tracks]), np.array([t.now_speed for t in tracks]), pose)
+
+
+PolicyFn = Callable[[dict[str, np.ndarray]], np.ndarray]
+
+
+def policy_inputs(rows: list[dict]) -> dict[str, np.ndarray]:
+    """A batch as a model reads it (``rlrn_model.runs.MODEL_KEYS``) from per-ego rows, agents padded:
+    agent_hist (B, N, h, 5) float32, agent_mask (B, N) bool, bev (B, N, H, W, 3) uint8, route (B, P, 2)
+    float32, route_command (B,) int64."""
+    n = max(len(r["agent_hist"]) for r in rows)
+    b = len(rows)
+    h = rows[0]["agent_hist"].shape[1]
+    hw = rows[0]["bev"].shape[1:]
+    hist = np.zeros((b, n, h, 5), np.float32)
+    bev = np.zeros((b, n, *hw), np.uint8)
+    mask = np.zeros((b, n), bool)
+    for i, r in enumerate(rows):
+        k = len(r["agent_hist"])
+        hist[i, :k], bev[i, :k], mask[i, :k] = r["agent_hist"], r["bev"], True
+    return {"agent_hist": hist, "agent_mask": mask, "bev": bev,
+            "route": np.stack([r["route"] for r in rows]).astype(np.float32),
+            "route_command": np.array([r["route_command"] for r in rows], np.int64)}
+
+
+class PolicyDriver:
+    """A learned policy on the history grid, one batch for all egos; its command is held in between.
+    ``policy_time`` [s]: wall time in its forward passes."""
+
+    kind = "policy"
+
+    def __init__(self, policy: PolicyFn, steers: bool = False):
+        self.policy, self.steers = policy, steers
+        self.held: dict[str, Action] = {}
+        self.policy_time = 0.0
+
+    def act(self, step: DriverStep) -> dict[str, Action]:
+        if step.record and step.present:
+            rows = [step.row(r, vid)[0] for r, vid in step.present]
+            t0 = time.perf_counter()
+            action = np.asarray(self.policy(policy_inputs(rows)), np.float64)
+            self.policy_time += time.perf_counter() - t0
+            for k, (_, vid) in enumerate(step.present):
+                self.held[vid] = Action(float(action[k, 0]), float(np.clip(action[k, 1], 0, 1)),
+                                        float(np.clip(action[k, 2], 0, 1)))
+        return {vid: self.held.get(vid, Action(0.0, 0.0, 0.0))._replace(decided=step.record)
+                for _, vid in step.present}
+
+
+class MixtureDriver:
+    """DAgger's mixture of ``expert`` and ``policy`` (see the module docstring): for ego rank r and segment
+    k = floor(t / segment), the expert when a draw of a generator seeded by (seed, r, k) is below ``beta``.
+    Every driver meets the same draws for the same seed; ``share_expert`` counts the ego steps given to
+    the expert."""
+
+    kind, steers = "mixture", False
+
+    def __init__(self, expert: Driver, policy: Driver, beta: float, seed: int, segment: float = 4.0):
+        if not 0.0 <= beta <= 1.0:
+            raise ValueError(f"beta = {beta!r} is out of range (allowed: [0, 1])")
+        if not segment > 0:
+            raise ValueError(f"segment = {segment!r} is out of range (allowed: > 0 s)")
+        self.expert, self.policy, self.beta, self.seed, self.segment = expert, policy, beta, seed, segment
+        self.policy_time = 0.0
+        self.steps = {"expert": 0, "policy": 0}
+
+    def expert_at(self, rank: int, t: float) -> bool:
+        k = int(t // self.segment)
+        return bool(np.random.default_rng([self.seed, rank, k]).random() < self.beta)
+
+    def act(self, step: DriverStep) -> dict[str, Action]:
+        a, b = self.expert.act(step), self.policy.act(step)
+        self.policy_time = getattr(self.policy, "policy_time", 0.0)
+        t = step.scene.sim.time
+        out = {}
+        for r, vid in step.present:
+            by_expert = self.expert_at(r, t)
+            self.steps["expert" if by_expert else "policy"] += 1
+            out[vid] = a[vid] if by_expert else b[vid]
+        return out
+
+
+class MixtureControl:
+    """DAgger's mixture at the wheel of every ego of a collector job (``run_job(control=...)``), from the
+    end of the warm-up on: per ego and segment the expert (its command stands) or ``policy``, which sees
+    each ego's clean model row (its real neighbours, no ghosts: the states a policy drives into without
+    ghosts) on the history grid. An ego's draws are keyed by a hash of its id, so a job's egos keep theirs
+    whatever the order of the frame."""
+
+    def __init__(self, policy: PolicyFn, beta: float, seed: int, segment: float, neighbours: int):
+        self.mixture = MixtureDriver(ExpertDriver(), PolicyDriver(policy), beta, seed, segment)
+        self.seed, self.neighbours = seed, neighbours
+
+    @property
+    def steps(self) -> dict[str, int]:
+        """Ego steps driven by the expert and by the policy."""
+        return dict(self.mixture.steps)
+
+    def __call__(self, scene: SceneStep, record: bool) -> None:
+        sim, drive = scene.sim, scene.drive
+        row_of = {sim.frame.ids[i]: e for e, i in enumerate(drive.egos)}
+        present = sorted(((zlib.crc32(vid.encode()) & 0x7FFFFFFF, vid) for vid in row_of), key=lambda p: p[1])
+        rows: dict[str, tuple[dict, list[str]]] = {}
+
+        def row(r: int, vid: str) -> tuple[dict, list[str]]:
+            if vid not in rows:
+                rows[vid] = model_row(scene, row_of[vid], self.neighbours, [],
+                                      np.random.default_rng([self.seed, r, sim.step_index]))
+            return rows[vid]
+
+        commands = self.mixture.act(DriverStep(scene, present, row_of, record, lambda r, vid: [], row))
+        applied = [vid for _, vid in present if not commands[vid].expert]
+        if applied:
+            sim.apply_control(np.array([sim.index[vid] for vid in applied], np.int64),
+                              np.array([commands[vid].throttle for vid in applied]),
+                              np.array([commands[vid].brake for vid in applied]))

@@ -1,0 +1,209 @@
+"""The closed loop's metrics, their aggregation and its markdown (``rlrn-train drive``, the report).
+
+**Metrics** (:func:`episode_metrics`, constants in :class:`MetricsConfig`), per driver and ghost
+setting, over the driven egos of every episode, with the episodes and km behind each:
+
+* ``phantom_brakes_per_100km`` — events (a run of consecutive steps counts once) where the ego's
+  realised deceleration exceeds ``phantom_decel`` while the shadow expert (the expert on the real
+  state at the step before, with its own PID state) commands no brake (``brake <= no_brake``);
+* ``hard_brakes_per_100km`` — the same events whatever the expert does (real hazards included), and
+  the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view;
+* collisions involving an ego, each pair of vehicles once per episode: ``rear_end`` (the ego was
+  SUMO's victim: hit by a follower) and ``at_fault`` (the ego was the collider);
+* the follower's time to collision, ``gap / (v_follower - v_ego)`` when it closes in: the
+  distribution (5 %, 25 %, 50 %) of each ego-episode's minimum, and the share of steps below ``ttc_low``;
+* mean speed, km driven, and the share of steps below ``jam_ratio`` of the speed limit (a proxy for jams);
+* ``action_error`` — the mean |throttle - expert throttle| and |brake - expert brake| at the steps
+  where the driver chose a command (the shadow expert's are the reference), and for a policy
+  ``steer_error``: |steer - the bicycle-model steer of the realised yaw rate|.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:  # the report reads these metrics without starting the loop (libsumo)
+    from rlrn_data.loop import EpisodeLog
+
+CLOSED_LOOP_HEADING = "## Closed loop (`rlrn-train drive`)"
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """Thresholds of the closed-loop metrics (see the module docstring)."""
+
+    phantom_decel: float = 3.0  # [m/s^2] a phantom brake decelerates harder than this ...
+    no_brake: float = 0.01  # [-] ... while the shadow expert's brake is at most this
+    ttc_low: float = 1.5  # [s] the follower's TTC below this counts as a near miss
+    jam_ratio: float = 0.5  # [-] a step slower than this share of the speed limit counts as jammed
+
+
+def rising_edges(flag: np.ndarray) -> int:
+    """Rising edges of a boolean sequence (a run of True counts once)."""
+    f = np.asarray(flag, bool)
+    return int(f[0]) + int((f[1:] & ~f[:-1]).sum()) if len(f) else 0
+
+
+def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
+    """Sums and samples of one episode (aggregated by :func:`aggregate`)."""
+    a = log.arrays()
+    out: dict[str, Any] = {"steps": 0, "km": 0.0, "speed_sum": 0.0, "jam_steps": 0, "phantom_brakes": 0,
+                           "ttc_low_steps": 0, "ttc_min": [], "action_abs": 0.0, "action_n": 0,
+                           "steer_abs": 0.0, "steer_n": 0, "hard_brakes": 0, "brake_sum": 0.0,
+                           "ghost_steps": 0, "brake_ghost_sum": 0.0, "expert_brake_sum": 0.0,
+                           "rear_end": sum(1 for _, role, _ in log.collisions if role == "victim"),
+                           "at_fault": sum(1 for _, role, _ in log.collisions if role == "collider"),
+                           "ghosts_born": log.ghosts_born, "teleports": log.teleports,
+                           "lane_change_requests": log.lane_change_requests,
+                           "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time}
+    if not len(a["t"]):
+        return out
+    dt = log.dt
+    for r in np.unique(a["ego"]):
+        sel = np.flatnonzero(a["ego"] == r)
+        speed, accel = a["speed"][sel], a["accel"][sel]
+        out["steps"] += len(sel)
+        out["km"] += float(speed.sum() * dt / 1000.0)
+        out["speed_sum"] += float(speed.sum())
+        out["jam_steps"] += int((speed < m.jam_ratio * a["limit"][sel]).sum())
+        # the acceleration realised in step t+1 answers the command of step t
+        phantom = (accel[1:] < -m.phantom_decel) & (a["expert_brake"][sel][:-1] <= m.no_brake)
+        out["phantom_brakes"] += rising_edges(phantom)
+        out["hard_brakes"] += rising_edges(accel[1:] < -m.phantom_decel)
+        brake = a["brake"][sel]
+        seen = a["ghosts"][sel] > 0
+        out["brake_sum"] += float(brake.sum())
+        out["expert_brake_sum"] += float(a["expert_brake"][sel].sum())
+        out["ghost_steps"] += int(seen.sum())
+        out["brake_ghost_sum"] += float(brake[seen].sum())
+        ttc = a["ttc"][sel]
+        out["ttc_low_steps"] += int((ttc < m.ttc_low).sum())
+        finite = ttc[np.isfinite(ttc)]
+        out["ttc_min"].append(float(finite.min()) if len(finite) else math.inf)
+        dec = a["decided"][sel]
+        err = (np.abs(a["throttle"][sel] - a["expert_throttle"][sel])
+               + np.abs(a["brake"][sel] - a["expert_brake"][sel])) / 2.0
+        out["action_abs"] += float(err[dec].sum())
+        out["action_n"] += int(dec.sum())
+        if log.driver == "policy":
+            out["steer_abs"] += float(np.abs(a["steer"][sel] - a["realised_steer"][sel])[dec].sum())
+            out["steer_n"] += int(dec.sum())
+    out["loop_steps"] = len(np.unique(a["t"]))
+    return out
+
+
+BOOTSTRAP = 2000  # resamples of the episodes for the 95 % intervals of the per-100-km rates
+RATES = {"phantom_brakes": "phantom_brakes_per_100km", "hard_brakes": "hard_brakes_per_100km",
+         "at_fault": "at_fault_per_100km", "rear_end": "rear_end_per_100km"}
+
+
+def rate_intervals(parts: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, list[float] | None]:
+    """95 % intervals of the per-100-km rates by episode bootstrap: the episodes (each with its own km)
+    are resampled with replacement, and the rate of a resample is its events over its km (None with a
+    single episode: nothing to resample)."""
+    if len(parts) < 2:
+        return {name: None for name in RATES.values()}
+    rng = np.random.default_rng(seed)
+    pick = rng.integers(0, len(parts), (BOOTSTRAP, len(parts)))
+    km = np.array([p["km"] for p in parts])[pick].sum(1)
+    out = {}
+    for key, name in RATES.items():
+        rate = 100.0 * np.array([p[key] for p in parts], float)[pick].sum(1) / np.maximum(km, 1e-9)
+        out[name] = [float(np.percentile(rate, 2.5)), float(np.percentile(rate, 97.5))]
+    return out
+
+
+def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, Any]:
+    """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
+    of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
+    s = {k: sum(p[k] for p in parts) for k in parts[0] if k != "ttc_min"}
+    ttc_min = np.array([t for p in parts for t in p["ttc_min"]])
+    finite = ttc_min[np.isfinite(ttc_min)]
+    steps, km = max(s["steps"], 1), s["km"]
+    q = (lambda p: float(np.percentile(finite, p)) if len(finite) else None)  # noqa: E731
+    return {
+        "episodes": len(parts), "km": km, "ego_steps": s["steps"],
+        "phantom_brakes": s["phantom_brakes"],
+        "phantom_brakes_per_100km": 100.0 * s["phantom_brakes"] / km if km > 0 else None,
+        "hard_brakes": s["hard_brakes"], "hard_brakes_per_100km": 100.0 * s["hard_brakes"] / km if km > 0 else None,
+        "mean_brake": s["brake_sum"] / steps, "mean_expert_brake": s["expert_brake_sum"] / steps,
+        "ghost_in_view_share": s["ghost_steps"] / steps,
+        "mean_brake_ghost_in_view": s["brake_ghost_sum"] / s["ghost_steps"] if s["ghost_steps"] else None,
+        "collisions_rear_end": s["rear_end"], "collisions_at_fault": s["at_fault"],
+        "at_fault_per_100km": 100.0 * s["at_fault"] / km if km > 0 else None,
+        "rear_end_per_100km": 100.0 * s["rear_end"] / km if km > 0 else None,
+        "ci": rate_intervals(parts),
+        "follower_min_ttc_p5": q(5), "follower_min_ttc_p25": q(25), "follower_min_ttc_p50": q(50),
+        "follower_min_ttc_egos": len(ttc_min), "ttc_below_share": s["ttc_low_steps"] / steps,
+        "mean_speed": s["speed_sum"] / steps, "jam_share": s["jam_steps"] / steps,
+        "action_error": s["action_abs"] / s["action_n"] if s["action_n"] else None,
+        "steer_error": s["steer_abs"] / s["steer_n"] if s["steer_n"] else None,
+        "ghosts_born": s["ghosts_born"], "teleports": s["teleports"],
+        "lane_change_requests": s["lane_change_requests"],
+        "steps_per_s": s["loop_steps"] / s["loop_time"] if s["loop_time"] > 0 else None,
+        "policy_share": s["policy_time"] / s["loop_time"] if s["loop_time"] > 0 else None,
+    }
+
+
+def ordered_drivers(results: dict) -> dict:
+    order = ["expert", "fooled-expert"] + sorted(k for k in results if k not in ("expert", "fooled-expert"))
+    return {k: results[k] for k in order if k in results}
+
+
+def summary(row: dict) -> str:
+    pb = row["phantom_brakes_per_100km"]
+    return (f"{row['km']:.1f} km, phantom brakes {row['phantom_brakes']} ({pb:.1f}/100 km), collisions "
+            f"{row['collisions_rear_end']} rear-end + {row['collisions_at_fault']} at fault, mean speed "
+            f"{row['mean_speed'] * 3.6:.0f} km/h" if pb is not None else f"{row['km']:.1f} km")
+
+
+def _f(x: Any, fmt: str) -> str:
+    return "–" if x is None else format(x, fmt)
+
+
+def _ci(x: float | None, ci: list[float] | None) -> str:
+    """``x [lo, hi]`` with the 95 % interval by episode bootstrap, or ``x`` alone."""
+    return _f(x, ".1f") + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
+
+
+def closed_loop_markdown(doc: dict) -> list[str]:
+    """The closed-loop section of REPORT.md (also ``closed_loop.md``)."""
+    st = doc["settings"]
+    loop = st["loop"]
+    head = ["driver", "ghosts", "episodes", "km", "phantom brakes /100 km (n)", "hard brakes /100 km",
+            "mean brake (expert) [ghost in view]", "rear-end", "at fault",
+            "follower min TTC p5 / p50 [s]", f"TTC < {st['metrics']['ttc_low']:g} s", "mean speed [km/h]",
+            "jam share", "mean abs(action − expert)", "steps/s"]
+    rows = []
+    for name, d in doc["drivers"].items():
+        for mode, r in d["by_ghosts"].items():
+            ci = r.get("ci") or {}
+            rows.append([name, mode, str(r["episodes"]), f"{r['km']:.1f}",
+                         f"{_ci(r['phantom_brakes_per_100km'], ci.get('phantom_brakes_per_100km'))} "
+                         f"({r['phantom_brakes']})",
+                         _ci(r["hard_brakes_per_100km"], ci.get("hard_brakes_per_100km")),
+                         f"{r['mean_brake']:.3f} ({r['mean_expert_brake']:.3f}) [{_f(r['mean_brake_ghost_in_view'], '.3f')}]",
+                         str(r["collisions_rear_end"]),
+                         f"{r['collisions_at_fault']}" + (f": {_ci(r['at_fault_per_100km'], ci.get('at_fault_per_100km'))}"
+                                                          f"/100 km" if "at_fault_per_100km" in r else ""),
+                         f"{_f(r['follower_min_ttc_p5'], '.2f')} / {_f(r['follower_min_ttc_p50'], '.2f')}",
+                         f"{r['ttc_below_share']:.2%}", f"{r['mean_speed'] * 3.6:.1f}", f"{r['jam_share']:.2%}",
+                         _f(r["action_error"], ".3f"), _f(r["steps_per_s"], ".0f")])
+    videos = [f"`{d['video']}`" for d in doc["drivers"].values() if d.get("video")]
+    md = [CLOSED_LOOP_HEADING, "",
+          f"Scenario `{st['scenario']}`, seeds {st['seeds'][0]}–{st['seeds'][-1]}, {loop['egos']} driven ego(s) per "
+          f"episode for {loop['duration']:g} s after the warm-up; ghosts born at {loop['ghosts']['rate']:g}/s per ego, "
+          f"median life {loop['ghosts']['lifetime_median']:g} s, at most {loop['ghosts']['max_alive']} at once; a "
+          f"policy's steer: `{loop.get('steer', 'sumo')}`. "
+          f"A phantom brake decelerates harder than {st['metrics']['phantom_decel']:g} m/s² while the expert, on the "
+          f"real state, does not brake; a rate's [interval] is 95 % by episode bootstrap. `expert` sees only real vehicles (the reference), `fooled-expert` takes its "
+          f"ghosts for real. Every number is in `closed_loop.json`"
+          + (f"; videos: {', '.join(videos)}." if videos else "."), ""]
+    md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+    if doc.get("figure"):
+        md += ["", f"![phantom brakes against at-fault collisions per 100 km]({doc['figure']})"]
+    return md + [""]

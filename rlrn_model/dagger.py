@@ -1,0 +1,154 @@
+"""``rlrn-train dagger``: on-policy training (DAgger, Ross, Gordon and Bagnell, 2011) in SUMO.
+
+Offline imitation trains a policy on the expert's states only; in the loop it drives into states the
+expert never visited and does not know what to do there (covariate shift). DAgger rounds fix that. Given a
+finished run (its model, preset, settings and training dataset D_0), round k = 1..K:
+
+1. **drives**: the collector's SUMO runs of D_0's settings, with every ego driven from the end of the
+   warm-up by the mixture of the current policy and the expert (:class:`rlrn_data.drivers.MixtureControl`):
+   per ego and segment of ``rollout.segment`` seconds the expert with probability beta_k = beta_0 / 2^(k-1)
+   (beta_0 = 0.5), else the policy, on the clean rows it was trained on (its N_v real neighbours, no ghost);
+2. **records**: every scene of those runs (the collector's schedule: every ``sampling.sample_interval``
+   and the critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
+   drawn exactly as the dataset draws them, the expert's label and ``action_if_ghosts_real``. The
+   round's dataset (``<out>/round-k/data``) has D_0's settings but its train seeds (``ROLLOUT_SEED`` +
+   100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation
+   episodes, 2001..) and a ``rollout`` section naming the policy's run, its checkpoint's sha256, the
+   round and beta; ``rlrn-data validate`` passes it;
+3. **aggregates**: ``rlrn-data merge`` of D_0 and the rounds 1..k (``<out>/round-k/aggregate``): D_0's eval
+   split stays as it is, so offline tables stay comparable;
+4. **trains** the same model with the same preset and settings on the aggregate
+   (``<out>/runs/<model>/round-k``). Every stage runs again: the aggregate is another dataset (its content
+   id keys the stage 1-2 cache), and the frozen encoders of stages 1-2 should see the states the policy
+   visits, not only the expert's.
+
+Every step resumes: a round's build resumes as any build, a finished merge or run is kept (a damaged one is
+redone: the build checks its shards, ``fit --resume`` its checkpoints), and the same run and seed give the
+same bytes on CPU. ``make drive`` then compares the runs of every round in the loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import pathlib
+from typing import Any
+
+from rlrn_common.files import json_text, write_atomic
+
+from .errors import CheckpointError, ConfigError
+
+logger = logging.getLogger("rlrn_model")
+
+ROLLOUT_SEED = 100_000  # round k's rollouts use ROLLOUT_SEED + 100 k + j, j = 0, 1, ...
+MAX_ROUNDS = 20
+STATE_FILE = "dagger.json"
+
+
+def make_control(job, cfg):
+    """The control of a rollout job (``build_dataset(control_factory=...)``), made in the worker that runs
+    it: the run of ``cfg.rollout`` loaded on the CPU, checked against its recorded checkpoint."""
+    import torch
+
+    from rlrn_data.drivers import MixtureControl
+
+    from .checkpoint import read_meta
+    from .drive import Policy
+
+    torch.set_num_threads(1)  # one SUMO per process: more threads only fight each other for the cores
+    ro = cfg.rollout
+    run = pathlib.Path(ro.run)
+    if str(read_meta(run / "best.json").get("sha256")) != ro.checkpoint:
+        raise CheckpointError(f"{run}: its best checkpoint is not the one this round was planned with (sha256 "
+                              f"{ro.checkpoint[:12]}…); it was retrained: remove the round's folder and run dagger again")
+    return MixtureControl(Policy(run, cfg, torch.device("cpu")), ro.beta, job.seed, ro.segment, ro.neighbours)
+
+
+def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int):
+    """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
+    partition (default: D_0's), driven by the mixture of ``run`` with beta."""
+    from rlrn_data.config import RolloutConfig
+
+    train = next((s for s in base.splits if s.name == "train"), None)
+    if train is None:
+        raise ConfigError(f"the run's dataset has no train split ({', '.join(s.name for s in base.splits)})")
+    seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
+    split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
+    rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours)
+    return dataclasses.replace(base, splits=(split,), rollout=rollout)
+
+
+def _finished_merge(out: pathlib.Path, inputs: list) -> bool:
+    """OUT holds a finished merge of exactly ``inputs`` (by content)."""
+    try:
+        m = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
+        return [x["content"] for x in m["merged_from"]] == [d.content_id for d in inputs]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+
+
+def _finished_run(run_dir: pathlib.Path) -> bool:
+    try:
+        return json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("status") == "finished"
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
+           samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
+           progress: bool = True) -> dict[str, Any]:
+    """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
+    ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
+    from rlrn_common.settings import flatten
+    from rlrn_data.build import build_dataset
+    from rlrn_data.merge import merge_datasets
+    from rlrn_data.reader import open_dataset
+
+    from .checkpoint import read_meta
+    from .drive import run_record
+    from .train import fit
+
+    if not 1 <= rounds <= MAX_ROUNDS:
+        raise ConfigError(f"--rounds {rounds} is out of range (allowed: 1 to {MAX_ROUNDS})")
+    if not 0.0 <= beta0 <= 1.0:
+        raise ConfigError(f"--beta0 {beta0} is out of range (allowed: [0, 1])")
+    if samples is not None and not 1 <= samples <= 10_000_000:
+        raise ConfigError(f"--samples {samples} is out of range (allowed: 1 to 10,000,000 per partition)")
+    run = pathlib.Path(run)
+    record = run_record(run)
+    root = record.get("dataset", {}).get("root")
+    if not root:
+        raise CheckpointError(f"--run {run}: its run.json names no dataset")
+    base = open_dataset(root)
+    model, preset, cfg = record["model_name"], record.get("preset", "quick"), record.get("config", {})
+    from .models import get_spec
+
+    neighbours = max(get_spec(model).n_normal)  # the N_v it was trained on
+    overrides = {k: v for k, v in flatten({s: cfg[s] for s in ("model", "train") if s in cfg}).items()}
+    folder = pathlib.Path(out) / f"{model}-{run.name}"
+    state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
+                             "dataset": str(base.root), "beta0": beta0, "rounds": []}
+    datasets, current = [base], run
+    for k in range(1, rounds + 1):
+        beta = beta0 / 2 ** (k - 1)
+        rdir = folder / f"round-{k}"
+        checkpoint = str(read_meta(current / "best.json").get("sha256"))
+        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours)
+        logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
+        build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
+                      control_factory=make_control)
+        datasets.append(open_dataset(rdir / "data"))
+        aggregate = rdir / "aggregate"
+        if not _finished_merge(aggregate, datasets):
+            merge_datasets(aggregate, [d.root for d in datasets], log=logger.info)
+        run_dir = folder / "runs" / model / f"round-{k}"
+        if not _finished_run(run_dir):
+            fit(model, open_dataset(aggregate), preset, out=folder / "runs", cache=cache, device=device,
+                resume=(run_dir / "run.json").is_file(), run_id=f"round-{k}", overrides=overrides)
+        state["rounds"].append({"round": k, "beta": beta, "policy": str(current), "policy_checkpoint": checkpoint,
+                                "seeds": list(rcfg.splits[0].seeds), "data": str(rdir / "data"),
+                                "aggregate": str(aggregate), "run": str(run_dir)})
+        write_atomic(folder / STATE_FILE, (json_text(state, indent=1) + "\n").encode())
+        current = run_dir
+    return state

@@ -1,0 +1,50 @@
+"""rlrn_model/closed_loop.py: the per-100-km rates and their 95 % intervals by episode bootstrap."""
+
+from __future__ import annotations
+
+import pytest
+
+from rlrn_model.closed_loop import closed_loop_markdown, rate_intervals
+
+
+def _part(km, phantom=0, hard=0, at_fault=0, rear_end=0):
+    return {"km": km, "phantom_brakes": phantom, "hard_brakes": hard, "at_fault": at_fault, "rear_end": rear_end}
+
+
+def test_the_interval_is_by_episode_and_holds_the_rate():
+    parts = [_part(10.0, phantom=1), _part(10.0, phantom=5), _part(20.0, phantom=2), _part(5.0, phantom=0)]
+    ci = rate_intervals(parts)
+    rate = 100.0 * 8 / 45.0
+    lo, hi = ci["phantom_brakes_per_100km"]
+    assert lo < rate < hi and lo >= 0.0 and hi <= 100.0 * 5 / 10.0  # no resample is worse than the worst episode
+    assert ci == rate_intervals(parts)  # seeded: the same table twice
+    assert ci["at_fault_per_100km"] == [0.0, 0.0]
+
+
+def test_one_episode_has_no_interval():
+    assert set(rate_intervals([_part(10.0, phantom=3)]).values()) == {None}
+
+
+def test_the_table_shows_the_intervals():
+    row = {"episodes": 2, "km": 20.0, "phantom_brakes": 3, "phantom_brakes_per_100km": 15.0, "hard_brakes_per_100km": 20.0,
+           "mean_brake": 0.1, "mean_expert_brake": 0.1, "mean_brake_ghost_in_view": None, "collisions_rear_end": 0,
+           "collisions_at_fault": 1, "at_fault_per_100km": 5.0, "follower_min_ttc_p5": 3.0, "follower_min_ttc_p50": 9.0,
+           "ttc_below_share": 0.0, "mean_speed": 25.0, "jam_share": 0.0, "action_error": 0.1, "steps_per_s": 100.0,
+           "ci": {"phantom_brakes_per_100km": [5.0, 25.0], "hard_brakes_per_100km": None, "at_fault_per_100km": [0.0, 10.0]}}
+    doc = {"settings": {"scenario": "s", "seeds": [1, 2], "metrics": {"ttc_low": 1.5, "phantom_decel": 3.0},
+                        "loop": {"egos": 1, "duration": 10, "ghosts": {"rate": 0.2, "lifetime_median": 2, "max_alive": 2}}},
+           "drivers": {"expert": {"by_ghosts": {"on": row}}}}
+    line = next(x for x in closed_loop_markdown(doc) if x.startswith("| expert"))
+    assert "| 15.0 [5.0, 25.0] (3) | 20.0 |" in line and "| 1: 5.0 [0.0, 10.0]/100 km |" in line
+
+
+@pytest.mark.parametrize("old", [{}, {"ci": None}])
+def test_a_row_of_an_earlier_drive_without_intervals_still_renders(old):
+    row = {"episodes": 1, "km": 1.0, "phantom_brakes": 0, "phantom_brakes_per_100km": 0.0, "hard_brakes_per_100km": 0.0,
+           "mean_brake": 0.0, "mean_expert_brake": 0.0, "mean_brake_ghost_in_view": None, "collisions_rear_end": 0,
+           "collisions_at_fault": 0, "follower_min_ttc_p5": None, "follower_min_ttc_p50": None,
+           "ttc_below_share": 0.0, "mean_speed": 1.0, "jam_share": 0.0, "action_error": None, "steps_per_s": None, **old}
+    doc = {"settings": {"scenario": "s", "seeds": [1], "metrics": {"ttc_low": 1.5, "phantom_decel": 3.0},
+                        "loop": {"egos": 1, "duration": 10, "ghosts": {"rate": 0.2, "lifetime_median": 2, "max_alive": 2}}},
+           "drivers": {"expert": {"by_ghosts": {"none": row}}}}
+    assert any(x.startswith("| expert | none |") for x in closed_loop_markdown(doc))

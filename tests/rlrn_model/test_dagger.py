@@ -1,0 +1,124 @@
+"""rlrn_model/dagger.py: a DAgger round on tiny: its dataset validates, its labels are the expert's in the
+states the mixture drove into, the aggregate trains a run, a rerun keeps every byte, bad input is one line."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from rlrn_data.reader import open_dataset
+from rlrn_data.validate import validate_dataset
+from rlrn_model import cli
+from rlrn_model.dagger import ROLLOUT_SEED, dagger
+
+
+@pytest.fixture(scope="module")
+def one_round(tiny_run, tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagger")
+    state = dagger(tiny_run, 1, beta0=0.5, out=out, samples=4, workers=1, device="cpu",
+                   cache=str(out / "cache"), progress=False)
+    return out, state
+
+
+def _shards(root):
+    m = json.loads((root / "manifest.json").read_text())
+    return sorted((s["path"], s["sha256"]) for s in m["shards"])
+
+
+def test_a_round_records_a_valid_dataset_of_the_mixtures_states(one_round, tiny_run):
+    out, state = one_round
+    (r,) = state["rounds"]
+    data = open_dataset(r["data"])
+    assert validate_dataset(r["data"])["rows"] == 4 * len(data.config.splits[0].partitions)
+    ro = data.config.rollout
+    assert (ro.round, ro.beta, ro.run) == (1, 0.5, str(tiny_run.resolve())) and len(ro.checkpoint) == 64
+    assert data.config.splits[0].seeds[0] == ROLLOUT_SEED + 100 and [s.name for s in data.config.splits] == ["train"]
+    steps = defaultdict(int)
+    for job in data.manifest["jobs"]:
+        for k, v in job["rollout"].items():
+            steps[k] += v
+    assert steps["policy"] > 0 and steps["expert"] > 0  # beta 0.5: both drove
+    assert "DAgger round 1" in (r["data"] and (open_dataset(r["data"]).root / "README.md").read_text())
+
+
+def test_a_rounds_labels_are_the_experts_decision_in_the_recorded_state(one_round, tiny_cfg):
+    from rlrn_data.agents.expert import ExpertState, decide
+    from rlrn_data.agents.observation import observation_from_samples
+
+    out, state = one_round
+    t = open_dataset(state["rounds"][0]["data"]).columns("train", [
+        "sample_id", "n_agents", "agent_hist", "agent_size", "agent_is_ghost", "ego_speed", "speed_limit",
+        "expert_path", "expert_state", "expert_state_count", "throttle", "brake", "hazard_agent", "hazard_gap",
+        "n_ghost"], n_ghost=0).to_pylist()
+    checked = 0
+    for r in t:
+        if not (r["hazard_agent"] >= 0 or np.isnan(r["hazard_gap"])):
+            continue  # it reacted to a vehicle beyond R: not replayable from the row
+        use = np.array([[i > 0 for i in range(r["n_agents"])]])
+        obs = observation_from_samples(np.array([r["ego_speed"]], np.float32), np.array([r["speed_limit"]], np.float32),
+                                       np.array([r["expert_path"]], np.float32),
+                                       np.array([r["agent_hist"]], np.float32), np.array([r["agent_size"]], np.float32),
+                                       use, tiny_cfg.sampling.route_spacing, tiny_cfg.expert,
+                                       tiny_cfg.sampling.history_interval)
+        d = decide(obs, ExpertState(np.array([r["expert_state"]], np.float32), np.array([r["expert_state_count"]])),
+                   tiny_cfg.expert, tiny_cfg.sim.step_length, tiny_cfg.labels)
+        assert (float(d.throttle[0]), float(d.brake[0])) == (r["throttle"], r["brake"]), r["sample_id"]
+        checked += 1
+    assert checked >= 2
+
+
+def test_the_aggregate_pools_the_runs_dataset_and_the_round_and_trains_a_run(one_round, tiny_dataset):
+    out, state = one_round
+    (r,) = state["rounds"]
+    agg = open_dataset(r["aggregate"])
+    base, data = open_dataset(tiny_dataset), open_dataset(r["data"])
+    assert agg.count("train") == base.count("train") + data.count("train") and agg.count("eval") == base.count("eval")
+    assert [x["content"] for x in agg.manifest["merged_from"]] == [base.content_id, data.content_id]
+    run = json.loads((out.joinpath(r["run"]) if not r["run"].startswith("/") else
+                      __import__("pathlib").Path(r["run"])).joinpath("run.json").read_text())
+    assert run["status"] == "finished" and run["dataset"]["content"] == agg.content_id
+
+
+def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_round, tiny_run, tmp_path):
+    out, state = one_round
+    (r,) = state["rounds"]
+    def content():  # every file but a build's own bookkeeping (.rlrn/build.json names the latest build)
+        return {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.rglob("*")
+                if p.is_file() and ".rlrn" not in p.parts}
+
+    before = content()
+    again = dagger(tiny_run, 1, beta0=0.5, out=out, samples=4, workers=1, device="cpu", cache=str(out / "cache"),
+                   progress=False)
+    assert again == state
+    assert content() == before
+    other = dagger(tiny_run, 1, beta0=0.5, out=tmp_path, samples=4, workers=1, device="cpu",
+                   cache=str(tmp_path / "cache"), progress=False)
+    import pathlib
+
+    assert _shards(pathlib.Path(other["rounds"][0]["data"])) == _shards(pathlib.Path(r["data"]))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--rounds", "0"], "--rounds 0 is out of range (allowed: 1 to 20)"),
+    (["--rounds", "21"], "--rounds 21 is out of range (allowed: 1 to 20)"),
+    (["--beta0", "1.5"], "--beta0 1.5 is out of range (allowed: [0, 1])"),
+    (["--samples", "0"], "--samples 0 is out of range"),
+])
+def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
+    assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"rlrn-train: error: {message}"] or (len(err) == 1 and message in err[0]), err
+    assert not (tmp_path / "d").exists()
+
+
+def test_rlrn_data_build_refuses_a_rollout_config(tmp_path, capsys):
+    from rlrn_data.cli import main
+
+    assert main(["-q", "build", "--preset", "tiny", "--out", str(tmp_path / "o"), "--set", "rollout.run=r",
+                 "--set", "rollout.checkpoint=abc"]) == 2
+    assert "is made by `rlrn-train dagger`" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
