@@ -126,6 +126,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
 
     neighbours = max(get_spec(model).n_normal)  # the N_v it was trained on
     overrides = {k: v for k, v in flatten({s: cfg[s] for s in ("model", "train") if s in cfg}).items()}
+    overrides["train.progress"] = progress  # this command's, not the run's
     folder = pathlib.Path(out) / f"{model}-{run.name}"
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
                              "dataset": str(base.root), "beta0": beta0, "rounds": []}

@@ -75,3 +75,17 @@ def test_the_mixture_switches_per_ego_and_segment_the_same_way_for_a_seed(tiny_c
 def test_bad_mixture_settings_name_the_range(kwargs, message):
     with pytest.raises(ValueError, match=message):
         MixtureDriver(ExpertDriver(), PolicyDriver(_const), seed=0, **kwargs)
+
+
+def test_a_driver_that_crashes_still_finishes_its_episode(tiny_cfg):
+    """Collisions are data, not errors: a driver that floors the throttle runs into the traffic, and the
+    episode drives on to its end and logs each collision once."""
+    class FloorIt:
+        kind, steers = "floor-it", False
+
+        def act(self, step):
+            return {vid: Action(0.0, 1.0, 0.0) for _, vid in step.present}
+
+    log = Episode(tiny_cfg, LoopConfig(duration=30, egos=3), 1, FloorIt(), "none").run()
+    assert log.collisions and len(set(log.collisions)) == len(log.collisions)
+    assert log.arrays()["t"].max() >= log.arrays()["t"].min() + 29

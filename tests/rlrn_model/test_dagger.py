@@ -122,3 +122,21 @@ def test_rlrn_data_build_refuses_a_rollout_config(tmp_path, capsys):
                  "--set", "rollout.checkpoint=abc"]) == 2
     assert "is made by `rlrn-train dagger`" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_a_quiet_dagger_trains_quietly_whatever_the_run_was_trained_with(tiny_run, tmp_path):
+    """The round's fit takes the run's settings, but not its progress bars (a run fitted with bars once
+    filled a quiet dagger's log with them)."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    rec = json.loads((run / "run.json").read_text())
+    rec["config"]["train"]["progress"] = True
+    (run / "run.json").write_text(json.dumps(rec))
+    state = dagger(run, 1, out=tmp_path / "d", samples=2, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False)
+    import pathlib
+
+    got = json.loads((pathlib.Path(state["rounds"][0]["run"]) / "run.json").read_text())
+    assert got["config"]["train"]["progress"] is False
