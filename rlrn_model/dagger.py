@@ -33,6 +33,7 @@ import dataclasses
 import json
 import logging
 import pathlib
+import shutil
 from typing import Any
 
 from rlrn_common.files import json_text, write_atomic
@@ -80,19 +81,50 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
 
 
 def _finished_merge(out: pathlib.Path, inputs: list) -> bool:
-    """OUT holds a finished merge of exactly ``inputs`` (by content)."""
+    """OUT holds an intact, finished merge of exactly ``inputs`` (by content). A merge of other inputs or
+    with a damaged shard is removed (it is this command's own output: a manifest with ``merged_from``),
+    to be made again; anything else there is left alone (and the merge refuses the folder)."""
+    from rlrn_data.errors import DatasetError
+    from rlrn_data.validate import validate_dataset
+
     try:
         m = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
-        return [x["content"] for x in m["merged_from"]] == [d.content_id for d in inputs]
-    except (OSError, ValueError, KeyError, TypeError):
+        ours = m.get("format") == "rlrn-dataset" and isinstance(m.get("merged_from"), list)
+        same = ours and [x["content"] for x in m["merged_from"]] == [d.content_id for d in inputs]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return False
+    if same:
+        try:
+            validate_dataset(out)  # every shard against its sha256, and the values
+            return True
+        except DatasetError as e:
+            logger.warning("dagger: %s is damaged (%s); merging again", out, e)
+    if ours:
+        shutil.rmtree(out)
+    return False
 
 
-def _finished_run(run_dir: pathlib.Path) -> bool:
+def _finished_run(run_dir: pathlib.Path, content_id: str) -> bool:
+    """The round's run is finished, trained on ``content_id``, with an intact best checkpoint; a run of
+    ours that is not (a damaged checkpoint, or trained on an aggregate made again) is removed, to be
+    trained again."""
+    from rlrn_common.files import sha256_file
+
+    from .checkpoint import read_meta
+
     try:
-        return json.loads((run_dir / "run.json").read_text(encoding="utf-8")).get("status") == "finished"
-    except (OSError, ValueError, AttributeError):
-        return False
+        rec = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+        if not isinstance(rec, dict) or rec.get("status") != "finished":
+            return False
+        if rec.get("dataset", {}).get("content") == content_id:
+            meta = read_meta(run_dir / "best.json")
+            if sha256_file(run_dir / str(meta["tensor_file"])) == meta.get("sha256"):
+                return True
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, CheckpointError):
+        pass
+    logger.warning("dagger: %s is damaged or was trained on another aggregate; training it again", run_dir)
+    shutil.rmtree(run_dir)
+    return False
 
 
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
@@ -106,7 +138,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     from rlrn_data.reader import open_dataset
 
     from .checkpoint import read_meta
-    from .drive import run_record
+    from .drive import check_run_fits, run_record
     from .train import fit
 
     if not 1 <= rounds <= MAX_ROUNDS:
@@ -121,6 +153,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     if not root:
         raise CheckpointError(f"--run {run}: its run.json names no dataset")
     base = open_dataset(root)
+    check_run_fits(run, record, base.config, f"the settings of {root}")  # its dataset rebuilt since with others?
     model, preset, cfg = record["model_name"], record.get("preset", "quick"), record.get("config", {})
     from .models import get_spec
 
@@ -144,8 +177,9 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         if not _finished_merge(aggregate, datasets):
             merge_datasets(aggregate, [d.root for d in datasets], log=logger.info)
         run_dir = folder / "runs" / model / f"round-{k}"
-        if not _finished_run(run_dir):
-            fit(model, open_dataset(aggregate), preset, out=folder / "runs", cache=cache, device=device,
+        pooled = open_dataset(aggregate)
+        if not (run_dir / "run.json").is_file() or not _finished_run(run_dir, pooled.content_id):
+            fit(model, pooled, preset, out=folder / "runs", cache=cache, device=device,
                 resume=(run_dir / "run.json").is_file(), run_id=f"round-{k}", overrides=overrides)
         state["rounds"].append({"round": k, "beta": beta, "policy": str(current), "policy_checkpoint": checkpoint,
                                 "seeds": list(rcfg.splits[0].seeds), "data": str(rdir / "data"),

@@ -140,3 +140,39 @@ def test_a_quiet_dagger_trains_quietly_whatever_the_run_was_trained_with(tiny_ru
 
     got = json.loads((pathlib.Path(state["rounds"][0]["run"]) / "run.json").read_text())
     assert got["config"]["train"]["progress"] is False
+
+
+def test_a_damaged_round_is_redone_and_a_users_file_is_left_alone(tiny_run, tmp_path):
+    """A round whose shard, aggregate or checkpoint was damaged is made again on the rerun, to the same bytes;
+    a file of the user's beside the rounds is never touched."""
+    import pathlib
+
+    kw = dict(beta0=0.5, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"), progress=False)
+    (r,) = dagger(tiny_run, 1, **kw)["rounds"]
+    data, agg, run = (pathlib.Path(r[k]) for k in ("data", "aggregate", "run"))
+    want = (_shards(data), (run / "best.safetensors").read_bytes())
+    mine = run.parent.parent.parent / "notes.txt"
+    mine.write_text("mine")
+    for victim in (next((data / "data").rglob("*.parquet")), next((agg / "data").rglob("*.parquet")),
+                   run / "best.safetensors"):
+        blob = bytearray(victim.read_bytes())
+        blob[len(blob) // 2] ^= 0xFF
+        victim.write_bytes(bytes(blob))
+        assert dagger(tiny_run, 1, **kw)["rounds"] == [r]
+        assert validate_dataset(data) and validate_dataset(agg)
+        assert (_shards(data), (run / "best.safetensors").read_bytes()) == want, victim
+    assert mine.read_text() == "mine"
+
+
+def test_a_run_whose_dataset_settings_changed_is_refused_naming_the_setting(tiny_run, tmp_path, capsys):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    rec = json.loads((run / "run.json").read_text())
+    rec["dataset"]["inputs"]["raster.meters_per_pixel"] = 0.25
+    (run / "run.json").write_text(json.dumps(rec))
+    assert cli.main(["-q", "dagger", "--run", str(run), "--out", str(tmp_path / "d"), "--device", "cpu"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "trained with raster.meters_per_pixel = 0.25" in err[0], err
+    assert not (tmp_path / "d").exists()
