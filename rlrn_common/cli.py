@@ -82,6 +82,12 @@ def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseExceptio
 
     ``handled`` are the user-facing error classes (their ``exit_code`` attribute, else 2)."""
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    for stream in (sys.stdout, sys.stderr):  # PYTHONIOENCODING=ascii: a name in French must not end in a traceback
+        if stream is not None and hasattr(stream, "reconfigure"):
+            try:
+                stream.reconfigure(errors="backslashreplace")
+            except (ValueError, OSError):  # pragma: no cover - a stream that cannot be reconfigured
+                pass
     real_stdout = sys.stdout
     if not isinstance(real_stdout, _Stdout):
         sys.stdout = _Stdout(real_stdout)
@@ -102,6 +108,18 @@ def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseExceptio
     finally:
         signal.signal(signal.SIGTERM, previous)
         sys.stdout = real_stdout
+
+
+def one_line_parser(**kwargs):
+    """An ``argparse.ArgumentParser`` whose usage errors are one line (``PROG: error: ...; see PROG --help``,
+    exit 2), as every other error; its subcommands' parsers are of the same class."""
+    import argparse
+
+    class OneLineParser(argparse.ArgumentParser):
+        def error(self, message: str):  # argparse prints the usage block first: several lines
+            self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())}; see {self.prog} --help\n")
+
+    return OneLineParser(**kwargs)
 
 
 def add_common_options(parser, subparsers=()) -> None:

@@ -268,6 +268,9 @@ def build_dataset(cfg: DatasetConfig, out: storage.Location | str, workers: int 
     if control_factory is not None and executor == "ray":
         raise RlrnDataError("--executor ray does not run policy rollouts (rlrn-train dagger): use the local executor")
     scenario = resolve_scenario(cfg.sim.scenario)  # fail before touching OUT
+    from .reader import check_out_not_inside_a_dataset
+
+    check_out_not_inside_a_dataset(out)
     build_id = uuid.uuid4().hex
     try:
         created = check_out_dir(out)

@@ -49,7 +49,7 @@ def front_matter(cfg: DatasetConfig, total_rows: int) -> list[str]:
     """The Hub's YAML header: one config whose splits are the dataset's, read from data/<split>/. The one
     free text, the name, is written as a JSON string, which is a YAML double-quoted scalar (``"`` and ``\\``
     escaped); DatasetConfig refuses a name with a newline or another control character."""
-    title = json.dumps(f"rlrn ghost-vehicle driving dataset ({cfg.name})")
+    title = json.dumps(f"rlrn ghost-vehicle driving dataset ({cfg.name})", ensure_ascii=False)  # no \ud83d pairs
     lines = ["---", f"pretty_name: {title}", f"license: {DATA_LICENSE}",
              "task_categories:", "- robotics", "tags:", "- autonomous-driving", "- imitation-learning",
              "- end-to-end-driving", "- false-positive-detection", "- ghost-vehicles", "- sumo", "- bird-eye-view",

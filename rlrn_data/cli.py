@@ -13,7 +13,7 @@ import os
 import sys
 
 from rlrn_common import settings
-from rlrn_common.cli import add_common_options, run_cli
+from rlrn_common.cli import add_common_options, one_line_parser, run_cli
 
 from .errors import ConfigError, RlrnDataError
 
@@ -33,7 +33,7 @@ def _parse_sets(items: list[str]) -> dict:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rlrn-data", description=__doc__.split("\n\n")[0],
+    p = one_line_parser(prog="rlrn-data", description=__doc__.split("\n\n")[0],
                                 epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True

@@ -129,13 +129,16 @@ class LabelConfig:
     max_brake_decel: float = 8.0  # [m/s^2] brake force at brake 1, per unit mass
 
     def __post_init__(self) -> None:
-        for name in ("wheelbase", "mass", "max_drive_accel", "max_brake_decel", "gravity"):
+        # upper bounds far beyond any car: a value such as 1e308 would make the labels inf or NaN
+        for name, hi in (("wheelbase", 20.0), ("mass", 1e5), ("max_drive_accel", 30.0), ("max_brake_decel", 30.0),
+                         ("gravity", 100.0)):
             v = getattr(self, name)
-            _check(v > 0, f"labels.{name}", v, "> 0")
+            _check(0 < v <= hi, f"labels.{name}", v, f"> 0 and <= {hi:g}")
         _check(0 < self.max_steer_angle < 90, "labels.max_steer_angle", self.max_steer_angle, "0..90 deg")
-        for name in ("drag_area", "air_density", "rolling_resistance", "min_steer_speed"):
+        for name, hi in (("drag_area", 100.0), ("air_density", 100.0), ("rolling_resistance", 1.0),
+                         ("min_steer_speed", 100.0)):
             v = getattr(self, name)
-            _check(v >= 0, f"labels.{name}", v, ">= 0")
+            _check(0 <= v <= hi, f"labels.{name}", v, f"0..{hi:g}")
 
 
 BEHAVIOURS = ("idm", "carla-normal")  # the expert's named behaviours (rlrn_data.agents.expert)
@@ -348,10 +351,10 @@ class GhostConfig:
 
     def __post_init__(self) -> None:
         _check(0 <= self.max_ghosts <= 8, "ghosts.max_ghosts", self.max_ghosts, "0..8")
-        for name in ("speed_sigma", "heading_sigma", "accel_sigma", "yaw_rate_sigma",
-                     "min_distance", "lane_heading_sigma"):
+        for name, hi in (("speed_sigma", 100.0), ("heading_sigma", 360.0), ("accel_sigma", 100.0),
+                         ("yaw_rate_sigma", 10.0), ("min_distance", 1000.0), ("lane_heading_sigma", 360.0)):
             v = getattr(self, name)
-            _check(v >= 0, f"ghosts.{name}", v, ">= 0")
+            _check(0 <= v <= hi, f"ghosts.{name}", v, f"0..{hi:g}")
         _check(self.context_range > 0, "ghosts.context_range", self.context_range, "> 0 m")
         _check(self.ahead_decel > 0, "ghosts.ahead_decel", self.ahead_decel, "> 0 m/s^2")
         _check_mix("ghosts.placements", self.placements, PLACEMENTS)
@@ -384,9 +387,9 @@ class RasterConfig:
         _check(self.vehicles in BEV_VEHICLES, "raster.vehicles", self.vehicles, ", ".join(BEV_VEHICLES))
         _check(self.size >= 16, "raster.size", self.size, ">= 16 px")
         _check(self.size <= 1024, "raster.size", self.size, "<= 1024 px")
-        _check(self.meters_per_pixel > 0, "raster.meters_per_pixel", self.meters_per_pixel, "> 0 m/px")
-        _check(self.vehicle_length > 0, "raster.vehicle_length", self.vehicle_length, "> 0 m")
-        _check(self.vehicle_width > 0, "raster.vehicle_width", self.vehicle_width, "> 0 m")
+        _check(0.01 <= self.meters_per_pixel <= 10, "raster.meters_per_pixel", self.meters_per_pixel, "0.01..10 m/px")
+        _check(0 < self.vehicle_length <= 30, "raster.vehicle_length", self.vehicle_length, "> 0 and <= 30 m")
+        _check(0 < self.vehicle_width <= 10, "raster.vehicle_width", self.vehicle_width, "> 0 and <= 10 m")
         _check(1 <= self.trajectory_thickness <= 8, "raster.trajectory_thickness",
                self.trajectory_thickness, "1..8 px")
 

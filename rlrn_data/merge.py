@@ -33,7 +33,7 @@ from .collector import plan_jobs
 from .config import DatasetConfig, RolloutConfig
 from .errors import ConfigError, DatasetError, RlrnDataError
 from .manifest import shard_job
-from .reader import open_dataset
+from .reader import check_out_not_inside_a_dataset, open_dataset
 from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, versions, write_manifest
 
 
@@ -88,11 +88,9 @@ MERGE_STATE = "merge.json"  # in OUT/.rlrn while a merge runs: what it merges (i
 
 
 def _interrupted_merge(out: storage.Location) -> str | None:
-    """The fingerprint of the merge that a killed ``rlrn-data merge`` left in OUT (no manifest, its
-    ``.rlrn/merge.json``), or None."""
+    """The fingerprint of the merge that a killed ``rlrn-data merge`` left in OUT (its ``.rlrn/merge.json``,
+    which a merge removes last: also after its manifest, when it was killed in between), or None."""
     try:
-        if (out / MANIFEST).exists():
-            return None
         held = json.loads((out / STATE_DIR / MERGE_STATE).read_bytes().decode("utf-8"))
     except (FileNotFoundError, UnicodeDecodeError, json.JSONDecodeError):
         return None
@@ -132,6 +130,7 @@ def _clear(out: storage.Location) -> None:
 def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict:
     """Merge ``inputs`` into ``out``; returns the new manifest."""
     out = storage.location(out, "OUT")
+    check_out_not_inside_a_dataset(out)
     roots = [storage.location(p) for p in inputs]
     if len(roots) < 2:
         raise ConfigError("merge needs at least two datasets: rlrn-data merge OUT A B ...")

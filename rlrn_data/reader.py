@@ -421,6 +421,19 @@ def dataset_above(path: str | Path) -> Path | None:
     return None
 
 
+def check_out_not_inside_a_dataset(out: Location, what: str = "OUT") -> None:
+    """A new dataset (build, merge) is never written inside another one (``t1/data/x``): that dataset's
+    readers and ``validate`` would break on it. OUT itself may be a dataset (a rebuild, a resume)."""
+    if not isinstance(out, Path):
+        return
+    resolved = out.resolve()
+    for parent in resolved.parents:
+        above = dataset_above(parent) if (parent / MANIFEST).is_file() else None
+        if above is not None:
+            raise DatasetError(f"{what} {out} lies inside the dataset folder {above}; write the new dataset "
+                               f"outside it (a dataset holds only what rlrn-data build wrote)")
+
+
 def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
     """Open a finished dataset folder or ``pyarrow.fs`` URI (``s3://bucket/prefix``; raises DatasetError with a one-line message); ``verify``: check
     every shard against the manifest before using it (see :class:`Dataset`)."""

@@ -23,7 +23,9 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
+from .config import GHOST_KINDS, PLACEMENTS
 from .errors import DatasetError
+from .manifest import shard_job
 from .reader import flat_values, binary_block, check_shard_file, open_dataset
 from .schema import EXPERT_MODES, HAZARD_CAUSES, ROUTE_COMMANDS, check_schema, schema_info
 
@@ -167,6 +169,30 @@ def _check_expert(path: Path, t: pa.Table, s: dict, n_agents: int, info) -> None
         _fail(path, t, int(bad[0]), f"hazard_agent = {h[bad[0]]} points at the ego or at a ghost")
 
 
+def _check_provenance(path: Path, t: pa.Table, s: dict, ghost_kinds: tuple, placements: tuple) -> None:
+    """Each row of the shard's job: its seed (from the shard's name, ``<split>-s<seed>-<chunk>``), a
+    ``scene_id`` of its split and seed, a ``sim_time`` >= 0, and ghost kinds and placements of their enums
+    (empty for a real agent)."""
+    job = shard_job(s["path"])
+    seed = int(job.rsplit("-s", 1)[1]) if "-s" in job and job.rsplit("-s", 1)[1].isdigit() else None
+    seeds = t.column("seed").to_numpy()
+    if seed is not None and (seeds != seed).any():
+        r = int(np.flatnonzero(seeds != seed)[0])
+        _fail(path, t, r, f"column seed = {seeds[r]}, the shard is of job {job} (seed {seed})")
+    prefix = f"{s['split']}-s{seed}-" if seed is not None else f"{s['split']}-s"
+    for r, scene in enumerate(t.column("scene_id").to_pylist()):
+        if not scene.startswith(prefix):
+            _fail(path, t, r, f"scene_id {scene!r} is not a scene of this shard's split and seed ({prefix}...)")
+    times = t.column("sim_time").to_numpy()
+    if (times < 0).any():
+        _fail(path, t, int(np.flatnonzero(times < 0)[0]), "column sim_time is negative")
+    for name, allowed in (("agent_ghost_kind", ghost_kinds), ("agent_ghost_placement", placements)):
+        for r, values in enumerate(t.column(name).to_pylist()):
+            bad = [v for v in values if v not in allowed]
+            if bad:
+                _fail(path, t, r, f"column {name} holds {bad[0]!r} (allowed: {', '.join(repr(a) for a in allowed)})")
+
+
 def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     n = t.num_rows
     N = 1 + s["n_normal"] + s["n_ghost"]
@@ -203,6 +229,7 @@ def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:
     if len(both):
         _fail(path, t, int(both[0]), "throttle and brake are both positive")
     _check_expert(path, t, s, N, info)
+    _check_provenance(path, t, s, ghost_kinds=("", *GHOST_KINDS), placements=("", *PLACEMENTS))
     speed = t.column("ego_speed").to_numpy()
     if (speed < 0).any():
         _fail(path, t, int(np.flatnonzero(speed < 0)[0]), "column ego_speed is negative")

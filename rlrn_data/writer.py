@@ -27,6 +27,7 @@ import errno
 import hashlib
 import json
 import os
+import re
 import shutil
 import sys
 import uuid
@@ -171,10 +172,17 @@ def _is_rlrn_manifest(path: Location) -> bool:
     return isinstance(m, dict) and m.get("format") == "rlrn-dataset"
 
 
+# a shard writer's temporary: .<job>-<chunk>.parquet.<8 hex>.tmp (JobWriter.write; without the hex part:
+# rlrn before 0.4); nothing else is ours
+OUR_TMP = re.compile(r"\.[A-Za-z0-9_.]+(?:-[A-Za-z0-9_.]+)*-[0-9]+\.parquet(?:\.[0-9a-f]{8})?\.tmp")
+
+
 def remove_temporaries(out: Location) -> None:
-    """Remove the hidden temporaries of shard writers that were stopped (they are never published)."""
+    """Remove the hidden temporaries of shard writers that were stopped (they are never published): only
+    names that our writer gives them; a user's ``.mine.tmp`` in a shard folder is left alone."""
     for tmp in out.glob(TMP_GLOB):
-        tmp.unlink(missing_ok=True)
+        if OUR_TMP.fullmatch(tmp.name):
+            tmp.unlink(missing_ok=True)
 
 
 def discard_empty_build(out: Location, created: bool) -> None:

@@ -21,13 +21,28 @@ import pathlib
 import sys
 from typing import Sequence
 
-from rlrn_common.cli import add_common_options, run_cli
-from rlrn_common.files import json_text
-from rlrn_data.errors import RlrnDataError
+import signal
 
-from .config import PRESETS, parse_override
-from .errors import ConfigError, RlrnModelError
-from .models import MODELS
+
+def _interrupted_while_starting(signum, frame):  # pragma: no cover - timing-dependent; tried by hand
+    """Ctrl-C or SIGTERM while torch is imported (about a second): nothing is started yet, so one line and
+    exit 130 at once (a KeyboardInterrupt inside numpy's or torch's imports leaves them half-imported)."""
+    os.write(2, b"rlrn-train: interrupted\n")
+    os._exit(130)
+
+
+_STARTING = {sig: signal.signal(sig, _interrupted_while_starting) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+from rlrn_common.cli import add_common_options, one_line_parser, run_cli  # noqa: E402
+from rlrn_common.files import json_text  # noqa: E402
+from rlrn_data.errors import RlrnDataError  # noqa: E402
+
+from .config import PRESETS, parse_override  # noqa: E402
+from .errors import ConfigError, RlrnModelError  # noqa: E402
+from .models import MODELS  # noqa: E402
+
+for _sig, _previous in _STARTING.items():  # from here on run_cli turns them into its one line and cleans up
+    signal.signal(_sig, _previous)
 
 PROG = "rlrn-train"
 VERIFY_HELP = ("do not check the dataset's shards against their sha256 before reading them (for a dataset "
@@ -44,12 +59,13 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from .train import fit
 
     overrides = dict(parse_override(s) for s in args.set)
-    if args.ddp and int(os.environ.get("RANK", "0")) != 0:  # one rank speaks: the others warn only
+    rank = os.environ.get("RANK", "0")
+    if args.ddp and rank.strip().isdigit() and int(rank) != 0:  # one rank speaks: the others warn only
         logging.getLogger().setLevel(logging.WARNING)
     record = fit(args.model, _open_dataset(args.data, not args.no_verify), args.preset, out=args.out, cache=args.cache,
                  seed=args.seed, device=args.device, resume=args.resume, run_id=args.run_id, overrides=overrides,
                  ddp=args.ddp)
-    if args.ddp and int(os.environ.get("RANK", "0")) != 0:
+    if args.ddp and rank.strip().isdigit() and int(rank) != 0:
         return 0
     best = record.get("best", {})
     auc = record.get("stages", {}).get("confidence", {}).get("val_ghost_auroc")
@@ -138,7 +154,7 @@ def cmd_models(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description="Train and run the RLRN models on rlrn datasets.")
+    p = one_line_parser(prog=PROG, description="Train and run the RLRN models on rlrn datasets.")
     sub = p.add_subparsers(dest="command", required=True)
 
     f = sub.add_parser("fit", help="train a model (stages 1-4) into OUT/MODEL/RUN-ID")

@@ -59,6 +59,10 @@ def init_from_env(device: str) -> tuple[Group, str]:
     if missing:
         raise ConfigError(f"--ddp runs under torchrun (missing {', '.join(missing)}); e.g. torchrun "
                           f"--nproc_per_node 2 $(which rlrn-train) fit ... --ddp")
+    for key in ("RANK", "WORLD_SIZE", "LOCAL_RANK", "MASTER_PORT", "LOCAL_WORLD_SIZE"):
+        value = os.environ.get(key)
+        if value is not None and not value.strip().isdigit():
+            raise ConfigError(f"--ddp: {key} = {value!r} is not a non-negative integer (torchrun sets it)")
     local = int(os.environ["LOCAL_RANK"])
     use_cuda = device.startswith("cuda") or (device == "auto" and torch.cuda.is_available())
     if use_cuda:

@@ -82,6 +82,9 @@ def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eva
             batch_size: int = 256, device: str = "auto", force: bool = False) -> dict[str, Any]:
     """Write the predictions of ``run_dir`` on ``split`` of ``dataset`` to ``out``; returns a summary."""
     out = check_predictions_out(out, force)
+    splits = [s.name for s in getattr(getattr(dataset, "config", None), "splits", ())]
+    if splits and split not in splits:  # an empty file of no rows, exit 0, was a silent wrong result
+        raise ConfigError(f"--split {split!r} is not a split of {dataset.root} (it has: {', '.join(splits)})")
     torch.set_flush_denormal(True)
     dev = resolve_device(device)
     model, meta = load_run_model(run_dir, dataset.info, dev)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import pathlib
+import re
 import subprocess
 from dataclasses import dataclass
 from typing import Any, Iterable, Mapping
@@ -76,13 +77,18 @@ def check_inputs(run_dir: pathlib.Path, record: Mapping[str, Any], cfg: Any, whe
 
 
 def resolve_device(name: str = "auto") -> torch.device:
-    """``auto`` = CUDA when present, else CPU; otherwise any torch device string."""
+    """``auto`` = CUDA when present, else CPU; otherwise ``cpu``, ``cuda`` or ``cuda:N`` (one line otherwise)."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if not re.fullmatch(r"cpu|cuda(:[0-9]{1,3})?", str(name)):  # mps, meta, cpu:5: torch takes them, we cannot run there
+        raise ConfigError(f"unknown device {name!r} (use auto, cpu, cuda or cuda:N)")
     try:
         dev = torch.device(name)
     except (RuntimeError, ValueError):
         raise ConfigError(f"unknown device {name!r} (use auto, cpu, cuda or cuda:N)") from None
+    if dev.type == "cuda" and dev.index is not None and torch.cuda.is_available() \
+            and dev.index >= torch.cuda.device_count():
+        raise ConfigError(f"device {name!r}: this machine has {torch.cuda.device_count()} CUDA device(s)")
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"device {name!r} asked for but CUDA is not available (use --device auto or cpu)")
     return dev
@@ -124,14 +130,38 @@ def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
         want, have = getattr(cfg, key), int(getattr(info, key))
         if want != have:
             raise CheckpointError(f"{run_dir}: the model was built for {key} = {want} but the dataset has {have}")
+    _check_state(run_dir, spec, cfg, state, name)
     model = spec.build(cfg).to(device)
     try:
         model.load_state_dict(state["model"])
-    except (RuntimeError, KeyError) as e:
+    except (RuntimeError, KeyError, TypeError) as e:
         first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({first})") from None
     model.eval()
     return model, meta
+
+
+def _check_state(run_dir: pathlib.Path, spec: Any, cfg: Any, state: Any, name: Any) -> None:
+    """The checkpoint's tensors are exactly the model's (names, shapes, dtypes) and finite, checked on a
+    model built on the meta device (no memory): a forged config of large widths is refused before its
+    model is allocated, a tensor of another dtype is not cast silently, and NaN weights are refused."""
+    tensors = state.get("model") if isinstance(state, dict) else None
+    if not isinstance(tensors, dict):
+        raise CheckpointError(f"{run_dir}: the checkpoint holds no model state (damaged?); train the run again")
+    with torch.device("meta"):
+        probe = spec.build(cfg).state_dict()
+    for key, want in probe.items():
+        got = tensors.get(key)
+        if not isinstance(got, torch.Tensor):
+            raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} (no tensor {key})")
+        if got.shape != want.shape or got.dtype != want.dtype:
+            raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} ({key} is {got.dtype} "
+                                  f"{tuple(got.shape)}, the model's is {want.dtype} {tuple(want.shape)})")
+        if got.is_floating_point() and not bool(torch.isfinite(got).all()):
+            raise CheckpointError(f"{run_dir}: {key} holds NaN or inf weights; train the run again")
+    extra = sorted(set(tensors) - set(probe))
+    if extra:
+        raise CheckpointError(f"{run_dir}: checkpoint does not fit model {name!r} (unexpected tensor {extra[0]})")
 
 
 # -- the runs under a folder -------------------------------------------------------------------------

@@ -39,7 +39,7 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from rlrn_common.files import Locked, check_writable_dir, exclusive_lock, json_text, write_atomic
+from rlrn_common.files import Locked, WriteError, check_writable_dir, exclusive_lock, json_text, write_atomic
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet, reopenable
@@ -368,11 +368,15 @@ class RunDir:
 RUN_ID_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._-")
 
 
+MAX_RUN_ID = 100  # characters of a run id (a folder name; file systems take 255 bytes)
+
+
 def check_run_id(run_id: str) -> str:
     """A run id is one folder name inside OUT/MODEL: letters, digits, ``.``, ``_``, ``-``; not ``.``/``..``."""
     bad = sorted(set(run_id) - RUN_ID_CHARS)
-    if not run_id or run_id in (".", "..") or bad:
-        why = f"it holds {''.join(bad)!r}" if bad else "it names no folder"
+    if not run_id or run_id in (".", "..") or bad or len(run_id) > MAX_RUN_ID:
+        why = (f"it holds {''.join(bad)!r}" if bad else f"it has {len(run_id)} characters, at most {MAX_RUN_ID}"
+               if len(run_id) > MAX_RUN_ID else "it names no folder")
         raise ConfigError(f"--run-id {run_id!r}: a run id is one folder name of letters, digits, '.', '_' and '-' "
                           f"({why}); runs are written to OUT/MODEL/RUN-ID")
     return run_id
@@ -537,7 +541,12 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
         raise
     run = RunDir(runs_root / model_name / run_id)
     created = not run.root.exists()
-    run.root.mkdir(parents=True, exist_ok=True)
+    try:
+        run.root.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError) as e:  # a file named like the run, or its model folder
+        ready(False)
+        raise WriteError(f"fit: {run.root} cannot be a run folder ({e.strerror}: a file is in the way); move it "
+                         f"away or pass --run-id NAME") from None
     try:
         with exclusive_lock(run.root / ".lock"):
             return _fit(spec, cfg, dev, dataset, run, resolved, cache, resume, model_name, on_epoch_end, group, ready)

@@ -134,12 +134,16 @@ build.build_dataset(get_preset("tiny"), {str(out)!r}, workers=1, progress=False)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "manifest.json").exists()
     # a stray temporary as a killed writer leaves it
-    stray = next(out.glob("data/*/*")) / ".eval-s001001-000.parquet.tmp"
-    stray.write_bytes(b"half a shard")
+    folder = next(out.glob("data/*/*"))
+    stray, ours = folder / ".eval-s001001-000.parquet.tmp", folder / ".eval-s001001-001.parquet.0123abcd.tmp"
+    mine = folder / ".mine.tmp"  # a user's file of the same suffix: never ours to remove
+    for f in (stray, ours, mine):
+        f.write_bytes(b"half a shard")
     logs = []
     build_dataset(tiny_cfg, out, workers=1, progress=False, log=logs.append)
     assert any("1 finished job(s) kept, 1 to run" in m for m in logs)
-    assert not stray.exists()
+    assert not stray.exists() and not ours.exists() and mine.read_bytes() == b"half a shard"
+    mine.unlink()
     assert _shards(out) == _shards(tiny_dataset)
 
 

@@ -288,3 +288,36 @@ def test_build_and_merge_refuse_an_out_path_that_is_not_utf8(tiny_dataset, tmp_p
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 2 and all("OUT" in line and "is not valid UTF-8" in line for line in err), err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_build_and_merge_refuse_an_out_inside_another_dataset(tiny_dataset, tmp_path, capsys):
+    """Both once wrote a dataset into t1/data/x, after which t1's readers and validate broke."""
+    import shutil
+
+    d = tmp_path / "t1"
+    shutil.copytree(tiny_dataset, d)
+    assert main(["-q", "build", "--preset", "tiny", "--out", str(d / "data" / "x")]) == 3
+    assert main(["-q", "merge", str(d / "data" / "m"), str(tiny_dataset), str(d)]) == 3
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(f"lies inside the dataset folder {d}" in line for line in err), err
+    assert sorted(p.name for p in (d / "data").iterdir()) == ["eval", "train"]
+    assert main(["validate", str(d)]) == 0
+
+
+@pytest.mark.parametrize("argv", [["build", "--workers", "abc"], ["nosuch"], []])
+def test_usage_errors_are_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and err[0].startswith("rlrn-data") and "--help" in err[0], err
+
+
+def test_a_message_in_an_ascii_terminal_is_not_a_traceback(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "rlrn_data.cli", "info", str(tmp_path / "données")], capture_output=True,
+                       text=True, env={**os.environ, "PYTHONIOENCODING": "ascii"}, timeout=120)
+    lines = [x for x in p.stderr.splitlines() if "pyarrow" not in x]
+    assert p.returncode == 3 and len(lines) == 1 and "donn\\xe9es" in lines[0], p.stderr

@@ -1,6 +1,7 @@
 """Configs: presets, JSON round trip, unknown keys and range errors."""
 
 import json
+import re
 
 import pytest
 
@@ -134,3 +135,14 @@ def test_a_partial_config_cannot_drop_a_split_silently(tmp_path):
     both = [{"name": "train", "seeds": [5], "samples_per_partition": 3}, {"name": "eval", "seeds": [6]}]
     f.write_text(json.dumps({"splits": both}))  # every split listed: the list replaces them
     assert [s.seeds for s in load_config("tiny", str(f)).splits] == [(5,), (6,)]
+
+
+@pytest.mark.parametrize("key, value, allowed", [
+    ("labels.mass", 1e308, "> 0 and <= 100000"), ("ghosts.speed_sigma", 1e308, "0..100"),
+    ("ghosts.accel_sigma", 1e300, "0..100"), ("ghosts.yaw_rate_sigma", 1e308, "0..10"),
+    ("raster.vehicle_length", 1e308, "> 0 and <= 30 m"), ("raster.meters_per_pixel", 1e-300, "0.01..10 m/px"),
+])
+def test_values_that_would_make_labels_inf_or_nan_are_refused(key, value, allowed):
+    """A build once exited 0 with such a setting and wrote NaN labels that its own validate then refused."""
+    with pytest.raises(ConfigError, match=rf"^{re.escape(key)} = .* is out of range \(allowed: {re.escape(allowed)}\)"):
+        get_preset("tiny").with_overrides({key: value})

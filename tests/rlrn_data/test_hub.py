@@ -136,7 +136,7 @@ def test_the_cards_decoding_recipe_works(hf):
     assert [b.shape[0] for b in bevs] == [int(n) for n in rows["n_agents"]]
 
 
-@pytest.mark.parametrize("name", ['my "best" run', r"C:\data\d1", "ünïcode: yes # not a comment"])
+@pytest.mark.parametrize("name", ['my "best" run', r"C:\data\d1", "ünïcode: yes # not a comment", "データ🚗"])
 def test_the_card_front_matter_keeps_any_allowed_name_as_text(tiny_cfg, name):
     """A name with `"`, `\\d` or `: ` went unescaped into the YAML header, which the Hub then failed to read."""
     yaml = pytest.importorskip("yaml")

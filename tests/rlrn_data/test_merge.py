@@ -117,3 +117,21 @@ def test_a_killed_merge_is_started_over_by_the_same_command(tiny_dataset, other_
     assert re.search(r"holds an interrupted merge of other datasets \(fingerprint 0123456789abcdef, this merge "
                      rf"{fp}\); remove it or choose another OUT$", err), err
     assert shard.is_file()
+
+
+def test_a_merge_killed_after_its_manifest_is_started_over(tiny_dataset, other_seeds, tmp_path, capsys):
+    """Killed between its manifest and the removal of its state, a merge could not be rerun ("not empty")."""
+    import shutil
+
+    clean = tmp_path / "clean"
+    assert main(["-q", "merge", str(clean), str(tiny_dataset), str(other_seeds)]) == 0
+    out = tmp_path / "merged"
+    shutil.copytree(clean, out)
+    fp = json.loads((clean / "manifest.json").read_text())["fingerprint"]
+    (out / ".rlrn").mkdir(exist_ok=True)
+    (out / ".rlrn" / "merge.json").write_text(json.dumps({"fingerprint": fp}))
+    capsys.readouterr()
+    assert main(["merge", str(out), str(tiny_dataset), str(other_seeds)]) == 0
+    assert "starting it over" in capsys.readouterr().err
+    assert json.loads((out / "manifest.json").read_text()) == json.loads((clean / "manifest.json").read_text())
+    assert not (out / ".rlrn" / "merge.json").exists()

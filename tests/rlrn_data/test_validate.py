@@ -1,6 +1,7 @@
 """validate: a good dataset passes; truncated, altered, missing or extra shards are named."""
 
 import json
+import re
 import shutil
 
 import pyarrow as pa
@@ -168,4 +169,25 @@ def test_nullable_fields_are_refused_by_validate_and_the_reader(edit_shard, tiny
 def test_a_short_bev_names_its_shard(edit_shard, tiny_copy):
     p = edit_shard(tiny_copy, lambda t: edit_shard.set(t, "bev", [b"x"] + t.column("bev").to_pylist()[1:]))
     with pytest.raises(DatasetError, match=f"{p}: bev of row 0 has 1 bytes, expected"):
+        validate_dataset(tiny_copy)
+
+
+def _first(value):
+    def edit(col):
+        return [value] + col[1:]
+    return edit
+
+
+@pytest.mark.parametrize("column, edit, message", [
+    ("agent_ghost_kind", lambda col: [["", "bogus"] + c[2:] for c in col[:1]] + col[1:], "holds 'bogus' (allowed:"),
+    ("agent_ghost_placement", lambda col: [["x"] + c[1:] for c in col[:1]] + col[1:], "holds 'x' (allowed:"),
+    ("seed", _first(2), "column seed = 2, the shard is of job train-s000001 (seed 1)"),
+    ("sim_time", _first(-5.0), "column sim_time is negative"),
+    ("scene_id", _first("eval-s1001-t1-ego.0"), "is not a scene of this shard's split and seed (train-s1-...)"),
+])
+def test_rows_that_contradict_their_shard_or_an_enum_are_refused(tiny_copy, edit_shard, column, edit, message):
+    """The hostile pass rewrote such values (and re-hashed the manifest): validate said valid."""
+    edit_shard(tiny_copy, lambda t: edit_shard.set(t, column, edit(t.column(column).to_pylist())),
+               "data/train/n_normal3_n_ghost2/*.parquet")
+    with pytest.raises(DatasetError, match=re.escape(message)):
         validate_dataset(tiny_copy)

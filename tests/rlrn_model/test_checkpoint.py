@@ -121,3 +121,80 @@ def test_a_run_whose_config_asks_for_huge_widths_is_refused_before_building(tiny
                                               r"policy_hidden = 2147483647 is out of range \(allowed: an integer in "
                                               r"1..4096\)\)"):
         runs.load_run_model(run, open_dataset(tiny_dataset).info, torch.device("cpu"))
+
+
+def _forge(run, edit_tensors=None, edit_config=None):
+    """Rewrite a run's best checkpoint (its tensors and/or config), with a correct sha256: a forgery that
+    the hash cannot catch."""
+    from safetensors.torch import load_file, save_file
+
+    from rlrn_common.files import sha256_file
+
+    best = json.loads((run / "best.json").read_text())
+    path = run / best["tensor_file"]
+    if edit_tensors is not None:
+        tensors = load_file(str(path))
+        edit_tensors(tensors)
+        save_file(tensors, str(path))
+        best["sha256"] = sha256_file(path)
+    if edit_config is not None:
+        edit_config(best["config"]["model"])
+    (run / "best.json").write_text(json.dumps(best))
+
+
+def _first_weight(tensors):
+    return next(k for k, v in tensors.items() if v.is_floating_point() and v.ndim == 2)
+
+
+@pytest.mark.parametrize("forge, match", [
+    (lambda t: t.__setitem__(_first_weight(t), t[_first_weight(t)].to(torch.int32)), r"is torch.int32 .*, the model's is "
+                                                                                       r"torch.float32"),
+    (lambda t: t[_first_weight(t)].fill_(float("nan")), "holds NaN or inf weights; train the run again"),
+])
+def test_a_forged_tensor_is_refused_not_cast_or_used(tiny_run, tiny_dataset, tmp_path, forge, match):
+    import shutil
+
+    from rlrn_data.reader import open_dataset
+    from rlrn_model import runs
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    _forge(run, edit_tensors=forge)
+    with pytest.raises(CheckpointError, match=match):
+        runs.load_run_model(run, open_dataset(tiny_dataset).info, torch.device("cpu"))
+
+
+def test_widths_within_the_bounds_that_the_tensors_do_not_have_are_refused_before_allocation(
+        tiny_run, tiny_dataset, tmp_path, monkeypatch):
+    """Every width at 4,096 (within MAX_WIDTH) once built a model of GBs before its shapes were checked."""
+    import shutil
+
+    from rlrn_data.reader import open_dataset
+    from rlrn_model import runs
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    _forge(run, edit_config=lambda m: m.update(policy_hidden=4096))
+    real = runs.get_spec
+
+    def spec(name):  # only the meta-device probe may build it
+        s = real(name)
+        return type("Spec", (), {"build": staticmethod(lambda cfg: s.build(cfg) if torch.empty(0).is_meta
+                                                       else pytest.fail("allocated it"))})()
+
+    monkeypatch.setattr(runs, "get_spec", spec)
+    with pytest.raises(CheckpointError, match=r"checkpoint does not fit model 'cil-net' \(.* is torch.float32 "
+                                              r"\(.*\), the model's is torch.float32 \(.*4096"):
+        runs.load_run_model(run, open_dataset(tiny_dataset).info, torch.device("cpu"))
+
+
+def test_every_model_builds_on_the_meta_device_with_its_real_tensors():
+    from rlrn_model.config import get_preset
+    from rlrn_model.models import MODELS
+
+    cfg = get_preset("tiny").model
+    for name, spec in MODELS.items():
+        with torch.device("meta"):
+            probe = spec.build(cfg).state_dict()
+        real = spec.build(cfg).state_dict()
+        assert {k: (v.shape, v.dtype) for k, v in probe.items()} == {k: (v.shape, v.dtype) for k, v in real.items()}

@@ -180,3 +180,50 @@ def test_an_out_that_is_a_file_is_one_line_and_exit_3(tiny_run, tiny_dataset, tm
     assert cli.main(argv) == 3
     _one_line_error(capsys, f"{command} --out: the report folder {blocker}/")
     assert blocker.read_text() == "mine"
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--device", "mps"], "unknown device 'mps' (use auto, cpu, cuda or cuda:N)"),
+    (["--device", "meta"], "unknown device 'meta'"),
+    (["--device", "cpu:5"], "unknown device 'cpu:5'"),
+    (["--run-id", "x" * 300], "it has 300 characters, at most 100"),
+])
+def test_odd_devices_and_run_ids_are_one_line(tiny_dataset, tmp_path, capsys, argv, match):
+    assert cli.main(["-q", "fit", "--model", "baseline", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--cache", str(tmp_path / "c"), *argv]) == 2
+    _one_line_error(capsys, match)
+
+
+def test_a_file_where_the_run_folder_goes_is_one_line(tiny_dataset, tmp_path, capsys):
+    (tmp_path / "runs" / "baseline").mkdir(parents=True)
+    (tmp_path / "runs" / "baseline" / "x").write_text("mine")
+    assert cli.main(["-q", "fit", "--model", "baseline", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--cache", str(tmp_path / "c"), "--run-id", "x", "--device", "cpu"]) == 3
+    _one_line_error(capsys, "cannot be a run folder")
+    assert (tmp_path / "runs" / "baseline" / "x").read_text() == "mine"
+
+
+def test_predict_refuses_a_split_the_dataset_has_not(tiny_run, tiny_dataset, tmp_path, capsys):
+    """It once wrote an empty file and exited 0."""
+    for split in ("test", "", "EVAL"):
+        assert cli.main(["-q", "predict", "--run", str(tiny_run), "--data", str(tiny_dataset), "--out",
+                         str(tmp_path / "p.parquet"), "--split", split, "--device", "cpu"]) == 2
+        _one_line_error(capsys, f"--split {split!r} is not a split of")
+        assert not (tmp_path / "p.parquet").exists()
+
+
+def test_a_torchrun_variable_that_is_no_integer_is_one_line(tiny_dataset, tmp_path, capsys, monkeypatch):
+    for key, value in {"RANK": "abc", "WORLD_SIZE": "2", "LOCAL_RANK": "0", "MASTER_ADDR": "127.0.0.1",
+                       "MASTER_PORT": "29500"}.items():
+        monkeypatch.setenv(key, value)
+    assert cli.main(["-q", "fit", "--model", "baseline", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--ddp", "--device", "cpu"]) == 2
+    _one_line_error(capsys, "--ddp: RANK = 'abc' is not a non-negative integer")
+
+
+@pytest.mark.parametrize("argv", [["models", "--json"], ["predict", "--batch-size", "1e3"], []])
+def test_usage_errors_are_one_line(argv, capsys):
+    with pytest.raises(SystemExit) as e:
+        cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1 and err[0].startswith("rlrn-train") and "--help" in err[0], err
