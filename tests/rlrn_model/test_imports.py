@@ -37,5 +37,5 @@ def test_the_closed_loop_uses_the_loop_its_settings_and_the_reader():
     used = {i for name in CLOSED_LOOP for i in _imports(ROOT / name) if i.startswith("rlrn_data")}
     allowed = {"rlrn_data.reader", "rlrn_data.errors", "rlrn_data.loop", "rlrn_data.config", "rlrn_data.schema",
                "rlrn_data.geometry"}
-    allowed |= {"rlrn_data.build", "rlrn_data.merge", "rlrn_data.drivers"}  # DAgger records rollouts as datasets
+    allowed |= {"rlrn_data.build", "rlrn_data.merge", "rlrn_data.drivers", "rlrn_data.validate"}  # DAgger records rollouts
     assert used <= allowed, used
