@@ -89,17 +89,24 @@ def test_what_cannot_be_merged_is_one_line_and_leaves_nothing(tiny_dataset, tiny
         assert not out.exists()
 
 
-def test_a_killed_merge_is_started_over_by_the_same_command(tiny_dataset, other_seeds, tmp_path, capsys):
+def _killed_merge(tiny_dataset, other_seeds, tmp_path):
+    """A finished merge (``clean``) and a copy of it that holds the merge's state, as a killed merge leaves
+    it; (clean, copy, fingerprint)."""
     import shutil
 
     clean = tmp_path / "clean"
     assert main(["-q", "merge", str(clean), str(tiny_dataset), str(other_seeds)]) == 0
     out = tmp_path / "merged"
     shutil.copytree(clean, out)
-    # as a merge SIGKILLed mid-copy leaves it: its state, some shards, a half copy, no card or manifest
     fp = json.loads((clean / "manifest.json").read_text())["fingerprint"]
     (out / ".rlrn").mkdir(exist_ok=True)
     (out / ".rlrn" / "merge.json").write_text(json.dumps({"fingerprint": fp}))
+    return clean, out, fp
+
+
+def test_a_killed_merge_is_started_over_by_the_same_command(tiny_dataset, other_seeds, tmp_path, capsys):
+    # as a merge SIGKILLed mid-copy leaves it: its state, some shards, a half copy, no card or manifest
+    clean, out, fp = _killed_merge(tiny_dataset, other_seeds, tmp_path)
     (out / "manifest.json").unlink()
     (out / "README.md").unlink()
     shard = next(out.glob("data/train/*/*.parquet"))
@@ -121,15 +128,7 @@ def test_a_killed_merge_is_started_over_by_the_same_command(tiny_dataset, other_
 
 def test_a_merge_killed_after_its_manifest_is_started_over(tiny_dataset, other_seeds, tmp_path, capsys):
     """Killed between its manifest and the removal of its state, a merge could not be rerun ("not empty")."""
-    import shutil
-
-    clean = tmp_path / "clean"
-    assert main(["-q", "merge", str(clean), str(tiny_dataset), str(other_seeds)]) == 0
-    out = tmp_path / "merged"
-    shutil.copytree(clean, out)
-    fp = json.loads((clean / "manifest.json").read_text())["fingerprint"]
-    (out / ".rlrn").mkdir(exist_ok=True)
-    (out / ".rlrn" / "merge.json").write_text(json.dumps({"fingerprint": fp}))
+    clean, out, _ = _killed_merge(tiny_dataset, other_seeds, tmp_path)
     capsys.readouterr()
     assert main(["merge", str(out), str(tiny_dataset), str(other_seeds)]) == 0
     assert "starting it over" in capsys.readouterr().err
