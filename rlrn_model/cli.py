@@ -253,20 +253,21 @@ def build_parser() -> argparse.ArgumentParser:
                                    "expert with probability beta0 / 2^(k-1) per segment, else by the policy; records "
                                    "every scene as rows with the expert's labels (OUT/<model>-<run>/round-k/data); "
                                    "merges them with the run's dataset and the earlier rounds (round-k/aggregate); "
-                                   "and trains the same model on it (runs/<model>/round-k). Rerunning resumes.",
-                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                                   "and trains the same model on it (runs/<model>/round-k). Rerunning resumes. "
+                                   "See the README's DAgger section and rlrn_model/dagger.py.")
     g.add_argument("--run", default=None, help="the finished run to start from")
     g.add_argument("--model", default=None, help="instead of --run: the latest run of this model on --data")
     g.add_argument("--data", default=None, help="with --model: the dataset it was trained on")
-    g.add_argument("--runs", default="runs", help="with --model: the folder of the runs")
-    g.add_argument("--rounds", type=int, default=3, help="DAgger rounds (1 to 20)")
-    g.add_argument("--beta0", type=float, default=0.5, help="the expert's share in round 1, halved each round")
+    g.add_argument("--runs", default="runs", help="with --model: the folder of the runs (default: runs)")
+    g.add_argument("--rounds", type=int, default=3, help="DAgger rounds, 1 to 20 (default: 3)")
+    g.add_argument("--beta0", type=float, default=0.5,
+                   help="the expert's share in round 1, in [0, 1], halved each round (default: 0.5)")
     g.add_argument("--samples", type=int, default=None,
                    help="rows per train partition per round (default: the run's dataset's)")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
-    g.add_argument("--out", default="dagger", help="folder of the rounds")
-    g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache")
-    g.add_argument("--device", default="auto")
+    g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
+    g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")
+    g.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N for the fits (default: auto)")
     g.set_defaults(func=cmd_dagger)
 
     m = sub.add_parser("models", help="list the registered models and their training data")
