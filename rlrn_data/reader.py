@@ -426,12 +426,10 @@ def check_out_not_inside_a_dataset(out: Location, what: str = "OUT") -> None:
     readers and ``validate`` would break on it. OUT itself may be a dataset (a rebuild, a resume)."""
     if not isinstance(out, Path):
         return
-    resolved = out.resolve()
-    for parent in resolved.parents:
-        above = dataset_above(parent) if (parent / MANIFEST).is_file() else None
-        if above is not None:
-            raise DatasetError(f"{what} {out} lies inside the dataset folder {above}; write the new dataset "
-                               f"outside it (a dataset holds only what rlrn-data build wrote)")
+    above = dataset_above(out.resolve().parent)
+    if above is not None:
+        raise DatasetError(f"{what} {out} lies inside the dataset folder {above}; write the new dataset "
+                           f"outside it (a dataset holds only what rlrn-data build wrote)")
 
 
 def open_dataset(root: str | Path, verify: bool = True) -> Dataset:

@@ -180,17 +180,22 @@ def _check_provenance(path: Path, t: pa.Table, s: dict, ghost_kinds: tuple, plac
         r = int(np.flatnonzero(seeds != seed)[0])
         _fail(path, t, r, f"column seed = {seeds[r]}, the shard is of job {job} (seed {seed})")
     prefix = f"{s['split']}-s{seed}-" if seed is not None else f"{s['split']}-s"
-    for r, scene in enumerate(t.column("scene_id").to_pylist()):
-        if not scene.startswith(prefix):
-            _fail(path, t, r, f"scene_id {scene!r} is not a scene of this shard's split and seed ({prefix}...)")
+    scenes = t.column("scene_id")
+    ok = pc.starts_with(scenes, prefix).to_numpy(zero_copy_only=False)
+    if not ok.all():
+        r = int(np.flatnonzero(~ok)[0])
+        _fail(path, t, r, f"scene_id {scenes[r].as_py()!r} is not a scene of this shard's split and seed ({prefix}...)")
     times = t.column("sim_time").to_numpy()
     if (times < 0).any():
         _fail(path, t, int(np.flatnonzero(times < 0)[0]), "column sim_time is negative")
     for name, allowed in (("agent_ghost_kind", ghost_kinds), ("agent_ghost_placement", placements)):
-        for r, values in enumerate(t.column(name).to_pylist()):
-            bad = [v for v in values if v not in allowed]
-            if bad:
-                _fail(path, t, r, f"column {name} holds {bad[0]!r} (allowed: {', '.join(repr(a) for a in allowed)})")
+        col = t.column(name).combine_chunks()
+        ok = pc.is_in(pc.list_flatten(col), value_set=pa.array(allowed)).to_numpy(zero_copy_only=False)
+        if not ok.all():
+            k = int(np.flatnonzero(~ok)[0])
+            r = int(pc.list_parent_indices(col).to_numpy()[k])
+            _fail(path, t, r, f"column {name} holds {pc.list_flatten(col)[k].as_py()!r} (allowed: "
+                              f"{', '.join(repr(a) for a in allowed)})")
 
 
 def _check_values(path: Path, t: pa.Table, s: dict, info, pairing) -> None:

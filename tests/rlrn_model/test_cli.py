@@ -98,35 +98,30 @@ def test_fit_and_predict_refuse_a_corrupted_shard(tiny_run, tiny_copy, tmp_path,
     _one_line_error(capsys, "cannot read shard")
 
 
-@pytest.mark.parametrize("argv, what", [
-    (["fit", "--model", "baseline", "--data", "d", "--out", "s3://AKID:Sekrit@b/runs?region=x"], "fit --out"),
-    (["fit", "--model", "baseline", "--data", "d", "--cache", "gs://b/cache"], "fit --cache"),
-    (["predict", "--run", "r", "--data", "d", "--out", "s3:/b/p.parquet"], "predict --out"),
-    (["report", "--data", "d", "--out", "s3://b/reports"], "report --out"),
-    (["drive", "--model", "rlrn-t", "--runs", "s3://b/runs"], "drive --runs"),
+URI = "outputs are written to a local folder; a URI is for datasets only"
+NOT_UTF8 = "is not valid UTF-8"
+
+
+@pytest.mark.parametrize("argv, what, why", [
+    (["fit", "--model", "baseline", "--data", "d", "--out", "s3://AKID:Sekrit@b/runs?region=x"], "fit --out", URI),
+    (["fit", "--model", "baseline", "--data", "d", "--cache", "gs://b/cache"], "fit --cache", URI),
+    (["predict", "--run", "r", "--data", "d", "--out", "s3:/b/p.parquet"], "predict --out", URI),
+    (["report", "--data", "d", "--out", "s3://b/reports"], "report --out", URI),
+    (["drive", "--model", "rlrn-t", "--runs", "s3://b/runs"], "drive --runs", URI),
+    # safetensors and pyarrow take UTF-8 names: a name of bytes such as \xff would fail half-way through
+    (["fit", "--model", "baseline", "--data", "d", "--out", "\udcff"], "fit --out", NOT_UTF8),
+    (["fit", "--model", "baseline", "--data", "d", "--cache", "c\udcfe"], "fit --cache", NOT_UTF8),
+    (["report", "--data", "d", "--out", "\udcff"], "report --out", NOT_UTF8),
+    (["drive", "--model", "rlrn-t", "--out", "\udcff"], "drive --out", NOT_UTF8),
 ])
-def test_outputs_given_as_uris_are_refused_before_any_work(argv, what, tmp_path, monkeypatch, capsys):
+def test_outputs_that_cannot_be_written_here_are_refused_before_any_work(argv, what, why, tmp_path, monkeypatch,
+                                                                          capsys):
     monkeypatch.chdir(tmp_path)
     assert cli.main(argv) == 3
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err, err
-    assert "outputs are written to a local folder; a URI is for datasets only" in err and "Sekrit" not in err
-    assert list(tmp_path.iterdir()) == []  # no folder named s3: here
-
-
-@pytest.mark.parametrize("argv, what", [
-    (["fit", "--model", "baseline", "--data", "d", "--out", "\udcff"], "fit --out"),
-    (["fit", "--model", "baseline", "--data", "d", "--cache", "c\udcfe"], "fit --cache"),
-    (["report", "--data", "d", "--out", "\udcff"], "report --out"),
-    (["drive", "--model", "rlrn-t", "--out", "\udcff"], "drive --out"),
-])
-def test_outputs_whose_path_is_not_utf8_are_refused_before_any_work(argv, what, tmp_path, monkeypatch, capsys):
-    """safetensors and pyarrow take UTF-8 names: a name of bytes such as \\xff would fail half-way through."""
-    monkeypatch.chdir(tmp_path)
-    assert cli.main(argv) == 3
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err and "is not valid UTF-8" in err, err
-    assert list(tmp_path.iterdir()) == []
+    assert len(err.splitlines()) == 1 and f"rlrn-train: error: {what} " in err and why in err, err
+    assert "Sekrit" not in err
+    assert list(tmp_path.iterdir()) == []  # no folder named s3: or \xff here
 
 
 def test_fit_and_report_refuse_a_dataset_of_the_carla_rule_expert(tiny_copy, tmp_path, capsys):
