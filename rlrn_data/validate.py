@@ -61,7 +61,10 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
         if check_hashes and hashlib.sha256(data).hexdigest() != s["sha256"]:
             raise DatasetError(f"{path}: sha256 does not match the manifest (altered)")
         try:
-            table = pq.read_table(pa.BufferReader(data))
+            # ParquetFile.read, not read_table: read_table's dataset scanner let a pool thread drop the last
+            # reference to these Python-owned bytes after it returned, which aborted the interpreter at exit
+            # ("terminate called without an active exception", about 1 run of validate in 20)
+            table = pq.ParquetFile(pa.BufferReader(data)).read()
         except (OSError, pa.ArrowInvalid) as e:
             raise DatasetError(f"{path}: not a readable Parquet file ({str(e).splitlines()[0]})") from None
         info = check_schema(table.schema, str(path))

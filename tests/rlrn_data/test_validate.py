@@ -22,6 +22,20 @@ def test_valid(tiny_dataset):
     assert r["rows"] == 120 and r["shards"] == len(json.loads((tiny_dataset / "manifest.json").read_text())["shards"])
 
 
+def test_validate_decodes_shards_without_the_dataset_scanner(tiny_dataset, monkeypatch):
+    """``pq.read_table`` on in-memory bytes runs pyarrow's dataset scanner, whose pool thread could drop the
+    last reference to the bytes after it returned: ``rlrn-data validate`` then aborted at exit (SIGABRT,
+    about 1 run in 20, core dump in arrow::py::PyBuffer::~PyBuffer). Shards are decoded by ParquetFile."""
+    def scanner(source, *a, **k):
+        if isinstance(source, pa.BufferReader):
+            raise AssertionError("pq.read_table on in-memory bytes: the dataset scanner (aborts at exit)")
+        return real(source, *a, **k)
+
+    real = pq.read_table
+    monkeypatch.setattr(pq, "read_table", scanner)
+    assert validate_dataset(tiny_dataset)["rows"] > 0
+
+
 def test_truncated_shard(tiny_copy):
     p = _first_shard(tiny_copy)
     p.write_bytes(p.read_bytes()[:-50])
