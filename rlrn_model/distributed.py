@@ -15,6 +15,12 @@ Every process (rank) holds the whole in-memory sample set and the same model. Ea
   rank). Whether a cached stage is used is rank 0's decision, broadcast, so all ranks take the same
   branch.
 
+**Joining.** The ranks meet at ``MASTER_ADDR:MASTER_PORT`` (``env://``). A rank whose peers never come
+(``WORLD_SIZE=2`` set by hand, a peer that crashed at start) waits at most ``RLRN_DDP_JOIN_TIMEOUT``
+seconds (default 300), then stops with one line: the C++ wait does not see SIGTERM, so an endless wait
+needed SIGKILL. The collectives keep torch's 30 minutes: rank 0 may build the stage 1-2 cache while the
+others wait.
+
 CPU runs use the gloo backend (the tests: 2 processes on tiny data give the loss curve of one
 process with the doubled batch size), CUDA runs NCCL with one GPU per rank (``LOCAL_RANK``).
 Without ``--ddp`` nothing here is used.
@@ -22,8 +28,10 @@ Without ``--ddp`` nothing here is used.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
+from datetime import timedelta
 
 import numpy as np
 import torch
@@ -50,6 +58,20 @@ class Group:
 
 
 SINGLE = Group()
+JOIN_TIMEOUT = 300.0  # [s] default of RLRN_DDP_JOIN_TIMEOUT: how long a rank waits for the others to join
+COLLECTIVE_TIMEOUT = timedelta(minutes=30)  # torch's default for a collective (a rank waits for rank 0's cache)
+
+
+def join_timeout() -> float:
+    """RLRN_DDP_JOIN_TIMEOUT [s], checked: a positive, finite number."""
+    raw = os.environ.get("RLRN_DDP_JOIN_TIMEOUT", str(JOIN_TIMEOUT))
+    try:
+        value = float(raw)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < 1e7:
+        raise ConfigError(f"--ddp: RLRN_DDP_JOIN_TIMEOUT = {raw!r} is out of range (allowed: seconds > 0, finite)")
+    return value
 
 
 def init_from_env(device: str) -> tuple[Group, str]:
@@ -74,7 +96,17 @@ def init_from_env(device: str) -> tuple[Group, str]:
         per_node = int(os.environ.get("LOCAL_WORLD_SIZE", os.environ["WORLD_SIZE"]))
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // per_node))
     if not dist.is_initialized():
-        dist.init_process_group("nccl" if use_cuda else "gloo")
+        wait = join_timeout()
+        try:
+            store, rank, world = next(dist.rendezvous("env://", timeout=timedelta(seconds=wait)))
+        except (RuntimeError, ValueError) as e:  # DistStoreError: a peer never came; ValueError: a bad port
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ConfigError(f"--ddp: rank {os.environ['RANK']} of WORLD_SIZE={os.environ['WORLD_SIZE']} could not "
+                              f"join at {os.environ['MASTER_ADDR']}:{os.environ['MASTER_PORT']} within {wait:g} s "
+                              f"({first}); start every rank (torchrun does), or raise RLRN_DDP_JOIN_TIMEOUT") from None
+        store.set_timeout(COLLECTIVE_TIMEOUT)
+        dist.init_process_group("nccl" if use_cuda else "gloo", store=store, rank=rank, world_size=world,
+                                timeout=COLLECTIVE_TIMEOUT)
     return Group(dist.get_rank(), dist.get_world_size(), device), device
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -36,6 +37,31 @@ def test_ddp_outside_torchrun_is_one_line(tiny_dataset, tmp_path, capsys, monkey
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--ddp runs under torchrun (missing RANK" in err
     assert not (tmp_path / "runs").exists()
+
+
+@pytest.mark.parametrize("timeout, match", [
+    ("2", r"--ddp: rank 0 of WORLD_SIZE=2 could not join at 127.0.0.1:\d+ within 2 s \(.*\); start every rank"),
+    ("0", r"RLRN_DDP_JOIN_TIMEOUT = '0' is out of range"),
+    ("soon", r"RLRN_DDP_JOIN_TIMEOUT = 'soon' is out of range"),
+])
+def test_a_rank_whose_peers_never_come_stops_with_one_line(tiny_dataset, tmp_path, capsys, monkeypatch, timeout, match):
+    """WORLD_SIZE=2 set by hand and no second rank: the wait once ended only with SIGKILL."""
+    import socket
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = {"RANK": "0", "WORLD_SIZE": "2", "LOCAL_RANK": "0", "MASTER_ADDR": "127.0.0.1", "MASTER_PORT": str(port),
+           "RLRN_DDP_JOIN_TIMEOUT": timeout}
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    start = time.monotonic()
+    assert cli.main(["-q", "fit", "--model", "baseline", "--data", str(tiny_dataset), "--preset", "tiny", "--ddp",
+                     "--device", "cpu", "--out", str(tmp_path / "runs"), "--cache", str(tmp_path / "cache")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(match, err), err
+    assert time.monotonic() - start < 60 and not (tmp_path / "runs").exists()
 
 
 def _fit(tiny_dataset, root, run_id, batch, processes, *extra):
