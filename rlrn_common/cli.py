@@ -110,6 +110,24 @@ def run_cli(prog: str, call: Callable[[], int], handled: tuple[type[BaseExceptio
         sys.stdout = real_stdout
 
 
+def write_stdout(prog: str, text: str) -> None:
+    """Write ``text`` to stdout and flush it, outside :func:`run_cli` (``--help``, ``--version``): a failed
+    write is one line and exit code 3, as inside it; a reader that left (EPIPE) is exit 0."""
+    try:
+        if sys.stdout is None:  # started with stdout closed (`>&-`)
+            raise OSError(errno.EBADF, "stdout is closed")
+        sys.stdout.write(text)
+        sys.stdout.flush()
+    except BrokenPipeError:
+        _silence_stdout()
+        raise SystemExit(0) from None
+    except OSError as e:
+        _silence_stdout()
+        reason = "disk full" if e.errno in (errno.ENOSPC, errno.EDQUOT) else e.strerror or str(e)
+        print(f"{prog}: error: cannot write the output to stdout ({reason})", file=sys.stderr)
+        raise SystemExit(EXIT_DATA) from None
+
+
 def one_line_parser(**kwargs):
     """An ``argparse.ArgumentParser`` whose usage errors are one line (``PROG: error: ...; see PROG --help``,
     exit 2), as every other error; its subcommands' parsers are of the same class."""
@@ -118,6 +136,13 @@ def one_line_parser(**kwargs):
     class OneLineParser(argparse.ArgumentParser):
         def error(self, message: str):  # argparse prints the usage block first: several lines
             self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())}; see {self.prog} --help\n")
+
+        def _print_message(self, message: str, file: Any = None) -> None:
+            # argparse drops a failed write: `--help > /dev/full` and `--version >&-` exited 0 with nothing written
+            if message and (file is None or file is sys.stdout):
+                write_stdout(self.prog.split()[0], message)
+            elif message:
+                super()._print_message(message, file)
 
     return OneLineParser(**kwargs)
 

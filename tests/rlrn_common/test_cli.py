@@ -39,11 +39,13 @@ def test_success_and_an_unhandled_bug():
         run_cli("prog", lambda: 1 / 0, (Usage,))
 
 
-@pytest.mark.parametrize("command", [["rlrn_data.cli", "presets"], ["rlrn_model.cli", "models"]])
+@pytest.mark.parametrize("command", [["rlrn_data.cli", "presets"], ["rlrn_model.cli", "models"],
+                                     ["rlrn_model.cli", "--version"], ["rlrn_data.cli", "build", "--help"]])
 @pytest.mark.parametrize("stdout", ["full", "closed"])
 def test_an_output_that_cannot_be_written_is_one_line_and_exit_3(command, stdout):
     """`rlrn-data presets > /dev/full` and `rlrn-train models >&-` (a full disk, a closed descriptor):
-    one line naming stdout, exit 3, and no "Exception ignored" when the interpreter exits."""
+    one line naming stdout, exit 3, and no "Exception ignored" when the interpreter exits; `--version` and
+    `--help` too, which argparse writes (and once exited 0 with nothing written)."""
     import os
     import subprocess
     import sys
