@@ -241,6 +241,35 @@ def check_writable_dir(path: str | os.PathLike, what: str) -> Path:
     return path
 
 
+def missing_ancestor(folder: str | os.PathLike) -> Path | None:
+    """The outermost folder of ``folder``'s path that does not exist yet (what ``mkdir -p`` would make),
+    or None: taken before a command makes its output folders, so that a failure can remove them again."""
+    missing = None
+    for f in [Path(folder), *Path(folder).parents]:
+        if f.exists() or f.is_symlink():
+            break
+        missing = f
+    return missing
+
+
+def remove_empty_dirs(folder: str | os.PathLike, created: Path | None) -> None:
+    """Remove ``folder`` and its parents up to ``created`` (from :func:`missing_ancestor`) while they
+    are empty: a failed command leaves no folder it made and left empty, and never one it did not make."""
+    if created is None:
+        return
+    f = Path(folder)
+    if f != created and created not in f.parents:
+        return
+    while True:
+        try:
+            f.rmdir()  # only an empty folder goes
+        except OSError:
+            return
+        if f == created:
+            return
+        f = f.parent
+
+
 class Locked(Exception):
     """Another process holds the lock; ``holder`` is its pid as it wrote it (or ``?``)."""
 

@@ -49,7 +49,8 @@ def _settings(cfg: DatasetConfig) -> tuple[dict[str, Any], dict[str, dict]]:
 
 def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
     """The config of the merge of ``configs`` (see the module docstring), or a one-line error naming
-    the first setting that differs or the seed that two inputs share. An input may lack a split of the
+    the first setting that differs or the seed that two inputs share (a DatasetError, exit code 3: the
+    inputs do not match). An input may lack a split of the
     first (a DAgger round records train rows only); the first must have every split of the others."""
     base, base_splits = _settings(configs[0])
     for cfg, root in zip(configs[1:], roots[1:]):
@@ -57,11 +58,11 @@ def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
         diff = first_difference(base, other)
         for name, sp in splits.items():
             if name not in base_splits:
-                raise ConfigError(f"{root} has a split {name!r} that {roots[0]} has not; give first the dataset "
+                raise DatasetError(f"{root} has a split {name!r} that {roots[0]} has not; give first the dataset "
                                   f"that has every split")
             diff = diff or first_difference(base_splits[name], sp, f"splits.{name}")
         if diff:
-            raise ConfigError(f"{roots[0]} and {root} were built with other settings: {diff[0]} ({diff[1]!r} against "
+            raise DatasetError(f"{roots[0]} and {root} were built with other settings: {diff[0]} ({diff[1]!r} against "
                               f"{diff[2]!r}); only datasets that differ in their seeds can be merged")
     splits = []
     for split in configs[0].splits:
@@ -73,7 +74,7 @@ def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
                 continue
             for seed in s.seeds:
                 if seed in owner:
-                    raise ConfigError(f"seed {seed} of split {s.name!r} is in both {owner[seed]} and {root}: the same "
+                    raise DatasetError(f"seed {seed} of split {s.name!r} is in both {owner[seed]} and {root}: the same "
                                       f"SUMO run twice; merge datasets of disjoint seeds")
                 owner[seed] = root
             total += s.samples_per_partition

@@ -18,6 +18,7 @@ import argparse
 import logging
 import os
 import pathlib
+import shlex
 import sys
 from typing import Sequence
 
@@ -144,6 +145,8 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                    device=args.device, cache=args.cache, progress=not args.quiet)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
+    runs = " ".join(f"--run {shlex.quote(str(p))}" for p in [state["run"], *(r["run"] for r in state["rounds"])])
+    print(f"compare the rounds in the loop: rlrn-train drive {runs} --data {shlex.quote(str(state['dataset']))}")
     return 0
 
 

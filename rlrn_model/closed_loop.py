@@ -204,6 +204,51 @@ def closed_loop_markdown(doc: dict) -> list[str]:
           f"ghosts for real. Every number is in `closed_loop.json`"
           + (f"; videos: {', '.join(videos)}." if videos else "."), ""]
     md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+    md += dagger_markdown(doc)
     if doc.get("figure"):
         md += ["", f"![phantom brakes against at-fault collisions per 100 km]({doc['figure']})"]
     return md + [""]
+
+
+def _ratio(x: float | None, ref: float | None, fmt: str) -> str:
+    return format(x / ref, fmt) if x is not None and ref else "–"
+
+
+def dagger_markdown(doc: dict) -> list[str]:
+    """"Before and after DAgger": per model and ghost setting, one row per DAgger round its driven runs
+    were trained through (``drivers[name]["dagger"]``, 0 = offline); empty unless a run of round >= 1
+    was driven. The hard brakes are also given as a multiple of the expert's, the phantom brakes as a
+    share of the fooled expert's with ghosts (the references of the DAgger issue's targets)."""
+    drivers = doc["drivers"]
+    policies = [(d["model"], d["dagger"], name, d) for name, d in drivers.items()
+                if d.get("kind") == "policy" and isinstance(d.get("dagger"), dict) and "model" in d]
+    if not any(r["round"] >= 1 for _, r, _, _ in policies):
+        return []
+    expert = drivers.get("expert", {}).get("by_ghosts", {})
+    hard_ref = {mode: r.get("hard_brakes_per_100km") for mode, r in expert.items()}
+    fooled = drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on", {}).get("phantom_brakes_per_100km")
+    head = ["model", "ghosts", "DAgger round (β)", "at-fault collisions /100 km", "hard brakes /100 km",
+            "× the expert's", "phantom brakes /100 km", "share of the fooled expert's", "mean abs(action − expert)"]
+    rows = []
+    for model in sorted({m for m, _, _, _ in policies}):
+        mine = sorted((p for p in policies if p[0] == model), key=lambda p: (p[1]["round"], p[2]))
+        for mode in ("none", "on"):
+            for _, rnd, name, d in mine:
+                r = d["by_ghosts"].get(mode)
+                if r is None:
+                    continue
+                ci = r.get("ci") or {}
+                rows.append([model, mode, f"{rnd['round']} ({rnd['beta']:g})" if rnd["round"] else "0 (offline)",
+                             _ci(r.get("at_fault_per_100km"), ci.get("at_fault_per_100km")),
+                             _ci(r["hard_brakes_per_100km"], ci.get("hard_brakes_per_100km")),
+                             _ratio(r["hard_brakes_per_100km"], hard_ref.get(mode), ".2f"),
+                             _ci(r["phantom_brakes_per_100km"], ci.get("phantom_brakes_per_100km")),
+                             _ratio(r["phantom_brakes_per_100km"], fooled, ".0%"), _f(r["action_error"], ".3f")])
+    ref = (f"the expert's hard brakes: {_f(hard_ref.get('none'), '.1f')} /100 km without ghosts and "
+           f"{_f(hard_ref.get('on'), '.1f')} with them; the fooled expert's phantom brakes with ghosts: "
+           f"{_f(fooled, '.1f')} /100 km")
+    return ["", "### Before and after DAgger", "",
+            "Each driven run at the DAgger round its training data went through (the last `rollout.round` in "
+            "its dataset's manifest; 0: trained offline on the expert's states only; β: the expert's share of that "
+            f"round's rollouts). References: {ref}.", "",
+            "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]

@@ -24,7 +24,8 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 
-from rlrn_common.files import WriteError, check_writable_dir, json_default, json_text, write_atomic
+from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,
+                               remove_empty_dirs, write_atomic)
 from rlrn_data.config import DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, GhostTrackConfig, LoopConfig
@@ -75,6 +76,34 @@ def run_record(run_dir: pathlib.Path) -> dict:
     return rec
 
 
+def dagger_round(record: dict) -> dict[str, Any] | None:
+    """``{"round": k, "beta": β}``: the last DAgger round in the run's training data (the largest
+    ``rollout.round`` of its dataset's config and of the inputs its manifest was merged from; round 0 and
+    β = 1 for the expert's states only). The dataset must still be what the run was trained on: the same
+    content id, or the same settings (fingerprint: a run of an earlier content-id formula). None when
+    it is gone, unreadable or rebuilt with other settings: the round is then unknown, not guessed."""
+    dataset = record.get("dataset", {})
+    root = dataset.get("root")
+    if not isinstance(root, str) or not root:
+        return None
+    try:
+        ds = open_dataset(root, verify=False)
+    except (DatasetError, OSError, ValueError):
+        return None
+    if ds.content_id != dataset.get("content") and ds.fingerprint != dataset.get("fingerprint"):
+        return None
+    rollouts = [asdict(ds.config.rollout)]
+    merged = ds.manifest.get("merged_from")
+    rollouts += [m["rollout"] for m in merged if isinstance(m, dict) and isinstance(m.get("rollout"), dict)] \
+        if isinstance(merged, list) else []
+    rounds = [(r.get("round"), r.get("beta")) for r in rollouts if r.get("run")]
+    rounds = [(k, b) for k, b in rounds if isinstance(k, int) and not isinstance(k, bool) and isinstance(b, (int, float))]
+    if not rounds:
+        return {"round": 0, "beta": 1.0}
+    k, beta = max(rounds)
+    return {"round": k, "beta": float(beta)}
+
+
 def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, where: str) -> None:
     """A run drives only with the inputs it was trained on: its dataset's history, route and BEV
     settings must be those of the loop's ``cfg`` (from ``where``)."""
@@ -83,7 +112,7 @@ def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, wher
     info = schema_info(cfg)
     for key in ("history_len", "route_points", "bev_height", "bev_width"):
         if key in model_cfg and int(model_cfg[key]) != int(getattr(info, key)):
-            raise ConfigError(f"--run {run_dir}: the model was built for {key} = {model_cfg[key]} but {where} gives "
+            raise CheckpointError(f"--run {run_dir}: the model was built for {key} = {model_cfg[key]} but {where} gives "
                               f"{getattr(info, key)}")
 
 
@@ -159,8 +188,8 @@ def find_run(runs_root: pathlib.Path, model: str, dataset) -> pathlib.Path:
     """The latest finished run of ``model`` trained on ``dataset`` (what ``make drive MODEL=...`` uses)."""
     found = discover_runs(runs_root, dataset.content_id).get(model)
     if not found:
-        raise ConfigError(f"no finished {model} run under {runs_root} was trained on {dataset.root}; train one first, "
-                          f"e.g. make train MODEL={model} DATA={dataset.root}")
+        raise CheckpointError(f"no finished {model} run under {runs_root} was trained on {dataset.root}; train one first, "
+                              f"e.g. make train MODEL={model} DATA={dataset.root}")
     return found[0].path  # newest first
 
 
@@ -183,13 +212,14 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     from tqdm import tqdm
 
     modes = _check_drive_args(episodes, seed, video_seconds, ghosts, loop)
-    run_dirs, dataset, cfg = _loop_setting(runs, data, scenario)
+    run_dirs, records, dataset, cfg = _loop_setting(runs, data, scenario)
     dev = resolve_device(device)
     torch.set_flush_denormal(True)
     threads = torch.get_num_threads()
     if dev.type == "cpu":  # one step's batch is small: more threads only fight SUMO and each other for the cores
         torch.set_num_threads(1)
     policies = [Policy(r, cfg, dev) for r in run_dirs]
+    rounds = [dagger_round(rec) for rec in records]
     names = _driver_names(policies, run_dirs)
     folder, created = _report_folder(out_root, dataset, force)
     seeds = list(range(seed, seed + episodes))
@@ -210,6 +240,8 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
                         for mode in modes}
             results[name] = {"kind": "policy" if policy is not None else name, "by_ghosts": per_mode,
                              "run": str(run_dirs[names.index(name)]) if policy is not None else None,
+                             **({"model": policy.name, "dagger": rounds[names.index(name)]} if policy is not None
+                                else {}),
                              "video": videos[name][1].name if name in videos else
                              previous.get(name, {}).get("video")}
         doc = {"format": "rlrn-closed-loop", "version": RESULTS_VERSION, "settings": settings,
@@ -222,7 +254,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
         if not done:  # nothing half-written: no stray video, no folder this call made and left empty
             for tmp, _ in videos.values():
                 tmp.unlink(missing_ok=True)
-            _remove_if_empty(folder, created)
+            remove_empty_dirs(folder, created)
     return path
 
 
@@ -243,7 +275,7 @@ def _check_drive_args(episodes: int, seed: int, video_seconds: float, ghosts: st
 
 
 def _loop_setting(runs: Sequence[str | pathlib.Path], data: str | None, scenario: str | None):
-    """(the run folders, each once; the dataset whose settings the loop takes; those settings, with
+    """(the run folders, each once; their run.json; the dataset whose settings the loop takes; those settings, with
     ``scenario`` in place of its own), every run checked against them."""
     run_dirs: list[pathlib.Path] = []
     for r in map(pathlib.Path, runs):  # the same run given twice is driven once
@@ -267,7 +299,7 @@ def _loop_setting(runs: Sequence[str | pathlib.Path], data: str | None, scenario
         where += f" with scenario {scenario!r}"
     for r, rec in zip(run_dirs, records):
         check_run_fits(r, rec, cfg, where)
-    return run_dirs, dataset, cfg
+    return run_dirs, records, dataset, cfg
 
 
 def _driver_names(policies: list[Policy], run_dirs: list[pathlib.Path]) -> list[str]:
@@ -288,7 +320,7 @@ def _report_folder(out_root: str | pathlib.Path, dataset, force: bool) -> tuple[
         raise WriteError(f"drive --out {out_root}: {folder} lies inside the dataset folder {above}; write reports "
                          f"outside it (a dataset holds only what rlrn-data build wrote)")
     check_closed_loop_out(folder / "closed_loop.json", force)
-    created = _missing_ancestor(folder)
+    created = missing_ancestor(folder)
     check_writable_dir(folder, "drive --out: the report folder")
     for stale in folder.glob(f".drive-*{VIDEO_TMP}"):  # the video temporaries of a drive that was killed (SIGKILL)
         stale.unlink(missing_ok=True)
@@ -332,30 +364,6 @@ def _write_drive(folder: pathlib.Path, doc: dict, videos: dict) -> pathlib.Path:
     write_atomic(folder / "closed_loop.md", ("\n".join(md) + "\n").encode())
     splice_report(folder / "REPORT.md", md)
     return path
-
-
-def _missing_ancestor(folder: pathlib.Path) -> pathlib.Path | None:
-    """The outermost folder of ``folder``'s path that does not exist yet (what mkdir -p will make)."""
-    missing = None
-    for f in [folder, *folder.parents]:
-        if f.exists():
-            break
-        missing = f
-    return missing
-
-
-def _remove_if_empty(folder: pathlib.Path, created: pathlib.Path | None) -> None:
-    if created is None:
-        return
-    f = folder
-    while True:
-        try:
-            f.rmdir()  # only an empty folder goes
-        except OSError:
-            return
-        if f == created:
-            return
-        f = f.parent
 
 
 def _slug(name: str) -> str:

@@ -2,7 +2,9 @@
 
 Everything a user can cause raises a subclass of :class:`RlrnModelError`: an unknown model, preset or
 setting is a :class:`ConfigError` (exit code 2); a checkpoint or run folder that is missing, damaged,
-locked, of another model or BEV size is a :class:`CheckpointError` (exit code 3, a problem of the files).
+locked, of another model or BEV size, or trained on inputs other than the dataset's, is a
+:class:`CheckpointError`, and a predictions file that is missing, damaged or of another dataset a
+:class:`PredictionsError` (exit code 3 both, a problem of the files).
 A training run that diverges raises :class:`NonFiniteLossError` (exit code 1): not bad input, but a stop
 with a message. The codes are those of :mod:`rlrn_common.cli`. Anything else is a bug and may show a
 traceback.
@@ -23,6 +25,13 @@ class ConfigError(RlrnModelError):
 
 class CheckpointError(RlrnModelError):
     """A checkpoint or run folder is missing, damaged, locked, or of another model, schema or BEV size."""
+
+    exit_code = 3
+
+
+class PredictionsError(RlrnModelError):
+    """A predictions file (of ``rlrn-train predict``, or a report's cached one) is missing, not a regular
+    file, damaged, or of another dataset."""
 
     exit_code = 3
 

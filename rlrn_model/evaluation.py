@@ -9,13 +9,14 @@ them are in :mod:`rlrn_model.tables` (``rlrn-train ghost-effect``, ``rlrn-train 
 from __future__ import annotations
 
 import pathlib
+import stat
 from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .errors import ConfigError
+from .errors import PredictionsError
 from .metrics import THRESHOLDS
 
 ACTIONS = ("steer", "throttle", "brake")
@@ -43,17 +44,21 @@ class Predictions:
 
 
 def load_predictions(path: str | pathlib.Path) -> Predictions:
-    """Read a file of ``rlrn-train predict``; a missing or foreign file is a one-line ConfigError."""
+    """Read a file of ``rlrn-train predict``; a missing, irregular (a folder, a device, a FIFO) or foreign
+    file is a one-line PredictionsError (exit code 3)."""
     path = pathlib.Path(path)
     try:
+        if not stat.S_ISREG(path.stat().st_mode):  # checked before reading: /dev/zero or a FIFO never ends
+            raise PredictionsError(f"{path}: not a predictions file (a folder, device or pipe, not a regular file)")
         t = pq.read_table(path)
-    except (OSError, pa.ArrowInvalid) as e:
-        raise ConfigError(f"{path}: cannot read predictions ({str(e).splitlines()[0]})") from None
+    except (OSError, pa.ArrowInvalid, ValueError) as e:
+        first = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise PredictionsError(f"{path}: cannot read predictions ({first})") from None
     need = ["sample_id", "scene_id", "n_normal", "n_ghost", *(f"{k}{a}" for k in ("pred_", "", "fooled_")
                                                               for a in ACTIONS)]
     missing = [c for c in need if c not in t.column_names]
     if missing:
-        raise ConfigError(f"{path}: not a predictions file of rlrn-train predict (no column {missing[0]!r}; "
+        raise PredictionsError(f"{path}: not a predictions file of rlrn-train predict (no column {missing[0]!r}; "
                           f"predictions made before the expert's columns lack fooled_*: predict again)")
     col = {c: t.column(c).to_numpy(zero_copy_only=False) for c in need}
     stack = lambda prefix: np.stack([col[f"{prefix}{a}"] for a in ACTIONS], 1).astype(np.float64)  # noqa: E731

@@ -99,22 +99,45 @@ def training_curves(history: Sequence[dict], stages: Mapping[str, Sequence[float
     _save(fig, path)
 
 
+def _dagger_paths(ax, drivers: Mapping[str, dict]) -> None:
+    """Join the rounds of each model and ghost setting (``drivers[name]["dagger"]["round"]``) in order."""
+    paths: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
+    for d in drivers.values():
+        rnd = d.get("dagger")
+        if d.get("kind") != "policy" or not isinstance(rnd, dict) or "model" not in d:
+            continue
+        for mode, r in d["by_ghosts"].items():
+            x, y = r.get("at_fault_per_100km"), r.get("phantom_brakes_per_100km")
+            if x is not None and y is not None:
+                paths.setdefault((d["model"], mode), []).append((int(rnd["round"]), x, y))
+    for points in paths.values():
+        if len({k for k, _, _ in points}) < 2:
+            continue
+        points.sort()
+        ax.plot([x for _, x, _ in points], [y for _, _, y in points], color="0.6", linestyle=":", linewidth=1)
+        for k, x, y in points:
+            ax.annotate(f"r{k}", (x, y), textcoords="offset points", xytext=(4, 4), fontsize=6)
+
+
 def closed_loop_figure(drivers: Mapping[str, dict], path: pathlib.Path) -> bool:
     """Phantom brakes against at-fault collisions per 100 km, one point (with its 95 % intervals by
     episode bootstrap) per driver and ghost setting of a closed-loop document's ``drivers``; a DAgger run
-    (``<model> (round-k)``) is one point per round. False (nothing drawn) without a rate to show."""
+    (``<model> (round-k)``) is one point per round, and the rounds of one model and ghost setting are joined
+    in their order (a dotted path, each point marked ``rK``). False (nothing drawn) without a rate to show."""
     points = [(f"{name}, ghosts {mode}", r) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
               if r.get("phantom_brakes_per_100km") is not None and r.get("at_fault_per_100km") is not None]
     if not points:
         return False
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    for label, r in points:
+    colours = plt.get_cmap("tab20")  # 20 distinct colours: the default cycle repeats after 10 points
+    for i, (label, r) in enumerate(points):
         x, y = r["at_fault_per_100km"], r["phantom_brakes_per_100km"]
         ci = r.get("ci") or {}
         xe, ye = ci.get("at_fault_per_100km"), ci.get("phantom_brakes_per_100km")
         ax.errorbar([x], [y], xerr=[[x - xe[0]], [xe[1] - x]] if xe else None,
                     yerr=[[y - ye[0]], [ye[1] - y]] if ye else None, marker="o", capsize=3, label=label,
-                    linestyle="none")
+                    linestyle="none", color=colours(i % 20))
+    _dagger_paths(ax, drivers)
     ax.set_xlabel("at-fault collisions per 100 km")
     ax.set_ylabel("phantom brakes per 100 km")
     ax.set_title("Closed loop: braking for ghosts against running into real cars")

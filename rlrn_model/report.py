@@ -31,9 +31,10 @@ import numpy as np
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
-from rlrn_common.files import WriteError, check_writable_dir, json_default, json_text
+from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,
+                               remove_empty_dirs)
 from rlrn_common.files import write_atomic as _write_atomic
-from .errors import ConfigError
+from .errors import CheckpointError, ConfigError, PredictionsError
 from .evaluation import load_predictions
 
 if TYPE_CHECKING:
@@ -98,9 +99,12 @@ def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, dev
                     and md.get(b"rlrn.dataset_content", b"").decode() == dataset.content_id
                     and md.get(b"rlrn.checkpoint_sha256", b"").decode() == weights
                     and "fooled_brake" in pq.read_schema(out).names):
+                load_predictions(out)  # every page read: a damaged body behind a sound footer is made again
+                pq.read_table(out, columns=["ghost_score", "agent_is_ghost"])
                 return out
-        except Exception:  # a damaged file is simply made again
-            pass
+        except Exception:  # a damaged file of this report's cache (its folder is ours) is simply made again
+            logger.warning("report: %s is damaged; predicting it again", out)
+            out.unlink(missing_ok=True)
     logger.info("report: predicting %s on %s", run.key, dataset.root)
     predict(run.path, dataset, "eval", out, device=device)
     return out
@@ -113,7 +117,7 @@ def _scored(path: pathlib.Path, agents: dict) -> T.Scored:
     t = pq.read_table(path, columns=["ghost_score", "agent_is_ghost"])
     missing = [s for s in p.sample_id[:1] if s not in agents]
     if missing:
-        raise ConfigError(f"{path}: sample {missing[0]!r} is not in the dataset's eval split (predictions of "
+        raise PredictionsError(f"{path}: sample {missing[0]!r} is not in the dataset's eval split (predictions of "
                           f"another dataset?)")
     place = [agents[s][0] for s in p.sample_id]
     kind = [agents[s][1] for s in p.sample_id]
@@ -156,16 +160,30 @@ def build_report(dataset: DatasetLike, runs_root: str | pathlib.Path = "runs", o
     """Write the report of ``dataset`` (an ``open_dataset`` result); returns its REPORT.md. ``force``: replace
     what is in the report folder even when an earlier report did not write it (see
     :func:`check_report_folder`)."""
-    from .runs import discover_runs, git_commit  # torch: imported where runs are read
+    from .runs import discover_runs, resolve_device  # torch: imported where runs are read
 
+    resolve_device(device)  # a device this machine lacks is refused before anything is read or made
     found = discover_runs(runs_root, dataset.content_id)
     if not found:
-        raise ConfigError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
-                          f"{dataset.content_id}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
+        raise CheckpointError(f"no finished run under {runs_root} was trained on {dataset.root} (content "
+                              f"{dataset.content_id}); train some first, e.g. make train MODEL=rlrn-t DATA={dataset.root}")
     groups = group_runs(found)
     folder = pathlib.Path(out_root) / dataset.root.resolve().name
     earlier = check_report_folder(folder, dataset, force)
+    made = missing_ancestor(folder / "preds")
     preds_dir = check_writable_dir(folder / "preds", "report --out: the report folder")  # a file in the way
+    try:
+        return _build(dataset, folder, preds_dir, groups, earlier, device)
+    except BaseException:  # a failed or interrupted report leaves no folder it made and left empty
+        remove_empty_dirs(preds_dir, made)
+        raise
+
+
+def _build(dataset: DatasetLike, folder: pathlib.Path, preds_dir: pathlib.Path, groups: dict, earlier: list[str],
+           device: str) -> pathlib.Path:
+    """:func:`build_report` once its folders are checked: the predictions, the tables, the outputs."""
+    from .runs import git_commit
+
     t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
     agents = dict(zip(t.column("sample_id").to_pylist(),
                       zip(t.column("agent_ghost_placement").to_pylist(), t.column("agent_ghost_kind").to_pylist())))

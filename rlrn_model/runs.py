@@ -53,7 +53,7 @@ def input_settings(cfg: Any) -> dict[str, Any]:
 def check_inputs(run_dir: pathlib.Path, record: Mapping[str, Any], cfg: Any, where: str, use: str) -> None:
     """A run is used (``use``: "drive it", "predict with it") only on the inputs it was trained on: the
     settings of :data:`INPUT_SETTINGS` that fit recorded (or, for a run of before, those of its training
-    dataset when it is still there) must be those of ``cfg`` (from ``where``); a one-line ConfigError
+    dataset when it is still there) must be those of ``cfg`` (from ``where``); a one-line CheckpointError
     naming the first that differs otherwise."""
     trained = (record.get("dataset") or {}).get("inputs")
     if not isinstance(trained, dict):
@@ -72,7 +72,7 @@ def check_inputs(run_dir: pathlib.Path, record: Mapping[str, Any], cfg: Any, whe
     for path, what in INPUT_SETTINGS:
         a, b = trained.get(path), _get(cfg, path)
         if path in trained and a != b:
-            raise ConfigError(f"--run {run_dir}: trained with {path} = {a!r} ({what}) but {where} has {b!r}; "
+            raise CheckpointError(f"--run {run_dir}: trained with {path} = {a!r} ({what}) but {where} has {b!r}; "
                               f"{use} on the settings it was trained on")
 
 
@@ -121,7 +121,10 @@ def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
         state, meta, path = found
         logger.warning("%s has no best checkpoint yet; using %s", run_dir, path.name)
     name = meta.get("model_name")
-    spec = get_spec(str(name))
+    try:
+        spec = get_spec(str(name))
+    except ConfigError as e:  # a checkpoint of another rlrn, or forged: the file's problem, not the command's
+        raise CheckpointError(f"{run_dir}: its checkpoint's model_name is not one this rlrn builds ({e})") from None
     try:  # bounded widths: a forged config is refused before a byte is allocated
         cfg = from_dict(Preset, meta.get("config", {}), "checkpoint config").model
     except ConfigError as e:
@@ -188,9 +191,9 @@ def discover_runs(runs_root: str | pathlib.Path, content_id: str) -> dict[str, l
     """Finished runs trained on the dataset of ``content_id`` (its shards' hashes), per model, newest first."""
     root = pathlib.Path(runs_root)
     if root.exists() and not root.is_dir():
-        raise ConfigError(f"runs folder {root} is a file, not a folder of runs")
+        raise CheckpointError(f"runs folder {root} is a file, not a folder of runs")
     if not root.is_dir():
-        raise ConfigError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
+        raise CheckpointError(f"runs folder {root} does not exist (train with `make train` or `rlrn-train fit`)")
     found: dict[str, list[Run]] = {}
     for record in sorted(root.glob("*/*/run.json")):
         run = _run_of(record, content_id)

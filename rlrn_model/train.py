@@ -39,7 +39,8 @@ import torch.nn.functional as F
 from torch import nn
 from tqdm import tqdm
 
-from rlrn_common.files import Locked, WriteError, check_writable_dir, exclusive_lock, json_text, write_atomic
+from rlrn_common.files import (Locked, WriteError, check_writable_dir, exclusive_lock, json_text, missing_ancestor,
+                               remove_empty_dirs, write_atomic)
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
 from rlrn_data.reader import DatasetLike, SampleSet, reopenable
@@ -533,11 +534,15 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
         run = RunDir(pathlib.Path(out) / model_name / run_id)
         return _fit(spec, cfg, dev, dataset, run, resolved, pathlib.Path(cache), resume, model_name, on_epoch_end, group)
     ready = _Ready(group)
+    made = missing_ancestor(pathlib.Path(out) / model_name / run_id)  # what a failure must not leave behind, empty
+    made_cache = missing_ancestor(cache)
     try:
         runs_root = check_writable_dir(out, "fit --out")
         cache = check_writable_dir(cache, "fit --cache")
     except BaseException:
         ready(False)
+        remove_empty_dirs(pathlib.Path(out), made)
+        remove_empty_dirs(pathlib.Path(cache), made_cache)
         raise
     run = RunDir(runs_root / model_name / run_id)
     created = not run.root.exists()
@@ -558,6 +563,8 @@ def _fit_group(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: Dataset
         ready(False)  # the other ranks leave with one line instead of waiting for ever
         if created and not ckpt.checkpoint_names(run.checkpoints):
             shutil.rmtree(run.root, ignore_errors=True)  # nothing to resume: leave no half-made run folder
+            remove_empty_dirs(run.root.parent, made)  # nor the runs/MODEL folder this call made for it
+            remove_empty_dirs(cache, made_cache)
         raise
 
 

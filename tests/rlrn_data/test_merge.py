@@ -43,8 +43,8 @@ def match_line(capsys, match) -> bool:
 
 
 @pytest.mark.parametrize("case, code, match", [
-    ("same-seeds", 2, r"seed 1 of split 'train' is in both .* merge datasets of disjoint seeds"),
-    ("other-settings", 2, r"were built with other settings: sampling.obs_range \(40.0 against 35.0\)"),
+    ("same-seeds", 3, r"seed 1 of split 'train' is in both .* merge datasets of disjoint seeds"),
+    ("other-settings", 3, r"were built with other settings: sampling.obs_range \(40.0 against 35.0\)"),
     ("one", 2, r"merge needs at least two datasets"),
     ("blank-out", 2, r"merge OUT '': name a folder"),
     ("not-empty", 3, r"OUT .* is not empty; a merge writes a new dataset"),

@@ -48,3 +48,63 @@ def test_a_row_of_an_earlier_drive_without_intervals_still_renders(old):
                         "loop": {"egos": 1, "duration": 10, "ghosts": {"rate": 0.2, "lifetime_median": 2, "max_alive": 2}}},
            "drivers": {"expert": {"by_ghosts": {"none": row}}}}
     assert any(x.startswith("| expert | none |") for x in closed_loop_markdown(doc))
+
+
+def _row(hard, phantom, at_fault, err=0.1):
+    return {"episodes": 2, "km": 100.0, "phantom_brakes": int(phantom), "phantom_brakes_per_100km": phantom,
+            "hard_brakes_per_100km": hard, "mean_brake": 0.1, "mean_expert_brake": 0.1, "mean_brake_ghost_in_view": None,
+            "collisions_rear_end": 0, "collisions_at_fault": int(at_fault), "at_fault_per_100km": at_fault,
+            "follower_min_ttc_p5": 3.0, "follower_min_ttc_p50": 9.0, "ttc_below_share": 0.0, "mean_speed": 25.0,
+            "jam_share": 0.0, "action_error": err, "steps_per_s": 100.0, "ci": None}
+
+
+def _loop_doc(drivers):
+    return {"settings": {"scenario": "s", "seeds": [1, 2], "metrics": {"ttc_low": 1.5, "phantom_decel": 3.0},
+                         "loop": {"egos": 1, "duration": 10, "ghosts": {"rate": 0.2, "lifetime_median": 2, "max_alive": 2}}},
+            "drivers": drivers}
+
+
+def test_before_and_after_dagger_is_one_row_per_model_setting_and_round_against_the_experts():
+    both = lambda r: {"none": r, "on": r}  # noqa: E731
+    drivers = {"expert": {"kind": "expert", "by_ghosts": both(_row(20.0, 0.0, 0.0))},
+               "fooled-expert": {"kind": "fooled-expert", "by_ghosts": {"on": _row(150.0, 100.0, 0.0)}},
+               "m (round-2)": {"kind": "policy", "model": "m", "dagger": {"round": 2, "beta": 0.25},
+                               "by_ghosts": both(_row(30.0, 10.0, 1.0, 0.05))},
+               "m (offline)": {"kind": "policy", "model": "m", "dagger": {"round": 0, "beta": 1.0},
+                               "by_ghosts": both(_row(2.0, 0.0, 50.0, 0.2))},
+               "other": {"kind": "policy", "model": "other", "dagger": None, "by_ghosts": both(_row(1.0, 1.0, 1.0))}}
+    md = closed_loop_markdown(_loop_doc(drivers))
+    rows = md[md.index("### Before and after DAgger"):]
+    table = [x for x in rows if x.startswith("| m |")]
+    assert [x.split(" | ")[1:3] for x in table] == [["none", "0 (offline)"], ["none", "2 (0.25)"],
+                                                    ["on", "0 (offline)"], ["on", "2 (0.25)"]]
+    assert table[1].endswith("| 1.0 | 30.0 | 1.50 | 10.0 | 10% | 0.050 |")  # 30/20 expert's, 10/100 fooled expert's
+    assert not any(x.startswith("| other |") for x in rows)  # its round is unknown: left out, not guessed
+
+
+def test_no_dagger_section_without_a_run_of_a_dagger_round():
+    drivers = {"m": {"kind": "policy", "model": "m", "dagger": {"round": 0, "beta": 1.0},
+                     "by_ghosts": {"none": _row(2.0, 0.0, 5.0)}}}
+    assert "### Before and after DAgger" not in closed_loop_markdown(_loop_doc(drivers))
+
+
+def test_the_figure_joins_each_models_rounds_in_order(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from rlrn_model.figures import _dagger_paths, closed_loop_figure
+
+    drivers = {"m (r2)": {"kind": "policy", "model": "m", "dagger": {"round": 2, "beta": 0.25},
+                          "by_ghosts": {"none": _row(30.0, 10.0, 1.0)}},
+               "m": {"kind": "policy", "model": "m", "dagger": {"round": 0, "beta": 1.0},
+                     "by_ghosts": {"none": _row(2.0, 0.0, 50.0)}},
+               "alone": {"kind": "policy", "model": "alone", "dagger": {"round": 1, "beta": 0.5},
+                         "by_ghosts": {"none": _row(2.0, 5.0, 5.0)}}}
+    fig, ax = plt.subplots()
+    _dagger_paths(ax, drivers)
+    (line,) = ax.lines  # one path: m's two rounds; a model of one round has none
+    assert list(line.get_xdata()) == [50.0, 1.0] and [t.get_text() for t in ax.texts] == ["r0", "r2"]
+    plt.close(fig)
+    assert closed_loop_figure(drivers, tmp_path / "f.png") and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pathlib
 from collections import defaultdict
 
 import numpy as np
@@ -27,6 +28,12 @@ def one_round(tiny_run, tmp_path_factory):
 def _shards(root):
     m = json.loads((root / "manifest.json").read_text())
     return sorted((s["path"], s["sha256"]) for s in m["shards"])
+
+
+def _run_json(out, r):
+    """The run.json of round ``r`` (its run folder as dagger.json names it)."""
+    run = pathlib.Path(r["run"])
+    return json.loads((run if run.is_absolute() else out / run).joinpath("run.json").read_text())
 
 
 def test_a_round_records_a_valid_dataset_of_the_mixtures_states(one_round, tiny_run):
@@ -78,9 +85,37 @@ def test_the_aggregate_pools_the_runs_dataset_and_the_round_and_trains_a_run(one
     base, data = open_dataset(tiny_dataset), open_dataset(r["data"])
     assert agg.count("train") == base.count("train") + data.count("train") and agg.count("eval") == base.count("eval")
     assert [x["content"] for x in agg.manifest["merged_from"]] == [base.content_id, data.content_id]
-    run = json.loads((out.joinpath(r["run"]) if not r["run"].startswith("/") else
-                      __import__("pathlib").Path(r["run"])).joinpath("run.json").read_text())
+    run = _run_json(out, r)
     assert run["status"] == "finished" and run["dataset"]["content"] == agg.content_id
+
+
+def test_drive_knows_each_runs_dagger_round_from_its_training_data(one_round, tiny_run, tmp_path):
+    from rlrn_model.drive import dagger_round
+
+    out, state = one_round
+    (r,) = state["rounds"]
+    run = _run_json(out, r)
+    assert dagger_round(run) == {"round": 1, "beta": 0.5}
+    assert dagger_round(json.loads((tiny_run / "run.json").read_text())) == {"round": 0, "beta": 1.0}
+    gone = {**run, "dataset": {**run["dataset"], "root": str(tmp_path / "gone")}}
+    assert dagger_round(gone) is None  # the training data is not there: unknown, not guessed
+    other = {**run, "dataset": {**run["dataset"], "content": "0" * 16, "fingerprint": "0" * 16}}
+    assert dagger_round(other) is None  # the folder now holds other data
+
+
+def test_the_cli_resumes_a_finished_round_and_prints_the_drive_that_compares_the_rounds(one_round, tiny_run,
+                                                                                         tiny_dataset, capsys):
+    import shlex
+
+    out, state = one_round
+    argv = ["-q", "dagger", "--run", str(tiny_run), "--rounds", "1", "--samples", "4", "--workers", "1", "--out",
+            str(out), "--cache", str(out / "cache"), "--device", "cpu"]
+    assert cli.main(argv) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    words = shlex.split(line.split(": ", 1)[1])
+    assert words[:2] == ["rlrn-train", "drive"] and words[-2] == "--data"
+    assert [w for i, w in enumerate(words) if i and words[i - 1] == "--run"] == [str(tiny_run), state["rounds"][0]["run"]]
+    assert pathlib.Path(words[-1]).resolve() == pathlib.Path(tiny_dataset).resolve()
 
 
 def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_round, tiny_run, tmp_path):
@@ -172,7 +207,7 @@ def test_a_run_whose_dataset_settings_changed_is_refused_naming_the_setting(tiny
     rec = json.loads((run / "run.json").read_text())
     rec["dataset"]["inputs"]["raster.meters_per_pixel"] = 0.25
     (run / "run.json").write_text(json.dumps(rec))
-    assert cli.main(["-q", "dagger", "--run", str(run), "--out", str(tmp_path / "d"), "--device", "cpu"]) == 2
+    assert cli.main(["-q", "dagger", "--run", str(run), "--out", str(tmp_path / "d"), "--device", "cpu"]) == 3
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "trained with raster.meters_per_pixel = 0.25" in err[0], err
     assert not (tmp_path / "d").exists()

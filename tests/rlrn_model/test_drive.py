@@ -15,7 +15,7 @@ from rlrn_data import reader
 from rlrn_data.loop import EpisodeLog
 from rlrn_model import cli
 from rlrn_model import drive as D
-from rlrn_model.errors import ConfigError
+from rlrn_model.errors import CheckpointError, ConfigError
 
 M = D.MetricsConfig()
 
@@ -72,12 +72,12 @@ def test_render_frame_marks_ghosts_and_shows_pedals():
 def test_a_run_is_checked_against_the_loop_settings(tiny_run, tiny_cfg):
     rec = D.run_record(tiny_run)
     D.check_run_fits(tiny_run, rec, tiny_cfg, "the tiny preset")
-    with pytest.raises(ConfigError, match=r"raster.size = 32 \(BEV size \[px\]\) but the default preset has 64"):
+    with pytest.raises(CheckpointError, match=r"raster.size = 32 \(BEV size \[px\]\) but the default preset has 64"):
         D.check_run_fits(tiny_run, rec, replace(tiny_cfg, raster=replace(tiny_cfg.raster, size=64)), "the default preset")
-    with pytest.raises(ConfigError, match=r"sampling.history_interval = 0.2 .* has 0.5"):
+    with pytest.raises(CheckpointError, match=r"sampling.history_interval = 0.2 .* has 0.5"):
         D.check_run_fits(tiny_run, rec, replace(tiny_cfg, sampling=replace(tiny_cfg.sampling, history_interval=0.5)),
                          "x")
-    with pytest.raises(ConfigError, match=r"raster.vehicles = 'agents' \(vehicles the BEV draws\) but x has 'all'"):
+    with pytest.raises(CheckpointError, match=r"raster.vehicles = 'agents' \(vehicles the BEV draws\) but x has 'all'"):
         D.check_run_fits(tiny_run, rec, replace(tiny_cfg, raster=replace(tiny_cfg.raster, vehicles="all")), "x")
 
 
@@ -109,6 +109,7 @@ def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
         video = cv2.VideoCapture(str(folder / d["video"]))
         assert video.isOpened() and int(video.get(cv2.CAP_PROP_FRAME_COUNT)) == 10  # 2 s at 5 frames/s
     assert doc["drivers"]["cil-net"]["by_ghosts"]["on"]["steer_error"] is not None
+    assert (doc["drivers"]["cil-net"]["model"], doc["drivers"]["cil-net"]["dagger"]) == ("cil-net", {"round": 0, "beta": 1.0})
     assert doc["drivers"]["expert"]["by_ghosts"]["on"]["collisions_at_fault"] == 0
     md = (folder / "closed_loop.md").read_text()
     assert md.count("| cil-net |") == 2 and "phantom brakes /100 km" in md
@@ -185,11 +186,13 @@ def test_bad_scenarios_are_one_line(tiny_run, tiny_dataset, tmp_path, capsys, ed
     (["--run", "{run}", "--episodes", "1000000000000"], 2, r"--episodes 1000000000000 is out of range"),
     (["--model", "bogus", "--data", "x"], 2, r"--model 'bogus' is not a registered model \(known: "),
     (["--run", "{run}", "--run", "{bad_run}"], 3, r"run.json: damaged run record \(a JSON list, not an object\)"),
+    (["--model", "rlrn-s", "--data", "{data}", "--runs", "{runs}"], 3, r"no finished rlrn-s run under .* was trained on"),
 ])
-def test_bad_arguments_are_one_line(tiny_run, tmp_path_factory, tmp_path, capsys, argv, code, match):
+def test_bad_arguments_are_one_line(tiny_run, tiny_dataset, tmp_path_factory, tmp_path, capsys, argv, code, match):
     bad = tmp_path_factory.mktemp("bad-run")
     (bad / "run.json").write_text("[]")
-    argv = [a.replace("{run}", str(tiny_run)).replace("{bad_run}", str(bad)) for a in argv]
+    argv = [a.replace("{run}", str(tiny_run)).replace("{bad_run}", str(bad)).replace("{data}", str(tiny_dataset))
+            .replace("{runs}", str(tiny_run.parent.parent)) for a in argv]
     assert cli.main(["-q", "drive", *argv, "--out", str(tmp_path)]) == code
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and re.search(match, err), err

@@ -59,9 +59,15 @@ def test_cli_table_and_bad_files(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "baseline" in out and "1.000 -> 0.250 (1)" in out
     pq.write_table(pa.table({"x": [1]}), tmp_path / "other.parquet")
-    assert main(["ghost-effect", str(tmp_path / "other.parquet")]) == 2
+    assert main(["ghost-effect", str(tmp_path / "other.parquet")]) == 3  # a problem of the files
     assert "not a predictions file of rlrn-train predict (no column 'sample_id'" in capsys.readouterr().err
-    assert main(["ghost-effect", str(tmp_path / "none.parquet")]) == 2
+    assert main(["ghost-effect", str(tmp_path / "none.parquet")]) == 3
+    assert "cannot read predictions" in capsys.readouterr().err
+    assert main(["ghost-effect", str(tmp_path)]) == 3  # a folder: refused before a byte is read, as a FIFO would be
+    assert "not a regular file" in capsys.readouterr().err
+    (tmp_path / "cut.parquet").write_bytes(p.read_bytes()[:-50])
+    assert main(["ghost-effect", str(tmp_path / "cut.parquet")]) == 3
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
     with pytest.raises(ConfigError, match="no samples with n_normal = 6"):
         ghost_effect(load_predictions(p), n_normal=6)
 

@@ -64,7 +64,7 @@ def test_checkpoint_of_another_model_is_refused(trained, synthetic_dataset, tmp_
         predict(run, synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
     meta["model_name"] = "rlrn-zzz"
     (run / "best.json").write_text(json.dumps(meta))
-    with pytest.raises(ConfigError, match="unknown model 'rlrn-zzz'"):
+    with pytest.raises(CheckpointError, match="model_name is not one this rlrn builds .*unknown model 'rlrn-zzz'"):
         predict(run, synthetic_dataset, "eval", tmp_path / "p.parquet", device="cpu")
     with pytest.raises(CheckpointError, match="no such run folder"):
         predict(tmp_path / "nothing", synthetic_dataset, "eval", tmp_path / "p.parquet")
@@ -135,7 +135,7 @@ def test_a_run_predicts_only_on_the_inputs_it_was_trained_on(tiny_run, tiny_data
     assert predict(tiny_run, ds, out=tmp_path / "p.parquet", device="cpu")["rows"] > 0
     mpp = ds.config.raster.meters_per_pixel
     other = _OtherSettings(ds, meters_per_pixel=mpp * 2)
-    with pytest.raises(ConfigError, match=rf"trained with raster.meters_per_pixel = {mpp!r} \(BEV resolution "
+    with pytest.raises(CheckpointError, match=rf"trained with raster.meters_per_pixel = {mpp!r} \(BEV resolution "
                                           rf"\[m/px\]\) but .* has {mpp * 2!r}; predict with it on the settings"):
         predict(tiny_run, other, out=tmp_path / "q.parquet", device="cpu")
     assert not (tmp_path / "q.parquet").exists()
@@ -153,7 +153,7 @@ def test_a_run_of_before_is_checked_against_its_training_dataset(tiny_run, tiny_
     del record["dataset"]["inputs"]
     ds = open_dataset(tiny_dataset)
     check_inputs(run, record, ds.config, "x", "predict with it")
-    with pytest.raises(ConfigError, match=r"raster.vehicles = 'agents' .* but x has 'all'"):
+    with pytest.raises(CheckpointError, match=r"raster.vehicles = 'agents' .* but x has 'all'"):
         check_inputs(run, record, _OtherSettings(ds, vehicles="all").config, "x", "predict with it")
     record["dataset"]["root"] = str(tmp_path / "gone")  # nothing to check against: allowed, as before
     check_inputs(run, record, _OtherSettings(ds, vehicles="all").config, "x", "predict with it")

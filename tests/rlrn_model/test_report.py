@@ -9,7 +9,7 @@ import pytest
 
 from rlrn_data.reader import open_dataset
 from rlrn_model.cli import main
-from rlrn_model.errors import ConfigError
+from rlrn_model.errors import CheckpointError
 from rlrn_model.report import build_report
 from rlrn_model.runs import discover_runs
 from rlrn_model.train import fit
@@ -54,9 +54,9 @@ def test_report_is_complete_and_reproducible(trained, tmp_path):
 
 def test_no_runs_for_this_dataset(tiny_dataset, tmp_path, capsys):
     (tmp_path / "runs").mkdir()
-    with pytest.raises(ConfigError, match="no finished run under .* was trained on"):
+    with pytest.raises(CheckpointError, match="no finished run under .* was trained on"):
         build_report(open_dataset(tiny_dataset), tmp_path / "runs", tmp_path / "r")
-    assert main(["report", "--data", str(tiny_dataset), "--runs", str(tmp_path / "none")]) == 2
+    assert main(["report", "--data", str(tiny_dataset), "--runs", str(tmp_path / "none")]) == 3  # a missing run: files
     assert "runs folder" in capsys.readouterr().err and not (tmp_path / "r").exists()
 
 
@@ -103,6 +103,33 @@ def test_the_main_runs_are_those_of_the_presets_d_not_of_the_d_sweep(tmp_path):
     assert groups["main"]["rlrn-t"].run_id == "q" and set(groups["distances"]) == {10.0, 40.0}
     paper = {"baseline": [run("baseline", "p", 10.0, 1)], "rlrn-t": [run("rlrn-t", "p", 10.0, 2)]}
     assert main_distance(paper) == 10.0 and group_runs(paper)["main"]["rlrn-t"].run_id == "p"
+
+
+def test_a_damaged_cached_prediction_is_made_again(trained, tmp_path, caplog):
+    """A prediction file whose footer is sound but whose pages are not was reused, and the report then
+    stopped on it (exit 2), every time: it is predicted again now, with a warning naming it."""
+    ds, root = trained
+    md = build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    pred = next((md.parent / "preds").glob("baseline__*.parquet"))
+    good = pred.read_bytes()
+    pred.write_bytes(good[:4] + bytes(64) + good[68:])  # the first data page zeroed, the footer intact
+    with caplog.at_level("WARNING", logger="rlrn_model"):
+        build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    assert pred.read_bytes() == good and f"{pred} is damaged; predicting it again" in caplog.text
+
+
+def test_a_failed_report_leaves_no_folder_it_made(trained, tmp_path, monkeypatch):
+    """report --device cuda on a machine without one, or a Ctrl-C while predicting, left rep/DATA/preds/."""
+    from rlrn_model import report as R
+
+    ds, root = trained
+    assert main(["-q", "report", "--data", str(ds.root), "--runs", str(root / "runs"), "--out", str(tmp_path / "r"),
+                 "--device", "cuda:7"]) == 2
+    assert not (tmp_path / "r").exists()
+    monkeypatch.setattr(R, "ensure_predictions", lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        build_report(ds, root / "runs", tmp_path / "r", device="cpu")
+    assert not (tmp_path / "r").exists()
 
 
 def test_a_retrained_run_is_predicted_again_even_with_the_same_id_and_epoch(tiny_dataset, tmp_path):

@@ -126,6 +126,12 @@ def test_a_failed_fit_leaves_no_run_folder(tmp_path):
     ds = SyntheticDataset(partitions={"train": [(3, 0)]}, samples_per_partition=1, bev_size=32)
     with pytest.raises(Exception, match="no rows|validation part"):
         _fit(ds, tmp_path, name="baseline", run_id="failed")
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "cache").exists()  # nor runs/MODEL it made
+    (tmp_path / "runs" / "baseline").mkdir(parents=True)  # folders of before stay, empty or not
+    (tmp_path / "cache").mkdir()
+    with pytest.raises(Exception, match="no rows|validation part"):
+        _fit(ds, tmp_path, name="baseline", run_id="failed")
+    assert (tmp_path / "runs" / "baseline").is_dir() and (tmp_path / "cache").is_dir()
     assert not (tmp_path / "runs" / "baseline" / "failed").exists()
 
 
