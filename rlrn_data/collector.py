@@ -159,7 +159,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         pending: list[Pending] = []  # scenes of the last sample step, waiting for their realised motion
         while any(v > 0 for v in need.values()) or pending:
             if step >= max_steps:
-                raise _quota_not_met(job, cfg, need, stats)
+                crashed = sum(1 for v in sim.collided_vehicles if v in driver.known) if control is not None else 0
+                raise _quota_not_met(job, cfg, need, stats, crashed, len(driver.known))
             step += 1
             record = step >= first_record and step % hs == 0
             sim.step(record)
@@ -214,8 +215,18 @@ def _flush(buffers: dict[Partition, Rows], sink: SinkFn, at_least: int) -> None:
             buffers[part] = _empty_rows()
 
 
-def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], stats: JobStats) -> ScenarioError:
+def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], stats: JobStats, crashed: int = 0,
+                   egos: int = 0) -> ScenarioError:
+    """The one-line error of a job that ran to ``sim.max_sim_time`` short of its quota. In a rollout
+    (``crashed``: the egos that a policy drove into a collision, left out of sampling from then on) it
+    names the policy, not the scenario."""
     short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
+    if crashed:
+        return ScenarioError(
+            f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}): the "
+            f"policy drove {crashed} of the {egos} egos into a collision, and an ego in a collision is left out "
+            f"of sampling; roll out a safer policy (a later DAgger round, a larger --beta0) or ask for fewer "
+            f"samples (--samples)")
     return ScenarioError(
         f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}); "
         f"the scenario has too few egos with enough neighbours within R = {cfg.sampling.obs_range:g} m "

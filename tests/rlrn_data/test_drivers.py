@@ -89,3 +89,34 @@ def test_a_driver_that_crashes_still_finishes_its_episode(tiny_cfg):
     log = Episode(tiny_cfg, LoopConfig(duration=30, egos=3), 1, FloorIt(), "none").run()
     assert log.collisions and len(set(log.collisions)) == len(log.collisions)
     assert log.arrays()["t"].max() >= log.arrays()["t"].min() + 29
+
+
+class _FloorItFactory:
+    """A rollout whose policy floors the throttle (``build_dataset(control_factory=...)``)."""
+
+    def __call__(self, job, cfg):
+        from rlrn_data.drivers import MixtureControl
+
+        def floor_it(inputs):
+            a = np.zeros((len(inputs["route_command"]), 3), np.float32)
+            a[:, 1] = 1.0
+            return a
+
+        return MixtureControl(floor_it, 0.0, job.seed, 4.0, 3)
+
+
+def test_a_rollout_whose_policy_crashes_its_egos_names_the_policy_not_the_scenario(tiny_cfg, tmp_path):
+    """Egos in a collision are left out of sampling, so a policy that crashes them cannot fill a round: the
+    one-line error once blamed "too few egos with enough neighbours" in the scenario."""
+    from dataclasses import replace
+
+    from rlrn_data.build import build_dataset
+    from rlrn_data.config import RolloutConfig
+    from rlrn_data.errors import ScenarioError
+
+    train = replace(next(s for s in tiny_cfg.splits if s.name == "train"), seeds=(1,), samples_per_partition=300)
+    cfg = replace(tiny_cfg, splits=(train,), sim=replace(tiny_cfg.sim, max_sim_time=200.0),
+                  rollout=RolloutConfig(run="/r", checkpoint="ab", round=1, beta=0.0))
+    with pytest.raises(ScenarioError, match=r"quota not met .*: the policy drove [1-9]\d* of the \d+ egos into a "
+                                            r"collision.* roll out a safer policy"):
+        build_dataset(cfg, tmp_path / "out", workers=1, progress=False, control_factory=_FloorItFactory())
