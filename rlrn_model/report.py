@@ -99,8 +99,7 @@ def ensure_predictions(run: Run, dataset: DatasetLike, folder: pathlib.Path, dev
                     and md.get(b"rlrn.dataset_content", b"").decode() == dataset.content_id
                     and md.get(b"rlrn.checkpoint_sha256", b"").decode() == weights
                     and "fooled_brake" in pq.read_schema(out).names):
-                load_predictions(out)  # every page read: a damaged body behind a sound footer is made again
-                pq.read_table(out, columns=["ghost_score", "agent_is_ghost"])
+                pq.read_table(out)  # every page decoded: a damaged body behind a sound footer is made again
                 return out
         except Exception:  # a damaged file of this report's cache (its folder is ours) is simply made again
             logger.warning("report: %s is damaged; predicting it again", out)
