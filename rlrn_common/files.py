@@ -245,7 +245,8 @@ def missing_ancestor(folder: str | os.PathLike) -> Path | None:
     """The outermost folder of ``folder``'s path that does not exist yet (what ``mkdir -p`` would make),
     or None: taken before a command makes its output folders, so that a failure can remove them again."""
     missing = None
-    for f in [Path(folder), *Path(folder).parents]:
+    folder = Path(os.path.abspath(folder))  # `..` taken lexically: `new/../old` is old, never new
+    for f in [folder, *folder.parents]:
         if f.exists() or f.is_symlink():
             break
         missing = f
@@ -254,10 +255,12 @@ def missing_ancestor(folder: str | os.PathLike) -> Path | None:
 
 def remove_empty_dirs(folder: str | os.PathLike, created: Path | None) -> None:
     """Remove ``folder`` and its parents up to ``created`` (from :func:`missing_ancestor`) while they
-    are empty: a failed command leaves no folder it made and left empty, and never one it did not make."""
+    are empty: a failed command leaves no folder it made and left empty, and never one it did not make.
+    Both paths are made absolute the same way, so a ``..`` in ``folder`` cannot reach a folder of before
+    (``mkdir -p new/../old`` makes ``new``, which is then left: left behind, never removed wrongly)."""
     if created is None:
         return
-    f = Path(folder)
+    f = Path(os.path.abspath(folder))
     if f != created and created not in f.parents:
         return
     while True:

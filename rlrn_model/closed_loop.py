@@ -167,7 +167,8 @@ def _f(x: Any, fmt: str) -> str:
 
 def _ci(x: float | None, ci: list[float] | None) -> str:
     """``x [lo, hi]`` with the 95 % interval by episode bootstrap, or ``x`` alone."""
-    return _f(x, ".1f") + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
+    ok = isinstance(ci, list) and len(ci) == 2 and all(isinstance(c, (int, float)) for c in ci)
+    return _f(x, ".1f") + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ok else "")
 
 
 def closed_loop_markdown(doc: dict) -> list[str]:
@@ -214,36 +215,62 @@ def _ratio(x: float | None, ref: float | None, fmt: str) -> str:
     return format(x / ref, fmt) if x is not None and ref else "–"
 
 
+def dagger_of(d: Any) -> tuple[str, int, float] | None:
+    """(model, round, β) of a closed-loop driver entry that is a policy with a known DAgger round; None
+    otherwise, also for an entry of a hand-edited or older file whose fields are of the wrong kind."""
+    if not isinstance(d, dict) or d.get("kind") != "policy" or not isinstance(d.get("model"), str):
+        return None
+    rnd = d.get("dagger")
+    if not isinstance(rnd, dict):
+        return None
+    k, beta = rnd.get("round"), rnd.get("beta")
+    if (isinstance(k, bool) or not isinstance(k, int) or isinstance(beta, bool) or not isinstance(beta, (int, float))
+            or not isinstance(d.get("by_ghosts"), dict)):
+        return None
+    return d["model"], k, float(beta)
+
+
+def _rate(r: dict, key: str) -> float | None:
+    x = r.get(key)
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else None
+
+
+def interval(r: dict, key: str) -> list[float] | None:
+    """The row's 95 % interval of ``key`` ([lo, hi]), or None (none recorded, or not two numbers)."""
+    ci = r.get("ci")
+    ci = ci.get(key) if isinstance(ci, dict) else None
+    return ci if isinstance(ci, list) and len(ci) == 2 and all(isinstance(c, (int, float)) for c in ci) else None
+
+
 def dagger_markdown(doc: dict) -> list[str]:
     """"Before and after DAgger": per model and ghost setting, one row per DAgger round its driven runs
     were trained through (``drivers[name]["dagger"]``, 0 = offline); empty unless a run of round >= 1
     was driven. The hard brakes are also given as a multiple of the expert's, the phantom brakes as a
     share of the fooled expert's with ghosts (the references of the DAgger issue's targets)."""
     drivers = doc["drivers"]
-    policies = [(d["model"], d["dagger"], name, d) for name, d in drivers.items()
-                if d.get("kind") == "policy" and isinstance(d.get("dagger"), dict) and "model" in d]
-    if not any(r["round"] >= 1 for _, r, _, _ in policies):
+    policies = [(*got, name, d) for name, d in drivers.items() if (got := dagger_of(d)) is not None]
+    if not any(k >= 1 for _, k, _, _, _ in policies):
         return []
     expert = drivers.get("expert", {}).get("by_ghosts", {})
-    hard_ref = {mode: r.get("hard_brakes_per_100km") for mode, r in expert.items()}
-    fooled = drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on", {}).get("phantom_brakes_per_100km")
+    hard_ref = {mode: _rate(r, "hard_brakes_per_100km") for mode, r in expert.items() if isinstance(r, dict)}
+    fooled_on = drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on", {})
+    fooled = _rate(fooled_on, "phantom_brakes_per_100km") if isinstance(fooled_on, dict) else None
     head = ["model", "ghosts", "DAgger round (β)", "at-fault collisions /100 km", "hard brakes /100 km",
             "× the expert's", "phantom brakes /100 km", "share of the fooled expert's", "mean abs(action − expert)"]
     rows = []
-    for model in sorted({m for m, _, _, _ in policies}):
-        mine = sorted((p for p in policies if p[0] == model), key=lambda p: (p[1]["round"], p[2]))
+    for model in sorted({m for m, _, _, _, _ in policies}):
+        mine = sorted((p for p in policies if p[0] == model), key=lambda p: (p[1], p[3]))
         for mode in ("none", "on"):
-            for _, rnd, name, d in mine:
+            for _, k, beta, name, d in mine:
                 r = d["by_ghosts"].get(mode)
-                if r is None:
+                if not isinstance(r, dict):
                     continue
-                ci = r.get("ci") or {}
-                rows.append([model, mode, f"{rnd['round']} ({rnd['beta']:g})" if rnd["round"] else "0 (offline)",
-                             _ci(r.get("at_fault_per_100km"), ci.get("at_fault_per_100km")),
-                             _ci(r["hard_brakes_per_100km"], ci.get("hard_brakes_per_100km")),
-                             _ratio(r["hard_brakes_per_100km"], hard_ref.get(mode), ".2f"),
-                             _ci(r["phantom_brakes_per_100km"], ci.get("phantom_brakes_per_100km")),
-                             _ratio(r["phantom_brakes_per_100km"], fooled, ".0%"), _f(r["action_error"], ".3f")])
+                hard, phantom = _rate(r, "hard_brakes_per_100km"), _rate(r, "phantom_brakes_per_100km")
+                rows.append([model, mode, f"{k} ({beta:g})" if k else "0 (offline)",
+                             _ci(_rate(r, "at_fault_per_100km"), interval(r, "at_fault_per_100km")),
+                             _ci(hard, interval(r, "hard_brakes_per_100km")), _ratio(hard, hard_ref.get(mode), ".2f"),
+                             _ci(phantom, interval(r, "phantom_brakes_per_100km")), _ratio(phantom, fooled, ".0%"),
+                             _f(_rate(r, "action_error"), ".3f")])
     ref = (f"the expert's hard brakes: {_f(hard_ref.get('none'), '.1f')} /100 km without ghosts and "
            f"{_f(hard_ref.get('on'), '.1f')} with them; the fooled expert's phantom brakes with ghosts: "
            f"{_f(fooled, '.1f')} /100 km")

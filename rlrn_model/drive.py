@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import pathlib
 from dataclasses import asdict, replace
 from typing import Any, Sequence
@@ -26,7 +27,7 @@ import torch
 
 from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,
                                remove_empty_dirs, write_atomic)
-from rlrn_data.config import DatasetConfig
+from rlrn_data.config import MAX_ROUNDS, DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, GhostTrackConfig, LoopConfig
 from rlrn_data.reader import dataset_above, open_dataset, reopenable
@@ -76,32 +77,55 @@ def run_record(run_dir: pathlib.Path) -> dict:
     return rec
 
 
-def dagger_round(record: dict) -> dict[str, Any] | None:
+def _training_roots(record: dict, run_dir: pathlib.Path | None) -> list[pathlib.Path]:
+    """Where the run's training dataset may be: its recorded root as it stands (from here), and, for a
+    relative root, from the folder fit ran in (the run folder less its recorded relative ``run_dir``)."""
+    root = pathlib.Path(record["dataset"]["root"])
+    found = [root]
+    recorded = record.get("run_dir")
+    if not root.is_absolute() and run_dir is not None and isinstance(recorded, str) and recorded:
+        rel, here = pathlib.Path(recorded), pathlib.Path(os.path.abspath(run_dir))
+        if not rel.is_absolute() and ".." not in rel.parts and here.parts[-len(rel.parts):] == rel.parts:
+            found.append(here.parents[len(rel.parts) - 1] / root)
+    return found
+
+
+def dagger_round(record: dict, run_dir: pathlib.Path | None = None) -> dict[str, Any] | None:
     """``{"round": k, "beta": β}``: the last DAgger round in the run's training data (the largest
     ``rollout.round`` of its dataset's config and of the inputs its manifest was merged from; round 0 and
-    β = 1 for the expert's states only). The dataset must still be what the run was trained on: the same
-    content id, or the same settings (fingerprint: a run of an earlier content-id formula). None when
-    it is gone, unreadable or rebuilt with other settings: the round is then unknown, not guessed."""
+    β = 1 for the expert's states only). The dataset is looked for where fit ran (``run_dir``: the run
+    folder, for a relative root: a drive started elsewhere finds it) and must still be what the run was
+    trained on: the same content id, or the same settings (fingerprint: a run of an earlier content-id
+    formula). None when it is gone, unreadable, rebuilt with other settings, or names a rollout whose
+    round or β is not one ``rlrn-train dagger`` writes: the round is then unknown, not guessed. (A merge
+    of a merge names only its direct inputs' rollouts.)"""
     dataset = record.get("dataset", {})
-    root = dataset.get("root")
-    if not isinstance(root, str) or not root:
+    if not isinstance(dataset.get("root"), str) or not dataset["root"]:
         return None
-    try:
-        ds = open_dataset(root, verify=False)
-    except (DatasetError, OSError, ValueError):
-        return None
-    if ds.content_id != dataset.get("content") and ds.fingerprint != dataset.get("fingerprint"):
+    for root in _training_roots(record, run_dir):
+        try:
+            ds = open_dataset(root, verify=False)
+        except (DatasetError, OSError, ValueError):
+            continue
+        if ds.content_id == dataset.get("content") or ds.fingerprint == dataset.get("fingerprint"):
+            break
+    else:
         return None
     rollouts = [asdict(ds.config.rollout)]
     merged = ds.manifest.get("merged_from")
-    rollouts += [m["rollout"] for m in merged if isinstance(m, dict) and isinstance(m.get("rollout"), dict)] \
-        if isinstance(merged, list) else []
-    rounds = [(r.get("round"), r.get("beta")) for r in rollouts if r.get("run")]
-    rounds = [(k, b) for k, b in rounds if isinstance(k, int) and not isinstance(k, bool) and isinstance(b, (int, float))]
+    if isinstance(merged, list):
+        rollouts += [m["rollout"] for m in merged if isinstance(m, dict) and isinstance(m.get("rollout"), dict)]
+    rounds = []
+    for r in (r for r in rollouts if r.get("run")):
+        k, beta = r.get("round"), r.get("beta")
+        if (isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= MAX_ROUNDS or isinstance(beta, bool)
+                or not isinstance(beta, (int, float)) or not 0.0 <= beta <= 1.0):
+            return None  # a rollout of a round this rlrn never writes (NaN fails the range too)
+        rounds.append((k, float(beta)))
     if not rounds:
         return {"round": 0, "beta": 1.0}
     k, beta = max(rounds)
-    return {"round": k, "beta": float(beta)}
+    return {"round": k, "beta": beta}
 
 
 def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, where: str) -> None:
@@ -219,7 +243,7 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     if dev.type == "cpu":  # one step's batch is small: more threads only fight SUMO and each other for the cores
         torch.set_num_threads(1)
     policies = [Policy(r, cfg, dev) for r in run_dirs]
-    rounds = [dagger_round(rec) for rec in records]
+    rounds = [dagger_round(rec, r) for rec, r in zip(records, run_dirs)]
     names = _driver_names(policies, run_dirs)
     folder, created = _report_folder(out_root, dataset, force)
     seeds = list(range(seed, seed + episodes))

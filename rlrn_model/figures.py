@@ -16,6 +16,8 @@ import numpy as np  # noqa: E402
 
 from rlrn_common.files import write_atomic  # noqa: E402
 
+from .closed_loop import dagger_of, interval  # noqa: E402
+
 _PNG = {"Software": None}  # no version string: byte-identical output
 
 
@@ -103,13 +105,13 @@ def _dagger_paths(ax, drivers: Mapping[str, dict]) -> None:
     """Join the rounds of each model and ghost setting (``drivers[name]["dagger"]["round"]``) in order."""
     paths: dict[tuple[str, str], list[tuple[int, float, float]]] = {}
     for d in drivers.values():
-        rnd = d.get("dagger")
-        if d.get("kind") != "policy" or not isinstance(rnd, dict) or "model" not in d:
+        got = dagger_of(d)  # None also for an entry of the wrong kind in a kept, hand-edited file
+        if got is None:
             continue
         for mode, r in d["by_ghosts"].items():
-            x, y = r.get("at_fault_per_100km"), r.get("phantom_brakes_per_100km")
-            if x is not None and y is not None:
-                paths.setdefault((d["model"], mode), []).append((int(rnd["round"]), x, y))
+            x, y = (r.get("at_fault_per_100km"), r.get("phantom_brakes_per_100km")) if isinstance(r, dict) else (None,) * 2
+            if isinstance(x, (int, float)) and isinstance(y, (int, float)):
+                paths.setdefault((got[0], mode), []).append((got[1], float(x), float(y)))
     for points in paths.values():
         if len({k for k, _, _ in points}) < 2:
             continue
@@ -132,8 +134,7 @@ def closed_loop_figure(drivers: Mapping[str, dict], path: pathlib.Path) -> bool:
     colours = plt.get_cmap("tab20")  # 20 distinct colours: the default cycle repeats after 10 points
     for i, (label, r) in enumerate(points):
         x, y = r["at_fault_per_100km"], r["phantom_brakes_per_100km"]
-        ci = r.get("ci") or {}
-        xe, ye = ci.get("at_fault_per_100km"), ci.get("phantom_brakes_per_100km")
+        xe, ye = interval(r, "at_fault_per_100km"), interval(r, "phantom_brakes_per_100km")
         ax.errorbar([x], [y], xerr=[[x - xe[0]], [xe[1] - x]] if xe else None,
                     yerr=[[y - ye[0]], [ye[1] - y]] if ye else None, marker="o", capsize=3, label=label,
                     linestyle="none", color=colours(i % 20))

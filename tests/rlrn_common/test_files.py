@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import pathlib
 
 import pytest
 
@@ -153,3 +154,25 @@ def test_an_output_path_that_is_not_utf8_is_refused(tmp_path, monkeypatch):
     monkeypatch.chdir(odd)
     with pytest.raises(WriteError, match=r"caf\\xe9/out: the path is not valid UTF-8"):
         refuse_non_utf8("out", "fit --out")
+
+
+def test_a_failed_command_removes_only_the_empty_folders_it_made(tmp_path, monkeypatch):
+    from rlrn_common.files import missing_ancestor, remove_empty_dirs
+
+    monkeypatch.chdir(tmp_path)
+    out = pathlib.Path("a/b/c")
+    made = missing_ancestor(out)
+    out.mkdir(parents=True)
+    remove_empty_dirs(out, made)
+    assert not pathlib.Path("a").exists()  # all three were ours
+    pathlib.Path("base/old").mkdir(parents=True)  # a folder of before, reached through `..`
+    odd = pathlib.Path("base/new/../old")
+    made = missing_ancestor(odd)
+    odd.mkdir(parents=True, exist_ok=True)
+    remove_empty_dirs(odd, made)
+    assert pathlib.Path("base/old").is_dir()  # once removed: `new/..` looked missing, so `old` looked ours
+    pathlib.Path("keep").mkdir()
+    made = missing_ancestor("keep/x")
+    pathlib.Path("keep/x").mkdir()
+    remove_empty_dirs("keep/x", made)
+    assert pathlib.Path("keep").is_dir() and not pathlib.Path("keep/x").exists()

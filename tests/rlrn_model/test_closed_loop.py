@@ -108,3 +108,20 @@ def test_the_figure_joins_each_models_rounds_in_order(tmp_path):
     assert list(line.get_xdata()) == [50.0, 1.0] and [t.get_text() for t in ax.texts] == ["r0", "r2"]
     plt.close(fig)
     assert closed_loop_figure(drivers, tmp_path / "f.png") and (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.parametrize("odd", [{"dagger": {"round": None, "beta": 1}}, {"dagger": {"round": "2", "beta": 1}},
+                                 {"dagger": {"round": 2}}, {"model": None}, {"dagger": [2]}])
+def test_an_odd_entry_of_a_kept_file_is_left_out_of_the_table_and_the_figure(odd, tmp_path):
+    """A kept closed_loop.json edited by hand (or of another version) once crashed drive after all the
+    driving was done, and the new results were lost."""
+    good = {"kind": "policy", "model": "m", "dagger": {"round": 1, "beta": 0.5}, "by_ghosts": {"none": _row(3.0, 1.0, 1.0)}}
+    bad = {**good, "dagger": {"round": 0, "beta": 1.0}, **odd}
+    short = {**good, "dagger": {"round": 2, "beta": 0.25},
+             "by_ghosts": {"none": {**_row(3.0, 1.0, 1.0), "hard_brakes_per_100km": None, "ci": {"at_fault_per_100km": [1.0]}}}}
+    drivers = {"m (r1)": good, "m (odd)": bad, "m (r2)": short}
+    md = closed_loop_markdown(_loop_doc(drivers))
+    assert [x.split(" | ")[2] for x in md if x.startswith("| m |")] == ["1 (0.5)", "2 (0.25)"]
+    from rlrn_model.figures import closed_loop_figure
+
+    assert closed_loop_figure(drivers, tmp_path / "f.png")

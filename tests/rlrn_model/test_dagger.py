@@ -103,6 +103,30 @@ def test_drive_knows_each_runs_dagger_round_from_its_training_data(one_round, ti
     assert dagger_round(other) is None  # the folder now holds other data
 
 
+def test_a_runs_round_is_found_from_any_folder_and_an_odd_rollout_is_unknown(one_round, tmp_path, monkeypatch):
+    """fit records a relative dataset root: a drive started in another folder once lost every round."""
+    import shutil
+
+    from rlrn_model.drive import dagger_round
+
+    out, state = one_round
+    (r,) = state["rounds"]
+    run = _run_json(out, r)
+    agg = pathlib.Path(r["aggregate"])
+    (tmp_path / "here").mkdir()
+    shutil.copytree(agg, tmp_path / "here" / "data" / "agg")
+    rel = {**run, "run_dir": "runs/m/round-1", "dataset": {**run["dataset"], "root": "data/agg"}}
+    monkeypatch.chdir(tmp_path)  # neither where fit ran nor the dataset's folder
+    assert dagger_round(rel, tmp_path / "here" / "runs" / "m" / "round-1") == {"round": 1, "beta": 0.5}
+    assert dagger_round(rel, None) is None  # without the run folder: not found, not guessed
+    manifest = tmp_path / "here" / "data" / "agg" / "manifest.json"
+    m = json.loads(manifest.read_text())
+    for odd in (True, None, "1", 0, 99):
+        m["merged_from"][1]["rollout"]["round"] = odd
+        manifest.write_text(json.dumps(m))
+        assert dagger_round(rel, tmp_path / "here" / "runs" / "m" / "round-1") is None, odd
+
+
 def test_the_cli_resumes_a_finished_round_and_prints_the_drive_that_compares_the_rounds(one_round, tiny_run,
                                                                                          tiny_dataset, capsys):
     import shlex
