@@ -23,7 +23,9 @@ import csv
 import io
 import json
 import logging
+import os
 import pathlib
+import shutil
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -285,21 +287,41 @@ def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
             *["| " + " | ".join(r) + " |" for r in rows], ""]
 
 
+STAGE_PREFIX = ".report-staging-"  # a report's files are written here, then moved into place together
+
+
 class _Writer:
-    """Writes the report's files into its folder, each atomically, and records their names."""
+    """Writes the report's files into a staging folder inside its folder, each atomically, and records
+    their names; :meth:`commit` moves them all into place. A report stopped before (Ctrl-C, a failure)
+    leaves the files of before untouched and none of its own (:meth:`discard`; a SIGKILLed one's
+    staging folder is removed by the next report)."""
 
     def __init__(self, folder: pathlib.Path):
         self.folder, self.written = folder, []
+        for stale in folder.glob(f"{STAGE_PREFIX}*"):  # of a report that was killed (SIGKILL)
+            shutil.rmtree(stale, ignore_errors=True)
+        self.stage = folder / f"{STAGE_PREFIX}{os.getpid()}"
+        self.stage.mkdir()
 
     def __call__(self, name: str, data: bytes) -> None:
-        _write_atomic(self.folder / name, data)
+        _write_atomic(self.stage / name, data)
         self.written.append(name)
 
     def path(self, name: str) -> pathlib.Path:
-        return self.folder / name
+        return self.stage / name
 
     def add(self, name: str) -> None:
         self.written.append(name)
+
+    def commit(self) -> None:
+        """Every file into the report folder, results.json (the marker that lists them) last."""
+        names = sorted(set(self.written), key=lambda n: n == "results.json")
+        for name in names:
+            os.replace(self.stage / name, self.folder / name)
+        self.stage.rmdir()
+
+    def discard(self) -> None:
+        shutil.rmtree(self.stage, ignore_errors=True)
 
 
 def _header_md(r: dict) -> list[str]:
@@ -530,10 +552,15 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
     :func:`score_distributions`, for their figure. Returns the names of the files written."""
     folder.mkdir(parents=True, exist_ok=True)
     write = _Writer(folder)
-    md = [*_header_md(r), *_claims_md(r), *_table1_md(r, write), *_table2_md(r, write), *_table3_md(r, write),
-          *_table4_md(r, write), *_ablation_md(r, write), *_paired_md(r, write), *_detection_md(r, write, scores),
-          *_spread_md(r, write), *_closed_loop_md(r, folder)]
-    write("REPORT.md", ("\n".join(md) + "\n").encode())
-    doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*write.written, "results.json"})}
-    write("results.json", (json_text(doc, indent=1, sort_keys=True, default=json_default) + "\n").encode())
+    try:
+        md = [*_header_md(r), *_claims_md(r), *_table1_md(r, write), *_table2_md(r, write), *_table3_md(r, write),
+              *_table4_md(r, write), *_ablation_md(r, write), *_paired_md(r, write), *_detection_md(r, write, scores),
+              *_spread_md(r, write), *_closed_loop_md(r, folder)]
+        write("REPORT.md", ("\n".join(md) + "\n").encode())
+        doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*write.written, "results.json"})}
+        write("results.json", (json_text(doc, indent=1, sort_keys=True, default=json_default) + "\n").encode())
+    except BaseException:
+        write.discard()
+        raise
+    write.commit()
     return sorted(set(write.written))

@@ -132,6 +132,29 @@ def test_a_failed_report_leaves_no_folder_it_made(trained, tmp_path, monkeypatch
     assert not (tmp_path / "r").exists()
 
 
+def test_an_interrupted_report_leaves_the_earlier_report_as_it_was(trained, tmp_path, monkeypatch):
+    """Ctrl-C while the outputs were being written left the new tables beside the old REPORT.md and
+    results.json (rlrn-train says a report writes its outputs only when it finishes)."""
+    from rlrn_model import report as R
+
+    ds, root = trained
+    folder = build_report(ds, root / "runs", tmp_path / "a", device="cpu").parent
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    (root / "runs" / "rlrn-wo-c").rename(root / "hidden")  # the next report's tables differ
+    try:
+        monkeypatch.setattr(R, "_spread_md", lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+        with pytest.raises(KeyboardInterrupt):
+            build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    finally:
+        (root / "hidden").rename(root / "runs" / "rlrn-wo-c")
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+    assert not list(folder.glob(".report-staging-*"))
+    (folder / ".report-staging-1").mkdir()  # a SIGKILLed report's: the next one removes it
+    monkeypatch.undo()
+    build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    assert not list(folder.glob(".report-staging-*"))
+
+
 def test_a_retrained_run_is_predicted_again_even_with_the_same_id_and_epoch(tiny_dataset, tmp_path):
     """fit, report, rm -rf the run, fit again with other settings (same run id, same best epoch), report: the
     report once reused the first run's predictions. Predictions carry the sha256 of the checkpoint now."""
