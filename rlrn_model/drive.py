@@ -136,8 +136,8 @@ def check_run_fits(run_dir: pathlib.Path, record: dict, cfg: DatasetConfig, wher
     info = schema_info(cfg)
     for key in ("history_len", "route_points", "bev_height", "bev_width"):
         if key in model_cfg and int(model_cfg[key]) != int(getattr(info, key)):
-            raise CheckpointError(f"--run {run_dir}: the model was built for {key} = {model_cfg[key]} but {where} gives "
-                              f"{getattr(info, key)}")
+            raise CheckpointError(f"--run {run_dir}: the model was built for {key} = {model_cfg[key]} but {where} "
+                                  f"gives {getattr(info, key)}")
 
 
 class Policy:
