@@ -19,6 +19,7 @@ metadata).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -26,6 +27,8 @@ import logging
 import os
 import pathlib
 import shutil
+import signal
+import tempfile
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -287,7 +290,44 @@ def _md_table(head: list[str], rows: list[list[str]]) -> list[str]:
             *["| " + " | ".join(r) + " |" for r in rows], ""]
 
 
-STAGE_PREFIX = ".report-staging-"  # a report's files are written here, then moved into place together
+STAGE_PREFIX = ".report-staging-"  # + "<pid>-<random>": a report's files are written there, then moved into place
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """SIGINT and SIGTERM that arrive inside are acted on when it ends (their handlers then run as usual);
+    outside the main thread, where no handler can be set, nothing is deferred."""
+    pending: list[int] = []
+    try:
+        previous = {sig: signal.signal(sig, lambda signum, frame: pending.append(signum))
+                    for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if pending:
+            signal.raise_signal(pending[0])
+
+
+def _dead_stage(path: pathlib.Path) -> bool:
+    """A staging folder of a report that no longer runs: named ``.report-staging-<pid>-<random>`` with no
+    process of that pid; a folder of any other name, or of a live report, is not ours to remove."""
+    pid, sep, _ = path.name[len(STAGE_PREFIX):].partition("-")
+    if not sep:
+        return False
+    if not path.is_dir() or path.is_symlink() or not pid.isdigit() or int(pid) == os.getpid():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError, OSError):
+        return False
+    return False
 
 
 class _Writer:
@@ -299,9 +339,9 @@ class _Writer:
     def __init__(self, folder: pathlib.Path):
         self.folder, self.written = folder, []
         for stale in folder.glob(f"{STAGE_PREFIX}*"):  # of a report that was killed (SIGKILL)
-            shutil.rmtree(stale, ignore_errors=True)
-        self.stage = folder / f"{STAGE_PREFIX}{os.getpid()}"
-        self.stage.mkdir()
+            if _dead_stage(stale):
+                shutil.rmtree(stale, ignore_errors=True)
+        self.stage = pathlib.Path(tempfile.mkdtemp(prefix=f"{STAGE_PREFIX}{os.getpid()}-", dir=folder))
 
     def __call__(self, name: str, data: bytes) -> None:
         _write_atomic(self.stage / name, data)
@@ -314,10 +354,17 @@ class _Writer:
         self.written.append(name)
 
     def commit(self) -> None:
-        """Every file into the report folder, results.json (the marker that lists them) last."""
+        """Every file into the report folder, results.json (the marker that lists them) last: all or, with
+        a folder in the way of one, none (a one-line WriteError); Ctrl-C and SIGTERM wait for the moves."""
         names = sorted(set(self.written), key=lambda n: n == "results.json")
         for name in names:
-            os.replace(self.stage / name, self.folder / name)
+            target = self.folder / name
+            if target.exists() and not target.is_file():
+                raise WriteError(f"report --out: {target} is in the way of the report's {name} (a folder, not a "
+                                 f"file); move it away")
+        with _signals_deferred():  # renames only: a stop now would leave old and new files mixed
+            for name in names:
+                os.replace(self.stage / name, self.folder / name)
         self.stage.rmdir()
 
     def discard(self) -> None:
@@ -559,8 +606,8 @@ def write_outputs(folder: pathlib.Path, r: dict, scores: dict | None = None) -> 
         write("REPORT.md", ("\n".join(md) + "\n").encode())
         doc = {**r, "format": RESULTS_FORMAT, "outputs": sorted({*write.written, "results.json"})}
         write("results.json", (json_text(doc, indent=1, sort_keys=True, default=json_default) + "\n").encode())
+        write.commit()
     except BaseException:
         write.discard()
         raise
-    write.commit()
     return sorted(set(write.written))

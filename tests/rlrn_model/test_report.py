@@ -149,10 +149,56 @@ def test_an_interrupted_report_leaves_the_earlier_report_as_it_was(trained, tmp_
         (root / "hidden").rename(root / "runs" / "rlrn-wo-c")
     assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
     assert not list(folder.glob(".report-staging-*"))
-    (folder / ".report-staging-1").mkdir()  # a SIGKILLed report's: the next one removes it
+    import subprocess
+    import sys
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (folder / f".report-staging-{gone.stdout.strip()}-x").mkdir()  # a SIGKILLed report's: the next one removes it
+    (folder / ".report-staging-mine").mkdir()  # a user's, of a name no report makes: kept
+    (folder / ".report-staging-mine" / "notes.txt").write_text("precious")
     monkeypatch.undo()
     build_report(ds, root / "runs", tmp_path / "a", device="cpu")
-    assert not list(folder.glob(".report-staging-*"))
+    assert [p.name for p in folder.glob(".report-staging-*")] == [".report-staging-mine"]
+
+
+def test_a_report_moves_all_its_files_or_none(trained, tmp_path, monkeypatch, capsys):
+    """A folder in the way of one file once stopped the moves half-way with a traceback; a Ctrl-C during
+    the moves left old and new files mixed."""
+    import os
+    import pathlib
+    import signal
+
+    from rlrn_model import report as R
+
+    ds, root = trained
+    folder = build_report(ds, root / "runs", tmp_path / "a", device="cpu").parent
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    (folder / "table4.csv").unlink()
+    (folder / "table4.csv").mkdir()
+    (folder / "table4.csv" / "mine").write_text("mine")
+    assert main(["-q", "report", "--data", str(ds.root), "--runs", str(root / "runs"), "--out", str(tmp_path / "a"),
+                 "--device", "cpu"]) == 3
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "table4.csv is in the way of the report's table4.csv" in err[0], err
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == {
+        k: v for k, v in before.items() if k != "table4.csv"}  # nothing moved
+    assert (folder / "table4.csv" / "mine").read_text() == "mine" and not list(folder.glob(".report-staging-*"))
+    (folder / "table4.csv" / "mine").unlink()
+    (folder / "table4.csv").rmdir()
+    real, moved = os.replace, []
+
+    def replace(a, b):  # Ctrl-C after the first move into the report folder (not a write into the staging one)
+        real(a, b)
+        if pathlib.Path(b).parent == folder:
+            moved.append(b)
+            if len(moved) == 1:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    monkeypatch.setattr(R.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    assert len(moved) > 1 and not list(folder.glob(".report-staging-*"))  # every move done, then the stop
+    assert {p.name for p in folder.iterdir() if p.is_file()} == set(before)
 
 
 def test_a_retrained_run_is_predicted_again_even_with_the_same_id_and_epoch(tiny_dataset, tmp_path):
