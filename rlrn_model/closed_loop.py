@@ -167,8 +167,7 @@ def _f(x: Any, fmt: str) -> str:
 
 def _ci(x: float | None, ci: list[float] | None) -> str:
     """``x [lo, hi]`` with the 95 % interval by episode bootstrap, or ``x`` alone."""
-    ok = isinstance(ci, list) and len(ci) == 2 and all(isinstance(c, (int, float)) for c in ci)
-    return _f(x, ".1f") + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ok else "")
+    return _f(x, ".1f") + (f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
 
 
 def closed_loop_markdown(doc: dict) -> list[str]:
@@ -182,14 +181,13 @@ def closed_loop_markdown(doc: dict) -> list[str]:
     rows = []
     for name, d in doc["drivers"].items():
         for mode, r in d["by_ghosts"].items():
-            ci = r.get("ci") or {}
             rows.append([name, mode, str(r["episodes"]), f"{r['km']:.1f}",
-                         f"{_ci(r['phantom_brakes_per_100km'], ci.get('phantom_brakes_per_100km'))} "
+                         f"{_ci(r['phantom_brakes_per_100km'], interval(r, 'phantom_brakes_per_100km'))} "
                          f"({r['phantom_brakes']})",
-                         _ci(r["hard_brakes_per_100km"], ci.get("hard_brakes_per_100km")),
+                         _ci(r["hard_brakes_per_100km"], interval(r, "hard_brakes_per_100km")),
                          f"{r['mean_brake']:.3f} ({r['mean_expert_brake']:.3f}) [{_f(r['mean_brake_ghost_in_view'], '.3f')}]",
                          str(r["collisions_rear_end"]),
-                         f"{r['collisions_at_fault']}" + (f": {_ci(r['at_fault_per_100km'], ci.get('at_fault_per_100km'))}"
+                         f"{r['collisions_at_fault']}" + (f": {_ci(r['at_fault_per_100km'], interval(r, 'at_fault_per_100km'))}"
                                                           f"/100 km" if "at_fault_per_100km" in r else ""),
                          f"{_f(r['follower_min_ttc_p5'], '.2f')} / {_f(r['follower_min_ttc_p50'], '.2f')}",
                          f"{r['ttc_below_share']:.2%}", f"{r['mean_speed'] * 3.6:.1f}", f"{r['jam_share']:.2%}",

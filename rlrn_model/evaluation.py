@@ -9,15 +9,18 @@ them are in :mod:`rlrn_model.tables` (``rlrn-train ghost-effect``, ``rlrn-train 
 from __future__ import annotations
 
 import pathlib
-import stat
 from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from rlrn_common.files import regular_file
+
 from .errors import PredictionsError
 from .metrics import THRESHOLDS
+
+MAX_PREDICTIONS_BYTES = 2**34  # 16 GiB: a prediction row is ~100 bytes, the paper's eval split 10^5 rows
 
 ACTIONS = ("steer", "throttle", "brake")
 RELEVANT = THRESHOLDS[0]  # a ghost sample is relevant when the fooled expert differs by more than this
@@ -47,9 +50,9 @@ def load_predictions(path: str | pathlib.Path) -> Predictions:
     """Read a file of ``rlrn-train predict``; a missing, irregular (a folder, a device, a FIFO) or foreign
     file is a one-line PredictionsError (exit code 3)."""
     path = pathlib.Path(path)
+    # checked before reading: /dev/zero or a FIFO never ends
+    regular_file(path, MAX_PREDICTIONS_BYTES, lambda m: PredictionsError(f"cannot read predictions: {m}"))
     try:
-        if not stat.S_ISREG(path.stat().st_mode):  # checked before reading: /dev/zero or a FIFO never ends
-            raise PredictionsError(f"{path}: not a predictions file (a folder, device or pipe, not a regular file)")
         t = pq.read_table(path)
     except (OSError, pa.ArrowInvalid, ValueError) as e:
         first = str(e).splitlines()[0] if str(e) else type(e).__name__
