@@ -195,8 +195,12 @@ def test_a_report_moves_all_its_files_or_none(trained, tmp_path, monkeypatch, ca
                 os.kill(os.getpid(), signal.SIGINT)
 
     monkeypatch.setattr(R.os, "replace", replace)
-    with pytest.raises(KeyboardInterrupt):
-        build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # Ctrl-C as a fresh process has it,
+    try:  # whatever an earlier test of this session left in place
+        with pytest.raises(KeyboardInterrupt):
+            build_report(ds, root / "runs", tmp_path / "a", device="cpu")
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert len(moved) > 1 and not list(folder.glob(".report-staging-*"))  # every move done, then the stop
     assert {p.name for p in folder.iterdir() if p.is_file()} == set(before)
 
