@@ -16,6 +16,7 @@ import json
 
 from pathlib import Path
 
+from .collector import EPISODE_SEED_STRIDE
 from .config import DatasetConfig
 from .interaction import format_figures
 
@@ -93,15 +94,20 @@ def _intro_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
     ]
 
 
-def _rollout_lines(cfg: DatasetConfig) -> list[str]:
-    """For a dataset of DAgger's rollouts, who drove (the states are the mixture's, the labels the expert's)."""
+def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
+    """For a dataset of DAgger's rollouts, who drove (the states are the mixture's, the labels the expert's)
+    and how many SUMO runs its jobs took."""
     ro = cfg.rollout
     if not ro.run:
         return []
+    episodes = sum(int(j.get("episodes", 1)) for j in jobs)
     return [f"- **DAgger round {ro.round}**: from the end of the warm-up on, each ego was driven for each "
             f"{ro.segment:g} s segment by the expert with probability beta = {ro.beta:g}, else by the policy of the run "
             f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
-            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011)."]
+            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011).",
+            f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
+            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of its egos have crashed, as egos in a collision are not "
+            f"sampled again."]
 
 
 def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
@@ -112,7 +118,7 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     unrealised = unrealised_share(jobs)
     return [
         "## How it was made",
-        *_rollout_lines(cfg),
+        *_rollout_lines(cfg, jobs),
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "

@@ -119,6 +119,7 @@ class JobStats:
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
     rollout: dict[str, int] = field(default_factory=dict)  # ego steps driven by the expert and by the policy (DAgger)
+    episodes: int = 1  # SUMO runs of the job (a rollout starts another once half its egos crashed)
 
 
 Rows = dict[str, list]
@@ -129,82 +130,149 @@ def _empty_rows() -> Rows:
     return {name: [] for name in COLUMN_NAMES}
 
 
+EPISODE_SEED_STRIDE = 1_000_000  # a rollout job's episode e >= 1 runs SUMO with seed + e * stride
+MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """SUMO's seed for episode ``episode`` of a job of seed ``seed``: the seed itself for episode 0 (every
+    build that is not a rollout has no other), ``seed + episode * EPISODE_SEED_STRIDE`` after it. Rollout
+    seeds are ``rlrn_model.dagger.ROLLOUT_SEED`` + 100 k + j < 10^6, so no episode seed is a seed of a
+    dataset, of another rollout job or of the loop's evaluation episodes (2001.. with a few episodes)."""
+    out = seed + episode * EPISODE_SEED_STRIDE
+    if out > MAX_SEED:
+        raise ScenarioError(f"seed {seed}: episode {episode} would need SUMO seed {out}, above {MAX_SEED}")
+    return out
+
+
+@dataclass
+class _Collect:
+    """What a job's episodes share: the job, its settings, outputs and sampling state."""
+
+    job: Job
+    cfg: DatasetConfig
+    sink: SinkFn
+    progress: Callable[[int], None] | None
+    control: Callable[[SceneStep, bool], None] | None
+    raster: BevRasterizer
+    network: RoadNetwork
+    rng: np.random.Generator  # ghosts and shuffles, one stream over the job's episodes
+    need: dict[Partition, int]
+    buffers: dict[Partition, Rows]
+    stats: JobStats
+    checked: bool = False  # the scenario's vehicles were checked (once per job)
+
+
 def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int], None] | None = None,
             control: Callable[[SceneStep, bool], None] | None = None) -> JobStats:
     """Simulate one job and hand each partition's rows to ``sink`` (in chunks of shard_rows).
 
     ``control(step, record)``: from the end of the warm-up on, called every step after the expert has
     decided and applied its commands, to drive the egos otherwise (DAgger's mixture,
-    :class:`rlrn_data.drivers.MixtureControl`); the rows keep the expert's decisions as labels."""
+    :class:`rlrn_data.drivers.MixtureControl`); the rows keep the expert's decisions as labels.
+
+    **Episodes.** A build of the expert's states is one SUMO run. A rollout's policy may crash its egos,
+    and an ego in a collision is left out of sampling; collisions are data, not errors, so once half of an
+    episode's egos (or more) have been in a collision, the job starts a new episode: a fresh SUMO run with
+    :func:`episode_seed`, its own warm-up, and ``control.new_episode(seed)`` when the control has one. The
+    rows of episode e >= 1 have ``-e<e>`` in their ``scene_id`` (``<split>-s<seed>-e<e>-t<step>-<ego>``);
+    their ``seed`` column stays the job's. ``sim.max_sim_time`` bounds the simulated time of all episodes
+    together, warm-ups included; ``stats.episodes`` counts them."""
     t_wall = time.perf_counter()
     scenario = resolve_scenario(cfg.sim.scenario)
     network = RoadNetwork.from_file(scenario.net_file)
-    raster = BevRasterizer(network, cfg.raster)
-    rng = np.random.default_rng(job.seed)
-    need = {p: q for p, q in job.quotas}
-    buffers: dict[Partition, Rows] = {p: _empty_rows() for p in need}
-    stats = JobStats()
-    s = cfg.sampling
-    h, hs, ss, cs = s.history_len, cfg.history_stride, cfg.sample_stride, cfg.critical_stride
-    warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
-    max_steps = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
-    # recording starts early enough to have a full history at the first sample
-    first_record = max(0, warm_steps - (h - 1) * hs - hs)
-
-    with Simulation(scenario, cfg, job.seed) as sim:
-        driver = EgoDriver(sim, cfg)
-        step = 0
-        checked = False
-        settled = False
-        pending: list[Pending] = []  # scenes of the last sample step, waiting for their realised motion
-        while any(v > 0 for v in need.values()) or pending:
-            if step >= max_steps:
-                crashed = sum(1 for v in sim.collided_vehicles if v in driver.known) if control is not None else 0
-                raise _quota_not_met(job, cfg, need, stats, crashed, len(driver.known))
-            step += 1
-            record = step >= first_record and step % hs == 0
-            sim.step(record)
-            if pending:  # the steer at t is the yaw rate realised from t to t + dt
-                n_new = _label_pending(sim, cfg, pending, buffers, need)
-                pending = []
-                _flush(buffers, sink, cfg.shard_rows)
-                if progress is not None and n_new:
-                    progress(n_new)
-            if sim.time < cfg.sim.expert_from:
-                driver.egos()  # a scenario whose egos the expert cannot drive fails at once
-                continue
-            t0 = time.perf_counter()
-            drive = driver.drive()
-            stats.expert_time += time.perf_counter() - t0
-            if control is not None and drive is not None and step >= warm_steps:
-                control(SceneStep(sim, cfg, raster, network, drive), record)
-            regular = step % ss == 0
-            if step < warm_steps or not (regular or (cs and step % cs == 0)) or sim.record_index < h - 1:
-                continue
-            if not settled:  # warm-up lasts at least sim.warmup and until every vehicle is inserted
-                settled = not sim.pending_insertions()
-                if not settled:
-                    continue
-            if not checked:
-                _check_usable(sim, driver.ego_types, scenario.sumocfg)
-                checked = True
-            if drive is None:
-                continue
-            only = None if regular else critical(drive.decision)
-            if only is not None and not only.any():
-                continue
-            step_ctx = Step(sim, cfg, raster, network, drive, job=job, rng=rng, stats=stats)
-            pending = _sample_step(step_ctx, need, only)
-        _flush(buffers, sink, 1)
-        _count_run(stats, sim, driver, step)
-        if control is not None:
-            stats.rollout = dict(getattr(control, "steps", {}))
+    run = _Collect(job, cfg, sink, progress, control, BevRasterizer(network, cfg.raster), network,
+                   np.random.default_rng(job.seed), {p: q for p, q in job.quotas},
+                   {p: _empty_rows() for p, _ in job.quotas}, JobStats())
+    steps_left = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
+    episode, crashed, egos = 0, 0, 0
+    while True:
+        seed = episode_seed(job.seed, episode)
+        with Simulation(scenario, cfg, seed) as sim:
+            driver = EgoDriver(sim, cfg)
+            if episode and hasattr(control, "new_episode"):
+                control.new_episode(seed)
+            end, steps = _run_episode(run, sim, driver, episode, steps_left)
+            _count_run(run.stats, sim, driver, steps)
+            crashed += sum(1 for v in sim.collided_vehicles if v in driver.known) if control is not None else 0
+            egos += len(driver.known)
+        steps_left -= steps
+        run.stats.episodes = episode + 1
+        if end == "done":
+            break
+        if end == "time":
+            raise _quota_not_met(job, cfg, run.need, run.stats, crashed, egos)
+        episode += 1
+    _flush(run.buffers, sink, 1)
+    if control is not None:
+        run.stats.rollout = dict(getattr(control, "steps", {}))
+    stats = run.stats
     if stats.scenes and stats.scenes_with_hazard == 0:
         raise ScenarioError(f"job {job.name}: the egos never met a hazard in {stats.sim_time:g} s ({_hazard_figure(stats)}): "
                             f"the traffic does not interact, so ghosts could change nothing; use denser or slower "
                             f"background traffic")
     stats.wall_time = time.perf_counter() - t_wall
     return stats
+
+
+def _run_episode(run: _Collect, sim: Simulation, driver: EgoDriver, episode: int, max_steps: int) -> tuple[str, int]:
+    """Drive one episode until the job's quota is met (``"done"``), half of its egos or more have been in a
+    collision in a rollout (``"crashed"``), or ``max_steps`` are spent (``"time"``). Returns why, and the
+    steps it ran."""
+    job, cfg, need, stats, control = run.job, run.cfg, run.need, run.stats, run.control
+    s = cfg.sampling
+    h, hs, ss, cs = s.history_len, cfg.history_stride, cfg.sample_stride, cfg.critical_stride
+    warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
+    # recording starts early enough to have a full history at the first sample
+    first_record = max(0, warm_steps - (h - 1) * hs - hs)
+    step, settled = 0, False
+    pending: list[Pending] = []  # scenes of the last sample step, waiting for their realised motion
+    while any(v > 0 for v in need.values()) or pending:
+        if step >= max_steps:
+            return "time", step
+        if control is not None and not pending and _crashed_half(sim, driver):
+            return "crashed", step
+        step += 1
+        record = step >= first_record and step % hs == 0
+        sim.step(record)
+        if pending:  # the steer at t is the yaw rate realised from t to t + dt
+            n_new = _label_pending(sim, cfg, pending, run.buffers, need)
+            pending = []
+            _flush(run.buffers, run.sink, cfg.shard_rows)
+            if run.progress is not None and n_new:
+                run.progress(n_new)
+        if sim.time < cfg.sim.expert_from:
+            driver.egos()  # a scenario whose egos the expert cannot drive fails at once
+            continue
+        t0 = time.perf_counter()
+        drive = driver.drive()
+        stats.expert_time += time.perf_counter() - t0
+        if control is not None and drive is not None and step >= warm_steps:
+            control(SceneStep(sim, cfg, run.raster, run.network, drive), record)
+        regular = step % ss == 0
+        if step < warm_steps or not (regular or (cs and step % cs == 0)) or sim.record_index < h - 1:
+            continue
+        if not settled:  # warm-up lasts at least sim.warmup and until every vehicle is inserted
+            settled = not sim.pending_insertions()
+            if not settled:
+                continue
+        if not run.checked:
+            _check_usable(sim, driver.ego_types, sim.scenario.sumocfg)
+            run.checked = True
+        if drive is None:
+            continue
+        only = None if regular else critical(drive.decision)
+        if only is not None and not only.any():
+            continue
+        pending = _sample_step(Step(sim, cfg, run.raster, run.network, drive, job=job, rng=run.rng, stats=stats,
+                                    episode=episode), need, only)
+    return "done", step
+
+
+def _crashed_half(sim: Simulation, driver: EgoDriver) -> bool:
+    """Half of the episode's egos or more have been in a collision (they are out of sampling for good)."""
+    known = driver.known
+    return bool(known) and 2 * sum(1 for v in sim.collided_vehicles if v in known) >= len(known)
 
 
 def _flush(buffers: dict[Partition, Rows], sink: SinkFn, at_least: int) -> None:
@@ -218,15 +286,16 @@ def _flush(buffers: dict[Partition, Rows], sink: SinkFn, at_least: int) -> None:
 def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], stats: JobStats, crashed: int = 0,
                    egos: int = 0) -> ScenarioError:
     """The one-line error of a job that ran to ``sim.max_sim_time`` short of its quota. In a rollout
-    (``crashed``: the egos that a policy drove into a collision, left out of sampling from then on) it
-    names the policy, not the scenario."""
+    (``crashed``: the egos that a policy drove into a collision over the job's episodes, left out of
+    sampling from then on) it names the policy, not the scenario."""
     short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
     if crashed:
+        runs = f" in {stats.episodes} episodes" if stats.episodes > 1 else ""
         return ScenarioError(
             f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}): the "
-            f"policy drove {crashed} of the {egos} egos into a collision, and an ego in a collision is left out "
-            f"of sampling; roll out a safer policy (a later DAgger round, a larger --beta0) or ask for fewer "
-            f"samples (--samples)")
+            f"policy drove {crashed} of the {egos} egos into a collision{runs}, and an ego in a collision is left "
+            f"out of sampling; raise sim.max_sim_time, roll out a safer policy (a later DAgger round, a larger "
+            f"--beta0) or ask for fewer samples (--samples)")
     return ScenarioError(
         f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}); "
         f"the scenario has too few egos with enough neighbours within R = {cfg.sampling.obs_range:g} m "
@@ -234,19 +303,23 @@ def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], sta
 
 
 def _count_run(stats: JobStats, sim: Simulation, driver: EgoDriver, steps: int) -> None:
-    """The run's figures into ``stats``: steps, incidents (all, and the egos'), actuation, flips, events."""
-    stats.steps = steps
-    stats.sim_time = sim.time
-    stats.collisions = sim.collisions
-    stats.teleports = sim.teleports
-    stats.incident_vehicles = len(sim.incident_vehicles)
+    """An episode's figures added to ``stats``: steps, incidents (all, and the egos'), actuation, flips,
+    events (a job of several episodes sums them; ``max_unrealised`` is the largest)."""
+    stats.steps += steps
+    stats.sim_time += sim.time
+    stats.collisions += sim.collisions
+    stats.teleports += sim.teleports
+    stats.incident_vehicles += len(sim.incident_vehicles)
     egos = driver.known
-    stats.ego_collisions = sum(1 for v in sim.collided_vehicles if v in egos)
-    stats.ego_teleports = sum(1 for v in sim.teleported_vehicles if v in egos)
-    stats.control_steps, stats.unrealised_steps = sim.control_steps, sim.unrealised_steps
-    stats.max_unrealised = sim.max_unrealised
-    stats.flip_steps = driver.flips.flips
-    stats.events, stats.events_dropped = dict(driver.events.stats.triggered), dict(driver.events.stats.dropped)
+    stats.ego_collisions += sum(1 for v in sim.collided_vehicles if v in egos)
+    stats.ego_teleports += sum(1 for v in sim.teleported_vehicles if v in egos)
+    stats.control_steps += sim.control_steps
+    stats.unrealised_steps += sim.unrealised_steps
+    stats.max_unrealised = max(stats.max_unrealised, sim.max_unrealised)
+    stats.flip_steps += driver.flips.flips
+    for total, counts in ((stats.events, driver.events.stats.triggered), (stats.events_dropped, driver.events.stats.dropped)):
+        for kind, n in counts.items():
+            total[kind] = total.get(kind, 0) + n
 
 
 def _hazard_figure(stats: JobStats) -> str:
@@ -271,6 +344,7 @@ class Step(SceneStep):
     job: Job
     rng: np.random.Generator
     stats: JobStats
+    episode: int = 0  # the job's SUMO run (rollouts: see run_job)
 
 
 @dataclass
@@ -413,7 +487,8 @@ def _make_scene(step: Step, sc: Scene) -> list[tuple[Partition, dict]]:
     for g in range(max_g):  # variant g+1 = variant g plus ghost g; the ego stays on top
         bases.append(raster.add_boxes(bases[-1], ghost_boxes(ghosts.hist[g: g + 1, -1], ghosts.size[g: g + 1]), ego_box))
     step.stats.scenes += 1
-    scene_id = f"{job.split}-s{job.seed}-t{sim.step_index}-{sc.ego_id}"
+    run = f"-e{step.episode}" if step.episode else ""  # episode 0 keeps the ids of a build without episodes
+    scene_id = f"{job.split}-s{job.seed}{run}-t{sim.step_index}-{sc.ego_id}"
     # every agent of the scene once: ego, neighbours (hazard first), then ghosts
     k_agents = len(sc.hist)
     all_hist = np.concatenate([sc.hist, ghosts.hist]).astype(np.float32)

@@ -205,8 +205,13 @@ class MixtureControl:
 
     @property
     def steps(self) -> dict[str, int]:
-        """Ego steps driven by the expert and by the policy."""
+        """Ego steps driven by the expert and by the policy (over every episode of the job)."""
         return dict(self.mixture.steps)
+
+    def new_episode(self, seed: int) -> None:
+        """A new SUMO run of the job (``run_job``'s episodes), with its seed: fresh draws, no held command."""
+        self.seed = self.mixture.seed = seed
+        self.mixture.policy.held.clear()
 
     def __call__(self, scene: SceneStep, record: bool) -> None:
         sim, drive = scene.sim, scene.drive

@@ -3,6 +3,8 @@ policy at beta 0."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -105,18 +107,58 @@ class _FloorItFactory:
         return MixtureControl(floor_it, 0.0, job.seed, 4.0, 3)
 
 
-def test_a_rollout_whose_policy_crashes_its_egos_names_the_policy_not_the_scenario(tiny_cfg, tmp_path):
-    """Egos in a collision are left out of sampling, so a policy that crashes them cannot fill a round: the
-    one-line error once blamed "too few egos with enough neighbours" in the scenario."""
+def _floor_it_rollout(tiny_cfg, max_sim_time: float):
     from dataclasses import replace
 
-    from rlrn_data.build import build_dataset
     from rlrn_data.config import RolloutConfig
-    from rlrn_data.errors import ScenarioError
 
     train = replace(next(s for s in tiny_cfg.splits if s.name == "train"), seeds=(1,), samples_per_partition=300)
-    cfg = replace(tiny_cfg, splits=(train,), sim=replace(tiny_cfg.sim, max_sim_time=200.0),
-                  rollout=RolloutConfig(run="/r", checkpoint="ab", round=1, beta=0.0))
-    with pytest.raises(ScenarioError, match=r"quota not met .*: the policy drove [1-9]\d* of the \d+ egos into a "
-                                            r"collision.* roll out a safer policy"):
-        build_dataset(cfg, tmp_path / "out", workers=1, progress=False, control_factory=_FloorItFactory())
+    return replace(tiny_cfg, splits=(train,), sim=replace(tiny_cfg.sim, max_sim_time=max_sim_time),
+                   rollout=RolloutConfig(run="/r", checkpoint="ab", round=1, beta=0.0))
+
+
+def test_a_rollout_whose_policy_crashes_its_egos_finishes_in_new_episodes(tiny_cfg, tmp_path):
+    """Collisions are data, not errors: once half of an episode's egos have crashed, the job starts a new
+    SUMO run (seed + e * EPISODE_SEED_STRIDE) and fills its quota there; the dataset validates, its later
+    episodes' scenes are named by episode, and the manifest counts the episodes and the crashed egos."""
+    import pyarrow.parquet as pq
+
+    from rlrn_data.build import build_dataset
+    from rlrn_data.validate import validate_dataset
+
+    cfg = _floor_it_rollout(tiny_cfg, 200.0)
+    build_dataset(cfg, tmp_path / "out", workers=1, progress=False, control_factory=_FloorItFactory())
+    assert validate_dataset(tmp_path / "out")["rows"] == 900
+    (job,) = json.loads((tmp_path / "out" / "manifest.json").read_text())["jobs"]
+    assert job["episodes"] > 1 and job["ego_collisions"] >= job["episodes"] - 1
+    scenes = {s for f in (tmp_path / "out").rglob("*.parquet") for s in pq.read_table(f, columns=["scene_id"])
+              .column("scene_id").to_pylist()}
+    assert any(s.startswith("train-s1-t") for s in scenes)
+    assert any(s.startswith("train-s1-e1-t") for s in scenes)
+    assert not any(s.startswith(f"train-s1-e{job['episodes']}-") for s in scenes)
+    assert f"took {job['episodes']} episode(s)" in (tmp_path / "out" / "README.md").read_text()
+
+
+def test_episode_seeds_stay_clear_of_every_other_seed():
+    from rlrn_data.collector import EPISODE_SEED_STRIDE, episode_seed
+    from rlrn_data.errors import ScenarioError
+    from rlrn_model.dagger import MAX_ROUNDS, ROLLOUT_SEED
+
+    assert episode_seed(100_100, 0) == 100_100 and episode_seed(100_100, 2) == 2_100_100
+    assert ROLLOUT_SEED + 100 * MAX_ROUNDS + 99 < EPISODE_SEED_STRIDE
+    with pytest.raises(ScenarioError, match=r"seed 100100: episode 3000 would need SUMO seed \d+, above 2147483647"):
+        episode_seed(100_100, 3000)
+
+
+def test_a_rollout_short_of_time_names_the_policy_not_the_scenario(tiny_cfg, tmp_path):
+    """A policy that crashes its egos faster than the job's sim.max_sim_time allows: the one-line error
+    once blamed "too few egos with enough neighbours" in the scenario."""
+    from rlrn_data.build import build_dataset
+    from rlrn_data.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"quota not met after sim.max_sim_time = 45 s .*: the policy drove "
+                                            r"[1-9]\d* of the \d+ egos into a collision in [2-9] episodes.* raise "
+                                            r"sim.max_sim_time, roll out a safer policy"):
+        build_dataset(_floor_it_rollout(tiny_cfg, 45.0), tmp_path / "out", workers=1, progress=False,
+                      control_factory=_FloorItFactory())
+    assert not (tmp_path / "out" / "manifest.json").exists()
