@@ -58,8 +58,10 @@ same ghosts, placed relative to where its ego is at the birth. ``ghosts="none"``
 
 **Measured** (:class:`EpisodeLog`, per driven ego and SUMO step): speed, realised acceleration, the
 command, the *shadow expert*'s command (the expert on the real state, with its own PID state, for
-every driver), the speed limit, the follower's time to collision, and the collisions the ego was in
-(SUMO's collision check is on; teleports are off in the loop, ``--time-to-teleport -1``).
+every driver), the speed limit, the follower's time to collision, the shadow expert's corridor leader
+(its gap and closing speed, and whether it was among the agents of the driver's last model row), and
+the collisions the ego was in, with their time (SUMO's collision check is on; teleports are off in
+the loop, ``--time-to-teleport -1``).
 """
 
 from __future__ import annotations
@@ -300,8 +302,11 @@ class EpisodeLog:
     ``steer`` the command, ``expert_throttle``/``expert_brake`` the shadow expert's, ``decided`` True
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
     ``ghosts`` live ghosts in range, ``realised_steer`` the bicycle-model steer of the yaw rate over
-    the step before. ``collisions``: (rank, role, other) with role ``victim`` (hit from behind by a
-    follower, or side-swiped) or ``collider``, each pair once per episode."""
+    the step before, ``lead_gap`` [m] the bumper gap to the shadow expert's corridor leader (inf: none)
+    and ``lead_closing`` [m/s] the ego's speed less the leader's along the path (0: none), ``lead_seen``
+    1 when that leader is among the agents of the driver's newest model row, 0 when not, -1 before the
+    driver made one (the experts make none). ``collisions``: (rank, role, other, t [s]) with role
+    ``victim`` (hit from behind by a follower, or side-swiped) or ``collider``, each pair once per episode."""
 
     seed: int
     driver: str
@@ -310,8 +315,8 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "realised_steer")})
-    collisions: list[tuple[int, str, str]] = field(default_factory=list)
+        "decided", "ttc", "ghosts", "realised_steer", "lead_gap", "lead_closing", "lead_seen")})
+    collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
     ghosts_born: int = 0
     teleports: int = 0
@@ -355,6 +360,7 @@ class _Run:
     lanes: dict[str, int] = field(default_factory=dict)
     seen_pairs: set[tuple[str, str]] = field(default_factory=set)
     prev_yaw: dict[str, float] = field(default_factory=dict)
+    seen: dict[str, frozenset] = field(default_factory=dict)  # agent ids of each ego's newest model row
 
 
 class Episode:
@@ -465,6 +471,7 @@ class Episode:
                                   np.array([commands[vid].brake for vid in applied]))
             if self.driver.steers and record and self.loop.steer == "lanes":
                 self._lateral(run, present, row_of, drive, commands)
+        run.seen.update((vid, frozenset(ids)) for vid, (_, ids) in rows.items())
         self._log(run, drive, present, row_of, commands)
         if self.observe is not None and record:
             for r, vid in present:
@@ -495,10 +502,10 @@ class Episode:
                 continue
             if collider in rank:
                 seen.add((collider, victim))
-                log.collisions.append((rank[collider], "collider", victim))
+                log.collisions.append((rank[collider], "collider", victim, sim.time))
             elif victim in rank:
                 seen.add((collider, victim))
-                log.collisions.append((rank[victim], "victim", collider))
+                log.collisions.append((rank[victim], "victim", collider, sim.time))
 
     def _births(self, step: SceneStep, tracks: GhostTracks, present, row_of) -> None:
         """New ghosts, drawn as the dataset draws them, in the scene of their ego at the birth."""
@@ -560,6 +567,10 @@ class Episode:
             yr = wrap_angle(yaw[k] - run.prev_yaw[vid]) / dt if vid in run.prev_yaw else 0.0
             run.prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
+            lead = drive.decision.leader
+            k_lead = int(lead.index[e])
+            lead_id = sim.frame.ids[int(drive.candidates[e][k_lead])] if k_lead >= 0 else None
+            seen = -1 if vid not in run.seen else int(lead_id in run.seen[vid])
             for key, value in (("ego", r), ("t", sim.time), ("speed", v), ("accel", float(accel[k])),
                                ("limit", float(drive.obs.speed_limit[e])), ("steer", c.steer),
                                ("throttle", c.throttle), ("brake", c.brake),
@@ -567,7 +578,9 @@ class Episode:
                                ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
                                ("ttc", ttc), ("ghosts", len(run.tracks.visible(r, pose, self.cfg.sampling.obs_range))),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
-                                                                            self.cfg.labels)[0]))):
+                                                                            self.cfg.labels)[0])),
+                               ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),
+                               ("lead_closing", v - float(lead.speed[e]) if k_lead >= 0 else 0.0), ("lead_seen", seen)):
                 st[key].append(value)
 
     def _frame(self, step: SceneStep, ghosts: list[GhostTrack], row: dict, vid: str, row_of, commands) -> np.ndarray:

@@ -7,9 +7,17 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   realised deceleration exceeds ``phantom_decel`` while the shadow expert (the expert on the real
   state at the step before, with its own PID state) commands no brake (``brake <= no_brake``);
 * ``hard_brakes_per_100km`` — the same events whatever the expert does (real hazards included), and
-  the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view;
+  the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view.
+  Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
+  counts the events again with those less than ``event_merge`` apart joined into one manoeuvre (a
+  command that crosses the line again and again), and ``hard_brakes_expert_hard_share`` is the share of
+  events whose shadow expert brakes hard (``brake >= 0.5``) too: the state called for it;
 * collisions involving an ego, each pair of vehicles once per episode: ``rear_end`` (the ego was
-  SUMO's victim: hit by a follower) and ``at_fault`` (the ego was the collider);
+  SUMO's victim: hit by a follower) and ``at_fault`` (the ego was the collider). Each at-fault
+  collision is looked at over the ``anatomy_window`` seconds before it (``at_fault_anatomy``): did the
+  shadow expert brake hard (and how long before the contact it first did), did the driver, was the
+  expert's corridor leader among the agents of the driver's last model row, and the closing speed on
+  that leader when the window opened;
 * the follower's time to collision, ``gap / (v_follower - v_ego)`` when it closes in: the
   distribution (5 %, 25 %, 50 %) of each ego-episode's minimum, and the share of steps below ``ttc_low``;
 * mean speed, km driven, and the share of steps below ``jam_ratio`` of the speed limit (a proxy for jams);
@@ -26,6 +34,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from rlrn_data.agents.tracking import HARD_BRAKE
+
 if TYPE_CHECKING:  # the report reads these metrics without starting the loop (libsumo)
     from rlrn_data.loop import EpisodeLog
 
@@ -40,6 +50,8 @@ class MetricsConfig:
     no_brake: float = 0.01  # [-] ... while the shadow expert's brake is at most this
     ttc_low: float = 1.5  # [s] the follower's TTC below this counts as a near miss
     jam_ratio: float = 0.5  # [-] a step slower than this share of the speed limit counts as jammed
+    event_merge: float = 1.0  # [s] hard-brake events closer than this are one manoeuvre
+    anatomy_window: float = 3.0  # [s] an at-fault collision is looked at over this long before it
 
 
 def rising_edges(flag: np.ndarray) -> int:
@@ -55,11 +67,14 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "ttc_low_steps": 0, "ttc_min": [], "action_abs": 0.0, "action_n": 0,
                            "steer_abs": 0.0, "steer_n": 0, "hard_brakes": 0, "brake_sum": 0.0,
                            "ghost_steps": 0, "brake_ghost_sum": 0.0, "expert_brake_sum": 0.0,
-                           "rear_end": sum(1 for _, role, _ in log.collisions if role == "victim"),
-                           "at_fault": sum(1 for _, role, _ in log.collisions if role == "collider"),
+                           "rear_end": sum(1 for _, role, *_ in log.collisions if role == "victim"),
+                           "at_fault": sum(1 for _, role, *_ in log.collisions if role == "collider"),
                            "ghosts_born": log.ghosts_born, "teleports": log.teleports,
                            "lane_change_requests": log.lane_change_requests,
-                           "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time}
+                           "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
+                           "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
+                           "at_fault_anatomy": [at_fault_anatomy(a, r, t, log.dt, m)
+                                                for r, role, _, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
         return out
     dt = log.dt
@@ -73,7 +88,11 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         # the acceleration realised in step t+1 answers the command of step t
         phantom = (accel[1:] < -m.phantom_decel) & (a["expert_brake"][sel][:-1] <= m.no_brake)
         out["phantom_brakes"] += rising_edges(phantom)
-        out["hard_brakes"] += rising_edges(accel[1:] < -m.phantom_decel)
+        hard = accel[1:] < -m.phantom_decel
+        out["hard_brakes"] += rising_edges(hard)
+        onsets = np.flatnonzero(hard & ~np.r_[False, hard[:-1]])
+        out["hard_brakes_expert_hard"] += int((a["expert_brake"][sel][onsets] >= HARD_BRAKE).sum())
+        out["hard_brake_manoeuvres"] += manoeuvres(a["t"][sel][1:][hard], m.event_merge)
         brake = a["brake"][sel]
         seen = a["ghosts"][sel] > 0
         out["brake_sum"] += float(brake.sum())
@@ -94,6 +113,42 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
             out["steer_n"] += int(dec.sum())
     out["loop_steps"] = len(np.unique(a["t"]))
     return out
+
+
+def manoeuvres(times: np.ndarray, merge: float) -> int:
+    """Runs of event times (sorted, [s]) whose neighbours are less than ``merge`` apart, each counting once."""
+    t = np.asarray(times, float)
+    return int(len(t) > 0) + int((np.diff(t) >= merge - 1e-9).sum())
+
+
+def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, dt: float, m: MetricsConfig) -> dict[str, Any]:
+    """What the log holds of ego ``rank`` over the ``m.anatomy_window`` seconds up to its at-fault
+    collision at ``t``: ``expert_hard`` (the shadow expert braked hard at some step) and ``warning`` [s]
+    (the contact's time less the first such step; None if none), ``driver_hard`` (the command did),
+    ``lead_seen`` (the corridor leader was in the driver's newest model row at the last step; None where
+    the driver makes none), and ``closing`` [m/s] on the leader when the window opened (None: no leader)."""
+    sel = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] <= t + dt / 2))
+    if not len(sel):
+        return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
+    hard = np.flatnonzero(a["expert_brake"][sel] >= HARD_BRAKE)
+    seen = int(a["lead_seen"][sel][-1]) if "lead_seen" in a else -1
+    first = sel[0]
+    return {"expert_hard": bool(len(hard)), "warning": float(t - a["t"][sel][hard[0]]) if len(hard) else None,
+            "driver_hard": bool((a["brake"][sel] >= HARD_BRAKE).any()),
+            "lead_seen": None if seen < 0 else bool(seen),
+            "closing": float(a["lead_closing"][first]) if "lead_gap" in a and np.isfinite(a["lead_gap"][first]) else None}
+
+
+def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The at-fault collisions of a table row in counts, and the median warning and closing speed."""
+    def median(key):
+        v = [c[key] for c in cases if c[key] is not None]
+        return float(np.median(v)) if v else None
+    return {"n": len(cases), "expert_hard": sum(c["expert_hard"] for c in cases),
+            "driver_hard": sum(c["driver_hard"] for c in cases),
+            "lead_seen": sum(1 for c in cases if c["lead_seen"]),
+            "lead_known": sum(1 for c in cases if c["lead_seen"] is not None),
+            "median_warning_s": median("warning"), "median_closing": median("closing")}
 
 
 BOOTSTRAP = 2000  # resamples of the episodes for the 95 % intervals of the per-100-km rates
@@ -120,7 +175,7 @@ def rate_intervals(parts: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, 
 def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, Any]:
     """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
     of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
-    s = {k: sum(p[k] for p in parts) for k in parts[0] if k != "ttc_min"}
+    s = {k: sum(p[k] for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy")}
     ttc_min = np.array([t for p in parts for t in p["ttc_min"]])
     finite = ttc_min[np.isfinite(ttc_min)]
     steps, km = max(s["steps"], 1), s["km"]
@@ -130,11 +185,14 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
         "phantom_brakes": s["phantom_brakes"],
         "phantom_brakes_per_100km": 100.0 * s["phantom_brakes"] / km if km > 0 else None,
         "hard_brakes": s["hard_brakes"], "hard_brakes_per_100km": 100.0 * s["hard_brakes"] / km if km > 0 else None,
+        "hard_brake_manoeuvres_per_100km": 100.0 * s["hard_brake_manoeuvres"] / km if km > 0 else None,
+        "hard_brakes_expert_hard_share": s["hard_brakes_expert_hard"] / s["hard_brakes"] if s["hard_brakes"] else None,
         "mean_brake": s["brake_sum"] / steps, "mean_expert_brake": s["expert_brake_sum"] / steps,
         "ghost_in_view_share": s["ghost_steps"] / steps,
         "mean_brake_ghost_in_view": s["brake_ghost_sum"] / s["ghost_steps"] if s["ghost_steps"] else None,
         "collisions_rear_end": s["rear_end"], "collisions_at_fault": s["at_fault"],
         "at_fault_per_100km": 100.0 * s["at_fault"] / km if km > 0 else None,
+        "at_fault_anatomy": anatomy_summary([c for p in parts for c in p["at_fault_anatomy"]]),
         "rear_end_per_100km": 100.0 * s["rear_end"] / km if km > 0 else None,
         "ci": rate_intervals(parts),
         "follower_min_ttc_p5": q(5), "follower_min_ttc_p25": q(25), "follower_min_ttc_p50": q(50),
@@ -203,10 +261,41 @@ def closed_loop_markdown(doc: dict) -> list[str]:
           f"ghosts for real. Every number is in `closed_loop.json`"
           + (f"; videos: {', '.join(videos)}." if videos else "."), ""]
     md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+    md += braking_markdown(doc)
     md += dagger_markdown(doc)
     if doc.get("figure"):
         md += ["", f"![phantom brakes against at-fault collisions per 100 km]({doc['figure']})"]
     return md + [""]
+
+
+def braking_markdown(doc: dict) -> list[str]:
+    """The table "What the hard brakes and at-fault collisions are" (see the module docstring); none for
+    a file of before these figures."""
+    m = doc["settings"]["metrics"]
+    rows = []
+    for name, d in doc["drivers"].items():
+        for mode, r in d["by_ghosts"].items():
+            an = r.get("at_fault_anatomy")
+            if not isinstance(an, dict) or "hard_brake_manoeuvres_per_100km" not in r:
+                continue
+            n = an["n"]
+            rows.append([name, mode, _f(r["hard_brakes_per_100km"], ".1f"), _f(r["hard_brake_manoeuvres_per_100km"], ".1f"),
+                         _f(r["hard_brakes_expert_hard_share"], ".0%"), str(n),
+                         f"{an['expert_hard']}/{n}" if n else "–", _f(an["median_warning_s"], ".1f"),
+                         f"{an['driver_hard']}/{n}" if n else "–",
+                         f"{an['lead_seen']}/{an['lead_known']}" if an["lead_known"] else "–", _f(an["median_closing"], ".1f")])
+    if not rows:
+        return []
+    win = m.get("anatomy_window", 3.0)
+    head = ["driver", "ghosts", "hard brakes /100 km", f"as manoeuvres (< {m.get('event_merge', 1.0):g} s apart: one)",
+            "expert brakes hard too", "at fault", f"expert braked hard in the {win:g} s before",
+            "its first hard brake [s before]", "driver braked hard", "leader in its input", "closing speed [m/s]"]
+    return ["", "**What the hard brakes and at-fault collisions are.** A hard brake whose shadow expert brakes "
+            "hard (brake ≥ 0.5) too is one the state called for. For each at-fault collision, over the "
+            f"{win:g} s before it: did the shadow expert and the driver brake hard, was the expert's corridor "
+            "leader among the agents of the driver's last model row (the experts make none), and the median "
+            "closing speed on that leader when the window opened.", "",
+            "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
 def _ratio(x: float | None, ref: float | None, fmt: str) -> str:

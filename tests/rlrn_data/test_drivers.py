@@ -90,7 +90,9 @@ def test_a_driver_that_crashes_still_finishes_its_episode(tiny_cfg):
 
     log = Episode(tiny_cfg, LoopConfig(duration=30, egos=3), 1, FloorIt(), "none").run()
     assert log.collisions and len(set(log.collisions)) == len(log.collisions)
-    assert log.arrays()["t"].max() >= log.arrays()["t"].min() + 29
+    t = log.arrays()["t"]
+    assert t.max() >= t.min() + 29
+    assert all(t.min() <= when <= t.max() for *_, when in log.collisions)  # each with its time
 
 
 class _FloorItFactory:

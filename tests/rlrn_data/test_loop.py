@@ -204,3 +204,18 @@ def test_a_policy_steering_left_changes_lanes_only_under_the_lanes_mapping(tiny_
     assert (log.lane_change_requests > 0) == asks
     with pytest.raises(ConfigError, match=r"loop.steer = 'wheel' is not a steer mapping \(known: sumo, lanes\)"):
         LoopConfig(steer="wheel").check()
+
+
+def test_the_log_holds_the_leader_and_whether_the_driver_saw_it(tiny_cfg):
+    """Per step the shadow expert's corridor leader (gap, closing speed) and whether it was among the agents
+    of the driver's newest model row (1/0), -1 before its first row and for the experts, which make none."""
+    def coast(inputs):
+        return np.tile([0.0, 0.1, 0.0], (len(inputs["route"]), 1))
+
+    a = Episode(tiny_cfg, LoopConfig(duration=10, egos=3), 1, "policy", "none", policy=coast).run().arrays()
+    assert set(a["lead_seen"].tolist()) <= {-1, 0, 1} and (a["lead_seen"] == 1).any()
+    led = np.isfinite(a["lead_gap"])
+    assert led.any() and (a["lead_gap"][led] > -5).all() and (a["lead_closing"][~led] == 0).all()
+    assert (a["lead_seen"][~led] != 1).all()  # no leader: none to see
+    e = Episode(tiny_cfg, LoopConfig(duration=4, egos=2), 1, "expert", "none").run().arrays()
+    assert set(e["lead_seen"].tolist()) == {-1}

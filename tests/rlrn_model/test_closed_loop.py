@@ -1,10 +1,31 @@
-"""rlrn_model/closed_loop.py: the per-100-km rates and their 95 % intervals by episode bootstrap."""
+"""rlrn_model/closed_loop.py: the per-100-km rates and their 95 % intervals by episode bootstrap; what the hard
+brakes and at-fault collisions are."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 import pytest
 
-from rlrn_model.closed_loop import closed_loop_markdown, rate_intervals
+from rlrn_data.loop import EpisodeLog
+from rlrn_model.closed_loop import (MetricsConfig, aggregate, braking_markdown, closed_loop_markdown, episode_metrics,
+                                    manoeuvres, rate_intervals)
+
+M = MetricsConfig()
+
+
+def _log(**cols):
+    n = len(cols["speed"])
+    base = {"ego": [0] * n, "t": [0.1 * k for k in range(n)], "accel": [0.0] * n, "limit": [30.0] * n,
+            "throttle": [0.0] * n, "brake": [0.0] * n, "steer": [0.0] * n, "expert_throttle": [0.0] * n,
+            "expert_brake": [0.0] * n, "decided": [True] * n, "ttc": [math.inf] * n, "ghosts": [0] * n,
+            "realised_steer": [0.0] * n}
+    base.update(cols)
+    log = EpisodeLog(1, "policy", "on", 0.1, ["ego.0"])
+    log.steps = base
+    return log
 
 
 def _part(km, phantom=0, hard=0, at_fault=0, rear_end=0):
@@ -125,3 +146,53 @@ def test_an_odd_entry_of_a_kept_file_is_left_out_of_the_table_and_the_figure(odd
     from rlrn_model.figures import closed_loop_figure
 
     assert closed_loop_figure(drivers, tmp_path / "f.png")
+
+
+def test_hard_brakes_are_also_counted_as_manoeuvres_and_by_what_the_expert_did():
+    """Events less than event_merge (1 s) apart are one manoeuvre; an event whose shadow expert brakes hard
+    at its onset step is one the state called for. The rate itself is unchanged."""
+    accel = [0, -4, 0, -4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -4, 0]  # onsets at steps 0, 2 (0.2 s later) and 13
+    expert = [0.6] + [0.0] * 15
+    m = episode_metrics(_log(speed=[20.0] * 16, accel=accel, expert_brake=expert), M)
+    assert (m["hard_brakes"], m["hard_brake_manoeuvres"], m["hard_brakes_expert_hard"]) == (3, 2, 1)
+    row = aggregate([m], M)
+    assert row["hard_brakes_expert_hard_share"] == pytest.approx(1 / 3)
+    assert row["hard_brake_manoeuvres_per_100km"] == pytest.approx(row["hard_brakes_per_100km"] * 2 / 3)
+    assert manoeuvres(np.array([]), 1.0) == 0 and manoeuvres(np.array([0.0, 1.0, 1.5, 3.0]), 1.0) == 3
+
+
+def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
+    """The shadow expert braked hard 1.5 s before the contact, the driver never did, its last row held the
+    leader, which it closed on at 4 m/s when the window opened; a collision of an ego of no steps in the
+    window (rank 1) tells nothing."""
+    n = 50  # 5 s
+    expert = [0.0] * 35 + [0.9] * 15  # hard from t = 3.5 s
+    log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * n, lead_gap=[10.0] * n,
+               lead_closing=[4.0] * n, lead_seen=[-1] * 5 + [1] * 45)
+    log.collisions = [(0, "collider", "bg.7", 4.9), (0, "victim", "bg.8", 4.9), (1, "collider", "bg.9", 4.9)]
+    m = episode_metrics(log, M)
+    first, nothing = m["at_fault_anatomy"]
+    assert first == {"expert_hard": True, "warning": pytest.approx(1.4), "driver_hard": False, "lead_seen": True,
+                     "closing": 4.0}
+    assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
+    an = aggregate([m], M)["at_fault_anatomy"]
+    assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1,
+                  "median_warning_s": pytest.approx(1.4), "median_closing": 4.0}
+    expert_log = _log(speed=[20.0] * n, lead_gap=[math.inf] * n, lead_closing=[0.0] * n, lead_seen=[-1] * n)
+    expert_log.collisions = [(0, "collider", "bg.7", 4.9)]
+    (case,) = episode_metrics(expert_log, M)["at_fault_anatomy"]
+    assert case["lead_seen"] is None and case["closing"] is None  # the experts make no row; no leader
+
+
+def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
+    n = 50
+    log = _log(speed=[20.0] * n, accel=[0.0, -4.0] * 25, expert_brake=[0.0] * 35 + [0.9] * 15,
+               lead_gap=[10.0] * n, lead_closing=[4.0] * n, lead_seen=[1] * n)
+    log.collisions = [(0, "collider", "bg.7", 4.9)]
+    row = aggregate([episode_metrics(log, M)], M)
+    doc = {"settings": {"metrics": {"event_merge": 1.0, "anatomy_window": 3.0}},
+           "drivers": {"rlrn-t": {"by_ghosts": {"none": row}}}}
+    md = braking_markdown(doc)
+    assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 4.0 |" in line for line in md)
+    old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
+    assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []

@@ -44,7 +44,7 @@ def test_collisions_ttc_jams_and_action_error():
     log = _log(speed=[10.0, 10.0, 20.0, 20.0], limit=[30.0] * 4, ttc=[math.inf, 1.0, 2.0, 0.5],
                throttle=[0.5, 0.5, 0.0, 0.0], expert_throttle=[0.3, 0.5, 0.0, 0.0], brake=[0, 0, 0.2, 0],
                expert_brake=[0, 0, 0.0, 0], decided=[True, False, True, True], ghosts=[0, 0, 1, 2])
-    log.collisions = [(0, "victim", "bg.1"), (0, "collider", "bg.2"), (0, "victim", "bg.3")]
+    log.collisions = [(0, "victim", "bg.1", 0.1), (0, "collider", "bg.2", 0.2), (0, "victim", "bg.3", 0.3)]
     m = D.episode_metrics(log, M)
     assert (m["rear_end"], m["at_fault"]) == (2, 1)
     assert m["ttc_low_steps"] == 2 and m["ttc_min"] == [0.5]
@@ -112,9 +112,12 @@ def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
     assert (doc["drivers"]["cil-net"]["model"], doc["drivers"]["cil-net"]["dagger"]) == ("cil-net", {"round": 0, "beta": 1.0})
     assert doc["drivers"]["expert"]["by_ghosts"]["on"]["collisions_at_fault"] == 0
     md = (folder / "closed_loop.md").read_text()
-    assert md.count("| cil-net |") == 2 and "phantom brakes /100 km" in md
-    table = [line for line in md.splitlines() if line.startswith("|")]
-    assert len({line.count("|") for line in table}) == 1  # every row has the header's cells: the table renders
+    assert md.count("| cil-net |") == 4 and "phantom brakes /100 km" in md  # the main table and the braking one
+    assert "**What the hard brakes and at-fault collisions are.**" in md
+    tables = [block.splitlines() for block in md.split("\n\n") if block.startswith("|")]
+    assert len(tables) == 2
+    for table in tables:  # every row has the header's cells: the table renders
+        assert len({line.count("|") for line in table}) == 1
     assert not list(folder.glob(".*.tmp*"))
     assert doc["figure"] == "closed_loop.png" and (folder / "closed_loop.png").read_bytes()[:4] == b"\x89PNG"
     assert "](closed_loop.png)" in md  # phantom brakes against at-fault collisions, one point per driver
