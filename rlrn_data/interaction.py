@@ -16,6 +16,9 @@ Per split, over its rows (the columns of :data:`COLUMNS`):
 * ``reach`` — how far the vehicles the models must weigh lie from the ego (centre distance, m): the
   95th percentile of the hazard agents and of the ``ahead`` ghosts, and the share of each within
   every D of :data:`REACH_DISTANCES` (and any D asked for): a relation graph of range D sees them;
+* ``close_ahead`` — the agents just ahead of the ego in its lane, real and ghost, closing slowly or
+  fast (:func:`close_ahead`): where ghosts outnumber real cars there, a learner may learn not to brake
+  for a car close ahead;
 * ``ghost_relevant`` — per ``n_ghost > 0``: share of samples whose fooled expert (ghosts taken for real,
   ``action_if_ghosts_real``) acts differently: ``|action_if_ghosts_real - label|`` summed over steer,
   throttle and brake above :data:`RELEVANT` (0.2, the smallest mAcc threshold of the paper); and the
@@ -36,7 +39,7 @@ report assumes.
 
 from __future__ import annotations
 
-from typing import Iterable, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -47,6 +50,9 @@ from .schema import EXPERT_MODES, HAZARD_CAUSES, STATE_FIELDS
 
 RELEVANT = 0.2  # summed |action change| above which a ghost sample is ghost-relevant
 NEAR = 1.0  # [m] a hazard sample this close to the emergency threshold (either side) is "near" it
+CLOSE_AHEAD = 15.0  # [m] centre distance ahead within which an agent in the ego's lane is "close ahead"
+LANE_HALF = 1.5  # [m] ... and sideways
+SLOW_CLOSING = 4.0  # [m/s] ... closing on more slowly than this: "slow"
 REACH_DISTANCES = (10.0, 20.0, 30.0, 40.0, 50.0)  # [m] D for which the share of hazards and ahead ghosts within D
 COLUMNS = ["n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent", "hazard_cause",
            "emergency_margin", "action_if_ghosts_real", "agent_ghost_placement", "agent_ghost_kind", "agent_hist"]
@@ -70,27 +76,55 @@ def ghost_relevant(table: pa.Table) -> np.ndarray:
     return np.abs(fooled - label).sum(1) > RELEVANT
 
 
-def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
-    """[m] the centre distance at t of each sample's hazard agent (where it is one), and of every `ahead`
-    ghost. Batched per table (a shard: one n_agents)."""
-    hazard, ahead = [], []
+def _agents_now(tables: Sequence[pa.Table]) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per batch of rows of one n_agents (a shard has one): each agent's state at t in the ego frame
+    (rows, N, 5), the hazard_agent (rows,) and each agent's ghost placement (rows, N; "" for a real one)."""
     for table in tables:
         agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
-        for n_agents in np.unique(agents):  # a shard has one n_agents; batch each
+        for n_agents in np.unique(agents):
             t = table.take(pa.array(np.flatnonzero(agents == n_agents)))
             n = t.num_rows
             flat = t.column("agent_hist").combine_chunks()
             for _ in range(3):
                 flat = pc.list_flatten(flat)
             hist = flat.to_numpy().reshape(n, int(n_agents), *_hist_shape(t))
-            now = hist[:, :, -1, :2].astype(np.float64)
-            dist = np.hypot(now[..., 0], now[..., 1])  # (rows, N)
-            h = t.column("hazard_agent").to_numpy().astype(np.int64)
-            hazard.append(dist[np.arange(n), np.maximum(h, 0)][h >= 0])
             places = pc.list_flatten(t.column("agent_ghost_placement").combine_chunks()).to_numpy(zero_copy_only=False)
-            ahead.append(dist.reshape(-1)[places == "ahead"])
+            yield (hist[:, :, -1].astype(np.float64), t.column("hazard_agent").to_numpy().astype(np.int64),
+                   places.reshape(n, int(n_agents)))
+
+
+def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
+    """[m] the centre distance at t of each sample's hazard agent (where it is one), and of every `ahead`
+    ghost. Batched per table (a shard: one n_agents)."""
+    hazard, ahead = [], []
+    for now, h, places in _agents_now(tables):
+        dist = np.hypot(now[..., 0], now[..., 1])  # (rows, N)
+        hazard.append(dist[np.arange(len(h)), np.maximum(h, 0)][h >= 0])
+        ahead.append(dist[places == "ahead"])
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
     return cat(hazard), cat(ahead)
+
+
+def close_ahead(tables: Sequence[pa.Table]) -> dict:
+    """The agents of the samples that sit just ahead of the ego in its lane (centre at most
+    :data:`CLOSE_AHEAD` ahead, within :data:`LANE_HALF` sideways), real or ghost, closing on slowly
+    (ego speed less theirs along the ego's heading below :data:`SLOW_CLOSING`) or fast. An expert that
+    keeps its distance rarely has a real car there; ghosts drawn around the ego often do. Where ghosts
+    outnumber real cars there and the label ignores them, a learner that cannot tell them apart learns
+    not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one)."""
+    counts = {speed: {"real": 0, "ghost": 0} for speed in ("slow", "fast")}
+    for now, _, places in _agents_now(tables):
+        ego_v = now[:, :1, 3]
+        near = (np.abs(now[..., 0]) <= LANE_HALF) & (now[..., 1] > 0) & (now[..., 1] <= CLOSE_AHEAD)
+        near[:, 0] = False  # the ego itself
+        slow = (ego_v - now[..., 3]) < SLOW_CLOSING
+        for speed, sel in (("slow", near & slow), ("fast", near & ~slow)):
+            counts[speed]["ghost"] += int((sel & (places != "")).sum())
+            counts[speed]["real"] += int((sel & (places == "")).sum())
+    for c in counts.values():
+        total = c["real"] + c["ghost"]
+        c["ghost_share"] = c["ghost"] / total if total else None
+    return {"centre_within": CLOSE_AHEAD, "slow_closing": SLOW_CLOSING, **counts}
 
 
 def _hist_shape(t: pa.Table) -> tuple[int, int]:
@@ -162,6 +196,7 @@ def interaction_figures(tables: Iterable[pa.Table], jobs: Sequence[dict] = (),
         "modes": {m: float((mode == i).mean()) for i, m in enumerate(EXPERT_MODES)},
         "median_hazard_gap": float(np.median(gap[hazard])) if hazard.any() else None,
         "reach": _reach(tables, distances),
+        "close_ahead": close_ahead(tables),
         **_job_figures(jobs),
     }
     n_ghost = t.column("n_ghost").to_numpy()
@@ -235,6 +270,12 @@ def format_figures(fig: dict, indent: str = "  ", targets: bool = True) -> list[
             within = ", ".join(f"D={d} m {s:.0%}" for d, s in r["within"].items())
             lines.append(f"{indent}{what} ({r['samples']}): centre distance p50 {r['p50']:.1f} m, p95 {r['p95']:.1f} m;"
                          f" within {within}")
+    ca = fig.get("close_ahead")
+    if ca:
+        parts = [f"closing {'<' if k == 'slow' else '>='} {ca['slow_closing']:g} m/s: {ca[k]['real']} real, "
+                 f"{ca[k]['ghost']} ghosts" + (f" ({ca[k]['ghost_share']:.0%} ghosts)" if ca[k]["ghost_share"] is not None
+                                                 else "") for k in ("slow", "fast")]
+        lines.append(f"{indent}agents close ahead in the ego's lane (centre <= {ca['centre_within']:g} m): " + "; ".join(parts))
     for g, e in fig.get("ghost_relevant", {}).items():
         parts = [f"{k} {v['share']:.1%} (n={v['samples']})" for k, v in {**e["placement"], **e["kind"]}.items()]
         lines.append(f"{indent}ghost-relevant at N_g = {g}: {e['share']:.1%} of {e['samples']}; with a ghost that is "

@@ -18,12 +18,13 @@ CAUSE = {"none": 0, "following": 1, "closing": 2, "leader_braking": 3, "cut_in":
 
 def table(rows):
     """rows: (n_ghost, (steer, throttle, brake), mode, gap, hazard_agent, cause, margin, fooled (3,), agents xy
-    [(x, y) per agent 1..], placements, kinds)."""
+    [(x, y) or (x, y, vy) per agent 1..; vy 20 m/s unless given, as the ego's], placements, kinds)."""
     cols = {k: [] for k in ("n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent",
                             "hazard_cause", "emergency_margin", "action_if_ghosts_real", "agent_hist",
                             "agent_ghost_placement", "agent_ghost_kind")}
     for g, (st, th, br), mode, gap, ha, cause, margin, fooled, xy, places, kinds in rows:
-        hist = [[[0.0] * 5] * H] + [[[x, y, 0.0, 20.0, 0.0]] * H for x, y in xy]
+        hist = [[[0.0, 0.0, 0.0, 20.0, 0.0]] * H] + [[[a[0], a[1], 0.0, a[2] if len(a) > 2 else 20.0, 0.0]] * H
+                                                       for a in xy]
         pad = [""] * (len(xy) - len(places))
         for k, v in zip(cols, (g, st, th, br, mode, gap, ha, CAUSE[cause], margin, fooled, hist,
                                ["", *pad, *places], ["", *pad, *kinds])):
@@ -80,6 +81,24 @@ def test_figures():
     lines = format_figures(f)
     assert sum("(not met)" in line for line in lines) == 3
     assert any(re.search(r"collisions \(SUMO, physical contact\)\s+1  0  \(not met\)$", line) for line in lines)
+
+
+def test_close_ahead_counts_real_and_ghost_agents_in_the_lane_ahead_by_closing_speed():
+    """Agents whose centre is at most 15 m ahead within 1.5 m sideways; slow: closing on at < 4 m/s. Not
+    counted: the ego, a car 20 m ahead, one a lane over, one behind."""
+    cruise = (0.0, 0.2, 0.0)
+    t = table([
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 10.0), (0.0, 20.0), (3.5, 5.0), (0.0, -8.0)], [], []),
+        (2, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.5, 12.0, 10.0), (-1.0, 6.0), (0.0, 14.0, 17.0)],
+         ["ahead", "ahead"], ["phantom", "phantom"]),  # agent 1 real and fast, agents 2-3 ghosts, slow
+    ])
+    ca = interaction_figures([t])["close_ahead"]
+    assert ca["slow"] == {"real": 1, "ghost": 2, "ghost_share": pytest.approx(2 / 3)}
+    assert ca["fast"] == {"real": 1, "ghost": 0, "ghost_share": 0.0}
+    assert any("agents close ahead in the ego's lane (centre <= 15 m): closing < 4 m/s: 1 real, 2 ghosts (67% ghosts)"
+               in line for line in format_figures(interaction_figures([t])))
+    empty = interaction_figures([table([(0, cruise, 0, NAN, -1, "none", NAN, cruise, [(3.5, 5.0)], [], [])])])
+    assert empty["close_ahead"]["slow"] == {"real": 0, "ghost": 0, "ghost_share": None}
 
 
 def test_ghost_relevant_targets_need_ahead_ghosts_and_job_figures_need_jobs():
