@@ -60,6 +60,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     from .train import fit
 
     overrides = dict(parse_override(s) for s in args.set)
+    if args.quiet:  # no progress bars (the quick and paper presets show them); an explicit --set wins
+        overrides.setdefault("train.progress", False)
     rank = os.environ.get("RANK", "0")
     if args.ddp and rank.strip().isdigit() and int(rank) != 0:  # one rank speaks: the others warn only
         logging.getLogger().setLevel(logging.WARNING)

@@ -22,6 +22,25 @@ def _one_line_error(capsys, match):
     assert err[-1].startswith("rlrn-train: error: ") and match in err[-1], err
 
 
+@pytest.mark.parametrize("argv, progress", [(["-q", "fit"], False), (["fit", "-q"], False), (["fit"], None),
+                                             (["-q", "fit", "--set", "train.progress=true"], True)])
+def test_a_quiet_fit_shows_no_progress_bars(monkeypatch, argv, progress):
+    """The quick and paper presets show tqdm bars; -q (before or after the command) turns them off, unless
+    --set says otherwise."""
+    import rlrn_model.train as train
+
+    seen = {}
+
+    def fit(model, dataset, preset, **kw):
+        seen.update(kw["overrides"])
+        return {"run_dir": "r", "best": {"epoch": 1, "val_loss": 0.1, "val_mAcc": 0.5}, "stages": {}}
+
+    monkeypatch.setattr(train, "fit", fit)
+    monkeypatch.setattr(cli, "_open_dataset", lambda path, verify: None)
+    assert cli.main([*argv, "--model", "cil-net", "--data", "d"]) == 0
+    assert seen.get("train.progress") is progress
+
+
 def test_fit_then_predict(fake_reader, tmp_path, capsys):
     args = ["fit", "--model", "cil-net", "--data", "d", "--preset", "tiny", "--out", str(tmp_path / "runs"),
             "--cache", str(tmp_path / "cache"), "--device", "cpu", "--set", "train.imitation.epochs=1", "-q"][:-1]
