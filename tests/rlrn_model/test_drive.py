@@ -1,9 +1,8 @@
-"""rlrn-train drive (rlrn_model/drive.py): metrics, outputs, the report's table, and bad input."""
+"""rlrn-train drive (rlrn_model/drive.py): outputs, the report's table, and bad input (the metrics: test_closed_loop.py)."""
 
 from __future__ import annotations
 
 import json
-import math
 import re
 import shutil
 from dataclasses import replace
@@ -12,49 +11,11 @@ import numpy as np
 import pytest
 
 from rlrn_data import reader
-from rlrn_data.loop import EpisodeLog
 from rlrn_model import cli
 from rlrn_model import drive as D
 from rlrn_model.errors import CheckpointError, ConfigError
 
 M = D.MetricsConfig()
-
-
-def _log(driver="policy", **cols):
-    n = len(cols["speed"])
-    base = {"ego": [0] * n, "t": [0.1 * k for k in range(n)], "accel": [0.0] * n, "limit": [30.0] * n,
-            "throttle": [0.0] * n, "brake": [0.0] * n, "steer": [0.0] * n, "expert_throttle": [0.0] * n,
-            "expert_brake": [0.0] * n, "decided": [True] * n, "ttc": [math.inf] * n, "ghosts": [0] * n,
-            "realised_steer": [0.0] * n}
-    base.update(cols)
-    log = EpisodeLog(1, driver, "on", 0.1, ["ego.0"])
-    log.steps = base
-    return log
-
-
-def test_a_phantom_brake_is_one_event_per_run_of_hard_deceleration_without_an_expert_brake():
-    accel = [0, -4, -5, -4, 0, 0, -4, 0, -6, 0]
-    expert = [0, 0, 0, 0, 0, 0, 0, 0.5, 0, 0]  # the expert brakes before step 8: that one is no phantom
-    m = D.episode_metrics(_log(speed=[20.0] * 10, accel=accel, expert_brake=expert), M)
-    assert m["phantom_brakes"] == 2 and m["hard_brakes"] == 3
-    assert m["km"] == pytest.approx(20.0 * 10 * 0.1 / 1000)
-
-
-def test_collisions_ttc_jams_and_action_error():
-    log = _log(speed=[10.0, 10.0, 20.0, 20.0], limit=[30.0] * 4, ttc=[math.inf, 1.0, 2.0, 0.5],
-               throttle=[0.5, 0.5, 0.0, 0.0], expert_throttle=[0.3, 0.5, 0.0, 0.0], brake=[0, 0, 0.2, 0],
-               expert_brake=[0, 0, 0.0, 0], decided=[True, False, True, True], ghosts=[0, 0, 1, 2])
-    log.collisions = [(0, "victim", "bg.1", 0.1), (0, "collider", "bg.2", 0.2), (0, "victim", "bg.3", 0.3)]
-    m = D.episode_metrics(log, M)
-    assert (m["rear_end"], m["at_fault"]) == (2, 1)
-    assert m["ttc_low_steps"] == 2 and m["ttc_min"] == [0.5]
-    assert m["jam_steps"] == 2  # 10 m/s < half of 30 m/s
-    assert m["action_abs"] / m["action_n"] == pytest.approx((0.1 + 0.1 + 0.0) / 3)
-    row = D.aggregate([m, m], M)
-    assert row["episodes"] == 2 and row["collisions_rear_end"] == 4 and row["ttc_below_share"] == 0.5
-    assert row["follower_min_ttc_p50"] == 0.5 and row["mean_speed"] == 15.0
-    assert row["ghost_in_view_share"] == 0.5 and row["mean_brake_ghost_in_view"] == pytest.approx(0.1)
-    assert row["mean_brake"] == pytest.approx(0.05) and row["mean_expert_brake"] == 0.0
 
 
 def test_render_frame_marks_ghosts_and_shows_pedals():
