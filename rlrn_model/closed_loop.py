@@ -11,7 +11,7 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
   counts the events again with those less than ``event_merge`` apart joined into one manoeuvre (a
   command that crosses the line again and again), and ``hard_brakes_expert_hard_share`` is the share of
-  events whose shadow expert brakes hard (``brake >= 0.5``) too: the state called for it;
+  events whose shadow expert brakes hard (``brake >= hard_brake``) too: the state called for it;
 * collisions involving an ego, each pair of vehicles once per episode: ``rear_end`` (the ego was
   SUMO's victim: hit by a follower) and ``at_fault`` (the ego was the collider). Each at-fault
   collision is looked at over the ``anatomy_window`` seconds before it (``at_fault_anatomy``): did the
@@ -34,8 +34,6 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
-from rlrn_data.agents.tracking import HARD_BRAKE
-
 if TYPE_CHECKING:  # the report reads these metrics without starting the loop (libsumo)
     from rlrn_data.loop import EpisodeLog
 
@@ -51,6 +49,7 @@ class MetricsConfig:
     ttc_low: float = 1.5  # [s] the follower's TTC below this counts as a near miss
     jam_ratio: float = 0.5  # [-] a step slower than this share of the speed limit counts as jammed
     event_merge: float = 1.0  # [s] hard-brake events closer than this are one manoeuvre
+    hard_brake: float = 0.5  # [-] a brake command at least this is a hard one (the dataset's, rlrn_data.agents.tracking)
     anatomy_window: float = 3.0  # [s] an at-fault collision is looked at over this long before it
 
 
@@ -91,7 +90,7 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         hard = accel[1:] < -m.phantom_decel
         out["hard_brakes"] += rising_edges(hard)
         onsets = np.flatnonzero(hard & ~np.r_[False, hard[:-1]])
-        out["hard_brakes_expert_hard"] += int((a["expert_brake"][sel][onsets] >= HARD_BRAKE).sum())
+        out["hard_brakes_expert_hard"] += int((a["expert_brake"][sel][onsets] >= m.hard_brake).sum())
         out["hard_brake_manoeuvres"] += manoeuvres(a["t"][sel][1:][hard], m.event_merge)
         brake = a["brake"][sel]
         seen = a["ghosts"][sel] > 0
@@ -130,11 +129,11 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, dt: float, m
     sel = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] <= t + dt / 2))
     if not len(sel):
         return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
-    hard = np.flatnonzero(a["expert_brake"][sel] >= HARD_BRAKE)
+    hard = np.flatnonzero(a["expert_brake"][sel] >= m.hard_brake)
     seen = int(a["lead_seen"][sel][-1]) if "lead_seen" in a else -1
     first = sel[0]
     return {"expert_hard": bool(len(hard)), "warning": float(t - a["t"][sel][hard[0]]) if len(hard) else None,
-            "driver_hard": bool((a["brake"][sel] >= HARD_BRAKE).any()),
+            "driver_hard": bool((a["brake"][sel] >= m.hard_brake).any()),
             "lead_seen": None if seen < 0 else bool(seen),
             "closing": float(a["lead_closing"][first]) if "lead_gap" in a and np.isfinite(a["lead_gap"][first]) else None}
 
@@ -291,7 +290,7 @@ def braking_markdown(doc: dict) -> list[str]:
             "expert brakes hard too", "at fault", f"expert braked hard in the {win:g} s before",
             "its first hard brake [s before]", "driver braked hard", "leader in its input", "closing speed [m/s]"]
     return ["", "**What the hard brakes and at-fault collisions are.** A hard brake whose shadow expert brakes "
-            "hard (brake ≥ 0.5) too is one the state called for. For each at-fault collision, over the "
+            f"hard (brake ≥ {m.get('hard_brake', 0.5):g}) too is one the state called for. For each at-fault collision, over the "
             f"{win:g} s before it: did the shadow expert and the driver brake hard, was the expert's corridor "
             "leader among the agents of the driver's last model row (the experts make none), and the median "
             "closing speed on that leader when the window opened.", "",

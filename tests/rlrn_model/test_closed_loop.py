@@ -221,3 +221,9 @@ def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
     assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 4.0 |" in line for line in md)
     old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
     assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []
+
+
+def test_a_hard_brake_of_the_metrics_is_one_of_the_dataset():
+    from rlrn_data.agents.tracking import HARD_BRAKE
+
+    assert M.hard_brake == HARD_BRAKE
