@@ -124,13 +124,15 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, dt: float, m
     """What the log holds of ego ``rank`` over the ``m.anatomy_window`` seconds up to its at-fault
     collision at ``t``: ``expert_hard`` (the shadow expert braked hard at some step) and ``warning`` [s]
     (the contact's time less the first such step; None if none), ``driver_hard`` (the command did),
-    ``lead_seen`` (the corridor leader was in the driver's newest model row at the last step; None where
+    ``lead_seen`` (the corridor leader was in the driver's newest model row at the last step before the
+    contact: a row of the contact's step no longer holds its victim, an agent in an incident; None where
     the driver makes none), and ``closing`` [m/s] on the leader when the window opened (None: no leader)."""
     sel = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] <= t + dt / 2))
-    if not len(sel):
+    before = sel[a["t"][sel] < t - dt / 2]
+    if not len(before):
         return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
     hard = np.flatnonzero(a["expert_brake"][sel] >= m.hard_brake)
-    seen = int(a["lead_seen"][sel][-1]) if "lead_seen" in a else -1
+    seen = int(a["lead_seen"][before[-1]]) if "lead_seen" in a else -1
     first = sel[0]
     return {"expert_hard": bool(len(hard)), "warning": float(t - a["t"][sel][hard[0]]) if len(hard) else None,
             "driver_hard": bool((a["brake"][sel] >= m.hard_brake).any()),

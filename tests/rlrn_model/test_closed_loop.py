@@ -187,13 +187,13 @@ def test_hard_brakes_are_also_counted_as_manoeuvres_and_by_what_the_expert_did()
 
 
 def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
-    """The shadow expert braked hard 1.5 s before the contact, the driver never did, its last row held the
-    leader, which it closed on at 4 m/s when the window opened; a collision of an ego of no steps in the
-    window (rank 1) tells nothing."""
+    """The shadow expert braked hard 1.4 s before the contact, the driver never did, its last row before the
+    contact held the leader, which it closed on at 4 m/s when the window opened; a collision of an ego of
+    no steps in the window (rank 1) tells nothing."""
     n = 50  # 5 s
     expert = [0.0] * 35 + [0.9] * 15  # hard from t = 3.5 s
     log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * n, lead_gap=[10.0] * n,
-               lead_closing=[4.0] * n, lead_seen=[-1] * 5 + [1] * 45)
+               lead_closing=[4.0] * n, lead_seen=[-1] * 5 + [1] * 44 + [0])  # the contact's row lost the victim
     log.collisions = [(0, "collider", "bg.7", 4.9), (0, "victim", "bg.8", 4.9), (1, "collider", "bg.9", 4.9)]
     m = episode_metrics(log, M)
     first, nothing = m["at_fault_anatomy"]
