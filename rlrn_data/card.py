@@ -106,7 +106,7 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
             f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011).",
             f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
-            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of its egos have crashed, as egos in a collision are not "
+            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed, as egos in a collision are not "
             f"sampled again."]
 
 

@@ -119,7 +119,7 @@ class JobStats:
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
     rollout: dict[str, int] = field(default_factory=dict)  # ego steps driven by the expert and by the policy (DAgger)
-    episodes: int = 1  # SUMO runs of the job (a rollout starts another once half its egos crashed)
+    episodes: int = 1  # SUMO runs of the job (a rollout starts another once half of an episode's egos crashed)
 
 
 Rows = dict[str, list]
@@ -174,7 +174,8 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
     **Episodes.** A build of the expert's states is one SUMO run. A rollout's policy may crash its egos,
     and an ego in a collision is left out of sampling; collisions are data, not errors, so once half of an
     episode's egos (or more) have been in a collision, the job starts a new episode: a fresh SUMO run with
-    :func:`episode_seed`, its own warm-up, and ``control.new_episode(seed)`` when the control has one. The
+    :func:`episode_seed`, its own warm-up, and ``control.new_episode(seed)`` when the control has one (the
+    job gives up, with its one-line error, when too little of ``sim.max_sim_time`` is left for a warm-up). The
     rows of episode e >= 1 have ``-e<e>`` in their ``scene_id`` (``<split>-s<seed>-e<e>-t<step>-<ego>``);
     their ``seed`` column stays the job's. ``sim.max_sim_time`` bounds the simulated time of all episodes
     together, warm-ups included; ``stats.episodes`` counts them."""
@@ -185,6 +186,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                    np.random.default_rng(job.seed), {p: q for p, q in job.quotas},
                    {p: _empty_rows() for p, _ in job.quotas}, JobStats())
     steps_left = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
+    warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
     episode, crashed, egos = 0, 0, 0
     while True:
         seed = episode_seed(job.seed, episode)
@@ -200,7 +202,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
         run.stats.episodes = episode + 1
         if end == "done":
             break
-        if end == "time":
+        if end == "time" or steps_left <= warm_steps:  # no time left for another episode to pass its warm-up
             raise _quota_not_met(job, cfg, run.need, run.stats, crashed, egos)
         episode += 1
     _flush(run.buffers, sink, 1)

@@ -302,8 +302,9 @@ class EpisodeLog:
     ``steer`` the command, ``expert_throttle``/``expert_brake`` the shadow expert's, ``decided`` True
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
     ``ghosts`` live ghosts in range, ``realised_steer`` the bicycle-model steer of the yaw rate over
-    the step before, ``lead_gap`` [m] the bumper gap to the shadow expert's corridor leader (inf: none)
-    and ``lead_closing`` [m/s] the ego's speed less the leader's along the path (0: none), ``lead_seen``
+    the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
+    [m] the bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
+    along the path (0: none), ``lead_seen``
     1 when that leader is among the agents of the driver's newest model row, 0 when not, -1 before the
     driver made one (the experts make none). ``collisions``: (rank, role, other, t [s]) with role
     ``victim`` (hit from behind by a follower, or side-swiped) or ``collider``, each pair once per episode."""
@@ -315,7 +316,7 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "realised_steer", "lead_gap", "lead_closing", "lead_seen")})
+        "decided", "ttc", "ghosts", "realised_steer", "lead", "lead_gap", "lead_closing", "lead_seen")})
     collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
     ghosts_born: int = 0
@@ -579,7 +580,7 @@ class Episode:
                                ("ttc", ttc), ("ghosts", len(run.tracks.visible(r, pose, self.cfg.sampling.obs_range))),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
                                                                             self.cfg.labels)[0])),
-                               ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),
+                               ("lead", lead_id or ""), ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),
                                ("lead_closing", v - float(lead.speed[e]) if k_lead >= 0 else 0.0), ("lead_seen", seen)):
                 st[key].append(value)
 

@@ -11,13 +11,14 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
   counts the events again with those less than ``event_merge`` apart joined into one manoeuvre (a
   command that crosses the line again and again), and ``hard_brakes_expert_hard_share`` is the share of
-  events whose shadow expert brakes hard (``brake >= hard_brake``) too: the state called for it;
+  events whose shadow expert brakes hard (``brake >= hard_brake``) at the event's onset (the command
+  step whose deceleration crosses the line): the state called for it;
 * collisions involving an ego, each pair of vehicles once per episode: ``rear_end`` (the ego was
   SUMO's victim: hit by a follower) and ``at_fault`` (the ego was the collider). Each at-fault
-  collision is looked at over the ``anatomy_window`` seconds before it (``at_fault_anatomy``): did the
-  shadow expert brake hard (and how long before the contact it first did), did the driver, was the
-  expert's corridor leader among the agents of the driver's last model row, and the closing speed on
-  that leader when the window opened;
+  collision is looked at over the ``anatomy_window`` seconds before the contact (:func:`at_fault_anatomy`):
+  did the shadow expert brake hard (and how long before the contact it first did), did the driver, was
+  the expert's corridor leader among the agents of the driver's last model row, was the victim that
+  leader when the window opened, and the closing speed on the victim when it first led;
 * the follower's time to collision, ``gap / (v_follower - v_ego)`` when it closes in: the
   distribution (5 %, 25 %, 50 %) of each ego-episode's minimum, and the share of steps below ``ttc_low``;
 * mean speed, km driven, and the share of steps below ``jam_ratio`` of the speed limit (a proxy for jams);
@@ -38,6 +39,9 @@ if TYPE_CHECKING:  # the report reads these metrics without starting the loop (l
     from rlrn_data.loop import EpisodeLog
 
 CLOSED_LOOP_HEADING = "## Closed loop (`rlrn-train drive`)"
+
+
+DESCRIPTIVE_METRICS = ("event_merge", "hard_brake", "anatomy_window")  # only braking_markdown's figures use these
 
 
 @dataclass(frozen=True)
@@ -72,8 +76,8 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "lane_change_requests": log.lane_change_requests,
                            "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
                            "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
-                           "at_fault_anatomy": [at_fault_anatomy(a, r, t, log.dt, m)
-                                                for r, role, _, t in log.collisions if role == "collider"]}
+                           "at_fault_anatomy": [at_fault_anatomy(a, r, t, other, log.dt, m)
+                                                for r, role, other, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
         return out
     dt = log.dt
@@ -120,24 +124,32 @@ def manoeuvres(times: np.ndarray, merge: float) -> int:
     return int(len(t) > 0) + int((np.diff(t) >= merge - 1e-9).sum())
 
 
-def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, dt: float, m: MetricsConfig) -> dict[str, Any]:
-    """What the log holds of ego ``rank`` over the ``m.anatomy_window`` seconds up to its at-fault
-    collision at ``t``: ``expert_hard`` (the shadow expert braked hard at some step) and ``warning`` [s]
-    (the contact's time less the first such step; None if none), ``driver_hard`` (the command did),
-    ``lead_seen`` (the corridor leader was in the driver's newest model row at the last step before the
-    contact: a row of the contact's step no longer holds its victim, an agent in an incident; None where
-    the driver makes none), and ``closing`` [m/s] on the leader when the window opened (None: no leader)."""
-    sel = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] <= t + dt / 2))
-    before = sel[a["t"][sel] < t - dt / 2]
+def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, dt: float,
+                     m: MetricsConfig) -> dict[str, Any]:
+    """What the log holds of ego ``rank`` over the ``m.anatomy_window`` seconds before its at-fault
+    collision with ``other`` at ``t``: the steps from t - window to the step before the contact (the
+    contact's own step is logged after it: its commands answer the contact, and its row no longer holds
+    the victim, an agent in an incident).
+
+    ``expert_hard``: the shadow expert braked hard at one of them, and ``warning`` [s]: the contact's time
+    less the first such step (None if none; at most the window, so a median of the window means "at
+    least"); ``driver_hard``: the command did; ``lead_seen``: the corridor leader was in the driver's
+    newest model row at the last of them (None where the driver makes none); ``victim_ahead``: the
+    victim was the corridor leader when the window opened (False: it became the leader later, as in a
+    cut-in or a lane change); ``closing`` [m/s]: the ego's speed less the victim's at the first step
+    it led (None if it never did)."""
+    before = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] < t - dt / 2))
     if not len(before):
-        return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
-    hard = np.flatnonzero(a["expert_brake"][sel] >= m.hard_brake)
+        return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
+                "victim_ahead": None, "closing": None}
+    hard = np.flatnonzero(a["expert_brake"][before] >= m.hard_brake)
     seen = int(a["lead_seen"][before[-1]]) if "lead_seen" in a else -1
-    first = sel[0]
-    return {"expert_hard": bool(len(hard)), "warning": float(t - a["t"][sel][hard[0]]) if len(hard) else None,
-            "driver_hard": bool((a["brake"][sel] >= m.hard_brake).any()),
+    led = before[a["lead"][before] == other] if "lead" in a else before[:0]
+    return {"expert_hard": bool(len(hard)), "warning": float(t - a["t"][before][hard[0]]) if len(hard) else None,
+            "driver_hard": bool((a["brake"][before] >= m.hard_brake).any()),
             "lead_seen": None if seen < 0 else bool(seen),
-            "closing": float(a["lead_closing"][first]) if "lead_gap" in a and np.isfinite(a["lead_gap"][first]) else None}
+            "victim_ahead": bool(a["lead"][before[0]] == other) if "lead" in a else None,
+            "closing": float(a["lead_closing"][led[0]]) if len(led) else None}
 
 
 def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -149,6 +161,7 @@ def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "driver_hard": sum(c["driver_hard"] for c in cases),
             "lead_seen": sum(1 for c in cases if c["lead_seen"]),
             "lead_known": sum(1 for c in cases if c["lead_seen"] is not None),
+            "victim_ahead": sum(1 for c in cases if c["victim_ahead"]),
             "median_warning_s": median("warning"), "median_closing": median("closing")}
 
 
@@ -270,33 +283,44 @@ def closed_loop_markdown(doc: dict) -> list[str]:
 
 
 def braking_markdown(doc: dict) -> list[str]:
-    """The table "What the hard brakes and at-fault collisions are" (see the module docstring); none for
-    a file of before these figures."""
+    """The table "What the hard brakes and at-fault collisions are" (see the module docstring); a row of a
+    file of before these figures, or an odd one, is left out."""
     m = doc["settings"]["metrics"]
     rows = []
     for name, d in doc["drivers"].items():
         for mode, r in d["by_ghosts"].items():
-            an = r.get("at_fault_anatomy")
-            if not isinstance(an, dict) or "hard_brake_manoeuvres_per_100km" not in r:
+            try:
+                rows.append(_braking_row(name, mode, r))
+            except (KeyError, TypeError, ValueError):
                 continue
-            n = an["n"]
-            rows.append([name, mode, _f(r["hard_brakes_per_100km"], ".1f"), _f(r["hard_brake_manoeuvres_per_100km"], ".1f"),
-                         _f(r["hard_brakes_expert_hard_share"], ".0%"), str(n),
-                         f"{an['expert_hard']}/{n}" if n else "–", _f(an["median_warning_s"], ".1f"),
-                         f"{an['driver_hard']}/{n}" if n else "–",
-                         f"{an['lead_seen']}/{an['lead_known']}" if an["lead_known"] else "–", _f(an["median_closing"], ".1f")])
     if not rows:
         return []
     win = m.get("anatomy_window", 3.0)
     head = ["driver", "ghosts", "hard brakes /100 km", f"as manoeuvres (< {m.get('event_merge', 1.0):g} s apart: one)",
             "expert brakes hard too", "at fault", f"expert braked hard in the {win:g} s before",
-            "its first hard brake [s before]", "driver braked hard", "leader in its input", "closing speed [m/s]"]
+            "its first hard brake [s before]", "driver braked hard", "leader in its input",
+            "victim ahead when they began", "closing speed on it [m/s]"]
     return ["", "**What the hard brakes and at-fault collisions are.** A hard brake whose shadow expert brakes "
-            f"hard (brake ≥ {m.get('hard_brake', 0.5):g}) too is one the state called for. For each at-fault collision, over the "
-            f"{win:g} s before it: did the shadow expert and the driver brake hard, was the expert's corridor "
-            "leader among the agents of the driver's last model row (the experts make none), and the median "
-            "closing speed on that leader when the window opened.", "",
+            f"hard (brake ≥ {m.get('hard_brake', 0.5):g}) at its onset is one the state called for. For each "
+            f"at-fault collision, over the {win:g} s before the contact: did the shadow expert and the driver "
+            f"brake hard (and how long before the contact the expert first did; {win:g} means at least "
+            f"that), was the expert's corridor leader among the agents of the driver's last model row (the "
+            "experts make none), was the victim that leader when they began (if not, it came in later: a "
+            "cut-in or a lane change), and the median closing speed on the victim when it first led.", "",
             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _braking_row(name: str, mode: str, r: dict) -> list[str]:
+    an = r["at_fault_anatomy"]
+    n = int(an["n"])
+
+    def part(key):
+        return f"{int(an[key])}/{n}" if n else "–"
+    return [name, mode, _f(r["hard_brakes_per_100km"], ".1f"), _f(r["hard_brake_manoeuvres_per_100km"], ".1f"),
+            _f(r["hard_brakes_expert_hard_share"], ".0%"), str(n), part("expert_hard"),
+            _f(an["median_warning_s"], ".1f"), part("driver_hard"),
+            f"{int(an['lead_seen'])}/{int(an['lead_known'])}" if an["lead_known"] else "–",
+            part("victim_ahead") if "victim_ahead" in an else "–", _f(an["median_closing"], ".1f")]
 
 
 def _ratio(x: float | None, ref: float | None, fmt: str) -> str:

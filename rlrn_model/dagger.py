@@ -8,7 +8,7 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    warm-up by the mixture of the current policy and the expert (:class:`rlrn_data.drivers.MixtureControl`):
    per ego and segment of ``rollout.segment`` seconds the expert with probability beta_k = beta_0 / 2^(k-1)
    (beta_0 = 0.5), else the policy, on the clean rows it was trained on (its N_v real neighbours, no ghost);
-   once half of a job's egos have crashed, the job goes on in a new SUMO episode
+   once half of an episode's egos have crashed, the job goes on in a new SUMO episode
    (``rlrn_data.collector.run_job``), so a policy that crashes is a round's data, not its error;
 2. **records**: every scene of those runs (the collector's schedule: every ``sampling.sample_interval``
    and the critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts

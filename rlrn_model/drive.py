@@ -34,8 +34,8 @@ from rlrn_data.reader import dataset_above, open_dataset, reopenable
 from rlrn_data.schema import schema_info
 
 from .errors import CheckpointError, ConfigError
-from .closed_loop import (CLOSED_LOOP_HEADING, MetricsConfig, aggregate, closed_loop_markdown, episode_metrics,
-                          ordered_drivers, summary)
+from .closed_loop import (CLOSED_LOOP_HEADING, DESCRIPTIVE_METRICS, MetricsConfig, aggregate, closed_loop_markdown,
+                          episode_metrics, ordered_drivers, summary)
 from .report import REPORT_MARK
 from .runs import (MODEL_KEYS, check_inputs, discover_runs, git_commit, load_run_model, read_run_json,
                    resolve_device)
@@ -459,11 +459,22 @@ def _previous(path: pathlib.Path, settings: dict) -> dict:
     if not _is_ours(doc) or doc.get("version") != RESULTS_VERSION or not _well_formed(doc):
         logger.warning("%s is of another version or damaged; it is replaced", path)
         return {}
-    if doc.get("settings") != json.loads(json.dumps(settings)):
-        logger.warning("%s was made with other settings (loop, seeds, ghost settings, scenario or dataset); it is "
-                       "replaced", path)
+    want = json.loads(json.dumps(settings))
+    if _of_before(doc.get("settings"), want) != want:
+        logger.warning("%s was made with other settings (loop, metrics, seeds, ghost settings, scenario or dataset); "
+                       "it is replaced", path)
         return {}
     return dict(doc["drivers"])
+
+
+def _of_before(old: Any, want: dict) -> Any:
+    """The settings of a file written before the metrics of :data:`DESCRIPTIVE_METRICS` existed, with them
+    filled in as ``want`` has them: no rate depends on them, and its drivers, which lack the figures they
+    set, are left out of the table they shape. A file that has them keeps them."""
+    if not isinstance(old, dict) or not isinstance(old.get("metrics"), dict):
+        return old
+    metrics = {k: want["metrics"][k] for k in DESCRIPTIVE_METRICS if k not in old["metrics"]}
+    return {**old, "metrics": {**old["metrics"], **metrics}}
 
 
 def splice_report(report: pathlib.Path, md: list[str]) -> bool:

@@ -152,15 +152,19 @@ def test_episode_seeds_stay_clear_of_every_other_seed():
         episode_seed(100_100, 3000)
 
 
-def test_a_rollout_short_of_time_names_the_policy_not_the_scenario(tiny_cfg, tmp_path):
+@pytest.mark.parametrize("max_sim_time, episodes", [
+    (45.0, r""),  # after the first episode too little is left for a second one's 20 s warm-up: none is started
+    (90.0, r" in [2-9] episodes"),
+])
+def test_a_rollout_short_of_time_names_the_policy_not_the_scenario(tiny_cfg, tmp_path, max_sim_time, episodes):
     """A policy that crashes its egos faster than the job's sim.max_sim_time allows: the one-line error
     once blamed "too few egos with enough neighbours" in the scenario."""
     from rlrn_data.build import build_dataset
     from rlrn_data.errors import ScenarioError
 
-    with pytest.raises(ScenarioError, match=r"quota not met after sim.max_sim_time = 45 s .*: the policy drove "
-                                            r"[1-9]\d* of the \d+ egos into a collision in [2-9] episodes.* raise "
-                                            r"sim.max_sim_time, roll out a safer policy"):
-        build_dataset(_floor_it_rollout(tiny_cfg, 45.0), tmp_path / "out", workers=1, progress=False,
+    with pytest.raises(ScenarioError, match=rf"quota not met after sim.max_sim_time = {max_sim_time:g} s .*: the "
+                                            rf"policy drove [1-9]\d* of the \d+ egos into a collision{episodes}, "
+                                            r"and an ego .* raise sim.max_sim_time, roll out a safer policy"):
+        build_dataset(_floor_it_rollout(tiny_cfg, max_sim_time), tmp_path / "out", workers=1, progress=False,
                       control_factory=_FloorItFactory())
     assert not (tmp_path / "out" / "manifest.json").exists()

@@ -207,15 +207,37 @@ def test_a_policy_steering_left_changes_lanes_only_under_the_lanes_mapping(tiny_
 
 
 def test_the_log_holds_the_leader_and_whether_the_driver_saw_it(tiny_cfg):
-    """Per step the shadow expert's corridor leader (gap, closing speed) and whether it was among the agents
-    of the driver's newest model row (1/0), -1 before its first row and for the experts, which make none."""
-    def coast(inputs):
-        return np.tile([0.0, 0.1, 0.0], (len(inputs["route"]), 1))
+    """Per step the shadow expert's corridor leader (id, gap, closing speed), which is mostly SUMO's own
+    lane leader, and whether it was among the agents of the driver's newest model row (1/0), -1 before its
+    first row and for the experts, which make none."""
+    from rlrn_data.drivers import Action
 
-    a = Episode(tiny_cfg, LoopConfig(duration=10, egos=3), 1, "policy", "none", policy=coast).run().arrays()
+    class Coast:
+        kind, steers = "coast", False
+
+        def __init__(self):
+            self.sumo_leader, self.newest = {}, {}
+
+        def act(self, step):
+            sim = step.scene.sim
+            for r, vid in step.present:
+                self.sumo_leader[(round(sim.time, 1), r)] = sim.leader(vid, 150.0)[0]
+                if step.record:
+                    self.newest[vid] = set(step.row(r, vid)[1])
+                    self.sumo_leader[("seen", round(sim.time, 1), r)] = self.newest[vid]
+            return {vid: Action(0.0, 0.1, 0.0) for _, vid in step.present}
+
+    driver = Coast()
+    a = Episode(tiny_cfg, LoopConfig(duration=10, egos=3), 1, driver, "none").run().arrays()
+    led = a["lead"] != ""
+    assert led.any() and (a["lead_closing"][~led] == 0).all() and np.isinf(a["lead_gap"][~led]).all()
+    same = [a["lead"][k] == driver.sumo_leader[(round(float(a["t"][k]), 1), int(a["ego"][k]))]
+            for k in np.flatnonzero(led)]
+    assert np.mean(same) > 0.8  # the corridor leader is SUMO's lane leader but for cut-ins and lane changes
     assert set(a["lead_seen"].tolist()) <= {-1, 0, 1} and (a["lead_seen"] == 1).any()
-    led = np.isfinite(a["lead_gap"])
-    assert led.any() and (a["lead_gap"][led] > -5).all() and (a["lead_closing"][~led] == 0).all()
-    assert (a["lead_seen"][~led] != 1).all()  # no leader: none to see
+    for k in np.flatnonzero(a["lead_seen"] >= 0):  # the newest row of the ego at that step holds the leader or not
+        t, r = round(float(a["t"][k]), 1), int(a["ego"][k])
+        rows = [key for key in driver.sumo_leader if key[0] == "seen" and key[2] == r and key[1] <= t + 1e-9]
+        assert bool(a["lead_seen"][k]) == (a["lead"][k] in driver.sumo_leader[max(rows)])
     e = Episode(tiny_cfg, LoopConfig(duration=4, egos=2), 1, "expert", "none").run().arrays()
     assert set(e["lead_seen"].tolist()) == {-1}

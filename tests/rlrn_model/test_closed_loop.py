@@ -187,40 +187,56 @@ def test_hard_brakes_are_also_counted_as_manoeuvres_and_by_what_the_expert_did()
 
 
 def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
-    """The shadow expert braked hard 1.4 s before the contact, the driver never did, its last row before the
-    contact held the leader, which it closed on at 4 m/s when the window opened; a collision of an ego of
-    no steps in the window (rank 1) tells nothing."""
+    """Contact at t = 4.9 s; the window is the 30 steps 1.9..4.8 s. The shadow expert brakes hard from 3.5 s
+    (1.4 s before), the driver only at the contact's own step (logged after the contact: not counted), its
+    last row before the contact held the leader; bg.6 led until 2.5 s, then bg.7 cut in and was hit: the
+    victim was not ahead when the window opened, and the closing speed is read on it when it first led
+    (the ramp makes any other step give another value). A collision of an ego of no steps in the window
+    (rank 1) tells nothing."""
     n = 50  # 5 s
     expert = [0.0] * 35 + [0.9] * 15  # hard from t = 3.5 s
-    log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * n, lead_gap=[10.0] * n,
-               lead_closing=[4.0] * n, lead_seen=[-1] * 5 + [1] * 44 + [0])  # the contact's row lost the victim
+    log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * 49 + [0.9], lead=["bg.6"] * 25 + ["bg.7"] * 25,
+               lead_gap=[10.0] * n, lead_closing=[0.1 * k for k in range(n)],
+               lead_seen=[-1] * 5 + [1] * 44 + [0])  # the contact's row lost the victim
     log.collisions = [(0, "collider", "bg.7", 4.9), (0, "victim", "bg.8", 4.9), (1, "collider", "bg.9", 4.9)]
     m = episode_metrics(log, M)
     first, nothing = m["at_fault_anatomy"]
     assert first == {"expert_hard": True, "warning": pytest.approx(1.4), "driver_hard": False, "lead_seen": True,
-                     "closing": 4.0}
-    assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None, "closing": None}
+                     "victim_ahead": False, "closing": pytest.approx(2.5)}
+    assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
+                       "victim_ahead": None, "closing": None}
     an = aggregate([m], M)["at_fault_anatomy"]
-    assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1,
-                  "median_warning_s": pytest.approx(1.4), "median_closing": 4.0}
-    expert_log = _log(speed=[20.0] * n, lead_gap=[math.inf] * n, lead_closing=[0.0] * n, lead_seen=[-1] * n)
+    assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1, "victim_ahead": 0,
+                  "median_warning_s": pytest.approx(1.4), "median_closing": pytest.approx(2.5)}
+    ahead = _log(speed=[20.0] * n, expert_brake=[0.9] * n, lead=["bg.7"] * n, lead_gap=[10.0] * n,
+                 lead_closing=[0.1 * k for k in range(n)], lead_seen=[1] * n)
+    ahead.collisions = [(0, "collider", "bg.7", 4.9)]
+    (case,) = episode_metrics(ahead, M)["at_fault_anatomy"]
+    assert case["victim_ahead"] and case["closing"] == pytest.approx(1.9)  # the window opens at 1.9 s
+    assert case["warning"] == pytest.approx(3.0)  # hard all along: the window's length, "at least"
+    expert_log = _log(speed=[20.0] * n, lead=[""] * n, lead_gap=[math.inf] * n, lead_closing=[0.0] * n,
+                      lead_seen=[-1] * n)
     expert_log.collisions = [(0, "collider", "bg.7", 4.9)]
     (case,) = episode_metrics(expert_log, M)["at_fault_anatomy"]
-    assert case["lead_seen"] is None and case["closing"] is None  # the experts make no row; no leader
+    assert case["lead_seen"] is None and case["closing"] is None and case["victim_ahead"] is False
 
 
 def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
     n = 50
-    log = _log(speed=[20.0] * n, accel=[0.0, -4.0] * 25, expert_brake=[0.0] * 35 + [0.9] * 15,
+    log = _log(speed=[20.0] * n, accel=[0.0, -4.0] * 25, expert_brake=[0.0] * 35 + [0.9] * 15, lead=["bg.7"] * n,
                lead_gap=[10.0] * n, lead_closing=[4.0] * n, lead_seen=[1] * n)
     log.collisions = [(0, "collider", "bg.7", 4.9)]
     row = aggregate([episode_metrics(log, M)], M)
     doc = {"settings": {"metrics": {"event_merge": 1.0, "anatomy_window": 3.0}},
            "drivers": {"rlrn-t": {"by_ghosts": {"none": row}}}}
     md = braking_markdown(doc)
-    assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 4.0 |" in line for line in md)
+    assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 1/1 | 4.0 |" in line
+               for line in md)
     old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
     assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []
+    odd = {**row, "at_fault_anatomy": {"n": 2}}  # a hand-edited kept file: its row is left out, the others stay
+    md = braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": odd, "on": row}}}})
+    assert sum(line.startswith("| rlrn-t |") for line in md) == 1
 
 
 def test_a_hard_brake_of_the_metrics_is_one_of_the_dataset():

@@ -254,3 +254,23 @@ def test_an_interrupted_drive_leaves_nothing_behind(tiny_dataset, tmp_path, monk
         D.drive([], data=str(tiny_dataset), episodes=1, loop=replace(D.LoopConfig(), duration=3.0),
                 out_root=tmp_path / "out", video_seconds=1, device="cpu", progress=False)
     assert not (tmp_path / "out").exists()
+
+
+def test_a_drive_keeps_the_drivers_of_a_file_from_before_the_braking_figures(tmp_path, tiny_cfg, caplog):
+    """A closed_loop.json written before event_merge, hard_brake and anatomy_window existed: no rate depends
+    on them, so a later drive with the same settings keeps its drivers (their braking rows are left out of
+    that table). A file with another value of one of them is replaced, and the warning names the metrics."""
+    from dataclasses import asdict
+
+    from rlrn_data.loop import LoopConfig
+
+    settings = D.loop_settings(LoopConfig(), M, [2001], ["none"], tiny_cfg, "abc")
+    row = {k: 0 for k in D.ROW_KEYS}
+    doc = {"format": "rlrn-closed-loop", "version": D.RESULTS_VERSION, "drivers": {"expert": {"by_ghosts": {"none": row}}}}
+    before = {k: v for k, v in asdict(M).items() if k not in ("event_merge", "hard_brake", "anatomy_window")}
+    path = tmp_path / "closed_loop.json"
+    path.write_text(json.dumps({**doc, "settings": {**settings, "metrics": before}}))
+    assert list(D._previous(path, settings)) == ["expert"]
+    path.write_text(json.dumps({**doc, "settings": {**settings, "metrics": {**asdict(M), "event_merge": 2.0}}}))
+    assert D._previous(path, settings) == {}
+    assert "other settings (loop, metrics," in caplog.text
