@@ -49,7 +49,7 @@ import numpy as np
 from .agents.expert import EMERGENCY, Decision, decide
 from .agents.observation import speed_change, with_ghosts
 from .agents.tracking import HARD_BRAKE
-from .config import DatasetConfig
+from .config import MAX_SEED, DatasetConfig
 from .egos import Drive, EgoDriver
 from .errors import ScenarioError
 from .ghosts import Ghosts, draw_mix, sample_ghosts
@@ -131,7 +131,6 @@ def _empty_rows() -> Rows:
 
 
 EPISODE_SEED_STRIDE = 1_000_000  # a rollout job's episode e >= 1 runs SUMO with seed + e * stride
-MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -187,7 +186,7 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                    {p: _empty_rows() for p, _ in job.quotas}, JobStats())
     steps_left = int(round(cfg.sim.max_sim_time / cfg.sim.step_length))
     warm_steps = int(round(cfg.sim.warmup / cfg.sim.step_length))
-    episode, crashed, egos = 0, 0, 0
+    episode, egos = 0, 0
     while True:
         seed = episode_seed(job.seed, episode)
         with Simulation(scenario, cfg, seed) as sim:
@@ -196,13 +195,13 @@ def run_job(job: Job, cfg: DatasetConfig, sink: SinkFn, progress: Callable[[int]
                 control.new_episode(seed)
             end, steps = _run_episode(run, sim, driver, episode, steps_left)
             _count_run(run.stats, sim, driver, steps)
-            crashed += sum(1 for v in sim.collided_vehicles if v in driver.known) if control is not None else 0
             egos += len(driver.known)
         steps_left -= steps
         run.stats.episodes = episode + 1
         if end == "done":
             break
         if end == "time" or steps_left <= warm_steps:  # no time left for another episode to pass its warm-up
+            crashed = run.stats.ego_collisions if control is not None else 0  # a policy's crashes, or none
             raise _quota_not_met(job, cfg, run.need, run.stats, crashed, egos)
         episode += 1
     _flush(run.buffers, sink, 1)

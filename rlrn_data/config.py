@@ -31,6 +31,7 @@ from .errors import ConfigError
 
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
+MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
 CONTENT_VERSION = 7  # 5: the expert drives the egos; 6: a scene serves one N_v; 7: the IDM expert, events, agent BEVs
 
 PLACEMENTS = ("uniform", "lane", "ahead")
@@ -410,7 +411,7 @@ class SplitConfig:
         _check(len(set(self.seeds)) == len(self.seeds), f"splits.{self.name}.seeds", self.seeds,
                "distinct seeds")
         for s in self.seeds:
-            _check(isinstance(s, int) and 0 <= s < 2**31, f"splits.{self.name}.seeds", s, "0..2^31-1")
+            _check(isinstance(s, int) and 0 <= s <= MAX_SEED, f"splits.{self.name}.seeds", s, "0..2^31-1")
         _check(len(self.n_normal) > 0, f"splits.{self.name}.n_normal", self.n_normal, "non-empty")
         _check(len(self.n_ghost) > 0, f"splits.{self.name}.n_ghost", self.n_ghost, "non-empty")
         for field_name in ("n_normal", "n_ghost"):

@@ -27,7 +27,7 @@ import torch
 
 from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,
                                remove_empty_dirs, write_atomic)
-from rlrn_data.config import MAX_ROUNDS, DatasetConfig
+from rlrn_data.config import MAX_ROUNDS, MAX_SEED, DatasetConfig
 from rlrn_data.errors import DatasetError
 from rlrn_data.loop import DRIVERS, Episode, GhostTrackConfig, LoopConfig
 from rlrn_data.reader import dataset_above, open_dataset, reopenable
@@ -45,7 +45,6 @@ logger = logging.getLogger("rlrn_model")
 RESULTS_VERSION = 1  # bump when closed_loop.json changes shape
 FIGURE = "closed_loop.png"  # phantom brakes against at-fault collisions, one point per driver and ghost setting
 VIDEO_TMP = ".tmp.mp4"  # a video is written to .<name>.tmp.mp4, moved into place when every episode is done
-MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
 MAX_EPISODES = 10_000
 
 # -- policies ---------------------------------------------------------------------------------------

@@ -216,15 +216,14 @@ def test_the_log_holds_the_leader_and_whether_the_driver_saw_it(tiny_cfg):
         kind, steers = "coast", False
 
         def __init__(self):
-            self.sumo_leader, self.newest = {}, {}
+            self.sumo_leader, self.rows = {}, {}  # (t, rank) -> SUMO's lane leader; ... -> the row's agent ids
 
         def act(self, step):
             sim = step.scene.sim
             for r, vid in step.present:
                 self.sumo_leader[(round(sim.time, 1), r)] = sim.leader(vid, 150.0)[0]
                 if step.record:
-                    self.newest[vid] = set(step.row(r, vid)[1])
-                    self.sumo_leader[("seen", round(sim.time, 1), r)] = self.newest[vid]
+                    self.rows[(round(sim.time, 1), r)] = set(step.row(r, vid)[1])
             return {vid: Action(0.0, 0.1, 0.0) for _, vid in step.present}
 
     driver = Coast()
@@ -237,7 +236,7 @@ def test_the_log_holds_the_leader_and_whether_the_driver_saw_it(tiny_cfg):
     assert set(a["lead_seen"].tolist()) <= {-1, 0, 1} and (a["lead_seen"] == 1).any()
     for k in np.flatnonzero(a["lead_seen"] >= 0):  # the newest row of the ego at that step holds the leader or not
         t, r = round(float(a["t"][k]), 1), int(a["ego"][k])
-        rows = [key for key in driver.sumo_leader if key[0] == "seen" and key[2] == r and key[1] <= t + 1e-9]
-        assert bool(a["lead_seen"][k]) == (a["lead"][k] in driver.sumo_leader[max(rows)])
+        newest = max(when for when, rank in driver.rows if rank == r and when <= t + 1e-9)
+        assert bool(a["lead_seen"][k]) == (a["lead"][k] in driver.rows[(newest, r)])
     e = Episode(tiny_cfg, LoopConfig(duration=4, egos=2), 1, "expert", "none").run().arrays()
     assert set(e["lead_seen"].tolist()) == {-1}
