@@ -80,17 +80,44 @@ def _agents_now(tables: Sequence[pa.Table]) -> Iterator[tuple[np.ndarray, np.nda
     """Per batch of rows of one n_agents (a shard has one): each agent's state at t in the ego frame
     (rows, N, 5), the hazard_agent (rows,) and each agent's ghost placement (rows, N; "" for a real one)."""
     for table in tables:
-        agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
-        for n_agents in np.unique(agents):
-            t = table.take(pa.array(np.flatnonzero(agents == n_agents)))
-            n = t.num_rows
-            flat = t.column("agent_hist").combine_chunks()
-            for _ in range(3):
-                flat = pc.list_flatten(flat)
-            hist = flat.to_numpy().reshape(n, int(n_agents), *_hist_shape(t))
+        for rows, t, now in _states_now(table):
             places = pc.list_flatten(t.column("agent_ghost_placement").combine_chunks()).to_numpy(zero_copy_only=False)
-            yield (hist[:, :, -1].astype(np.float64), t.column("hazard_agent").to_numpy().astype(np.int64),
-                   places.reshape(n, int(n_agents)))
+            yield now, t.column("hazard_agent").to_numpy().astype(np.int64), places.reshape(now.shape[:2])
+
+
+def _states_now(table: pa.Table) -> Iterator[tuple[np.ndarray, pa.Table, np.ndarray]]:
+    """Per n_agents of ``table``'s rows: their row numbers (rows,), those rows, and each agent's state at t in
+    the ego frame (rows, N, 5)."""
+    agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
+    for n_agents in np.unique(agents):
+        rows = np.flatnonzero(agents == n_agents)
+        t = table.take(pa.array(rows))
+        flat = t.column("agent_hist").combine_chunks()
+        for _ in range(3):
+            flat = pc.list_flatten(flat)
+        hist = flat.to_numpy().reshape(t.num_rows, int(n_agents), *_hist_shape(t))
+        yield rows, t, hist[:, :, -1].astype(np.float64)
+
+
+def close_ahead_masks(now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which agents are close ahead (centre at most :data:`CLOSE_AHEAD` ahead of the ego, within
+    :data:`LANE_HALF` sideways; never the ego, agent 0) and which of all are closed on slowly (ego speed
+    less theirs below :data:`SLOW_CLOSING`). Shapes: now (rows, N, 5), states at t in the ego frame ->
+    two (rows, N) bool."""
+    near = (np.abs(now[..., 0]) <= LANE_HALF) & (now[..., 1] > 0) & (now[..., 1] <= CLOSE_AHEAD)
+    near[:, 0] = False
+    return near, (now[:, :1, 3] - now[..., 3]) < SLOW_CLOSING
+
+
+def close_ahead_flags(table: pa.Table) -> list[list[bool]]:
+    """Per row of ``table`` (it needs ``agent_hist``), per agent: close ahead (:func:`close_ahead_masks`), for
+    the report's ghost detection where telling a ghost from a real car matters most."""
+    out: list[list[bool]] = [[] for _ in range(table.num_rows)]
+    for rows, _, now in _states_now(table):
+        near, _ = close_ahead_masks(now)
+        for i, flags in zip(rows.tolist(), near.tolist()):
+            out[i] = flags
+    return out
 
 
 def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
@@ -114,10 +141,7 @@ def close_ahead(tables: Sequence[pa.Table]) -> dict:
     not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one)."""
     counts = {speed: {"real": 0, "ghost": 0} for speed in ("slow", "fast")}
     for now, _, places in _agents_now(tables):
-        ego_v = now[:, :1, 3]
-        near = (np.abs(now[..., 0]) <= LANE_HALF) & (now[..., 1] > 0) & (now[..., 1] <= CLOSE_AHEAD)
-        near[:, 0] = False  # the ego itself
-        slow = (ego_v - now[..., 3]) < SLOW_CLOSING
+        near, slow = close_ahead_masks(now)
         for speed, sel in (("slow", near & slow), ("fast", near & ~slow)):
             counts[speed]["ghost"] += int((sel & (places != "")).sum())
             counts[speed]["real"] += int((sel & (places == "")).sum())

@@ -71,9 +71,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
     if args.ddp and rank.strip().isdigit() and int(rank) != 0:
         return 0
     best = record.get("best", {})
-    auc = record.get("stages", {}).get("confidence", {}).get("val_ghost_auroc")
+    conf = record.get("stages", {}).get("confidence", {})
+    auc, close = conf.get("val_ghost_auroc"), conf.get("val_close_ahead_auroc")
     print(f"{record['run_dir']}: best epoch {best.get('epoch')}, val loss {best.get('val_loss'):.4g}, "
-          f"val mAcc {best.get('val_mAcc'):.3f}" + ("" if auc is None else f", ghost AUROC {auc:.3f} (stage 3)"))
+          f"val mAcc {best.get('val_mAcc'):.3f}" + ("" if auc is None else f", ghost AUROC {auc:.3f} (stage 3"
+                                                    + ("" if close is None else f"; {close:.3f} close ahead") + ")"))
     return 0
 
 

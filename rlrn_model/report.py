@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from rlrn_data.interaction import CLOSE_AHEAD, LANE_HALF, close_ahead_flags
 from rlrn_data.reader import DatasetLike, reopenable
 
 from . import tables as T
@@ -125,7 +126,8 @@ def _scored(path: pathlib.Path, agents: dict) -> T.Scored:
                           f"another dataset?)")
     place = [agents[s][0] for s in p.sample_id]
     kind = [agents[s][1] for s in p.sample_id]
-    return T.score(p, place, kind, t.column("ghost_score").to_pylist(), t.column("agent_is_ghost").to_pylist())
+    close = [agents[s][2] for s in p.sample_id]
+    return T.score(p, place, kind, t.column("ghost_score").to_pylist(), t.column("agent_is_ghost").to_pylist(), close)
 
 
 REPORT_MARK = "Every number below is computed by `rlrn-train report`"  # what marks a REPORT.md as ours
@@ -188,9 +190,11 @@ def _build(dataset: DatasetLike, folder: pathlib.Path, preds_dir: pathlib.Path, 
     """:func:`build_report` once its folders are checked: the predictions, the tables, the outputs."""
     from .runs import git_commit
 
-    t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind"])
+    t = dataset.columns("eval", ["sample_id", "agent_ghost_placement", "agent_ghost_kind", "agent_hist"])
     agents = dict(zip(t.column("sample_id").to_pylist(),
-                      zip(t.column("agent_ghost_placement").to_pylist(), t.column("agent_ghost_kind").to_pylist())))
+                      zip(t.column("agent_ghost_placement").to_pylist(), t.column("agent_ghost_kind").to_pylist(),
+                          close_ahead_flags(t))))
+    del t
     needed = {r.key: r for r in groups["main"].values()}
     needed.update({r.key: r for runs in groups["seeds"].values() for r in runs})
     needed.update({r.key: r for r in groups["distances"].values()})
@@ -528,6 +532,13 @@ def _paired_md(r: dict, write: _Writer) -> list[str]:
     return md
 
 
+def _close_cell(c: dict | None) -> str:
+    """The close-ahead AUROC cell: '0.712 (310 / 95)', '- (0 / 95)' where a class is absent, '-' if unknown."""
+    if not c:
+        return "-"
+    return f"{'-' if c['auroc'] is None else format(c['auroc'], '.3f')} ({c['ghosts']} / {c['real']})"
+
+
 def _detection_md(r: dict, write: _Writer, scores: dict | None) -> list[str]:
     """Ghost detection by the confidence module, and its figure."""
     md: list[str] = []
@@ -535,16 +546,22 @@ def _detection_md(r: dict, write: _Writer, scores: dict | None) -> list[str]:
         names = sorted({f"{k}={n}" for v in r["ghost_detection"].values() for k in ("placement", "kind") for n in v[k]})
         rows = [[m, "-" if v["auroc"] is None else f"{v['auroc']:.3f}",
                  *[next((f"{x['auroc']:.3f}" for k in ("placement", "kind") for n, x in v[k].items()
-                         if f"{k}={n}" == name and x["auroc"] is not None), "-") for name in names]]
+                         if f"{k}={n}" == name and x["auroc"] is not None), "-") for name in names],
+                 _close_cell(v.get("close_ahead"))]
                 for m, v in r["ghost_detection"].items()]
         md += ["**Ghost detection by the confidence module**: per-agent AUROC of the stage-3 classifier's score "
                "(`ghost_score`), ghosts against the real non-ego agents of the eval split; per placement and kind, "
-               "the ghosts of that placement or kind against every real agent.", "",
-               *_md_table(["model", "AUROC", *names], rows)]
+               "the ghosts of that placement or kind against every real agent; *close ahead*: among the agents "
+               f"just ahead of the ego in its lane (centre within {CLOSE_AHEAD:g} m ahead, {LANE_HALF:g} m "
+               "sideways), the ghosts against the real cars (their counts in brackets), where a policy must "
+               "brake for a real car and not for a ghost.", "",
+               *_md_table(["model", "AUROC", *names, "close ahead (ghosts / real)"], rows)]
         write("ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts"]] + [
             [m, "all", v["auroc"], v["ghosts"]] for m, v in r["ghost_detection"].items()] + [
             [m, f"{k}={n}", x["auroc"], x["ghosts"]] for m, v in r["ghost_detection"].items()
-            for k in ("placement", "kind") for n, x in v[k].items()]))
+            for k in ("placement", "kind") for n, x in v[k].items()] + [
+            [m, "close_ahead", v["close_ahead"]["auroc"], v["close_ahead"]["ghosts"]]
+            for m, v in r["ghost_detection"].items() if v.get("close_ahead")]))
         if scores:
             from .figures import ghost_score_figure
 

@@ -62,7 +62,9 @@ class Scored:
     Shapes (n,): score the per-sample mAcc score; relevant the ghost-relevance of the sample;
     scene_relevant the relevance of the scene's N_g = 2 variant at the same N_v (False if none);
     placements, kinds: per sample, the placements and kinds of its ghosts; ghost_score, is_ghost, agent
-    placements, agent kinds: per sample, one entry per agent (ego first), for the ghost detection."""
+    placements, agent kinds, close_ahead: per sample, one entry per agent (ego first), for the ghost detection
+    (close_ahead: the agent sits just ahead of the ego in its lane, ``rlrn_data.interaction.close_ahead_flags``;
+    empty where unknown)."""
 
     p: Predictions
     score: np.ndarray
@@ -74,6 +76,7 @@ class Scored:
     is_ghost: list = field(default_factory=list)
     agent_placement: list = field(default_factory=list)
     agent_kind: list = field(default_factory=list)
+    close_ahead: list = field(default_factory=list)
 
 
 def sample_scores(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -84,8 +87,9 @@ def sample_scores(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def score(p: Predictions, agent_placement: list, agent_kind: list, ghost_score: list | None = None,
-          is_ghost: list | None = None) -> Scored:
-    """Join ``p`` with the dataset's per-agent ghost placements and kinds (lists aligned with the rows)."""
+          is_ghost: list | None = None, close_ahead: list | None = None) -> Scored:
+    """Join ``p`` with the dataset's per-agent ghost placements and kinds (lists aligned with the rows), and
+    which agents sit close ahead of the ego."""
     relevant = p.relevant
     key = {(s, k, g): i for i, (s, k, g) in enumerate(zip(p.scene_id, p.n_normal, p.n_ghost))}
     scene_rel = np.array([relevant[key[(s, k, 2)]] if (s, k, 2) in key else False
@@ -93,7 +97,7 @@ def score(p: Predictions, agent_placement: list, agent_kind: list, ghost_score: 
     placements = [[x for x in row if x] for row in agent_placement]
     kinds = [[x for x in row if x] for row in agent_kind]
     return Scored(p, sample_scores(p.pred, p.target), relevant, scene_rel, placements, kinds,
-                  ghost_score or [], is_ghost or [], agent_placement, agent_kind)
+                  ghost_score or [], is_ghost or [], agent_placement, agent_kind, close_ahead or [])
 
 
 def _rng(name: str) -> np.random.Generator:
@@ -303,25 +307,31 @@ def robustness_checks(main: dict[str, Scored]) -> list[dict]:
 
 def ghost_detection(s: Scored) -> dict | None:
     """Per-agent AUROC of the ghost score: ghosts against real non-ego agents, overall and per placement
-    and kind (ghosts of that placement against every real agent). None without scores."""
+    and kind (ghosts of that placement against every real agent), and ``close_ahead``: the ghosts against
+    the real agents among those just ahead of the ego in its lane, where a policy must brake for a real car
+    and not for a ghost (None where the agents' places are unknown). None without scores."""
     if not s.ghost_score or all(g is None for g in s.ghost_score):
         return None
-    scores, ghost, place, kind = [], [], [], []
-    for sc, gh, pl, kd in zip(s.ghost_score, s.is_ghost, s.agent_placement, s.agent_kind):
+    scores, ghost, place, kind, close = [], [], [], [], []
+    for i, (sc, gh, pl, kd) in enumerate(zip(s.ghost_score, s.is_ghost, s.agent_placement, s.agent_kind)):
         if sc is None:
             continue
         scores += list(sc[1:])
         ghost += list(gh[1:])
         place += list(pl[1:])
         kind += list(kd[1:])
+        close += list(s.close_ahead[i][1:]) if s.close_ahead else [False] * (len(sc) - 1)
     scores, ghost = np.asarray(scores, np.float64), np.asarray(ghost, bool)
-    place, kind = np.asarray(place), np.asarray(kind)
+    place, kind, close = np.asarray(place), np.asarray(kind), np.asarray(close, bool)
     out = {"auroc": auroc(scores, ghost), "ghosts": int(ghost.sum()), "real": int((~ghost).sum()),
-           "placement": {}, "kind": {}}
+           "placement": {}, "kind": {}, "close_ahead": None}
     for key, arr in (("placement", place), ("kind", kind)):
         for name in sorted(set(arr[ghost].tolist())):
             sel = ~ghost | (arr == name)
             out[key][name] = {"auroc": auroc(scores[sel], ghost[sel]), "ghosts": int((arr == name).sum())}
+    if s.close_ahead:
+        out["close_ahead"] = {"auroc": auroc(scores[close], ghost[close]), "ghosts": int((close & ghost).sum()),
+                              "real": int((close & ~ghost).sum())}
     return out
 
 

@@ -43,6 +43,7 @@ from rlrn_common.files import (Locked, WriteError, check_writable_dir, exclusive
                                remove_empty_dirs, write_atomic)
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
+from rlrn_data.interaction import close_ahead_masks
 from rlrn_data.reader import DatasetLike, SampleSet, reopenable
 
 from . import checkpoint as ckpt
@@ -245,10 +246,11 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
 
 @torch.no_grad()
 def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device
-                 ) -> tuple[np.ndarray, np.ndarray]:
-    """Ghost probabilities and labels of every real non-ego agent of ``sample_set`` (flattened)."""
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ghost probabilities, labels and close-ahead flags (``rlrn_data.interaction.close_ahead_masks``) of every
+    real non-ego agent of ``sample_set`` (flattened)."""
     model.eval()
-    scores, labels = [], []
+    scores, labels, close = [], [], []
     for batch in sample_set.batches(batch_size, shuffle=False):
         b = to_device(batch, device, (*MODEL_KEYS, "agent_is_ghost"))
         f = model.agent_features(b)
@@ -256,7 +258,9 @@ def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, devic
         sel[:, 0] = False
         scores.append(torch.sigmoid(model.ghost_logits(f["p"], b["agent_mask"]))[sel].cpu().numpy())
         labels.append(b["agent_is_ghost"][sel].cpu().numpy())
-    return np.concatenate(scores), np.concatenate(labels)
+        near, _ = close_ahead_masks(b["agent_hist"][:, :, -1].double().cpu().numpy())
+        close.append(near[sel.cpu().numpy()])
+    return np.concatenate(scores), np.concatenate(labels), np.concatenate(close)
 
 
 def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleSet, train: TrainConfig,
@@ -281,9 +285,12 @@ def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleS
     model.train()
     losses = _run_stage("confidence", params, loss_of, train_set, train.confidence.epochs, train.confidence.lr,
                         train, device, (*MODEL_KEYS, "agent_is_ghost"), group)
-    scores, labels = ghost_scores(model, val_set, train.batch_size, device)
+    scores, labels, close = ghost_scores(model, val_set, train.batch_size, device)
+    # close ahead: where a policy must brake for a real car and not for a ghost (None: a class is absent there)
     return {"epoch_losses": losses, "val_ghost_auroc": auroc(scores, labels),
-            "val_agents": int(len(labels)), "val_ghosts": int(labels.sum())}
+            "val_agents": int(len(labels)), "val_ghosts": int(labels.sum()),
+            "val_close_ahead_auroc": auroc(scores[close], labels[close]),
+            "val_close_ahead_ghosts": int(labels[close].sum()), "val_close_ahead_real": int((~labels[close]).sum())}
 
 
 # -- stage 4 --------------------------------------------------------------------------------------
@@ -473,10 +480,13 @@ def prepare(spec: ModelSpec, cfg: Preset, dataset: DatasetLike, train_set: Sampl
         if "skipped" in c:
             logger.info("%s: stage 3 (confidence) skipped: %s", spec.name, c["skipped"])
         else:
-            auc = c["val_ghost_auroc"]
+            auc, close = c["val_ghost_auroc"], c["val_close_ahead_auroc"]
             logger.info("%s: stage 3 (confidence): %d epochs, loss %.4g -> %.4g, ghost AUROC %s on %d validation "
-                        "agents (%d ghosts)", spec.name, len(c["epoch_losses"]), c["epoch_losses"][0],
-                        c["epoch_losses"][-1], "n/a" if auc is None else f"{auc:.3f}", c["val_agents"], c["val_ghosts"])
+                        "agents (%d ghosts), %s on the %d ghosts and %d real cars close ahead", spec.name,
+                        len(c["epoch_losses"]), c["epoch_losses"][0], c["epoch_losses"][-1],
+                        "n/a" if auc is None else f"{auc:.3f}", c["val_agents"], c["val_ghosts"],
+                        "n/a" if close is None else f"{close:.3f}", c["val_close_ahead_ghosts"],
+                        c["val_close_ahead_real"])
         logger.info("%s: stage 4 (imitation): %d epochs on %d samples, validation on %d", spec.name,
                     cfg.train.imitation.epochs, len(train_set), len(val_set))
     _freeze(model.frozen_in_imitation())

@@ -10,7 +10,7 @@ import re
 import pyarrow as pa
 import pytest
 
-from rlrn_data.interaction import TARGETS, figure_checks, format_figures, interaction_figures
+from rlrn_data.interaction import TARGETS, close_ahead_flags, figure_checks, format_figures, interaction_figures
 
 H = 3  # history states of the hand-made rows
 CAUSE = {"none": 0, "following": 1, "closing": 2, "leader_braking": 3, "cut_in": 4}
@@ -99,6 +99,20 @@ def test_close_ahead_counts_real_and_ghost_agents_in_the_lane_ahead_by_closing_s
                in line for line in format_figures(interaction_figures([t])))
     empty = interaction_figures([table([(0, cruise, 0, NAN, -1, "none", NAN, cruise, [(3.5, 5.0)], [], [])])])
     assert empty["close_ahead"]["slow"] == {"real": 0, "ghost": 0, "ghost_share": None}
+
+
+def test_close_ahead_flags_mark_each_rows_agents_in_row_order_across_agent_counts():
+    """The report's per-agent flags: rows of 5 and 4 agents interleaved keep their order; the ego is never
+    flagged; a car 20 m ahead, a lane over or behind is not close ahead, whatever its speed."""
+    cruise = (0.0, 0.2, 0.0)
+    t = table([
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 10.0), (0.0, 20.0), (3.5, 5.0), (0.0, -8.0)], [], []),
+        (2, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.5, 12.0, 10.0), (-1.0, 6.0), (0.0, 14.0, 17.0)],
+         ["ahead", "ahead"], ["phantom", "phantom"]),
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 30.0), (1.4, 1.0), (0.0, 15.5), (-1.6, 3.0)], [], []),
+    ])
+    assert close_ahead_flags(t) == [[False, True, False, False, False], [False, True, True, True],
+                                    [False, False, True, False, False]]
 
 
 def test_ghost_relevant_targets_need_ahead_ghosts_and_job_figures_need_jobs():

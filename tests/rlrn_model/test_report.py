@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from rlrn_data.interaction import close_ahead
 from rlrn_data.reader import open_dataset
 from rlrn_model.cli import main
 from rlrn_model.errors import CheckpointError
@@ -41,6 +42,12 @@ def test_report_is_complete_and_reproducible(trained, tmp_path):
     assert r["provenance"]["dataset"]["content"] == ds.content_id and r["provenance"]["git_commit"]
     assert set(r["provenance"]["runs"]) == {"baseline", "rlrn-t", "rlrn-wo-c"}
     assert set(r["distance"]) == {"10.0", "30.0"} and r["seeds"]["baseline"]["runs"] == 2
+    # the close-ahead detection counts what the dataset's close_ahead figure counts on the eval split
+    ca = close_ahead([ds.columns("eval", ["agent_hist", "agent_ghost_placement", "hazard_agent"])])
+    close = r["ghost_detection"]["rlrn-t"]["close_ahead"]
+    assert (close["ghosts"], close["real"]) == (ca["slow"]["ghost"] + ca["fast"]["ghost"],
+                                                ca["slow"]["real"] + ca["fast"]["real"])
+    assert "close ahead (ghosts / real)" in text and f"({close['ghosts']} / {close['real']})" in text
     for name in ("table1.csv", "table2.csv", "table3.csv", "table4.csv", "ablation.csv", "ablation.png",
                  "paired_effect.csv", "phantom_brakes.csv", "ghost_detection.csv", "ghost_scores.png"):
         assert (folder / name).is_file(), name

@@ -100,6 +100,25 @@ def test_ghost_detection_auroc(scored):
     assert d["placement"]["ahead"]["ghosts"] + d["placement"]["uniform"]["ghosts"] == d["ghosts"]
 
 
+def test_ghost_detection_close_ahead_ranks_the_ghosts_against_the_real_cars_close_ahead_only():
+    """Close ahead: the first ghost and real agent 1 of every sample. The detector gives real agent 1 0.95
+    and ghosts 0.9, so among the agents close ahead every real car outranks every ghost: AUROC 0. Unknown
+    places (no flags): None, not a guess."""
+    s = make("rlrn-t", False)
+    flags = [[False, True, *([False] * (len(gh) - 2 - int(sum(gh)))), *([True, False][:int(sum(gh))])]
+             for gh in s.is_ghost]
+    scored_with_close = T.score(s.p, s.agent_placement, s.agent_kind, s.ghost_score, s.is_ghost, flags)
+    d = T.ghost_detection(scored_with_close)
+    n_samples, n_ghost_samples = len(s.is_ghost), sum(1 for gh in s.is_ghost if any(gh))
+    assert d["close_ahead"] == {"auroc": 0.0, "ghosts": n_ghost_samples, "real": n_samples}
+    plain = T.ghost_detection(s)
+    assert plain["close_ahead"] is None  # the flags change nothing else
+    assert {k: v for k, v in d.items() if k != "close_ahead"} == {k: v for k, v in plain.items() if k != "close_ahead"}
+    only_real = T.score(s.p, s.agent_placement, s.agent_kind, s.ghost_score, s.is_ghost,
+                        [[False, True, *([False] * (len(gh) - 2))] for gh in s.is_ghost])
+    assert T.ghost_detection(only_real)["close_ahead"] == {"auroc": None, "ghosts": 0, "real": n_samples}
+
+
 def test_claims_hold_or_not_with_numbers(scored):
     t1, t3 = T.table1(scored), T.table3(scored)
     paired = {m: T.paired(s, 3, 1, m) for m, s in scored.items()}

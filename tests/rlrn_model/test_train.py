@@ -51,6 +51,43 @@ def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
     stages = json.loads((run / "run.json").read_text())["stages"]
     assert stages["trajectory_ae"]["cached"] is False and stages["scene_vae"]["cached"] is False
     assert 0.0 <= stages["confidence"]["val_ghost_auroc"] <= 1.0
+    c = stages["confidence"]
+    assert c["val_close_ahead_ghosts"] + c["val_close_ahead_real"] <= c["val_agents"]
+    assert c["val_close_ahead_auroc"] is None or 0.0 <= c["val_close_ahead_auroc"] <= 1.0
+
+
+class _ByForward(torch.nn.Module):
+    """A stand-in scorer: an agent's ghost logit is its forward position y at t."""
+
+    def agent_features(self, b):
+        return {"p": b["agent_hist"][:, :, -1, 1:2]}
+
+    def ghost_logits(self, p, mask):
+        return p[..., 0] * mask
+
+
+class _OneBatch:
+    def __init__(self, batch):
+        self.batch = batch
+
+    def batches(self, batch_size, shuffle):
+        yield self.batch
+
+
+def test_stage3_scores_flag_the_agents_close_ahead_so_their_auroc_is_its_own():
+    """Two samples of ego + 3 agents (the second's last one padding): a real car 10 m ahead, a ghost 12 m ahead
+    and one 25 m ahead a lane over; a real car 30 m ahead and a ghost 12 m ahead. The flags follow the real
+    non-ego agents in the order of the scores and labels, so stage 3 can score the close-ahead ones apart."""
+    state = lambda x, y: [[x, y, 0.0, 20.0, 0.0]] * 4  # noqa: E731
+    hist = torch.tensor([[state(0, 0), state(0, 10), state(0.5, 12), state(3.5, 25)],
+                         [state(0, 0), state(0, 30), state(0, 12), state(0, 0)]], dtype=torch.float32)
+    batch = {"agent_hist": hist, "agent_mask": torch.tensor([[1, 1, 1, 1], [1, 1, 1, 0]], dtype=torch.bool),
+             "bev": torch.zeros(2, 4, 1, 1, 3, dtype=torch.uint8), "route": torch.zeros(2, 8, 2),
+             "route_command": torch.zeros(2, dtype=torch.int64),
+             "agent_is_ghost": torch.tensor([[False, False, True, True], [False, False, True, False]])}
+    scores, labels, close = train_mod.ghost_scores(_ByForward(), _OneBatch(batch), 8, torch.device("cpu"))
+    assert labels.tolist() == [False, True, True, False, True] and close.tolist() == [True, True, False, False, True]
+    assert scores.shape == (5,) and (scores > 0.5).all()
 
 
 def test_stage_cache_is_shared_and_changes_nothing(synthetic_dataset, tmp_path):
