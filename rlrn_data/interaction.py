@@ -46,13 +46,11 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .agents.tracking import HARD_BRAKE
-from .schema import EXPERT_MODES, HAZARD_CAUSES, STATE_FIELDS
+from .reader import CLOSE_AHEAD, SLOW_CLOSING, agent_states_now, close_ahead_masks
+from .schema import EXPERT_MODES, HAZARD_CAUSES
 
 RELEVANT = 0.2  # summed |action change| above which a ghost sample is ghost-relevant
 NEAR = 1.0  # [m] a hazard sample this close to the emergency threshold (either side) is "near" it
-CLOSE_AHEAD = 15.0  # [m] centre distance ahead within which an agent in the ego's lane is "close ahead"
-LANE_HALF = 1.5  # [m] ... and sideways
-SLOW_CLOSING = 4.0  # [m/s] ... closing on more slowly than this: "slow"
 REACH_DISTANCES = (10.0, 20.0, 30.0, 40.0, 50.0)  # [m] D for which the share of hazards and ahead ghosts within D
 COLUMNS = ["n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent", "hazard_cause",
            "emergency_margin", "action_if_ghosts_real", "agent_ghost_placement", "agent_ghost_kind", "agent_hist"]
@@ -80,44 +78,9 @@ def _agents_now(tables: Sequence[pa.Table]) -> Iterator[tuple[np.ndarray, np.nda
     """Per batch of rows of one n_agents (a shard has one): each agent's state at t in the ego frame
     (rows, N, 5), the hazard_agent (rows,) and each agent's ghost placement (rows, N; "" for a real one)."""
     for table in tables:
-        for rows, t, now in _states_now(table):
+        for rows, t, now in agent_states_now(table):
             places = pc.list_flatten(t.column("agent_ghost_placement").combine_chunks()).to_numpy(zero_copy_only=False)
             yield now, t.column("hazard_agent").to_numpy().astype(np.int64), places.reshape(now.shape[:2])
-
-
-def _states_now(table: pa.Table) -> Iterator[tuple[np.ndarray, pa.Table, np.ndarray]]:
-    """Per n_agents of ``table``'s rows: their row numbers (rows,), those rows, and each agent's state at t in
-    the ego frame (rows, N, 5)."""
-    agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
-    for n_agents in np.unique(agents):
-        rows = np.flatnonzero(agents == n_agents)
-        t = table.take(pa.array(rows))
-        flat = t.column("agent_hist").combine_chunks()
-        for _ in range(3):
-            flat = pc.list_flatten(flat)
-        hist = flat.to_numpy().reshape(t.num_rows, int(n_agents), *_hist_shape(t))
-        yield rows, t, hist[:, :, -1].astype(np.float64)
-
-
-def close_ahead_masks(now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Which agents are close ahead (centre at most :data:`CLOSE_AHEAD` ahead of the ego, within
-    :data:`LANE_HALF` sideways; never the ego, agent 0) and which of all are closed on slowly (ego speed
-    less theirs below :data:`SLOW_CLOSING`). Shapes: now (rows, N, 5), states at t in the ego frame ->
-    two (rows, N) bool."""
-    near = (np.abs(now[..., 0]) <= LANE_HALF) & (now[..., 1] > 0) & (now[..., 1] <= CLOSE_AHEAD)
-    near[:, 0] = False
-    return near, (now[:, :1, 3] - now[..., 3]) < SLOW_CLOSING
-
-
-def close_ahead_flags(table: pa.Table) -> list[list[bool]]:
-    """Per row of ``table`` (it needs ``agent_hist``), per agent: close ahead (:func:`close_ahead_masks`), for
-    the report's ghost detection where telling a ghost from a real car matters most."""
-    out: list[list[bool]] = [[] for _ in range(table.num_rows)]
-    for rows, _, now in _states_now(table):
-        near, _ = close_ahead_masks(now)
-        for i, flags in zip(rows.tolist(), near.tolist()):
-            out[i] = flags
-    return out
 
 
 def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
@@ -149,12 +112,6 @@ def close_ahead(tables: Sequence[pa.Table]) -> dict:
         total = c["real"] + c["ghost"]
         c["ghost_share"] = c["ghost"] / total if total else None
     return {"centre_within": CLOSE_AHEAD, "slow_closing": SLOW_CLOSING, **counts}
-
-
-def _hist_shape(t: pa.Table) -> tuple[int, int]:
-    """(h, 5) of a table's agent_hist."""
-    h = t.schema.field("agent_hist").type.value_type.list_size
-    return h, len(STATE_FIELDS)
 
 
 def _reach(tables: Sequence[pa.Table], distances: Sequence[float]) -> dict:

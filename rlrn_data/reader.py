@@ -28,6 +28,7 @@ from typing import Iterable, Iterator, Protocol, Sequence
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from rlrn_common.files import parse_json, read_json, regular_file
@@ -436,3 +437,47 @@ def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
     """Open a finished dataset folder or ``pyarrow.fs`` URI (``s3://bucket/prefix``; raises DatasetError with a one-line message); ``verify``: check
     every shard against the manifest before using it (see :class:`Dataset`)."""
     return Dataset(location(root), verify)
+
+
+# -- where the agents of a sample sit ---------------------------------------------------------------------
+# One definition of "close ahead" for the dataset's figure (rlrn_data.interaction), stage 3's record and
+# the report's ghost detection (rlrn_model), which read the dataset only through this module.
+
+CLOSE_AHEAD = 15.0  # [m] centre distance ahead within which an agent in the ego's lane is "close ahead"
+LANE_HALF = 1.5  # [m] ... and sideways
+SLOW_CLOSING = 4.0  # [m/s] ... closing on more slowly than this: "slow"
+
+
+def agent_states_now(table: pa.Table) -> Iterator[tuple[np.ndarray, pa.Table, np.ndarray]]:
+    """Per n_agents of ``table``'s rows (it needs ``agent_hist``): their row numbers (rows,), those rows, and
+    each agent's state at t (the newest of its history) in the ego frame (rows, N, 5)."""
+    agents = pc.list_value_length(table.column("agent_hist")).to_numpy()
+    for n_agents in np.unique(agents):
+        rows = np.flatnonzero(agents == n_agents)
+        t = table.take(pa.array(rows))
+        flat = t.column("agent_hist").combine_chunks()
+        for _ in range(3):
+            flat = pc.list_flatten(flat)
+        hist = flat.to_numpy().reshape(t.num_rows, int(n_agents), -1, 5)
+        yield rows, t, hist[:, :, -1].astype(np.float64)
+
+
+def close_ahead_masks(now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Which agents are close ahead (centre at most :data:`CLOSE_AHEAD` ahead of the ego, within
+    :data:`LANE_HALF` sideways; never the ego, agent 0) and which of all are closed on slowly (ego speed
+    less theirs below :data:`SLOW_CLOSING`). Shapes: now (rows, N, 5), states at t in the ego frame ->
+    two (rows, N) bool."""
+    near = (np.abs(now[..., 0]) <= LANE_HALF) & (now[..., 1] > 0) & (now[..., 1] <= CLOSE_AHEAD)
+    near[:, 0] = False
+    return near, (now[:, :1, 3] - now[..., 3]) < SLOW_CLOSING
+
+
+def close_ahead_flags(table: pa.Table) -> list[list[bool]]:
+    """Per row of ``table`` (it needs ``agent_hist``), per agent: close ahead (:func:`close_ahead_masks`), for
+    the report's ghost detection where telling a ghost from a real car matters most."""
+    out: list[list[bool]] = [[] for _ in range(table.num_rows)]
+    for rows, _, now in agent_states_now(table):
+        near, _ = close_ahead_masks(now)
+        for i, flags in zip(rows.tolist(), near.tolist()):
+            out[i] = flags
+    return out

@@ -33,8 +33,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rlrn_data.interaction import CLOSE_AHEAD, LANE_HALF, close_ahead_flags
-from rlrn_data.reader import DatasetLike, reopenable
+from rlrn_data.reader import CLOSE_AHEAD, LANE_HALF, DatasetLike, close_ahead_flags, reopenable
 
 from . import tables as T
 from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,

@@ -63,7 +63,7 @@ class Scored:
     scene_relevant the relevance of the scene's N_g = 2 variant at the same N_v (False if none);
     placements, kinds: per sample, the placements and kinds of its ghosts; ghost_score, is_ghost, agent
     placements, agent kinds, close_ahead: per sample, one entry per agent (ego first), for the ghost detection
-    (close_ahead: the agent sits just ahead of the ego in its lane, ``rlrn_data.interaction.close_ahead_flags``;
+    (close_ahead: the agent sits just ahead of the ego in its lane, ``rlrn_data.reader.close_ahead_flags``;
     empty where unknown)."""
 
     p: Predictions

@@ -43,8 +43,7 @@ from rlrn_common.files import (Locked, WriteError, check_writable_dir, exclusive
                                remove_empty_dirs, write_atomic)
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
-from rlrn_data.interaction import close_ahead_masks
-from rlrn_data.reader import DatasetLike, SampleSet, reopenable
+from rlrn_data.reader import DatasetLike, SampleSet, close_ahead_masks, reopenable
 
 from . import checkpoint as ckpt
 from . import distributed as D
@@ -247,7 +246,7 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
 @torch.no_grad()
 def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ghost probabilities, labels and close-ahead flags (``rlrn_data.interaction.close_ahead_masks``) of every
+    """Ghost probabilities, labels and close-ahead flags (``rlrn_data.reader.close_ahead_masks``) of every
     real non-ego agent of ``sample_set`` (flattened)."""
     model.eval()
     scores, labels, close = [], [], []

@@ -10,7 +10,8 @@ import re
 import pyarrow as pa
 import pytest
 
-from rlrn_data.interaction import TARGETS, close_ahead_flags, figure_checks, format_figures, interaction_figures
+from rlrn_data.interaction import TARGETS, figure_checks, format_figures, interaction_figures
+from rlrn_data.reader import close_ahead_flags
 
 H = 3  # history states of the hand-made rows
 CAUSE = {"none": 0, "following": 1, "closing": 2, "leader_braking": 3, "cut_in": 4}
