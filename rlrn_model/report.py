@@ -554,12 +554,12 @@ def _detection_md(r: dict, write: _Writer, scores: dict | None) -> list[str]:
                f"just ahead of the ego in its lane (centre within {CLOSE_AHEAD:g} m ahead, {LANE_HALF:g} m "
                "sideways), the ghosts against the real cars (their counts in brackets), where a policy must "
                "brake for a real car and not for a ghost.", "",
-               *_md_table(["model", "AUROC", *names, "close ahead (ghosts / real)"], rows)]
-        write("ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts"]] + [
-            [m, "all", v["auroc"], v["ghosts"]] for m, v in r["ghost_detection"].items()] + [
-            [m, f"{k}={n}", x["auroc"], x["ghosts"]] for m, v in r["ghost_detection"].items()
+               *_md_table(["model", "AUROC", *names, "AUROC close ahead (ghosts / real)"], rows)]
+        write("ghost_detection.csv", _csv([["model", "group", "auroc", "ghosts", "real"]] + [
+            [m, "all", v["auroc"], v["ghosts"], v["real"]] for m, v in r["ghost_detection"].items()] + [
+            [m, f"{k}={n}", x["auroc"], x["ghosts"], v["real"]] for m, v in r["ghost_detection"].items()
             for k in ("placement", "kind") for n, x in v[k].items()] + [
-            [m, "close_ahead", v["close_ahead"]["auroc"], v["close_ahead"]["ghosts"]]
+            [m, "close_ahead", v["close_ahead"]["auroc"], v["close_ahead"]["ghosts"], v["close_ahead"]["real"]]
             for m, v in r["ghost_detection"].items() if v.get("close_ahead")]))
         if scores:
             from .figures import ghost_score_figure

@@ -70,8 +70,8 @@ class SyntheticDataset:
         return sorted(self._parts(split, None, None))
 
     def columns(self, split: str, names, n_normal=None, n_ghost=None):
-        """The few columns the evaluation reads besides the batches: sample ids and the ghosts'
-        placements ('uniform') and kinds ('phantom'), '' for real agents."""
+        """The few columns the evaluation reads besides the batches: sample ids, the ghosts'
+        placements ('uniform') and kinds ('phantom'), '' for real agents, and the agents' histories."""
         import pyarrow as pa
 
         cols: dict[str, list] = {n: [] for n in names}
@@ -80,6 +80,8 @@ class SyntheticDataset:
             for i in range(len(p["sample_id"])):
                 row = {"sample_id": str(p["sample_id"][i]), "agent_ghost_placement": [""] * (1 + k) + ["uniform"] * g,
                        "agent_ghost_kind": [""] * (1 + k) + ["phantom"] * g}
+                if "agent_hist" in names:
+                    row["agent_hist"] = p["agent_hist"][i][: 1 + k + g].tolist()
                 for n in names:
                     if n not in row:
                         raise DatasetError(f"{self.root}: the synthetic data has no column {n!r}")

@@ -309,7 +309,7 @@ def ghost_detection(s: Scored) -> dict | None:
     """Per-agent AUROC of the ghost score: ghosts against real non-ego agents, overall and per placement
     and kind (ghosts of that placement against every real agent), and ``close_ahead``: the ghosts against
     the real agents among those just ahead of the ego in its lane, where a policy must brake for a real car
-    and not for a ghost (None where the agents' places are unknown). None without scores."""
+    and not for a ghost (None where the agents' positions were not given). None without scores."""
     if not s.ghost_score or all(g is None for g in s.ghost_score):
         return None
     scores, ghost, place, kind, close = [], [], [], [], []

@@ -5,7 +5,8 @@ Stages:
 1. ``trajectory_ae``: the LSTM auto-encoder on b_i (reconstruction loss), then frozen;
 2. ``scene_vae``: the VAE on c_0 (reconstruction + KL), then frozen;
 3. ``confidence``: an MLP classifier per agent on p_i against ``is_ghost`` (cross-entropy), which
-   initialises the confidence path; its held-out ghost AUROC goes into the run record. Skipped, and
+   initialises the confidence path; its held-out ghost AUROC goes into the run record, overall and among
+   the agents close ahead of the ego in its lane (``val_close_ahead_auroc``). Skipped, and
    said so, for models without a confidence module or data without ghosts;
 4. ``imitation``: end to end with L = (|st - st_g|^2 + |ac - ac_g|^2 + |br - br_g|^2) / 3, Adam;
    validation part of the train split held out by scene; the best epoch by validation loss is kept.
@@ -246,8 +247,8 @@ def pretrain_frozen(model: nn.Module, spec: ModelSpec, dataset: DatasetLike, tra
 @torch.no_grad()
 def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ghost probabilities, labels and close-ahead flags (``rlrn_data.reader.close_ahead_masks``) of every
-    real non-ego agent of ``sample_set`` (flattened)."""
+    """Ghost probabilities, ghost labels and close-ahead flags (``rlrn_data.reader.close_ahead_masks``) of
+    every non-ego agent of ``sample_set`` that is not padding (flattened)."""
     model.eval()
     scores, labels, close = [], [], []
     for batch in sample_set.batches(batch_size, shuffle=False):
@@ -284,10 +285,15 @@ def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleS
     model.train()
     losses = _run_stage("confidence", params, loss_of, train_set, train.confidence.epochs, train.confidence.lr,
                         train, device, (*MODEL_KEYS, "agent_is_ghost"), group)
-    scores, labels, close = ghost_scores(model, val_set, train.batch_size, device)
-    # close ahead: where a policy must brake for a real car and not for a ghost (None: a class is absent there)
-    return {"epoch_losses": losses, "val_ghost_auroc": auroc(scores, labels),
-            "val_agents": int(len(labels)), "val_ghosts": int(labels.sum()),
+    return {"epoch_losses": losses, **detection_record(*ghost_scores(model, val_set, train.batch_size, device))}
+
+
+def detection_record(scores: np.ndarray, labels: np.ndarray, close: np.ndarray) -> dict[str, Any]:
+    """Stage 3's held-out figures: the ghost AUROC over every non-ego agent, and among those close ahead of
+    the ego in its lane, where a policy must brake for a real car and not for a ghost (None where a class is
+    absent). Shapes: (n,) each, as :func:`ghost_scores` returns them."""
+    labels, close = labels.astype(bool), close.astype(bool)
+    return {"val_ghost_auroc": auroc(scores, labels), "val_agents": int(len(labels)), "val_ghosts": int(labels.sum()),
             "val_close_ahead_auroc": auroc(scores[close], labels[close]),
             "val_close_ahead_ghosts": int(labels[close].sum()), "val_close_ahead_real": int((~labels[close]).sum())}
 

@@ -110,10 +110,11 @@ def test_close_ahead_flags_mark_each_rows_agents_in_row_order_across_agent_count
         (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 10.0), (0.0, 20.0), (3.5, 5.0), (0.0, -8.0)], [], []),
         (2, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.5, 12.0, 10.0), (-1.0, 6.0), (0.0, 14.0, 17.0)],
          ["ahead", "ahead"], ["phantom", "phantom"]),
-        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 30.0), (1.4, 1.0), (0.0, 15.5), (-1.6, 3.0)], [], []),
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 30.0), (1.4, 1.0), (0.0, 15.5), (-1.6, 3.0), (1.5, 15.0)],
+         [], []),  # the bounds: 15 m ahead and 1.5 m sideways are close ahead
     ])
     assert close_ahead_flags(t) == [[False, True, False, False, False], [False, True, True, True],
-                                    [False, False, True, False, False]]
+                                    [False, False, True, False, False, True]]
 
 
 def test_ghost_relevant_targets_need_ahead_ghosts_and_job_figures_need_jobs():

@@ -47,7 +47,7 @@ def test_report_is_complete_and_reproducible(trained, tmp_path):
     close = r["ghost_detection"]["rlrn-t"]["close_ahead"]
     assert (close["ghosts"], close["real"]) == (ca["slow"]["ghost"] + ca["fast"]["ghost"],
                                                 ca["slow"]["real"] + ca["fast"]["real"])
-    assert "close ahead (ghosts / real)" in text and f"({close['ghosts']} / {close['real']})" in text
+    assert "AUROC close ahead (ghosts / real)" in text and f"({close['ghosts']} / {close['real']})" in text
     for name in ("table1.csv", "table2.csv", "table3.csv", "table4.csv", "ablation.csv", "ablation.png",
                  "paired_effect.csv", "phantom_brakes.csv", "ghost_detection.csv", "ghost_scores.png"):
         assert (folder / name).is_file(), name

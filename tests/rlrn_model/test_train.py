@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -78,7 +79,8 @@ def test_stage3_scores_flag_the_agents_close_ahead_so_their_auroc_is_its_own():
     """Two samples of ego + 3 agents (the second's last one padding): a real car 10 m ahead, a ghost 12 m ahead
     and one 25 m ahead a lane over; a real car 30 m ahead and a ghost 12 m ahead. The flags follow the real
     non-ego agents in the order of the scores and labels, so stage 3 can score the close-ahead ones apart."""
-    state = lambda x, y: [[x, y, 0.0, 20.0, 0.0]] * 4  # noqa: E731
+    # the newest state decides: each agent was 40 m further back and 3 m further left 0.6 s before
+    state = lambda x, y: [[x - 3.0, y - 40.0, 0.0, 20.0, 0.0]] * 3 + [[x, y, 0.0, 20.0, 0.0]]  # noqa: E731
     hist = torch.tensor([[state(0, 0), state(0, 10), state(0.5, 12), state(3.5, 25)],
                          [state(0, 0), state(0, 30), state(0, 12), state(0, 0)]], dtype=torch.float32)
     batch = {"agent_hist": hist, "agent_mask": torch.tensor([[1, 1, 1, 1], [1, 1, 1, 0]], dtype=torch.bool),
@@ -88,6 +90,19 @@ def test_stage3_scores_flag_the_agents_close_ahead_so_their_auroc_is_its_own():
     scores, labels, close = train_mod.ghost_scores(_ByForward(), _OneBatch(batch), 8, torch.device("cpu"))
     assert labels.tolist() == [False, True, True, False, True] and close.tolist() == [True, True, False, False, True]
     assert scores.shape == (5,) and (scores > 0.5).all()
+
+
+def test_stage3_record_scores_the_close_ahead_agents_on_their_own():
+    """Overall the ghosts (0.9) beat the real cars (0.1) except one real car close ahead at 0.95: close ahead
+    (that car and one ghost) the AUROC is 0, overall nearly 1; counts are of the close-ahead agents."""
+    scores = np.array([0.1, 0.1, 0.1, 0.95, 0.9, 0.9])
+    labels = np.array([False, False, False, False, True, True])
+    close = np.array([False, False, False, True, True, False])
+    rec = train_mod.detection_record(scores, labels, close)
+    assert rec["val_ghost_auroc"] == pytest.approx(6 / 8) and rec["val_close_ahead_auroc"] == 0.0
+    assert (rec["val_agents"], rec["val_ghosts"], rec["val_close_ahead_ghosts"], rec["val_close_ahead_real"]) == (6, 2, 1, 1)
+    none_close = train_mod.detection_record(scores, labels, np.zeros(6, bool))
+    assert none_close["val_close_ahead_auroc"] is None and none_close["val_close_ahead_real"] == 0
 
 
 def test_stage_cache_is_shared_and_changes_nothing(synthetic_dataset, tmp_path):
