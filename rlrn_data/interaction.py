@@ -17,8 +17,8 @@ Per split, over its rows (the columns of :data:`COLUMNS`):
   95th percentile of the hazard agents and of the ``ahead`` ghosts, and the share of each within
   every D of :data:`REACH_DISTANCES` (and any D asked for): a relation graph of range D sees them;
 * ``close_ahead`` — the agents just ahead of the ego in its lane, real and ghost, closing slowly or
-  fast (:func:`close_ahead`): where ghosts outnumber real cars there, a learner may learn not to brake
-  for a car close ahead;
+  fast, and with the ego at speed (:func:`close_ahead`): where ghosts outnumber real cars there, or
+  the ego's speed tells them apart, a learner may learn not to brake for a car close ahead;
 * ``ghost_relevant`` — per ``n_ghost > 0``: share of samples whose fooled expert (ghosts taken for real,
   ``action_if_ghosts_real``) acts differently: ``|action_if_ghosts_real - label|`` summed over steer,
   throttle and brake above :data:`RELEVANT` (0.2, the smallest mAcc threshold of the paper); and the
@@ -95,22 +95,38 @@ def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
     return cat(hazard), cat(ahead)
 
 
+AT_SPEED = 10.0  # [m/s] ego speed from which a car close ahead is "at speed" (36 km/h: off congestion)
+
+
 def close_ahead(tables: Sequence[pa.Table]) -> dict:
     """The agents of the samples that sit just ahead of the ego in its lane (centre at most
     :data:`CLOSE_AHEAD` ahead, within :data:`LANE_HALF` sideways), real or ghost, closing on slowly
     (ego speed less theirs along the ego's heading below :data:`SLOW_CLOSING`) or fast. An expert that
     keeps its distance rarely has a real car there; ghosts drawn around the ego often do. Where ghosts
     outnumber real cars there and the label ignores them, a learner that cannot tell them apart learns
-    not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one)."""
-    counts = {speed: {"real": 0, "ghost": 0} for speed in ("slow", "fast")}
+    not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one).
+
+    ``at_speed``: the same agents (any closing speed) with the ego at :data:`AT_SPEED` or more, and the
+    median ego speed of each kind (``ego_speed_p50``, m/s). An expert that keeps a time gap has a real car
+    close ahead only in slow traffic; ``ahead`` ghosts sit there at any speed. Where the two medians lie
+    far apart, the ego's speed alone tells a ghost close ahead from a real car in these rows: a learner
+    may learn that a car close ahead at speed is a ghost, and not brake for the real one that a policy
+    closes in on in the loop (rows of ``rlrn-train dagger`` rounds hold such cars)."""
+    counts = {speed: {"real": 0, "ghost": 0} for speed in ("slow", "fast", "at_speed")}
+    ego_speed: dict[str, list[np.ndarray]] = {"real": [], "ghost": []}
     for now, _, places in _agents_now(tables):
         near, slow = close_ahead_masks(now)
-        for speed, sel in (("slow", near & slow), ("fast", near & ~slow)):
+        v_ego = np.broadcast_to(now[:, :1, 3], near.shape)
+        for speed, sel in (("slow", near & slow), ("fast", near & ~slow), ("at_speed", near & (v_ego >= AT_SPEED))):
             counts[speed]["ghost"] += int((sel & (places != "")).sum())
             counts[speed]["real"] += int((sel & (places == "")).sum())
+        ego_speed["ghost"].append(v_ego[near & (places != "")])
+        ego_speed["real"].append(v_ego[near & (places == "")])
     for c in counts.values():
         total = c["real"] + c["ghost"]
         c["ghost_share"] = c["ghost"] / total if total else None
+    p50 = {k: (float(np.median(np.concatenate(v))) if sum(len(x) for x in v) else None) for k, v in ego_speed.items()}
+    counts["at_speed"].update(min_ego_speed=AT_SPEED, ego_speed_p50=p50)
     return {"centre_within": CLOSE_AHEAD, "slow_closing": SLOW_CLOSING, **counts}
 
 
@@ -257,6 +273,12 @@ def format_figures(fig: dict, indent: str = "  ", targets: bool = True) -> list[
                  f"{ca[k]['ghost']} ghosts" + (f" ({ca[k]['ghost_share']:.0%} ghosts)" if ca[k]["ghost_share"] is not None
                                                  else "") for k in ("slow", "fast")]
         lines.append(f"{indent}agents close ahead in the ego's lane (centre <= {ca['centre_within']:g} m): " + "; ".join(parts))
+        fast = ca.get("at_speed")
+        if fast:
+            p50 = "; ".join(f"{k} {v:.1f} m/s" if v is not None else f"{k} -" for k, v in fast["ego_speed_p50"].items())
+            lines.append(f"{indent}  with the ego at >= {fast['min_ego_speed']:g} m/s: {fast['real']} real, {fast['ghost']} ghosts"
+                         + (f" ({fast['ghost_share']:.0%} ghosts)" if fast["ghost_share"] is not None else "")
+                         + f"; the ego's median speed there: {p50}")
     for g, e in fig.get("ghost_relevant", {}).items():
         parts = [f"{k} {v['share']:.1%} (n={v['samples']})" for k, v in {**e["placement"], **e["kind"]}.items()]
         lines.append(f"{indent}ghost-relevant at N_g = {g}: {e['share']:.1%} of {e['samples']}; with a ghost that is "

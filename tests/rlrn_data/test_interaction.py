@@ -19,12 +19,13 @@ CAUSE = {"none": 0, "following": 1, "closing": 2, "leader_braking": 3, "cut_in":
 
 def table(rows):
     """rows: (n_ghost, (steer, throttle, brake), mode, gap, hazard_agent, cause, margin, fooled (3,), agents xy
-    [(x, y) or (x, y, vy) per agent 1..; vy 20 m/s unless given, as the ego's], placements, kinds)."""
+    [(x, y) or (x, y, vy) per agent 1..; vy 20 m/s unless given, as the ego's], placements, kinds[, the ego's vy:
+    20 m/s unless given])."""
     cols = {k: [] for k in ("n_ghost", "steer", "throttle", "brake", "expert_mode", "hazard_gap", "hazard_agent",
                             "hazard_cause", "emergency_margin", "action_if_ghosts_real", "agent_hist",
                             "agent_ghost_placement", "agent_ghost_kind")}
-    for g, (st, th, br), mode, gap, ha, cause, margin, fooled, xy, places, kinds in rows:
-        hist = [[[0.0, 0.0, 0.0, 20.0, 0.0]] * H] + [[[a[0], a[1], 0.0, a[2] if len(a) > 2 else 20.0, 0.0]] * H
+    for g, (st, th, br), mode, gap, ha, cause, margin, fooled, xy, places, kinds, *ego in rows:
+        hist = [[[0.0, 0.0, 0.0, ego[0] if ego else 20.0, 0.0]] * H] + [[[a[0], a[1], 0.0, a[2] if len(a) > 2 else 20.0, 0.0]] * H
                                                        for a in xy]
         pad = [""] * (len(xy) - len(places))
         for k, v in zip(cols, (g, st, th, br, mode, gap, ha, CAUSE[cause], margin, fooled, hist,
@@ -100,6 +101,26 @@ def test_close_ahead_counts_real_and_ghost_agents_in_the_lane_ahead_by_closing_s
                in line for line in format_figures(interaction_figures([t])))
     empty = interaction_figures([table([(0, cruise, 0, NAN, -1, "none", NAN, cruise, [(3.5, 5.0)], [], [])])])
     assert empty["close_ahead"]["slow"] == {"real": 0, "ghost": 0, "ghost_share": None}
+    assert empty["close_ahead"]["at_speed"]["ego_speed_p50"] == {"real": None, "ghost": None}
+
+
+def test_close_ahead_at_speed_counts_the_agents_close_ahead_with_the_ego_at_10_m_s_or_more():
+    """The real car close ahead only in slow traffic (ego 4 m/s), the ghost at speed (ego 20 m/s; one at
+    exactly 10 m/s counts): the ego's speed alone tells them apart, and the figure says so."""
+    cruise = (0.0, 0.2, 0.0)
+    t = table([
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 8.0, 2.0)], [], [], 4.0),  # real, ego slow
+        (0, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 30.0)], [], [], 25.0),  # real but not close ahead
+        (1, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 9.0, 18.0)], ["ahead"], ["phantom"], 20.0),
+        (1, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 12.0, 9.0)], ["ahead"], ["phantom"], 10.0),
+        (1, cruise, 0, NAN, -1, "none", NAN, cruise, [(0.0, 6.0, 9.0)], ["lane"], ["phantom"], 9.9),
+    ])
+    fast = interaction_figures([t])["close_ahead"]["at_speed"]
+    assert (fast["real"], fast["ghost"], fast["min_ego_speed"]) == (0, 2, 10.0)
+    assert fast["ghost_share"] == 1.0
+    assert fast["ego_speed_p50"] == {"real": pytest.approx(4.0), "ghost": pytest.approx(10.0)}
+    assert any("with the ego at >= 10 m/s: 0 real, 2 ghosts (100% ghosts); the ego's median speed there: "
+               "real 4.0 m/s; ghost 10.0 m/s" in line for line in format_figures(interaction_figures([t])))
 
 
 def test_close_ahead_flags_mark_each_rows_agents_in_row_order_across_agent_counts():
