@@ -39,6 +39,7 @@ from . import storage
 from .card import write_card
 from .collector import Job, plan_jobs, run_job
 from .config import DatasetConfig
+from .drivers import perturbed_control
 from .errors import DatasetError, RlrnDataError
 from .interaction import COLUMNS, interaction_figures
 from .scenario import resolve_scenario
@@ -75,7 +76,7 @@ def _job_main(job: Job, cfg: DatasetConfig, out: storage.Location, progress_q, b
             last[0], last[1] = now, 0
 
     try:
-        control = control_factory(job, cfg) if control_factory is not None else None
+        control = control_factory(job, cfg) if control_factory is not None else perturbed_control(job, cfg)
         stats = run_job(job, cfg, writer.write, progress, control)
     except BaseException:
         writer.discard()

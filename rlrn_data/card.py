@@ -110,6 +110,26 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             f"sampled again."]
 
 
+def _perturb_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
+    """For a dataset recorded with DART's noise in the expert's driving, what the noise was and how many
+    ego steps it took."""
+    pt = cfg.perturb
+    if not pt.share:
+        return []
+    jobs = [j for j in jobs if j.get("split") in pt.splits]
+    done = sum(int((j.get("rollout") or {}).get("perturbed", 0)) for j in jobs)
+    total = done + sum(int((j.get("rollout") or {}).get("expert", 0)) for j in jobs)
+    episodes = sum(int(j.get("episodes", 1)) for j in jobs)
+    return [f"- **Noise in the expert's driving** (DART, Laskey et al. 2017) in the {', '.join(pt.splits)} split(s) "
+            "(the others are the expert's own states): from the end of the warm-up on, each "
+            f"ego applied for each {pt.segment:g} s segment, with probability {pt.share:g}, only {pt.brake_scale:g} of "
+            f"the expert's brake (a driver who reacts late): {done:,} of {total:,} ego steps"
+            + (f" ({done / total:.1%})" if total else "") + ". Every row's label is still the expert's own command, so "
+            "the rows show what the expert does in the states a late braker drives into: close behind cars at speed.",
+            f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
+            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed."]
+
+
 def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     """How it was made: scenario, egos, neighbours, route, incidents."""
     s, e = cfg.sampling, cfg.expert
@@ -119,6 +139,7 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     return [
         "## How it was made",
         *_rollout_lines(cfg, jobs),
+        *_perturb_lines(cfg, jobs),
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "

@@ -456,6 +456,32 @@ MAX_ROUNDS = 20  # DAgger rounds
 
 
 @dataclass(frozen=True)
+class PerturbConfig:
+    """Noise in the expert's own driving while it records (DART, Laskey et al. 2017; the noise injection
+    of Codevilla et al. 2018): per ego and segment of ``segment`` seconds, with probability ``share``, the
+    ego applies only ``brake_scale`` of the expert's brake (a driver who reacts late) and the expert's
+    throttle; the rows' labels stay the expert's own command. An expert that keeps a time gap has a car
+    close ahead only in slow traffic; a perturbed ego also closes in on cars at speed, the states a
+    policy drives into, and its rows hold what the expert does there. Only the jobs of ``splits`` (the
+    train split) are perturbed: the eval split stays the expert's own states, the paper's benchmark. Off by
+    default (``share`` 0), and left out of ``to_dict`` while it is, so no earlier fingerprint changes."""
+
+    share: float = 0.0  # [-] probability that an ego's segment is perturbed (0: the expert drives as it decides)
+    segment: float = 2.0  # [s] an ego's perturbation is drawn once per segment
+    brake_scale: float = 0.5  # [-] share of the expert's brake that a perturbed ego applies
+    splits: tuple[str, ...] = ("train",)  # the splits whose jobs are perturbed
+
+    def __post_init__(self) -> None:
+        _check(isinstance(self.share, (int, float)) and 0.0 <= self.share <= 1.0, "perturb.share", self.share, "[0, 1]")
+        _check(isinstance(self.segment, (int, float)) and 0.0 < self.segment < 1e6, "perturb.segment", self.segment,
+               "> 0 s, finite")
+        _check(isinstance(self.brake_scale, (int, float)) and 0.0 <= self.brake_scale < 1.0, "perturb.brake_scale",
+               self.brake_scale, "[0, 1): 1 would be no perturbation")
+        _check(isinstance(self.splits, tuple) and all(isinstance(x, str) for x in self.splits), "perturb.splits",
+               self.splits, "a list of split names")
+
+
+@dataclass(frozen=True)
 class DatasetConfig:
     """Everything that changes a dataset's content; its hash names the dataset."""
 
@@ -470,6 +496,7 @@ class DatasetConfig:
     splits: tuple[SplitConfig, ...] = (SplitConfig(),)
     shard_rows: int = 2048  # [rows] per Parquet row group / at most per shard file
     rollout: RolloutConfig = field(default_factory=RolloutConfig)  # who drives while recording (default: the expert)
+    perturb: PerturbConfig = field(default_factory=PerturbConfig)  # noise in the expert's driving (default: none)
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and 0 < len(self.name) <= MAX_NAME_CHARS and self.name.isprintable()
@@ -492,6 +519,10 @@ class DatasetConfig:
                 for g in s.n_ghost:
                     _check(1 + k + g <= MAX_AGENTS, f"splits.{s.name}: 1 + n_normal + n_ghost",
                            1 + k + g, f"<= {MAX_AGENTS}")
+        _check(not (self.rollout.run and self.perturb.share), "perturb.share", self.perturb.share,
+               "0 in a dataset of a policy's rollouts (rollout.run is set: the mixture drives, not the expert)")
+        for name in self.perturb.splits if self.perturb.share else ():
+            _check(name in names, "perturb.splits", list(self.perturb.splits), f"names of this dataset's splits {names}")
         steps = self.sampling.history_interval / self.sim.step_length
         _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.history_interval",
                self.sampling.history_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
@@ -542,6 +573,8 @@ class DatasetConfig:
         d = settings.to_dict(self)
         if self.rollout == RolloutConfig():  # the expert's own states: as before the section existed
             d.pop("rollout")
+        if self.perturb == PerturbConfig():  # the expert unperturbed: as before the section existed
+            d.pop("perturb")
         return d
 
     @classmethod

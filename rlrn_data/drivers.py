@@ -13,6 +13,10 @@ writes one that always brakes 0.3):
 * :class:`MixtureDriver` — DAgger's mixture (Ross et al., 2011): per ego and segment of ``segment`` seconds
   the expert with probability ``beta``, else the policy; both act every step, so a switch never meets a
   stale command. At beta = 1 it is the expert, at beta = 0 the policy.
+
+**Controls of a collector job** (``run_job(control=...)``, called every step after the expert's command):
+:class:`MixtureControl` (DAgger's rollouts) and :class:`PerturbedControl` (the expert's own command with
+DART's noise, ``perturb``).
 """
 
 from __future__ import annotations
@@ -216,7 +220,7 @@ class MixtureControl:
     def __call__(self, scene: SceneStep, record: bool) -> None:
         sim, drive = scene.sim, scene.drive
         row_of = {sim.frame.ids[i]: e for e, i in enumerate(drive.egos)}
-        present = sorted(((zlib.crc32(vid.encode()) & 0x7FFFFFFF, vid) for vid in row_of), key=lambda p: p[1])
+        present = sorted(((ego_rank(vid), vid) for vid in row_of), key=lambda p: p[1])
         rows: dict[str, tuple[dict, list[str]]] = {}
 
         def row(r: int, vid: str) -> tuple[dict, list[str]]:
@@ -231,3 +235,52 @@ class MixtureControl:
             sim.apply_control(np.array([sim.index[vid] for vid in applied], np.int64),
                               np.array([commands[vid].throttle for vid in applied]),
                               np.array([commands[vid].brake for vid in applied]))
+
+
+def ego_rank(vid: str) -> int:
+    """An ego's key in the per-segment draws: a hash of its id, so a job's egos keep their draws whatever
+    the order of the frame."""
+    return zlib.crc32(vid.encode()) & 0x7FFFFFFF
+
+
+class PerturbedControl:
+    """DART's noise in the expert's driving (``DatasetConfig.perturb``; Laskey et al. 2017): per ego and
+    segment k = floor(t / ``segment``), when a draw of a generator seeded by (seed, ego rank, k) is below
+    ``share``, the ego applies the expert's throttle and ``brake_scale`` of its brake (a driver who reacts
+    late). The rows' labels stay the expert's own command: the states are the perturbed ego's, the actions
+    what the expert does there. ``steps``: ego steps as the expert decided and perturbed."""
+
+    def __init__(self, perturb, seed: int):
+        self.perturb, self.seed = perturb, seed
+        self._steps = {"expert": 0, "perturbed": 0}
+
+    @property
+    def steps(self) -> dict[str, int]:
+        return dict(self._steps)
+
+    def new_episode(self, seed: int) -> None:
+        """A new SUMO run of the job, with its seed: fresh draws."""
+        self.seed = seed
+
+    def perturbed_at(self, rank: int, t: float) -> bool:
+        k = int(t // self.perturb.segment)
+        return bool(np.random.default_rng([self.seed, rank, k]).random() < self.perturb.share)
+
+    def __call__(self, scene: SceneStep, record: bool) -> None:
+        sim, dec = scene.sim, scene.drive.decision
+        chosen = [(e, vid) for e, vid in ((e, sim.frame.ids[i]) for e, i in enumerate(scene.drive.egos))
+                  if self.perturbed_at(ego_rank(vid), sim.time)]
+        self._steps["perturbed"] += len(chosen)
+        self._steps["expert"] += len(scene.drive.egos) - len(chosen)
+        if chosen:
+            rows = np.array([e for e, _ in chosen], np.int64)
+            sim.apply_control(np.array([sim.index[vid] for _, vid in chosen], np.int64),
+                              np.asarray(dec.throttle, np.float64)[rows],
+                              np.asarray(dec.brake, np.float64)[rows] * self.perturb.brake_scale)
+
+
+def perturbed_control(job, cfg) -> PerturbedControl | None:
+    """The control of a collector job of ``cfg`` (``build``): DART's noise where ``cfg.perturb.share`` > 0
+    and the job's split is one of ``cfg.perturb.splits``, else None (the expert drives as it decides)."""
+    pt = cfg.perturb
+    return PerturbedControl(pt, job.seed) if pt.share > 0 and job.split in pt.splits else None

@@ -30,7 +30,7 @@ from . import storage
 from .build import split_figures
 from .card import write_card
 from .collector import plan_jobs
-from .config import DatasetConfig, RolloutConfig
+from .config import DatasetConfig, PerturbConfig, RolloutConfig
 from .errors import ConfigError, DatasetError, RlrnDataError
 from .manifest import shard_job
 from .reader import check_out_not_inside_a_dataset, open_dataset
@@ -38,10 +38,11 @@ from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, ver
 
 
 def _settings(cfg: DatasetConfig) -> tuple[dict[str, Any], dict[str, dict]]:
-    """What must agree between inputs: the settings without the splits (and without who drove, ``rollout``:
-    each input's is in ``merged_from``), and each split's without its seeds and size, by name."""
+    """What must agree between inputs: the settings without the splits (and without who drove, ``rollout``
+    and ``perturb``: each input's is in ``merged_from``), and each split's without its seeds and size, by name."""
     d = cfg.to_dict()
     d.pop("rollout", None)
+    d.pop("perturb", None)
     splits = {sp["name"]: {k: v for k, v in sp.items() if k not in ("seeds", "samples_per_partition")}
               for sp in d.pop("splits")}
     return d, splits
@@ -80,7 +81,7 @@ def merged_config(configs: list[DatasetConfig], roots: list) -> DatasetConfig:
             total += s.samples_per_partition
         splits.append(replace(split, seeds=tuple(sorted(owner)), samples_per_partition=total))
     try:
-        return replace(configs[0], splits=tuple(splits), rollout=RolloutConfig())
+        return replace(configs[0], splits=tuple(splits), rollout=RolloutConfig(), perturb=PerturbConfig())
     except ConfigError as e:
         raise ConfigError(f"the merged settings are not valid: {e}") from None
 
@@ -207,7 +208,8 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
         "interaction": {sp.name: split_figures(out, [r for r in ordered if r["stats"]["split"] == sp.name])
                         for sp in cfg.splits},
         "merged_from": [{"root": str(ds.root), "fingerprint": ds.fingerprint, "content": ds.content_id,
-                         **({"rollout": ds.config.to_dict()["rollout"]} if ds.config.rollout.run else {})}
+                         **({"rollout": ds.config.to_dict()["rollout"]} if ds.config.rollout.run else {}),
+                         **({"perturb": ds.config.to_dict()["perturb"]} if ds.config.perturb.share else {})}
                         for ds in datasets],
     }
     extra["card_sha256"] = write_card(out, cfg, ordered, extra)

@@ -70,8 +70,8 @@ def make_control(job, cfg):
 
 def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int):
     """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
-    partition (default: D_0's), driven by the mixture of ``run`` with beta."""
-    from rlrn_data.config import RolloutConfig
+    partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``)."""
+    from rlrn_data.config import PerturbConfig, RolloutConfig
 
     train = next((s for s in base.splits if s.name == "train"), None)
     if train is None:
@@ -79,7 +79,8 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
     rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours)
-    return dataclasses.replace(base, splits=(split,), rollout=rollout)
+    # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
+    return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
 
 def _finished_merge(out: pathlib.Path, inputs: list) -> bool:

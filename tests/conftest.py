@@ -25,6 +25,42 @@ def tiny_dataset(tmp_path_factory, tiny_cfg) -> Path:
     return out
 
 
+def _replay_expert(root, cfg, split: str = "train") -> int:
+    """Replay the expert on every N_g = 0 row of ``root`` whose hazard is among its agents (or that had none)
+    and assert its label is the expert's decision in the recorded state; returns the rows checked."""
+    import numpy as np
+
+    from rlrn_data.agents.expert import ExpertState, decide
+    from rlrn_data.agents.observation import observation_from_samples
+    from rlrn_data.reader import open_dataset
+
+    t = open_dataset(root).columns(split, [
+        "sample_id", "n_agents", "agent_hist", "agent_size", "agent_is_ghost", "ego_speed", "speed_limit",
+        "expert_path", "expert_state", "expert_state_count", "throttle", "brake", "hazard_agent", "hazard_gap",
+        "n_ghost"], n_ghost=0).to_pylist()
+    checked = 0
+    for r in t:
+        if not (r["hazard_agent"] >= 0 or np.isnan(r["hazard_gap"])):
+            continue  # it reacted to a vehicle beyond R: not replayable from the row
+        use = np.array([[i > 0 for i in range(r["n_agents"])]])
+        obs = observation_from_samples(np.array([r["ego_speed"]], np.float32), np.array([r["speed_limit"]], np.float32),
+                                       np.array([r["expert_path"]], np.float32),
+                                       np.array([r["agent_hist"]], np.float32), np.array([r["agent_size"]], np.float32),
+                                       use, cfg.sampling.route_spacing, cfg.expert, cfg.sampling.history_interval)
+        d = decide(obs, ExpertState(np.array([r["expert_state"]], np.float32), np.array([r["expert_state_count"]])),
+                   cfg.expert, cfg.sim.step_length, cfg.labels)
+        assert (float(d.throttle[0]), float(d.brake[0])) == (r["throttle"], r["brake"]), r["sample_id"]
+        checked += 1
+    return checked
+
+
+@pytest.fixture(scope="session")
+def replay_expert():
+    """``replay_expert(root, cfg, split="train")``: every replayable N_g = 0 row's label is the expert's
+    decision in its recorded state (assert); returns how many rows were checked."""
+    return _replay_expert
+
+
 @pytest.fixture
 def tiny_copy(tiny_dataset, tmp_path) -> Path:
     """A private copy of the tiny dataset that a test may damage."""

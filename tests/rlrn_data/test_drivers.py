@@ -168,3 +168,108 @@ def test_a_rollout_short_of_time_names_the_policy_not_the_scenario(tiny_cfg, tmp
         build_dataset(_floor_it_rollout(tiny_cfg, max_sim_time), tmp_path / "out", workers=1, progress=False,
                       control_factory=_FloorItFactory())
     assert not (tmp_path / "out" / "manifest.json").exists()
+
+
+class _Sim:
+    """The parts of a Simulation a control uses: ids, their indices, the time, and what was applied."""
+
+    def __init__(self, ids, time):
+        self.frame = type("Frame", (), {"ids": ids})()
+        self.index = {vid: 10 + i for i, vid in enumerate(ids)}
+        self.time = time
+        self.applied = []
+
+    def apply_control(self, idx, throttle, brake):
+        self.applied.append((idx.tolist(), throttle.tolist(), brake.tolist()))
+
+
+def _scene(sim, egos, throttle, brake):
+    from types import SimpleNamespace
+
+    decision = SimpleNamespace(throttle=np.array(throttle), brake=np.array(brake))
+    return SimpleNamespace(sim=sim, drive=SimpleNamespace(egos=np.array(egos), decision=decision))
+
+
+def test_the_perturbed_control_applies_a_share_of_the_experts_brake_on_the_segments_it_draws():
+    from rlrn_data.config import PerturbConfig
+    from rlrn_data.drivers import PerturbedControl, ego_rank
+
+    sim = _Sim(["a", "ego.1", "ego.2"], 31.0)
+    always = PerturbedControl(PerturbConfig(share=1.0, brake_scale=0.25), seed=7)
+    always(_scene(sim, [1, 2], [0.0, 0.4], [0.8, 0.0]), True)
+    assert sim.applied == [([11, 12], [0.0, 0.4], [0.2, 0.0])]  # egos at frame rows 1, 2: sim indices 11, 12
+    assert always.steps == {"expert": 0, "perturbed": 2}
+    half = PerturbedControl(PerturbConfig(share=0.5, segment=3.0), seed=7)
+    draws = [half.perturbed_at(ego_rank("ego.1"), t) for t in np.arange(0.0, 300.0, 3.0)]
+    assert 30 < sum(draws) < 70  # about half of the segments
+    assert draws == [half.perturbed_at(ego_rank("ego.1"), t + 2.9) for t in np.arange(0.0, 300.0, 3.0)]  # per segment
+    half.new_episode(8)
+    assert draws != [half.perturbed_at(ego_rank("ego.1"), t) for t in np.arange(0.0, 300.0, 3.0)]
+
+
+def test_no_perturbation_gives_no_control():
+    from rlrn_data.config import get_preset
+    from rlrn_data.drivers import PerturbedControl, perturbed_control
+
+    cfg = get_preset("tiny")
+    assert perturbed_control(None, cfg) is None
+    job = type("Job", (), {"seed": 3, "split": "train"})()
+    control = perturbed_control(job, cfg.with_overrides({"perturb.share": 0.2}))
+    assert isinstance(control, PerturbedControl) and control.seed == 3
+    assert perturbed_control(type("Job", (), {"seed": 1003, "split": "eval"})(), cfg.with_overrides({"perturb.share": 0.2})) is None
+    assert perturbed_control(type("Job", (), {"seed": 1003, "split": "eval"})(),
+                             cfg.with_overrides({"perturb.share": 0.2, "perturb.splits": ["train", "eval"]})) is not None
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"perturb.share": 1.5}, r"perturb.share = 1.5 is out of range \(allowed: \[0, 1\]\)"),
+    ({"perturb.brake_scale": 1.0}, r"perturb.brake_scale = 1.0 is out of range \(allowed: \[0, 1\): 1 would be"),
+    ({"perturb.segment": 0}, r"perturb.segment = 0.0 is out of range \(allowed: > 0 s, finite\)"),
+    ({"perturb.share": 0.2, "perturb.splits": ["test"]}, r"perturb.splits = \['test'\] is out of range \(allowed: names "
+                                                           r"of this dataset's splits \['train', 'eval'\]\)"),
+    ({"perturb.share": 0.2, "rollout.run": "/r", "rollout.checkpoint": "ab"},
+     r"perturb.share = 0.2 is out of range \(allowed: 0 in a dataset of a policy's rollouts"),
+])
+def test_bad_perturbation_settings_name_the_range(override, message):
+    from rlrn_data.config import get_preset
+    from rlrn_data.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        get_preset("tiny").with_overrides(override)
+
+
+def test_a_default_config_has_no_perturb_section_so_its_fingerprint_is_as_before():
+    from rlrn_data.config import get_preset
+
+    cfg = get_preset("default")
+    assert cfg.with_overrides({"splits": [{"name": "eval", "seeds": [1001]}]}).perturb.share == 0  # no train split: fine
+    assert "perturb" not in cfg.to_dict()
+    assert cfg.with_overrides({"perturb.share": 0.25}).fingerprint() != cfg.fingerprint()
+
+
+def test_a_perturbed_build_keeps_the_experts_labels_in_the_states_a_late_braker_drives_into(tiny_cfg, tiny_dataset,
+                                                                                             tmp_path, replay_expert):
+    """Every segment of the train split perturbed, no brake applied: the dataset validates, its rows' labels
+    are the expert's own decision in the recorded state, the train job counts its perturbed steps and the
+    eval job none (the eval split is the expert's own states, byte for byte), the card says what the noise
+    was, and the same settings give the same bytes."""
+    import hashlib
+
+    from rlrn_data.build import build_dataset
+    from rlrn_data.validate import validate_dataset
+
+    cfg = tiny_cfg.with_overrides({"perturb.share": 1.0, "perturb.brake_scale": 0.0})
+    digests = []
+    for name in ("a", "b"):
+        build_dataset(cfg, tmp_path / name, workers=1, progress=False, log=lambda m: None)
+        digests.append(sorted(hashlib.sha256(f.read_bytes()).hexdigest() for f in (tmp_path / name).rglob("*.parquet")))
+    assert digests[0] == digests[1]
+    assert validate_dataset(tmp_path / "a")["rows"] > 0
+    jobs = {j["split"]: j for j in json.loads((tmp_path / "a" / "manifest.json").read_text())["jobs"]}
+    assert jobs["train"]["rollout"]["perturbed"] > 0 and jobs["train"]["rollout"]["expert"] == 0
+    assert not jobs["eval"]["rollout"]
+    shards = lambda root: sorted(hashlib.sha256(f.read_bytes()).hexdigest() for f in (root / "data" / "eval").rglob("*.parquet"))  # noqa: E731
+    assert shards(tmp_path / "a") == shards(tiny_dataset)
+    assert json.loads((tmp_path / "a" / "manifest.json").read_text())["config"]["perturb"]["share"] == 1.0
+    assert "Noise in the expert's driving" in (tmp_path / "a" / "README.md").read_text()
+    assert replay_expert(tmp_path / "a", cfg) >= 2

@@ -37,6 +37,22 @@ def test_merge_pools_the_shards_and_the_seeds(tiny_dataset, other_seeds, tmp_pat
     assert m["config"]["splits"][0]["samples_per_partition"] == 2 * a["config"]["splits"][0]["samples_per_partition"]
 
 
+def test_a_perturbed_build_merges_with_the_experts_own_and_the_merge_names_who_drove(tiny_dataset, tiny_cfg, tmp_path):
+    """Who drove (``perturb``, like ``rollout``) need not agree between inputs: the merged settings have no
+    perturbation (its rows are not all perturbed) and ``merged_from`` keeps each input's."""
+    from rlrn_data.build import build_dataset
+
+    noisy = tmp_path / "noisy"
+    cfg = tiny_cfg.with_overrides({"splits.train.seeds": [3], "splits.eval.seeds": [1003], "perturb.share": 0.5})
+    build_dataset(cfg, noisy, workers=1, progress=False, log=lambda m: None)
+    out = tmp_path / "merged"
+    assert main(["-q", "merge", str(out), str(tiny_dataset), str(noisy)]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert "perturb" not in m["config"]
+    assert "perturb" not in m["merged_from"][0] and m["merged_from"][1]["perturb"]["share"] == 0.5
+    assert "Noise in the expert's driving" not in (out / "README.md").read_text()
+
+
 def match_line(capsys, match) -> bool:
     err = capsys.readouterr().err.strip()
     return len(err.splitlines()) == 1 and re.search(match, err) is not None

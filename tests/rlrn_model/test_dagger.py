@@ -8,7 +8,6 @@ import json
 import pathlib
 from collections import defaultdict
 
-import numpy as np
 import pytest
 
 from rlrn_data.reader import open_dataset
@@ -52,30 +51,9 @@ def test_a_round_records_a_valid_dataset_of_the_mixtures_states(one_round, tiny_
     assert "DAgger round 1" in (r["data"] and (open_dataset(r["data"]).root / "README.md").read_text())
 
 
-def test_a_rounds_labels_are_the_experts_decision_in_the_recorded_state(one_round, tiny_cfg):
-    from rlrn_data.agents.expert import ExpertState, decide
-    from rlrn_data.agents.observation import observation_from_samples
-
+def test_a_rounds_labels_are_the_experts_decision_in_the_recorded_state(one_round, tiny_cfg, replay_expert):
     out, state = one_round
-    t = open_dataset(state["rounds"][0]["data"]).columns("train", [
-        "sample_id", "n_agents", "agent_hist", "agent_size", "agent_is_ghost", "ego_speed", "speed_limit",
-        "expert_path", "expert_state", "expert_state_count", "throttle", "brake", "hazard_agent", "hazard_gap",
-        "n_ghost"], n_ghost=0).to_pylist()
-    checked = 0
-    for r in t:
-        if not (r["hazard_agent"] >= 0 or np.isnan(r["hazard_gap"])):
-            continue  # it reacted to a vehicle beyond R: not replayable from the row
-        use = np.array([[i > 0 for i in range(r["n_agents"])]])
-        obs = observation_from_samples(np.array([r["ego_speed"]], np.float32), np.array([r["speed_limit"]], np.float32),
-                                       np.array([r["expert_path"]], np.float32),
-                                       np.array([r["agent_hist"]], np.float32), np.array([r["agent_size"]], np.float32),
-                                       use, tiny_cfg.sampling.route_spacing, tiny_cfg.expert,
-                                       tiny_cfg.sampling.history_interval)
-        d = decide(obs, ExpertState(np.array([r["expert_state"]], np.float32), np.array([r["expert_state_count"]])),
-                   tiny_cfg.expert, tiny_cfg.sim.step_length, tiny_cfg.labels)
-        assert (float(d.throttle[0]), float(d.brake[0])) == (r["throttle"], r["brake"]), r["sample_id"]
-        checked += 1
-    assert checked >= 2
+    assert replay_expert(state["rounds"][0]["data"], tiny_cfg) >= 2
 
 
 def test_the_aggregate_pools_the_runs_dataset_and_the_round_and_trains_a_run(one_round, tiny_dataset):
@@ -235,3 +213,13 @@ def test_a_run_whose_dataset_settings_changed_is_refused_naming_the_setting(tiny
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "trained with raster.meters_per_pixel = 0.25" in err[0], err
     assert not (tmp_path / "d").exists()
+
+
+def test_a_rounds_rollouts_are_the_mixtures_without_the_datasets_perturbation(tiny_cfg, tmp_path):
+    """D_0 recorded with DART's noise (perturb): a round's rollouts are driven by the mixture alone."""
+    from rlrn_model.dagger import round_config
+
+    base = tiny_cfg.with_overrides({"perturb.share": 0.25})
+    cfg = round_config(base, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3)
+    assert cfg.perturb.share == 0.0 and "perturb" not in cfg.to_dict()
+    assert cfg.rollout.round == 1 and cfg.rollout.beta == 0.5
