@@ -110,9 +110,16 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             f"sampled again."]
 
 
-def _perturb_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
+def _perturb_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     """For a dataset recorded with DART's noise in the expert's driving, what the noise was and how many
-    ego steps it took."""
+    ego steps it touched; for a merge, which of its inputs were recorded so."""
+    noisy = [m for m in extra.get("merged_from") or [] if isinstance(m, dict) and isinstance(m.get("perturb"), dict)]
+    if noisy:
+        return [f"- **Noise in the expert's driving** (DART) in {len(noisy)} of the {len(extra['merged_from'])} merged "
+                "inputs: " + "; ".join(f"`{m.get('root')}` (share {m['perturb'].get('share')}, brake_scale "
+                                       f"{m['perturb'].get('brake_scale')}, splits {m['perturb'].get('splits')})"
+                                       for m in noisy)
+                + ". Their rows' labels are the expert's own command; see their cards."]
     pt = cfg.perturb
     if not pt.share:
         return []
@@ -120,14 +127,18 @@ def _perturb_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
     done = sum(int((j.get("rollout") or {}).get("perturbed", 0)) for j in jobs)
     total = done + sum(int((j.get("rollout") or {}).get("expert", 0)) for j in jobs)
     episodes = sum(int(j.get("episodes", 1)) for j in jobs)
-    return [f"- **Noise in the expert's driving** (DART, Laskey et al. 2017) in the {', '.join(pt.splits)} split(s) "
-            "(the others are the expert's own states): from the end of the warm-up on, each "
-            f"ego applied for each {pt.segment:g} s segment, with probability {pt.share:g}, only {pt.brake_scale:g} of "
-            f"the expert's brake (a driver who reacts late): {done:,} of {total:,} ego steps"
-            + (f" ({done / total:.1%})" if total else "") + ". Every row's label is still the expert's own command, so "
-            "the rows show what the expert does in the states a late braker drives into: close behind cars at speed.",
-            f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
-            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed."]
+    others = [s.name for s in cfg.splits if s.name not in pt.splits]
+    lines = [f"- **Noise in the expert's driving** (DART, Laskey et al. 2017) in the {', '.join(pt.splits)} split(s)"
+            + (f" ({', '.join(others)}: the expert's own states)" if others else "") + ": from the end of the warm-up "
+            f"on, each ego applied for each {pt.segment:g} s segment, with probability {pt.share:g}, only "
+            f"{pt.brake_scale:g} of the expert's brake (a driver who reacts late); {done:,} of {total:,} ego steps"
+            + (f" ({done / total:.1%})" if total else "") + " lay in such segments (where the expert did not brake, "
+            "nothing changed). Every row's label is still the expert's own command, so the rows show what the "
+            "expert does in the states a late braker drives into: close behind cars at speed."]
+    if episodes > len(jobs):
+        lines.append(f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
+                     f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed.")
+    return lines
 
 
 def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
@@ -139,7 +150,7 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     return [
         "## How it was made",
         *_rollout_lines(cfg, jobs),
-        *_perturb_lines(cfg, jobs),
+        *_perturb_lines(cfg, jobs, extra),
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "

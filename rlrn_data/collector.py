@@ -130,12 +130,13 @@ def _empty_rows() -> Rows:
     return {name: [] for name in COLUMN_NAMES}
 
 
-EPISODE_SEED_STRIDE = 1_000_000  # a rollout job's episode e >= 1 runs SUMO with seed + e * stride
+EPISODE_SEED_STRIDE = 1_000_000  # a rollout's or perturbed job's episode e >= 1 runs SUMO with seed + e * stride
 
 
 def episode_seed(seed: int, episode: int) -> int:
-    """SUMO's seed for episode ``episode`` of a job of seed ``seed``: the seed itself for episode 0 (every
-    build that is not a rollout has no other), ``seed + episode * EPISODE_SEED_STRIDE`` after it. Rollout
+    """SUMO's seed for episode ``episode`` of a job of seed ``seed``: the seed itself for episode 0 (a build
+    of the expert's own states has no other; a rollout or a perturbed build starts more once half of an
+    episode's egos have crashed), ``seed + episode * EPISODE_SEED_STRIDE`` after it. Rollout
     seeds are ``rlrn_model.dagger.ROLLOUT_SEED`` + 100 k + j < 10^6, so no episode seed is a seed of a
     dataset, of another rollout job or of the loop's evaluation episodes (2001.. with a few episodes)."""
     out = seed + episode * EPISODE_SEED_STRIDE
@@ -292,6 +293,12 @@ def _quota_not_met(job: Job, cfg: DatasetConfig, need: dict[Partition, int], sta
     short = ", ".join(f"n_normal={k} n_ghost={g}: {v} missing" for (k, g), v in sorted(need.items()) if v > 0)
     if crashed:
         runs = f" in {stats.episodes} episodes" if stats.episodes > 1 else ""
+        if not cfg.rollout.run:  # the expert with perturb's noise crashed them
+            return ScenarioError(
+                f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}): "
+                f"the perturbed expert drove {crashed} of the {egos} egos into a collision{runs}, and an ego in a "
+                f"collision is left out of sampling; raise sim.max_sim_time, perturb less (a lower perturb.share, "
+                f"a higher perturb.brake_scale) or ask for fewer samples (splits.{job.split}.samples_per_partition)")
         return ScenarioError(
             f"job {job.name}: quota not met after sim.max_sim_time = {cfg.sim.max_sim_time:g} s ({short}): the "
             f"policy drove {crashed} of the {egos} egos into a collision{runs}, and an ego in a collision is left "

@@ -464,7 +464,8 @@ class PerturbConfig:
     close ahead only in slow traffic; a perturbed ego also closes in on cars at speed, the states a
     policy drives into, and its rows hold what the expert does there. Only the jobs of ``splits`` (the
     train split) are perturbed: the eval split stays the expert's own states, the paper's benchmark. Off by
-    default (``share`` 0), and left out of ``to_dict`` while it is, so no earlier fingerprint changes."""
+    default (``share`` 0), and left out of ``to_dict`` while it is (whatever its other settings), so no
+    earlier fingerprint changes."""
 
     share: float = 0.0  # [-] probability that an ego's segment is perturbed (0: the expert drives as it decides)
     segment: float = 2.0  # [s] an ego's perturbation is drawn once per segment
@@ -474,11 +475,12 @@ class PerturbConfig:
     def __post_init__(self) -> None:
         _check(isinstance(self.share, (int, float)) and 0.0 <= self.share <= 1.0, "perturb.share", self.share, "[0, 1]")
         _check(isinstance(self.segment, (int, float)) and 0.0 < self.segment < 1e6, "perturb.segment", self.segment,
-               "> 0 s, finite")
+               "(0, 1e6) s")
         _check(isinstance(self.brake_scale, (int, float)) and 0.0 <= self.brake_scale < 1.0, "perturb.brake_scale",
                self.brake_scale, "[0, 1): 1 would be no perturbation")
-        _check(isinstance(self.splits, tuple) and all(isinstance(x, str) for x in self.splits), "perturb.splits",
-               self.splits, "a list of split names")
+        _check(isinstance(self.splits, tuple) and all(isinstance(x, str) for x in self.splits)
+               and len(set(self.splits)) == len(self.splits) and (len(self.splits) > 0 or not self.share),
+               "perturb.splits", list(self.splits), "a list of split names, each once, at least one")
 
 
 @dataclass(frozen=True)
@@ -573,7 +575,7 @@ class DatasetConfig:
         d = settings.to_dict(self)
         if self.rollout == RolloutConfig():  # the expert's own states: as before the section existed
             d.pop("rollout")
-        if self.perturb == PerturbConfig():  # the expert unperturbed: as before the section existed
+        if not self.perturb.share:  # the expert unperturbed, whatever the other settings: as before the section
             d.pop("perturb")
         return d
 

@@ -107,7 +107,7 @@ def close_ahead(tables: Sequence[pa.Table]) -> dict:
     not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one).
 
     ``at_speed``: the same agents (any closing speed) with the ego at :data:`AT_SPEED` or more, and the
-    median ego speed of each kind (``ego_speed_p50``, m/s). An expert that keeps a time gap has a real car
+    median ego speed beside every agent close ahead, at any ego speed, per kind (``ego_speed_p50``, m/s). An expert that keeps a time gap has a real car
     close ahead only in slow traffic; ``ahead`` ghosts sit there at any speed. Where the two medians lie
     far apart, the ego's speed alone tells a ghost close ahead from a real car in these rows: a learner
     may learn that a car close ahead at speed is a ghost, and not brake for the real one that a policy
@@ -278,7 +278,7 @@ def format_figures(fig: dict, indent: str = "  ", targets: bool = True) -> list[
             p50 = "; ".join(f"{k} {v:.1f} m/s" if v is not None else f"{k} -" for k, v in fast["ego_speed_p50"].items())
             lines.append(f"{indent}  with the ego at >= {fast['min_ego_speed']:g} m/s: {fast['real']} real, {fast['ghost']} ghosts"
                          + (f" ({fast['ghost_share']:.0%} ghosts)" if fast["ghost_share"] is not None else "")
-                         + f"; the ego's median speed there: {p50}")
+                         + f"; the ego's median speed beside every car close ahead (any speed): {p50}")
     for g, e in fig.get("ghost_relevant", {}).items():
         parts = [f"{k} {v['share']:.1%} (n={v['samples']})" for k, v in {**e["placement"], **e["kind"]}.items()]
         lines.append(f"{indent}ghost-relevant at N_g = {g}: {e['share']:.1%} of {e['samples']}; with a ghost that is "

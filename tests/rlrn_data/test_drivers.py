@@ -224,7 +224,10 @@ def test_no_perturbation_gives_no_control():
 @pytest.mark.parametrize("override, message", [
     ({"perturb.share": 1.5}, r"perturb.share = 1.5 is out of range \(allowed: \[0, 1\]\)"),
     ({"perturb.brake_scale": 1.0}, r"perturb.brake_scale = 1.0 is out of range \(allowed: \[0, 1\): 1 would be"),
-    ({"perturb.segment": 0}, r"perturb.segment = 0.0 is out of range \(allowed: > 0 s, finite\)"),
+    ({"perturb.segment": 0}, r"perturb.segment = 0.0 is out of range \(allowed: \(0, 1e6\) s\)"),
+    ({"perturb.share": 0.2, "perturb.splits": []}, r"perturb.splits = \[\] is out of range \(allowed: a list of split "
+                                                   r"names, each once, at least one\)"),
+    ({"perturb.share": 0.2, "perturb.splits": ["train", "train"]}, r"perturb.splits = \['train', 'train'\] is out"),
     ({"perturb.share": 0.2, "perturb.splits": ["test"]}, r"perturb.splits = \['test'\] is out of range \(allowed: names "
                                                            r"of this dataset's splits \['train', 'eval'\]\)"),
     ({"perturb.share": 0.2, "rollout.run": "/r", "rollout.checkpoint": "ab"},
@@ -245,6 +248,7 @@ def test_a_default_config_has_no_perturb_section_so_its_fingerprint_is_as_before
     assert cfg.with_overrides({"splits": [{"name": "eval", "seeds": [1001]}]}).perturb.share == 0  # no train split: fine
     assert "perturb" not in cfg.to_dict()
     assert cfg.with_overrides({"perturb.share": 0.25}).fingerprint() != cfg.fingerprint()
+    assert cfg.with_overrides({"perturb.brake_scale": 0.3}).fingerprint() == cfg.fingerprint()  # off: the same data
 
 
 def test_a_perturbed_build_keeps_the_experts_labels_in_the_states_a_late_braker_drives_into(tiny_cfg, tiny_dataset,
@@ -268,8 +272,27 @@ def test_a_perturbed_build_keeps_the_experts_labels_in_the_states_a_late_braker_
     jobs = {j["split"]: j for j in json.loads((tmp_path / "a" / "manifest.json").read_text())["jobs"]}
     assert jobs["train"]["rollout"]["perturbed"] > 0 and jobs["train"]["rollout"]["expert"] == 0
     assert not jobs["eval"]["rollout"]
-    shards = lambda root: sorted(hashlib.sha256(f.read_bytes()).hexdigest() for f in (root / "data" / "eval").rglob("*.parquet"))  # noqa: E731
-    assert shards(tmp_path / "a") == shards(tiny_dataset)
+    shards = lambda root, split: sorted(hashlib.sha256(f.read_bytes()).hexdigest()  # noqa: E731
+                                        for f in (root / "data" / split).rglob("*.parquet"))
+    assert shards(tmp_path / "a", "eval") == shards(tiny_dataset, "eval")
+    assert set(shards(tmp_path / "a", "train")).isdisjoint(shards(tiny_dataset, "train"))  # the noise was applied
     assert json.loads((tmp_path / "a" / "manifest.json").read_text())["config"]["perturb"]["share"] == 1.0
     assert "Noise in the expert's driving" in (tmp_path / "a" / "README.md").read_text()
     assert replay_expert(tmp_path / "a", cfg) >= 2
+
+
+def test_a_perturbed_build_short_of_time_names_the_perturbation_not_a_policy(tiny_cfg, tmp_path):
+    """Egos that never brake crash; a job that runs out of sim.max_sim_time says how to perturb less."""
+    from dataclasses import replace
+
+    from rlrn_data.build import build_dataset
+    from rlrn_data.errors import ScenarioError
+
+    train = replace(next(s for s in tiny_cfg.splits if s.name == "train"), samples_per_partition=300)
+    cfg = replace(tiny_cfg.with_overrides({"perturb.share": 1.0, "perturb.brake_scale": 0.0, "sim.max_sim_time": 60.0}),
+                  splits=(train,))
+    with pytest.raises(ScenarioError, match=r"the perturbed expert drove \d+ of the \d+ egos into a collision.*perturb "
+                                            r"less \(a lower perturb.share, a higher perturb.brake_scale\) or ask for "
+                                            r"fewer samples \(splits.train.samples_per_partition\)"):
+        build_dataset(cfg, tmp_path / "out", workers=1, progress=False, log=lambda m: None)
+    assert not (tmp_path / "out" / "manifest.json").exists()

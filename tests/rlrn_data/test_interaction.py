@@ -119,8 +119,8 @@ def test_close_ahead_at_speed_counts_the_agents_close_ahead_with_the_ego_at_10_m
     assert (fast["real"], fast["ghost"], fast["min_ego_speed"]) == (0, 2, 10.0)
     assert fast["ghost_share"] == 1.0
     assert fast["ego_speed_p50"] == {"real": pytest.approx(4.0), "ghost": pytest.approx(10.0)}
-    assert any("with the ego at >= 10 m/s: 0 real, 2 ghosts (100% ghosts); the ego's median speed there: "
-               "real 4.0 m/s; ghost 10.0 m/s" in line for line in format_figures(interaction_figures([t])))
+    assert any("with the ego at >= 10 m/s: 0 real, 2 ghosts (100% ghosts); the ego's median speed beside every "
+               "car close ahead (any speed): real 4.0 m/s; ghost 10.0 m/s" in line for line in format_figures(interaction_figures([t])))
 
 
 def test_close_ahead_flags_mark_each_rows_agents_in_row_order_across_agent_counts():

@@ -39,7 +39,8 @@ def test_merge_pools_the_shards_and_the_seeds(tiny_dataset, other_seeds, tmp_pat
 
 def test_a_perturbed_build_merges_with_the_experts_own_and_the_merge_names_who_drove(tiny_dataset, tiny_cfg, tmp_path):
     """Who drove (``perturb``, like ``rollout``) need not agree between inputs: the merged settings have no
-    perturbation (its rows are not all perturbed) and ``merged_from`` keeps each input's."""
+    perturbation (its rows are not all perturbed), ``merged_from`` keeps each input's, and the card names the
+    perturbed input."""
     from rlrn_data.build import build_dataset
 
     noisy = tmp_path / "noisy"
@@ -50,7 +51,8 @@ def test_a_perturbed_build_merges_with_the_experts_own_and_the_merge_names_who_d
     m = json.loads((out / "manifest.json").read_text())
     assert "perturb" not in m["config"]
     assert "perturb" not in m["merged_from"][0] and m["merged_from"][1]["perturb"]["share"] == 0.5
-    assert "Noise in the expert's driving" not in (out / "README.md").read_text()
+    assert re.search(r"Noise in the expert's driving\*\* \(DART\) in 1 of the 2 merged inputs: `[^`]*noisy` \(share 0.5",
+                     (out / "README.md").read_text())
 
 
 def match_line(capsys, match) -> bool:
