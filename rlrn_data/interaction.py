@@ -107,8 +107,8 @@ def close_ahead(tables: Sequence[pa.Table]) -> dict:
     not to brake for a car close ahead (``rlrn-train drive`` tells whether a policy then rear-ends one).
 
     ``at_speed``: the same agents (any closing speed) with the ego at :data:`AT_SPEED` or more, and the
-    median ego speed beside every agent close ahead, at any ego speed, per kind (``ego_speed_p50``, m/s). An expert that keeps a time gap has a real car
-    close ahead only in slow traffic; ``ahead`` ghosts sit there at any speed. Where the two medians lie
+    median ego speed beside every agent close ahead, at any ego speed, per kind (``ego_speed_p50``, m/s).
+    An expert that keeps a time gap has a real car close ahead only in slow traffic; ``ahead`` ghosts sit there at any speed. Where the two medians lie
     far apart, the ego's speed alone tells a ghost close ahead from a real car in these rows: a learner
     may learn that a car close ahead at speed is a ghost, and not brake for the real one that a policy
     closes in on in the loop (rows of ``rlrn-train dagger`` rounds hold such cars)."""
