@@ -100,14 +100,19 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
     ro = cfg.rollout
     if not ro.run:
         return []
-    episodes = sum(int(j.get("episodes", 1)) for j in jobs)
     return [f"- **DAgger round {ro.round}**: from the end of the warm-up on, each ego was driven for each "
             f"{ro.segment:g} s segment by the expert with probability beta = {ro.beta:g}, else by the policy of the run "
             f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
             f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011).",
-            f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
-            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed, as egos in a collision are not "
-            f"sampled again."]
+            _episodes_line(jobs)]
+
+
+def _episodes_line(jobs: list[dict]) -> str:
+    """How many SUMO runs the jobs of a rollout or a perturbed build took, and why more than one."""
+    episodes = sum(int(j.get("episodes", 1)) for j in jobs)
+    return (f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
+            f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed, as egos in a "
+            f"collision are not sampled again.")
 
 
 def _perturb_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
@@ -126,7 +131,6 @@ def _perturb_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[st
     jobs = [j for j in jobs if j.get("split") in pt.splits]
     done = sum(int((j.get("rollout") or {}).get("perturbed", 0)) for j in jobs)
     total = done + sum(int((j.get("rollout") or {}).get("expert", 0)) for j in jobs)
-    episodes = sum(int(j.get("episodes", 1)) for j in jobs)
     others = [s.name for s in cfg.splits if s.name not in pt.splits]
     lines = [f"- **Noise in the expert's driving** (DART, Laskey et al. 2017) in the {', '.join(pt.splits)} split(s)"
             + (f" ({', '.join(others)}: the expert's own states)" if others else "") + ": from the end of the warm-up "
@@ -135,9 +139,8 @@ def _perturb_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[st
             + (f" ({done / total:.1%})" if total else "") + " lay in such segments (where the expert did not brake, "
             "nothing changed). Every row's label is still the expert's own command, so the rows show what the "
             "expert does in the states a late braker drives into: close behind cars at speed."]
-    if episodes > len(jobs):
-        lines.append(f"  The {len(jobs)} job(s) took {episodes} episode(s): a job starts a new SUMO run (seed + e x "
-                     f"{EPISODE_SEED_STRIDE:,}, scene ids `-e<e>-`) once half of an episode's egos have crashed.")
+    if sum(int(j.get("episodes", 1)) for j in jobs) > len(jobs):
+        lines.append(_episodes_line(jobs))
     return lines
 
 

@@ -118,7 +118,8 @@ class JobStats:
     events_dropped: dict[str, int] = field(default_factory=dict)  # ... due but with no vehicle to act on
     placements: dict[str, int] = field(default_factory=dict)
     kinds: dict[str, int] = field(default_factory=dict)
-    rollout: dict[str, int] = field(default_factory=dict)  # ego steps driven by the expert and by the policy (DAgger)
+    rollout: dict[str, int] = field(default_factory=dict)  # ego steps by who drove: the expert and the policy
+    #                                                          (DAgger), or the expert and perturbed (perturb)
     episodes: int = 1  # SUMO runs of the job (a rollout starts another once half of an episode's egos crashed)
 
 

@@ -253,6 +253,7 @@ class PerturbedControl:
     def __init__(self, perturb, seed: int):
         self.perturb, self.seed = perturb, seed
         self._steps = {"expert": 0, "perturbed": 0}
+        self._draw: dict[int, tuple[int, bool]] = {}  # per ego rank: its current segment and its draw
 
     @property
     def steps(self) -> dict[str, int]:
@@ -261,10 +262,15 @@ class PerturbedControl:
     def new_episode(self, seed: int) -> None:
         """A new SUMO run of the job, with its seed: fresh draws."""
         self.seed = seed
+        self._draw.clear()
 
     def perturbed_at(self, rank: int, t: float) -> bool:
+        """Whether ego ``rank`` is perturbed at time ``t`` (one draw per segment, kept until the next)."""
         k = int(t // self.perturb.segment)
-        return bool(np.random.default_rng([self.seed, rank, k]).random() < self.perturb.share)
+        held = self._draw.get(rank)
+        if held is None or held[0] != k:
+            held = self._draw[rank] = (k, bool(np.random.default_rng([self.seed, rank, k]).random() < self.perturb.share))
+        return held[1]
 
     def __call__(self, scene: SceneStep, record: bool) -> None:
         sim, dec = scene.sim, scene.drive.decision
