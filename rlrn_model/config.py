@@ -114,6 +114,10 @@ class TrainConfig:
     vae_kl_weight: float = 1e-3  # [-] weight of the KL term against the per-pixel reconstruction
     confidence: StageConfig = field(default_factory=lambda: StageConfig(epochs=5))  # stage 3
     imitation: StageConfig = field(default_factory=lambda: StageConfig(epochs=50))  # stage 4
+    # [-] stage 4: the brake's squared error counts this many times where the prediction brakes less than the
+    # expert (1: the paper's L; see rlrn_model.runs.imitation_loss). The validation loss that picks the best
+    # epoch is the same weighted loss; the tables' mAcc and action errors are not weighted
+    missed_brake_weight: float = 1.0
     keep_checkpoints: int = 2  # [files] the newest checkpoints kept (older ones are pruned)
     progress: bool = True  # show tqdm bars (epoch, loss, samples/s)
 
@@ -124,6 +128,9 @@ class TrainConfig:
         _check(0 < self.val_fraction < 1, "train.val_fraction", self.val_fraction, "0 < f < 1")
         _check(self.imitation.epochs >= 1, "train.imitation.epochs", self.imitation.epochs, ">= 1")
         _check(self.vae_kl_weight >= 0, "train.vae_kl_weight", self.vae_kl_weight, ">= 0")
+        _check(isinstance(self.missed_brake_weight, (int, float)) and not isinstance(self.missed_brake_weight, bool)
+               and 1.0 <= self.missed_brake_weight <= 100.0,
+               "train.missed_brake_weight", self.missed_brake_weight, "1..100")
         _check(self.keep_checkpoints >= 1, "train.keep_checkpoints", self.keep_checkpoints, ">= 1")
 
 

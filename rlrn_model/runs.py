@@ -101,9 +101,23 @@ def to_device(batch: Mapping[str, Any], device: torch.device, keys: Iterable[str
             for k in keys}
 
 
-def imitation_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """The paper's L, averaged over the batch. Shapes: pred (B, 3), target (B, 3) -> scalar."""
-    return ((pred - target) ** 2).sum(dim=1).div(3.0).mean()
+BRAKE = 2  # the brake's index in an action row (steer, throttle, brake)
+
+
+def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight: float = 1.0) -> torch.Tensor:
+    """The paper's L, averaged over the batch, with the brake's squared error weighted by
+    ``missed_brake_weight`` where the prediction brakes less than the expert (``train.missed_brake_weight``;
+    1, the default, is the paper's L). Shapes: pred (B, 3), target (B, 3) -> scalar.
+
+    Where the inputs cannot tell a real car from a ghost, the squared error's minimiser is the mean brake of the
+    two; a weight w moves it to their w / (1 + w) expectile, towards the real car's brake: a missed brake beside
+    a real car is a collision, one beside a ghost a phantom brake (the trade-off ``make drive`` measures)."""
+    err = (pred - target) ** 2
+    if missed_brake_weight != 1.0:
+        missed = pred[:, BRAKE] < target[:, BRAKE]
+        brake = torch.where(missed, err[:, BRAKE] * missed_brake_weight, err[:, BRAKE])
+        err = torch.cat([err[:, :BRAKE], brake[:, None], err[:, BRAKE + 1:]], dim=1)
+    return err.sum(dim=1).div(3.0).mean()
 
 
 def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device

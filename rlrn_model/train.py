@@ -53,7 +53,7 @@ from .config import (Preset, TrainConfig, data_sizes, for_dataset, get_preset, s
 from .errors import CheckpointError, ConfigError, NonFiniteLossError
 from .metrics import auroc, mean_accuracy
 from .models import ModelSpec, get_spec
-from .runs import MODEL_KEYS, imitation_loss, input_settings, read_run_json, resolve_device, to_device  # noqa: F401 (re-exported)
+from .runs import BRAKE, MODEL_KEYS, imitation_loss, input_settings, read_run_json, resolve_device, to_device  # noqa: F401 (re-exported)
 from .figures import training_curves
 
 logger = logging.getLogger("rlrn_model")
@@ -302,12 +302,12 @@ def detection_record(scores: np.ndarray, labels: np.ndarray, close: np.ndarray) 
 
 
 def train_step(model: nn.Module, batch: dict | None, optimiser: torch.optim.Optimizer, where: str, last_good: str,
-               share: float = 1.0, group: D.Group = D.SINGLE) -> float:
+               share: float = 1.0, group: D.Group = D.SINGLE, missed_brake_weight: float = 1.0) -> float:
     """One Adam step on the imitation loss; stops (NonFiniteLossError) before a NaN/inf update.
     Under --ddp ``batch`` may be None (this rank has no rows in the last global batch)."""
     loss = None
     if batch is not None:
-        loss = imitation_loss(model(batch)["action"], batch["action"])
+        loss = imitation_loss(model(batch)["action"], batch["action"], missed_brake_weight)
         _stop_if_not_finite(loss, where, last_good)
     _step(_trainable(model), optimiser, loss, share, group)
     return loss.item() if loss is not None else 0.0
@@ -325,10 +325,13 @@ def predict_actions(model: nn.Module, sample_set: SampleSet, batch_size: int, de
     return np.concatenate(preds), np.concatenate(targets)
 
 
-def evaluate(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device) -> dict[str, float]:
-    """Imitation loss and mAcc over ``sample_set``."""
+def evaluate(model: nn.Module, sample_set: SampleSet, batch_size: int, device: torch.device,
+             missed_brake_weight: float = 1.0) -> dict[str, float]:
+    """Imitation loss (the one stage 4 trains on, with its ``missed_brake_weight``) and mAcc over ``sample_set``."""
     pred, target = predict_actions(model, sample_set, batch_size, device)
-    loss = float(((pred - target) ** 2).sum(axis=1).mean() / 3.0)
+    err = (pred - target) ** 2  # imitation_loss in numpy: at weight 1 the val losses of before, to the bit
+    err[:, BRAKE] *= np.where(pred[:, BRAKE] < target[:, BRAKE], missed_brake_weight, 1.0).astype(err.dtype)
+    loss = float(err.sum(axis=1).mean() / 3.0)
     return {"loss": loss, "mAcc": mean_accuracy(pred, target)}
 
 
@@ -352,7 +355,7 @@ def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: S
             if batch is not None:
                 batch = to_device(batch, device, (*MODEL_KEYS, "action"))
             loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good,
-                              share, group)
+                              share, group, train.missed_brake_weight)
             n = len(batch["action"]) if batch is not None else 0
             total, count = total + loss * n, count + n
             bar.update(n * group.world)
@@ -613,7 +616,7 @@ def _fit(spec: ModelSpec, cfg: Preset, dev: torch.device, dataset: DatasetLike, 
     try:
         for epoch in range(state["epoch"], cfg.train.imitation.epochs):
             stats = train_epoch(model, optimiser, train_set, cfg.train, epoch, dev, str(last_good), group)
-            val = evaluate(model, val_set, cfg.train.batch_size, dev)
+            val = evaluate(model, val_set, cfg.train.batch_size, dev, cfg.train.missed_brake_weight)
             state["history"].append({"epoch": epoch + 1, **stats, "val_loss": val["loss"], "val_mAcc": val["mAcc"]})
             if state["best"]["val_loss"] is None or val["loss"] < state["best"]["val_loss"]:
                 state["best"] = {"epoch": epoch + 1, "val_loss": val["loss"], "val_mAcc": val["mAcc"]}

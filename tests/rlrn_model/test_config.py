@@ -35,6 +35,9 @@ def test_values_are_checked():
         TrainConfig(val_fraction=1.5)
     with pytest.raises(ConfigError, match="a multiple of 16"):
         ModelConfig(bev_height=40)
+    for bad in (0.5, 101.0, True):
+        with pytest.raises(ConfigError, match=r"train.missed_brake_weight = .* is out of range \(allowed: 1..100\)"):
+            TrainConfig(missed_brake_weight=bad)
 
 
 def test_json_round_trip_and_overrides():

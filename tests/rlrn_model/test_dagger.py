@@ -170,13 +170,14 @@ def test_a_quiet_dagger_trains_quietly_whatever_the_run_was_trained_with(tiny_ru
     shutil.copytree(tiny_run, run)
     rec = json.loads((run / "run.json").read_text())
     rec["config"]["train"]["progress"] = True
+    rec["config"]["train"]["missed_brake_weight"] = 3.0  # and its other settings, such as this one, are kept
     (run / "run.json").write_text(json.dumps(rec))
     state = dagger(run, 1, out=tmp_path / "d", samples=2, workers=1, device="cpu", cache=str(tmp_path / "c"),
                    progress=False)
     import pathlib
 
     got = json.loads((pathlib.Path(state["rounds"][0]["run"]) / "run.json").read_text())
-    assert got["config"]["train"]["progress"] is False
+    assert got["config"]["train"]["progress"] is False and got["config"]["train"]["missed_brake_weight"] == 3.0
 
 
 def test_a_damaged_round_is_redone_and_a_users_file_is_left_alone(tiny_run, tmp_path):

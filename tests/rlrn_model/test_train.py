@@ -13,6 +13,7 @@ from rlrn_model import checkpoint as ckpt
 from rlrn_model import train as train_mod
 from rlrn_model.errors import CheckpointError, ConfigError, NonFiniteLossError
 from rlrn_model.synthetic import SyntheticDataset
+from rlrn_model.runs import load_run_model
 from rlrn_model.train import fit, imitation_loss
 
 
@@ -32,6 +33,44 @@ def test_imitation_loss_is_the_papers():
     true = torch.tensor([[0.0, 0.2, 0.0], [0.0, 0.0, 0.4]])
     want = ((0.01 + 0.09) / 3 + 0.36 / 3) / 2
     assert imitation_loss(pred, true).item() == pytest.approx(want)
+    assert imitation_loss(pred, true, 1.0).item() == imitation_loss(pred, true).item()
+
+
+def test_missed_brake_weight_costs_only_a_brake_below_the_experts():
+    true = torch.tensor([[0.0, 0.0, 0.6], [0.0, 0.0, 0.0], [0.0, 0.5, 0.0]])
+    pred = torch.tensor([[0.0, 0.0, 0.2], [0.0, 0.0, 0.3], [0.0, 0.1, 0.0]])  # misses, phantom, throttle
+    want = (4 * 0.16 / 3 + 0.09 / 3 + 0.16 / 3) / 3  # only the first row's brake error counts 4 times
+    assert imitation_loss(pred, true, 4.0).item() == pytest.approx(want)
+    # between a real car's brake (0.6) and a ghost's (0), the minimiser moves from the mean to the w/(1+w) expectile
+    grid = torch.linspace(0, 0.6, 601)[:, None]
+    def best(w):
+        losses = [imitation_loss(torch.cat([torch.zeros(2, 2), b.expand(2, 1)], 1),
+                                 torch.tensor([[0.0, 0.0, 0.6], [0.0, 0.0, 0.0]]), w) for b in grid]
+        return grid[int(torch.stack(losses).argmin())].item()
+    assert best(1.0) == pytest.approx(0.3, abs=1e-3) and best(4.0) == pytest.approx(0.48, abs=1e-3)
+
+
+def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tmp_path, monkeypatch):
+    weights = []
+
+    def spy(pred, target, *weight):
+        weights.extend(weight)
+        return imitation_loss(pred, target, *weight)
+
+    monkeypatch.setattr(train_mod, "imitation_loss", spy)
+    rec = _fit(synthetic_dataset, tmp_path, run_id="w", overrides={"train.missed_brake_weight": 5.0})
+    run = tmp_path / "runs" / "rlrn-t" / "w"
+    assert json.loads((run / "config.json").read_text())["config"]["train"]["missed_brake_weight"] == 5.0
+    assert weights and set(weights) == {5.0}  # every training step's loss is the weighted one
+    model, _ = load_run_model(run, synthetic_dataset.info, torch.device("cpu"))
+    _, val_set = train_mod.load_train_val(synthetic_dataset, train_mod.get_spec("rlrn-t"),
+                                          train_mod.resolve_config("tiny", synthetic_dataset).train)
+    pred, true = train_mod.predict_actions(model, val_set, 16, torch.device("cpu"))
+    for w in (1.0, 5.0):
+        got = train_mod.evaluate(model, val_set, 16, torch.device("cpu"), w)["loss"]
+        assert got == pytest.approx(imitation_loss(torch.from_numpy(pred), torch.from_numpy(true), w).item(), rel=1e-5)
+    assert rec["best"]["val_loss"] == pytest.approx(train_mod.evaluate(model, val_set, 16, torch.device("cpu"), 5.0)
+                                                    ["loss"], rel=1e-6)
 
 
 def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
@@ -144,9 +183,9 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(synthetic_dataset, tm
     real = train_mod.imitation_loss
     steps_per_epoch = -(-len(synthetic_dataset.load("train", scenes=(0.0, 0.75))) // 16)
 
-    def poisoned(pred, target):
+    def poisoned(pred, target, *weight):
         calls["n"] += 1
-        loss = real(pred, target)
+        loss = real(pred, target, *weight)
         return loss * float("nan") if calls["n"] > steps_per_epoch else loss  # NaN in epoch 2
 
     monkeypatch.setattr(train_mod, "imitation_loss", poisoned)
