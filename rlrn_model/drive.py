@@ -243,11 +243,11 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
         torch.set_num_threads(1)
     policies = [Policy(r, cfg, dev) for r in run_dirs]
     rounds = [dagger_round(rec, r) for rec, r in zip(records, run_dirs)]
-    names = _driver_names(policies, run_dirs)
     folder, created = _report_folder(out_root, dataset, force)
     seeds = list(range(seed, seed + episodes))
     settings = loop_settings(loop, metrics, seeds, modes, cfg, dataset.fingerprint)
     previous = _previous(folder / "closed_loop.json", settings)
+    names = _driver_names(policies, run_dirs, previous)
     drivers = [("expert", None), ("fooled-expert", None)] + list(zip(names, policies))
     todo = [(n, p) for n, p in drivers if not (p is None and n in previous)]  # the experts do not change
     steps_per_episode = int(round(loop.duration / cfg.sim.step_length))
@@ -325,13 +325,28 @@ def _loop_setting(runs: Sequence[str | pathlib.Path], data: str | None, scenario
     return run_dirs, records, dataset, cfg
 
 
-def _driver_names(policies: list[Policy], run_dirs: list[pathlib.Path]) -> list[str]:
-    """Each policy's model name, with its run id where two runs of one model are driven."""
+def _driver_names(policies: list[Policy], run_dirs: list[pathlib.Path], previous: dict | None = None) -> list[str]:
+    """Each policy's model name, with its run id where two runs of one model are driven, or where the report
+    folder's kept drivers (``previous``) hold another run of that model: a sweep driven one run at a time
+    keeps every run. A run driven again keeps its name (its entry is replaced)."""
+    kept = {_same_path(d.get("run")): name for name, d in (previous or {}).items()
+            if isinstance(d, dict) and d.get("kind") == "policy" and d.get("run")}
     names: list[str] = []
     for p, r in zip(policies, run_dirs):
-        names.append(p.name if p.name not in names and [q.name for q in policies].count(p.name) == 1
-                     else f"{p.name} ({r.name})")
+        if _same_path(r) in kept:
+            names.append(kept[_same_path(r)])
+            continue
+        taken = set(names) | set(previous or {})
+        alone = [q.name for q in policies].count(p.name) == 1
+        for name in (p.name if alone else None, f"{p.name} ({r.name})", f"{p.name} ({r})", f"{p.name} ({r.resolve()})"):
+            if name is not None and name not in taken:
+                break
+        names.append(name)
     return names
+
+
+def _same_path(path: str | pathlib.Path | None) -> str:
+    return str(pathlib.Path(path).resolve()) if path else ""
 
 
 def _report_folder(out_root: str | pathlib.Path, dataset, force: bool) -> tuple[pathlib.Path, pathlib.Path | None]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import pathlib
 import re
 import shutil
 from dataclasses import replace
@@ -195,6 +196,33 @@ def test_another_ghost_setting_replaces_the_table_rather_than_mixing_it(tiny_run
     doc = json.loads((tmp_path / "tiny" / "closed_loop.json").read_text())
     assert {name: list(d["by_ghosts"]) for name, d in doc["drivers"].items()} == {
         "expert": ["on"], "fooled-expert": ["on"], "cil-net": ["on"]}
+
+
+def test_a_sweep_driven_one_run_at_a_time_keeps_every_run(tiny_run, tiny_dataset, tmp_path):
+    """A second run of the same model, driven into the same report folder later, is added under its run id;
+    the first run driven again replaces its own entry."""
+    other = tmp_path / "sweep" / "w4"
+    shutil.copytree(tiny_run, other)
+    out = tmp_path / "out"
+    for runs in ([tiny_run], [other], [tiny_run]):
+        assert _drive(out, tiny_dataset, "--ghosts", "none", *[a for r in runs for a in ("--run", str(r))]) == 0
+    doc = json.loads((out / "tiny" / "closed_loop.json").read_text())
+    assert list(doc["drivers"]) == ["expert", "fooled-expert", "cil-net", "cil-net (w4)"]
+    assert doc["drivers"]["cil-net"]["run"] == str(tiny_run) and doc["drivers"]["cil-net (w4)"]["run"] == str(other)
+    assert (doc["drivers"]["cil-net"]["by_ghosts"]["none"]["km"]
+            == doc["drivers"]["cil-net (w4)"]["by_ghosts"]["none"]["km"])  # the same weights drive the same km
+
+
+def test_driver_names_never_collide():
+    class P:
+        def __init__(self, name):
+            self.name = name
+
+    a, b = pathlib.Path("/x/dagger-1/runs/rlrn-t/round-3"), pathlib.Path("/x/dagger-2/runs/rlrn-t/round-3")
+    assert D._driver_names([P("rlrn-t"), P("rlrn-t")], [a, b]) == ["rlrn-t (round-3)", f"rlrn-t ({b})"]
+    previous = {"rlrn-t": {"kind": "policy", "run": str(a)}, "rlrn-t (round-3)": {"kind": "policy", "run": "/y"}}
+    assert D._driver_names([P("rlrn-t")], [b], previous) == [f"rlrn-t ({b})"]
+    assert D._driver_names([P("rlrn-t"), P("baseline")], [a, b], previous) == ["rlrn-t", "baseline"]
 
 
 def test_a_users_files_are_never_replaced(tiny_dataset, tmp_path, capsys):
