@@ -355,8 +355,9 @@ def interval(r: dict, key: str) -> list[float] | None:
 
 
 def dagger_markdown(doc: dict) -> list[str]:
-    """"Before and after DAgger": per model and ghost setting, one row per DAgger round its driven runs
-    were trained through (``drivers[name]["dagger"]``, 0 = offline); empty unless a run of round >= 1
+    """"Before and after DAgger": per model and ghost setting, one row per driven run (named as the driver, so
+    two runs of one round, e.g. a sweep of a setting, stay apart) by the DAgger round it was trained through
+    (``drivers[name]["dagger"]``, 0 = offline); empty unless a run of round >= 1
     was driven. The hard brakes are also given as a multiple of the expert's, the phantom brakes as a
     share of the fooled expert's with ghosts (the references of the DAgger issue's targets)."""
     drivers = doc["drivers"]
@@ -367,7 +368,7 @@ def dagger_markdown(doc: dict) -> list[str]:
     hard_ref = {mode: _rate(r, "hard_brakes_per_100km") for mode, r in expert.items() if isinstance(r, dict)}
     fooled_on = drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on", {})
     fooled = _rate(fooled_on, "phantom_brakes_per_100km") if isinstance(fooled_on, dict) else None
-    head = ["model", "ghosts", "DAgger round (β)", "at-fault collisions /100 km", "hard brakes /100 km",
+    head = ["driver", "ghosts", "DAgger round (β)", "at-fault collisions /100 km", "hard brakes /100 km",
             "× the expert's", "phantom brakes /100 km", "share of the fooled expert's", "mean abs(action − expert)"]
     rows = []
     for model in sorted({m for m, _, _, _, _ in policies}):
@@ -378,7 +379,7 @@ def dagger_markdown(doc: dict) -> list[str]:
                 if not isinstance(r, dict):
                     continue
                 hard, phantom = _rate(r, "hard_brakes_per_100km"), _rate(r, "phantom_brakes_per_100km")
-                rows.append([model, mode, f"{k} ({beta:g})" if k else "0 (offline)",
+                rows.append([name, mode, f"{k} ({beta:g})" if k else "0 (offline)",
                              _ci(_rate(r, "at_fault_per_100km"), interval(r, "at_fault_per_100km")),
                              _ci(hard, interval(r, "hard_brakes_per_100km")), _ratio(hard, hard_ref.get(mode), ".2f"),
                              _ci(phantom, interval(r, "phantom_brakes_per_100km")), _ratio(phantom, fooled, ".0%"),

@@ -96,9 +96,11 @@ def test_before_and_after_dagger_is_one_row_per_model_setting_and_round_against_
                "other": {"kind": "policy", "model": "other", "dagger": None, "by_ghosts": both(_row(1.0, 1.0, 1.0))}}
     md = closed_loop_markdown(_loop_doc(drivers))
     rows = md[md.index("### Before and after DAgger"):]
-    table = [x for x in rows if x.startswith("| m |")]
-    assert [x.split(" | ")[1:3] for x in table] == [["none", "0 (offline)"], ["none", "2 (0.25)"],
-                                                    ["on", "0 (offline)"], ["on", "2 (0.25)"]]
+    table = [x for x in rows if x.startswith("| m (")]
+    assert [x.split(" | ")[:3] for x in table] == [["| m (offline)", "none", "0 (offline)"],
+                                                   ["| m (round-2)", "none", "2 (0.25)"],
+                                                   ["| m (offline)", "on", "0 (offline)"],
+                                                   ["| m (round-2)", "on", "2 (0.25)"]]
     assert table[1].endswith("| 1.0 | 30.0 | 1.50 | 10.0 | 10% | 0.050 |")  # 30/20 expert's, 10/100 fooled expert's
     assert not any(x.startswith("| other |") for x in rows)  # its round is unknown: left out, not guessed
 
@@ -142,7 +144,8 @@ def test_an_odd_entry_of_a_kept_file_is_left_out_of_the_table_and_the_figure(odd
              "by_ghosts": {"none": {**_row(3.0, 1.0, 1.0), "hard_brakes_per_100km": None, "ci": {"at_fault_per_100km": [1.0]}}}}
     drivers = {"m (r1)": good, "m (odd)": bad, "m (r2)": short}
     md = closed_loop_markdown(_loop_doc(drivers))
-    assert [x.split(" | ")[2] for x in md if x.startswith("| m |")] == ["1 (0.5)", "2 (0.25)"]
+    dagger_rows = md[md.index("### Before and after DAgger"):]
+    assert [x.split(" | ")[2] for x in dagger_rows if x.startswith("| m (r")] == ["1 (0.5)", "2 (0.25)"]
     from rlrn_model.figures import closed_loop_figure
 
     assert closed_loop_figure(drivers, tmp_path / "f.png")
