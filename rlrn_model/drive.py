@@ -329,19 +329,17 @@ def _driver_names(policies: list[Policy], run_dirs: list[pathlib.Path], previous
     """Each policy's model name, with its run id where two runs of one model are driven, or where the report
     folder's kept drivers (``previous``) hold another run of that model: a sweep driven one run at a time
     keeps every run. A run driven again keeps its name (its entry is replaced)."""
-    kept = {_same_path(d.get("run")): name for name, d in (previous or {}).items()
+    previous = previous or {}
+    kept = {_same_path(d.get("run")): name for name, d in previous.items()
             if isinstance(d, dict) and d.get("kind") == "policy" and d.get("run")}
     names: list[str] = []
     for p, r in zip(policies, run_dirs):
         if _same_path(r) in kept:
             names.append(kept[_same_path(r)])
             continue
-        taken = set(names) | set(previous or {})
         alone = [q.name for q in policies].count(p.name) == 1
-        for name in (p.name if alone else None, f"{p.name} ({r.name})", f"{p.name} ({r})", f"{p.name} ({r.resolve()})"):
-            if name is not None and name not in taken:
-                break
-        names.append(name)
+        candidates = [p.name] * alone + [f"{p.name} ({r.name})", f"{p.name} ({r})", f"{p.name} ({r.resolve()})"]
+        names.append(next((c for c in candidates if c not in set(names) | set(previous)), candidates[-1]))
     return names
 
 

@@ -43,6 +43,7 @@ def test_missed_brake_weight_costs_only_a_brake_below_the_experts():
     assert imitation_loss(pred, true, 4.0).item() == pytest.approx(want)
     # between a real car's brake (0.6) and a ghost's (0), the minimiser moves from the mean to the w/(1+w) expectile
     grid = torch.linspace(0, 0.6, 601)[:, None]
+
     def best(w):
         losses = [imitation_loss(torch.cat([torch.zeros(2, 2), b.expand(2, 1)], 1),
                                  torch.tensor([[0.0, 0.0, 0.6], [0.0, 0.0, 0.0]]), w) for b in grid]
@@ -66,6 +67,8 @@ def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tm
     _, val_set = train_mod.load_train_val(synthetic_dataset, train_mod.get_spec("rlrn-t"),
                                           train_mod.resolve_config("tiny", synthetic_dataset).train)
     pred, true = train_mod.predict_actions(model, val_set, 16, torch.device("cpu"))
+    plain = imitation_loss(torch.from_numpy(pred), torch.from_numpy(true)).item()
+    assert imitation_loss(torch.from_numpy(pred), torch.from_numpy(true), 5.0).item() > plain  # some brakes missed
     for w in (1.0, 5.0):
         got = train_mod.evaluate(model, val_set, 16, torch.device("cpu"), w)["loss"]
         assert got == pytest.approx(imitation_loss(torch.from_numpy(pred), torch.from_numpy(true), w).item(), rel=1e-5)
