@@ -458,7 +458,8 @@ def _scene_ghosts(step: Step, sc: Scene, agent_size: np.ndarray, n: int) -> Ghos
     mix = draw_mix(n, cfg.ghosts, step.rng)
     ctx = ghost_context(step, sc, agent_size[1:], lanes="lane" in mix[1])
     ghosts = sample_ghosts(n, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
-                           (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix)
+                           (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix,
+                           substeps=cfg.history_stride)
     for kd, pl in zip(ghosts.kind, ghosts.placement):
         step.stats.kinds[kd] = step.stats.kinds.get(kd, 0) + 1
         step.stats.placements[pl] = step.stats.placements.get(pl, 0) + 1

@@ -32,7 +32,8 @@ from .errors import ConfigError
 # Bump when the generator's output changes for the same settings (a new raster, label or ghost
 # model...): it is part of every dataset fingerprint, so a resume never mixes old and new shards.
 MAX_SEED = 2**31 - 1  # SUMO's --seed is a signed 32-bit integer
-CONTENT_VERSION = 7  # 5: the expert drives the egos; 6: a scene serves one N_v; 7: the IDM expert, events, agent BEVs
+CONTENT_VERSION = 8  # 5: the expert drives the egos; 6: a scene serves one N_v; 7: the IDM expert, events, agent BEVs;
+#                     8: phantoms move by SUMO's Euler update (rlrn_data.ghosts)
 
 PLACEMENTS = ("uniform", "lane", "ahead")
 BEV_VEHICLES = ("agents", "all")

@@ -14,6 +14,12 @@ is defined as the average speed and orientation of all vehicles at each moment."
   acceleration ~ N(0, ``accel_sigma``) and a constant yaw rate ~ N(0, ``yaw_rate_sigma``),
   integrated backwards from its current state. It is blind to traffic and road: physically smooth,
   but it does not follow lanes or react to neighbours — that is what a model can learn.
+  It is integrated with **the simulator's own update**, not the exact kinematics: SUMO's default
+  (Euler) step moves a vehicle by its *new* speed times the step, so over one history interval of
+  two 0.1 s steps a real car's mean speed is v_new - dv/4, where exact kinematics give v_new - dv/2.
+  Integrated exactly (content versions up to 7), every accelerating phantom was told from a real car
+  by that difference alone (measured on a DAgger round's rows: the ratio was 0.249 for every real
+  car and displaced ghost, 0.500 for every phantom): a tell of the generator, not of ghosts.
   A ``displaced`` ghost is a copy of a real neighbour's whole history, translated so that its
   current position is the sampled (wrong) one; headings and speeds are the source's.
 * **placement** — ``uniform``: uniform over the annulus ``min_distance <= r <= R`` around the ego
@@ -93,12 +99,19 @@ def _grid(h: int, dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def phantom_history(pos: np.ndarray, theta: np.ndarray, speed: np.ndarray, accel: np.ndarray,
-                    yaw_rate: np.ndarray, h: int, dt: float, substeps: int = 8) -> np.ndarray:
+                    yaw_rate: np.ndarray, h: int, dt: float, substeps: int) -> np.ndarray:
     """Integrate constant-acceleration, constant-yaw-rate motions backwards from their current states.
+
+    ``substeps`` is the number of simulator steps per history interval ``dt`` (``dt / sim.step_length``):
+    the motion is integrated on that grid with the simulator's update (the position moves by the
+    *newer* state's velocity times the step, SUMO's Euler default), so a phantom's positions relate
+    to its speeds exactly as a real vehicle's do (see the module docstring).
 
     Shapes: pos (G, 2), theta/speed/accel/yaw_rate (G,) -> (G, h, 5) states (x, y, vx, vy, theta),
     oldest first, the last equal to the current state. Speed is kept >= 0 along the way (a car does
     not drive backwards). A single ghost may be given with pos (2,) and scalars -> (h, 5)."""
+    if substeps < 1:
+        raise ValueError(f"substeps = {substeps}: at least one simulator step per history interval")
     single = np.ndim(pos) == 1
     pos = np.atleast_2d(pos)
     theta, speed, accel, yaw_rate = (np.atleast_1d(np.asarray(a, dtype=np.float64))[:, None]
@@ -109,9 +122,10 @@ def phantom_history(pos: np.ndarray, theta: np.ndarray, speed: np.ndarray, accel
     vel = np.empty((*th.shape, 2))
     vel[..., 0] = -v * np.sin(th)  # heading_dir, inlined
     vel[..., 1] = v * np.cos(th)
-    # p(t - tau) = p(t) - integral_0^tau vel: trapezoid on the fine grid
+    # forward, p(t - tau_j) = p(t - tau_{j+1}) + vel(t - tau_j) * step: backwards, a cumulative sum of
+    # the newer state's velocity of every step
     disp = np.zeros_like(vel)
-    np.cumsum((0.5 * dt / substeps) * (vel[:, 1:] + vel[:, :-1]), axis=1, out=disp[:, 1:])
+    np.cumsum((dt / substeps) * vel[:, :-1], axis=1, out=disp[:, 1:])
     out = np.empty((len(pos), h, 5))
     out[..., :2] = pos[:, None, :] - disp[:, k]
     out[..., 2:4] = vel[:, k]
@@ -130,8 +144,10 @@ def draw_mix(n: int, cfg: GhostConfig, rng: np.random.Generator) -> tuple[list[s
 
 def sample_ghosts(n: int, ctx: SceneContext, cfg: GhostConfig, obs_range: float, h: int, dt: float,
                   default_size: tuple[float, float], rng: np.random.Generator,
-                  mix: tuple[list[str], list[str]] | None = None) -> Ghosts:
+                  mix: tuple[list[str], list[str]] | None = None, *, substeps: int) -> Ghosts:
     """Draw ``n`` ghosts for one scene. Shapes: see :class:`SceneContext` -> :class:`Ghosts`.
+
+    ``dt`` [s] is the history interval, ``substeps`` the simulator steps in it (:func:`phantom_history`).
 
     ``mix`` (from :func:`draw_mix`) lets the caller look at the placements first, e.g. to skip
     finding lane points when no ghost is placed on a lane."""
@@ -177,7 +193,7 @@ def sample_ghosts(n: int, ctx: SceneContext, cfg: GhostConfig, obs_range: float,
     theta = wrap_angle(theta)
     accel = rng.normal(0.0, cfg.accel_sigma, n)
     yaw_rate = rng.normal(0.0, cfg.yaw_rate_sigma, n)
-    hist = phantom_history(pos, theta, speed, accel, yaw_rate, h, dt)
+    hist = phantom_history(pos, theta, speed, accel, yaw_rate, h, dt, substeps)
     size = np.empty((n, 2))
     size[:] = default_size
     for i in (i for i, k in enumerate(kinds) if k == "displaced"):

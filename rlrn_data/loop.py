@@ -209,12 +209,13 @@ class GhostTrack:
     now_speed: float
 
     def move(self, dt: float) -> None:
-        """One SUMO step of its own kinematics (constant acceleration and yaw rate; speed >= 0)."""
-        v0 = self.now_speed
-        v1 = max(v0 + self.accel * dt, 0.0)
-        yaw_mid = self.now_yaw + 0.5 * self.yaw_rate * dt
-        self.now_pos = self.now_pos + 0.5 * (v0 + v1) * dt * np.array([math.cos(yaw_mid), math.sin(yaw_mid)])
-        self.now_yaw = float(wrap_angle(self.now_yaw + self.yaw_rate * dt))
+        """One SUMO step of its own kinematics (constant acceleration and yaw rate; speed >= 0), with
+        SUMO's Euler update as the real vehicles around it: the new speed and heading first, then the
+        position moves by the new velocity times ``dt`` (as :func:`rlrn_data.ghosts.phantom_history`)."""
+        v1 = max(self.now_speed + self.accel * dt, 0.0)
+        yaw1 = float(wrap_angle(self.now_yaw + self.yaw_rate * dt))
+        self.now_pos = self.now_pos + v1 * dt * np.array([math.cos(yaw1), math.sin(yaw1)])
+        self.now_yaw = yaw1
         self.now_speed = v1
 
     def record(self, h: int) -> None:
@@ -524,7 +525,8 @@ class Episode:
             rng = tracks.birth_rng(r, k)
             mix = draw_mix(1, cfg.ghosts, rng)
             g = sample_ghosts(1, ctx, cfg.ghosts, s.obs_range, s.history_len, s.history_interval,
-                              (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix)
+                              (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix,
+                              substeps=cfg.history_stride)
             tracks.add(r, track_from_sample(g.hist[0], g.size[0], g.kind[0], g.placement[0], sc.pose, sim.time,
                                             life, s.history_interval))
 

@@ -8,6 +8,7 @@ from rlrn_data.geometry import heading_dir
 from rlrn_data.ghosts import SceneContext, phantom_history, sample_ghosts
 
 H, DT, R = 8, 0.2, 40.0
+SUB = 2  # SUMO steps of 0.1 s per history interval
 
 
 def _ctx(**kw):
@@ -26,7 +27,7 @@ def _ctx(**kw):
 
 
 def _draw(cfg, ctx, n=4000, seed=0):
-    return sample_ghosts(n, ctx, cfg, R, H, DT, (4.6, 1.9), np.random.default_rng(seed))
+    return sample_ghosts(n, ctx, cfg, R, H, DT, (4.6, 1.9), np.random.default_rng(seed), substeps=SUB)
 
 
 def test_speed_and_heading_means_match_scene_averages():
@@ -76,21 +77,42 @@ def test_lane_placement_without_lanes_falls_back_to_uniform():
 
 
 def test_phantom_history_is_kinematically_consistent():
-    hist = phantom_history(np.array([3.0, 12.0]), 0.2, 20.0, 1.0, 0.1, H, DT, substeps=50)
+    hist = phantom_history(np.array([3.0, 12.0]), 0.2, 20.0, 1.0, 0.1, H, DT, substeps=1)
     assert hist.shape == (H, 5)
     np.testing.assert_allclose(hist[-1, :2], [3.0, 12.0])
-    # position change over one interval ~ mean velocity x interval
-    dp = np.diff(hist[:, :2], axis=0)
-    vmid = 0.5 * (hist[1:, 2:4] + hist[:-1, 2:4])
-    np.testing.assert_allclose(dp, vmid * DT, atol=0.01)
+    # one simulator step per interval: the position moves by the newer state's velocity (SUMO's Euler)
+    np.testing.assert_allclose(np.diff(hist[:, :2], axis=0), hist[1:, 2:4] * DT, atol=1e-9)
     speed = np.hypot(hist[:, 2], hist[:, 3])
     np.testing.assert_allclose(np.diff(speed), 1.0 * DT, atol=1e-9)  # constant acceleration
     np.testing.assert_allclose(np.diff(hist[:, 4]), 0.1 * DT, atol=1e-9)  # constant yaw rate
     np.testing.assert_allclose(hist[:, 2:4], speed[:, None] * heading_dir(hist[:, 4]), atol=1e-9)
 
 
+def step_speed_ratio(hist: np.ndarray) -> np.ndarray:
+    """(v_new - mean speed over the interval) / (v_new - v_old) of each interval: 1/4 for SUMO's Euler
+    update on two steps per interval, 1/2 for exact kinematics. Shapes: (..., h, 5) -> (..., h-1)."""
+    speed = np.hypot(hist[..., 2], hist[..., 3])
+    mean = np.linalg.norm(np.diff(hist[..., :2], axis=-2), axis=-1) / DT
+    dv = np.diff(speed, axis=-1)
+    return np.divide(speed[..., 1:] - mean, dv, out=np.full_like(dv, np.nan), where=dv != 0)
+
+
+@pytest.mark.parametrize("accel", [1.5, -2.0])
+def test_phantom_positions_relate_to_speeds_as_a_sumo_vehicle(accel):
+    """Two 0.1 s steps per interval: a real car's mean speed is v_new - dv/4 (the exact integral
+    would give dv/2, a difference a model could tell every accelerating phantom by)."""
+    hist = phantom_history(np.array([0.0, 20.0]), 0.0, 20.0, accel, 0.0, H, DT, substeps=SUB)
+    np.testing.assert_allclose(step_speed_ratio(hist), 0.25, atol=1e-9)
+
+
+@pytest.mark.parametrize("substeps", [0, -1])
+def test_phantom_history_needs_a_simulator_step(substeps):
+    with pytest.raises(ValueError, match="at least one simulator step"):
+        phantom_history(np.zeros(2), 0.0, 1.0, 0.0, 0.0, H, DT, substeps=substeps)
+
+
 def test_phantom_never_drives_backwards():
-    hist = phantom_history(np.zeros(2), 0.0, 1.0, 3.0, 0.0, H, DT)  # decelerating into t from the past
+    hist = phantom_history(np.zeros(2), 0.0, 1.0, 3.0, 0.0, H, DT, SUB)  # decelerating into t from the past
     assert (np.hypot(hist[:, 2], hist[:, 3]) >= 0).all()
 
 
@@ -122,3 +144,25 @@ def test_same_seed_same_ghosts():
 def test_zero_ghosts():
     g = _draw(GhostConfig(), _ctx(), n=0)
     assert g.hist.shape == (0, H, 5)
+
+
+def test_in_a_dataset_phantoms_and_real_cars_share_one_update(tiny_dataset):
+    """On the tiny build's rows: accelerating real vehicles (SUMO) and phantoms (the generator) give the
+    same step-speed ratio, so positions against speeds tell no ghost apart."""
+    import glob
+
+    import pyarrow.parquet as pq
+
+    ratios = {"real": [], "phantom": []}
+    for f in glob.glob(str(tiny_dataset / "data" / "*" / "*" / "*.parquet")):
+        t = pq.read_table(f, columns=["agent_hist", "agent_ghost_kind"]).to_pylist()
+        for row in t:
+            for hist, kind in zip(row["agent_hist"][1:], row["agent_ghost_kind"][1:]):
+                h = np.asarray(hist, np.float64)
+                dv = np.diff(np.hypot(h[:, 2], h[:, 3]))
+                ok = (np.hypot(h[1:, 2], h[1:, 3]) > 3.0) & (np.abs(dv) > 0.1)  # moving and changing speed
+                if kind in ("", "phantom") and ok.any():
+                    ratios["real" if kind == "" else "phantom"].extend(step_speed_ratio(h)[ok])
+    assert len(ratios["real"]) > 20 and len(ratios["phantom"]) > 20
+    for name, r in ratios.items():
+        assert np.median(r) == pytest.approx(0.25, abs=0.02), name

@@ -80,7 +80,7 @@ def test_path_curvature_is_signed_left_positive():
 
 
 def _track(accel=0.5, yaw_rate=0.0, speed=20.0, pose=(10.0, -5.0, 0.3)):
-    hist = phantom_history(np.array([3.0, 15.0]), 0.1, speed, accel, yaw_rate, 8, 0.2)
+    hist = phantom_history(np.array([3.0, 15.0]), 0.1, speed, accel, yaw_rate, 8, 0.2, 2)
     return hist, track_from_sample(hist, np.array([4.6, 1.9]), "phantom", "ahead", np.array(pose), 100.0, 2.0, 0.2)
 
 
@@ -100,11 +100,28 @@ def test_a_ghost_moves_by_its_own_constant_acceleration_and_yaw_rate(accel, yaw_
         t.move(0.1)
     assert t.now_speed == pytest.approx(v0 + 2.0 * accel, abs=1e-9)
     assert t.now_yaw == pytest.approx(yaw0 + 2.0 * yaw_rate, abs=1e-9)
-    travelled = v0 * 2.0 + 0.5 * accel * 4.0
+    travelled = sum((v0 + accel * 0.1 * k) * 0.1 for k in range(1, 21))  # SUMO's Euler: the new speed moves
     if yaw_rate == 0:
         np.testing.assert_allclose(t.now_pos - p0, travelled * np.array([math.cos(yaw0), math.sin(yaw0)]), atol=1e-9)
     else:  # along the arc: the chord is a little shorter than the path
         assert travelled * 0.99 < np.hypot(*(t.now_pos - p0)) <= travelled + 1e-9
+
+
+@pytest.mark.parametrize("accel, yaw_rate", [(0.8, 0.0), (-1.0, 0.05)])
+def test_a_track_moves_as_the_dataset_integrates_its_history(accel, yaw_rate):
+    """Moved forward by the loop (2 steps per record, 8 records), a ghost's history is the one the
+    dataset's generator integrates backwards from its new state: one kinematics for both."""
+    _, t = _track(accel, yaw_rate)
+    for _ in range(8):
+        t.move(0.1)
+        t.move(0.1)
+        t.record(8)
+    pose = np.array([10.0, -5.0, 0.3])
+    moved = states_in_frame(t.pos, t.yaw, t.speed, pose)
+    now = moved[-1]
+    theta = float(now[4])
+    again = phantom_history(now[:2], theta, float(np.hypot(now[2], now[3])), accel, yaw_rate, 8, 0.2, 2)
+    np.testing.assert_allclose(moved, again, atol=1e-6)
 
 
 def test_a_ghost_stops_rather_than_reverses():
