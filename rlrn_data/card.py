@@ -221,8 +221,9 @@ def _ghost_lines(cfg: DatasetConfig) -> list[str]:
         f"- Placements {dict(g.placements)}: uniform = annulus {g.min_distance:g}..R m; lane = on lane centre lines "
         "heading along the lane; ahead = on the ego's path within its braking distance.",
         f"- Kinds {dict(g.kinds)}: phantom = own constant-acceleration (sigma {g.accel_sigma} m/s^2) and "
-        f"constant-yaw-rate (sigma {g.yaw_rate_sigma} rad/s) history, blind to road and traffic; displaced = a "
-        "real neighbour's history moved to a wrong position.",
+        f"constant-yaw-rate (sigma {g.yaw_rate_sigma} rad/s) history, blind to road and traffic, integrated with "
+        "SUMO's Euler step (the position moves by the new speed), so its positions relate to its speeds as a real "
+        "car's; displaced = a real neighbour's history moved to a wrong position.",
         "- Ghosts are shuffled among the neighbours (`agent_is_ghost` marks them). The N_g variants of one scene",
         "  share `scene_id`, the normal neighbours and the label; variant g+1 adds one ghost to variant g.",
         "",

@@ -118,6 +118,12 @@ class TrainConfig:
     # expert (1: the paper's L; see rlrn_model.runs.imitation_loss). The validation loss that picks the best
     # epoch is the same weighted loss; the tables' mAcc and action errors are not weighted
     missed_brake_weight: float = 1.0
+    # [-] stage 4: stage 3's ghost cross-entropy on p_i, kept beside the imitation loss at this weight (0: the
+    # paper, imitation alone). Imitation alone is free to wipe the ghost axis out of p_i; this keeps it there for
+    # the relation graph to read (see rlrn_model.train.ghost_cross_entropy). Ignored by models without a
+    # confidence module and by rlrn-f (its confidence path is frozen); the best epoch is still the one of the
+    # lowest imitation loss
+    ghost_loss_weight: float = 0.0
     keep_checkpoints: int = 2  # [files] the newest checkpoints kept (older ones are pruned)
     progress: bool = True  # show tqdm bars (epoch, loss, samples/s)
 
@@ -131,6 +137,9 @@ class TrainConfig:
         _check(isinstance(self.missed_brake_weight, (int, float)) and not isinstance(self.missed_brake_weight, bool)
                and 1.0 <= self.missed_brake_weight <= 100.0,
                "train.missed_brake_weight", self.missed_brake_weight, "1..100")
+        _check(isinstance(self.ghost_loss_weight, (int, float)) and not isinstance(self.ghost_loss_weight, bool)
+               and 0.0 <= self.ghost_loss_weight <= 100.0,
+               "train.ghost_loss_weight", self.ghost_loss_weight, "0..100")
         _check(self.keep_checkpoints >= 1, "train.keep_checkpoints", self.keep_checkpoints, ">= 1")
 
 

@@ -10,6 +10,8 @@ Stages:
    said so, for models without a confidence module or data without ghosts;
 4. ``imitation``: end to end with L = (|st - st_g|^2 + |ac - ac_g|^2 + |br - br_g|^2) / 3, Adam;
    validation part of the train split held out by scene; the best epoch by validation loss is kept.
+   Two settings depart from the paper's L where asked: ``train.missed_brake_weight`` (a brake below the
+   expert's counts more) and ``train.ghost_loss_weight`` (stage 3's ghost cross-entropy stays in the loss).
 
 Stages 1-2 depend only on the dataset, the model's train partitions and their own settings: they are
 cached under ``<cache>/pretrain/<stage>-<hash>`` and shared by every model that trains on the same
@@ -263,6 +265,16 @@ def ghost_scores(model: nn.Module, sample_set: SampleSet, batch_size: int, devic
     return np.concatenate(scores), np.concatenate(labels), np.concatenate(close)
 
 
+def ghost_cross_entropy(logits: torch.Tensor, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """Stage 3's loss: the cross-entropy of the ghost logits against ``agent_is_ghost`` over the real non-ego
+    agents (the ego is never a ghost); 0 for a batch without any. Shapes: logits (B, N) -> scalar."""
+    sel = batch["agent_mask"].clone()
+    sel[:, 0] = False
+    if not bool(sel.any()):
+        return logits.sum() * 0.0
+    return F.binary_cross_entropy_with_logits(logits[sel], batch["agent_is_ghost"][sel].float())
+
+
 def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleSet, train: TrainConfig,
                         device: torch.device, has_ghosts: bool, group: D.Group = D.SINGLE) -> dict[str, Any]:
     """Stage 3: the per-agent ghost classifier on p_i (cross-entropy on the real non-ego agents)."""
@@ -277,10 +289,7 @@ def pretrain_confidence(model: nn.Module, train_set: SampleSet, val_set: SampleS
 
     def loss_of(b: dict) -> torch.Tensor:
         f = model.agent_features(b)
-        sel = b["agent_mask"].clone()
-        sel[:, 0] = False  # the ego is never a ghost
-        logits = model.ghost_logits(f["p"], b["agent_mask"])
-        return F.binary_cross_entropy_with_logits(logits[sel], b["agent_is_ghost"][sel].float())
+        return ghost_cross_entropy(model.ghost_logits(f["p"], b["agent_mask"]), b)
 
     model.train()
     losses = _run_stage("confidence", params, loss_of, train_set, train.confidence.epochs, train.confidence.lr,
@@ -302,12 +311,17 @@ def detection_record(scores: np.ndarray, labels: np.ndarray, close: np.ndarray) 
 
 
 def train_step(model: nn.Module, batch: dict | None, optimiser: torch.optim.Optimizer, where: str, last_good: str,
-               share: float = 1.0, group: D.Group = D.SINGLE, missed_brake_weight: float = 1.0) -> float:
-    """One Adam step on the imitation loss; stops (NonFiniteLossError) before a NaN/inf update.
-    Under --ddp ``batch`` may be None (this rank has no rows in the last global batch)."""
+               share: float = 1.0, group: D.Group = D.SINGLE, missed_brake_weight: float = 1.0,
+               ghost_loss_weight: float = 0.0) -> float:
+    """One Adam step on the imitation loss (plus ``ghost_loss_weight`` times :func:`ghost_cross_entropy` where
+    the model has a ghost classifier and the weight is above 0); stops (NonFiniteLossError) before a NaN/inf
+    update. Under --ddp ``batch`` may be None (this rank has no rows in the last global batch)."""
     loss = None
     if batch is not None:
-        loss = imitation_loss(model(batch)["action"], batch["action"], missed_brake_weight)
+        out = model(batch)
+        loss = imitation_loss(out["action"], batch["action"], missed_brake_weight)
+        if ghost_loss_weight > 0 and "ghost_logit" in out:
+            loss = loss + ghost_loss_weight * ghost_cross_entropy(out["ghost_logit"], batch)
         _stop_if_not_finite(loss, where, last_good)
     _step(_trainable(model), optimiser, loss, share, group)
     return loss.item() if loss is not None else 0.0
@@ -341,6 +355,8 @@ def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: S
     loader's share of the time."""
     model.train()
     _freeze(getattr(model, "frozen_in_imitation")())
+    ghosts = (train.ghost_loss_weight > 0 and bool(getattr(model, "has_confidence", False))
+              and not getattr(model, "freeze_confidence", False))
     total, count, waited = 0.0, 0, 0.0
     start = time.perf_counter()
     batches = iter(epoch_batches(train_set, train.batch_size, stage_seed(train.seed, "imitation", epoch), group))
@@ -353,9 +369,9 @@ def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: S
                 break
             batch, share = item
             if batch is not None:
-                batch = to_device(batch, device, (*MODEL_KEYS, "action"))
+                batch = to_device(batch, device, (*MODEL_KEYS, "action", *(("agent_is_ghost",) if ghosts else ())))
             loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good,
-                              share, group, train.missed_brake_weight)
+                              share, group, train.missed_brake_weight, train.ghost_loss_weight if ghosts else 0.0)
             n = len(batch["action"]) if batch is not None else 0
             total, count = total + loss * n, count + n
             bar.update(n * group.world)

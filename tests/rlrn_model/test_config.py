@@ -38,6 +38,9 @@ def test_values_are_checked():
     for bad in (0.5, 101.0, True):
         with pytest.raises(ConfigError, match=r"train.missed_brake_weight = .* is out of range \(allowed: 1..100\)"):
             TrainConfig(missed_brake_weight=bad)
+    for bad in (-0.1, 101.0, False):
+        with pytest.raises(ConfigError, match=r"train.ghost_loss_weight = .* is out of range \(allowed: 0..100\)"):
+            TrainConfig(ghost_loss_weight=bad)
 
 
 def test_json_round_trip_and_overrides():

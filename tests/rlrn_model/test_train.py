@@ -51,6 +51,36 @@ def test_missed_brake_weight_costs_only_a_brake_below_the_experts():
     assert best(1.0) == pytest.approx(0.3, abs=1e-3) and best(4.0) == pytest.approx(0.48, abs=1e-3)
 
 
+def test_ghost_cross_entropy_counts_the_real_non_ego_agents_only():
+    logits = torch.tensor([[5.0, 2.0, -1.0, 9.0], [3.0, 0.0, 0.0, 0.0]])
+    batch = {"agent_mask": torch.tensor([[True, True, True, False], [True, False, False, False]]),
+             "agent_is_ghost": torch.tensor([[False, True, False, True], [False, False, False, False]])}
+    want = torch.nn.functional.binary_cross_entropy_with_logits(torch.tensor([2.0, -1.0]), torch.tensor([1.0, 0.0]))
+    assert train_mod.ghost_cross_entropy(logits, batch).item() == pytest.approx(want.item())  # ego and padding out
+    only_egos = {k: v[1:] for k, v in batch.items()}
+    assert train_mod.ghost_cross_entropy(logits[1:], only_egos).item() == 0.0
+
+
+def _classifier(run_dir, name):
+    state, _ = ckpt.load_checkpoint(run_dir / "checkpoints" / f"{name}.json")
+    return {k: v for k, v in state["model"].items() if k.startswith("ghost_classifier.")}
+
+
+def test_the_ghost_loss_keeps_training_the_classifier_in_stage_4(synthetic_dataset, tmp_path):
+    """At weight 0 (the paper) nothing of the action reaches the stage-3 classifier, so stage 4 leaves it as
+    stage 3 made it; with a weight it goes on learning, from the same stage 3."""
+    runs = {}
+    for w in (0.0, 1.0):
+        _fit(synthetic_dataset, tmp_path, run_id=f"g{w:g}",
+             overrides={"train.ghost_loss_weight": w, "train.keep_checkpoints": 10})
+        run = tmp_path / "runs" / "rlrn-t" / f"g{w:g}"
+        runs[w] = (_classifier(run, "ckpt-e0000"), _classifier(run, "ckpt-e0002"))
+    for k in runs[0.0][0]:
+        assert torch.equal(runs[0.0][0][k], runs[1.0][0][k])  # one stage 3
+        assert torch.equal(runs[0.0][0][k], runs[0.0][1][k])  # weight 0: untouched by stage 4
+    assert any(not torch.equal(runs[1.0][0][k], runs[1.0][1][k]) for k in runs[1.0][0])
+
+
 def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tmp_path, monkeypatch):
     weights = []
 
