@@ -173,7 +173,7 @@ PRESETS: dict[str, Preset] = {
     # 28); the 8 epochs of before stopped on the plateau, and the baseline then predicted no hard brake at all
     # (recall 0 of 199 on clean eval; 0.62 after 30 epochs). Confidence 12 epochs: after 3 the stage-3 loss was
     # still falling fast (0.548, 0.482, 0.441) and its held-out ghost AUROC was 0.814, 0.620 among the agents close
-    # ahead; after 12 (loss 0.219) 0.956 and 0.915 (rlrn-t on `default`, content version 8; about 3 min more)
+    # ahead; after 12 (loss 0.219) 0.956 and 0.915 (rlrn-t on `default`, content version 8)
     "quick": Preset(model=ModelConfig(confidence_range=QUICK_RANGE, relation_range=QUICK_RANGE),
                     train=TrainConfig(trajectory_ae=StageConfig(epochs=5, lr=3e-3),
                                       scene_vae=StageConfig(epochs=3, lr=3e-3),
