@@ -81,6 +81,18 @@ def test_the_ghost_loss_keeps_training_the_classifier_in_stage_4(synthetic_datas
     assert any(not torch.equal(runs[1.0][0][k], runs[1.0][1][k]) for k in runs[1.0][0])
 
 
+@pytest.mark.parametrize("model", ["rlrn-f", "rlrn-wo-c"])
+def test_models_without_a_trainable_classifier_ignore_the_ghost_loss(synthetic_dataset, tmp_path, model):
+    """rlrn-f (confidence path frozen in stage 4) and rlrn-wo-c (no classifier): a weight changes nothing,
+    not even the reported training loss."""
+    losses = []
+    for w in (0.0, 1.0):
+        _fit(synthetic_dataset, tmp_path, name=model, run_id=f"g{w:g}", overrides={"train.ghost_loss_weight": w})
+        rows = (tmp_path / "runs" / model / f"g{w:g}" / "metrics.jsonl").read_text().splitlines()
+        losses.append([json.loads(r)["train_loss"] for r in rows])
+    assert losses[0] == losses[1]
+
+
 def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tmp_path, monkeypatch):
     weights = []
 
