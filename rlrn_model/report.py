@@ -39,7 +39,7 @@ from . import tables as T
 from rlrn_common.files import (WriteError, check_writable_dir, json_default, json_text, missing_ancestor,
                                remove_empty_dirs)
 from rlrn_common.files import write_atomic as _write_atomic
-from .errors import CheckpointError, ConfigError, PredictionsError
+from .errors import CheckpointError, PredictionsError
 from .evaluation import load_predictions
 
 if TYPE_CHECKING:
