@@ -137,6 +137,7 @@ def cmd_drive(args: argparse.Namespace) -> int:
 def cmd_dagger(args: argparse.Namespace) -> int:
     from .dagger import dagger
     from .drive import find_run
+    from .own_states import describe
 
     run = args.run
     if run is None:
@@ -149,6 +150,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                    device=args.device, cache=args.cache, progress=not args.quiet)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
+        print(f"  its policy on those states: {describe(r['policy_on_these_states'])}")
     runs = " ".join(f"--run {shlex.quote(str(p))}" for p in [state["run"], *(r["run"] for r in state["rounds"])])
     print(f"compare the rounds in the loop: rlrn-train drive {runs} --data {shlex.quote(str(state['dataset']))}")
     return 0

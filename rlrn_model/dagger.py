@@ -17,6 +17,10 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation
    episodes, 2001..) and a ``rollout`` section naming the policy's run, its checkpoint's sha256, the
    round and beta; ``rlrn-data validate`` passes it;
+   Before the round trains on them, the policy that drove them is run on them
+   (:func:`rlrn_model.own_states.own_states_record`): its brake beside real cars and ghosts close ahead at
+   speed, and its ghost AUROC there, on states it has never seen (``policy_on_these_states`` in
+   ``dagger.json``, and the log);
 3. **aggregates**: ``rlrn-data merge`` of D_0 and the rounds 1..k (``<out>/round-k/aggregate``): D_0's eval
    split stays as it is, so offline tables stay comparable;
 4. **trains** the same model with the same preset and settings on the aggregate
@@ -142,6 +146,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
 
     from .checkpoint import read_meta
     from .drive import check_run_fits, run_record
+    from .own_states import describe, own_states_record
     from .train import fit
 
     if not 1 <= rounds <= MAX_ROUNDS:
@@ -176,6 +181,8 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
                       control_factory=make_control)
         datasets.append(open_dataset(rdir / "data"))
+        own = own_states_record(current, datasets[-1], neighbours, device=device)
+        logger.info("dagger round %d: the policy that drove it, on those states: %s", k, describe(own))
         aggregate = rdir / "aggregate"
         if not _finished_merge(aggregate, datasets):
             merge_datasets(aggregate, [d.root for d in datasets], log=logger.info)
@@ -186,7 +193,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
                 resume=(run_dir / "run.json").is_file(), run_id=f"round-{k}", overrides=overrides)
         state["rounds"].append({"round": k, "beta": beta, "policy": str(current), "policy_checkpoint": checkpoint,
                                 "seeds": list(rcfg.splits[0].seeds), "data": str(rdir / "data"),
-                                "aggregate": str(aggregate), "run": str(run_dir)})
+                                "aggregate": str(aggregate), "run": str(run_dir), "policy_on_these_states": own})
         write_atomic(folder / STATE_FILE, (json_text(state, indent=1) + "\n").encode())
         current = run_dir
     return state

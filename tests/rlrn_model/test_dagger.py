@@ -51,6 +51,21 @@ def test_a_round_records_a_valid_dataset_of_the_mixtures_states(one_round, tiny_
     assert "DAgger round 1" in (r["data"] and (open_dataset(r["data"]).root / "README.md").read_text())
 
 
+def test_a_round_records_what_the_policy_that_drove_it_does_on_its_rows(one_round, tiny_run):
+    from rlrn_model.models import get_spec
+    from rlrn_model.own_states import own_states_record
+
+    out, state = one_round
+    (r,) = state["rounds"]
+    data = open_dataset(r["data"])
+    n_v = max(get_spec(state["model"]).n_normal)
+    rec = r["policy_on_these_states"]
+    assert rec["rows"] == 4 * sum(1 for k, _ in data.partitions("train") if k == n_v) > 0
+    assert rec == own_states_record(tiny_run, data, n_v, device="cpu")  # the run that drove, on the round's rows
+    assert json.loads((out / f"{state['model']}-{tiny_run.name}" / "dagger.json").read_text())["rounds"][0][
+        "policy_on_these_states"] == rec
+
+
 def test_a_rounds_labels_are_the_experts_decision_in_the_recorded_state(one_round, tiny_cfg, replay_expert):
     out, state = one_round
     assert replay_expert(state["rounds"][0]["data"], tiny_cfg) >= 2
@@ -113,7 +128,9 @@ def test_the_cli_resumes_a_finished_round_and_prints_the_drive_that_compares_the
     argv = ["-q", "dagger", "--run", str(tiny_run), "--rounds", "1", "--samples", "4", "--workers", "1", "--out",
             str(out), "--cache", str(out / "cache"), "--device", "cpu"]
     assert cli.main(argv) == 0
-    line = capsys.readouterr().out.splitlines()[-1]
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[1].startswith("  its policy on those states: beside a real car close ahead at >= 10 m/s")
+    line = printed[-1]
     words = shlex.split(line.split(": ", 1)[1])
     assert words[:2] == ["rlrn-train", "drive"] and words[-2] == "--data"
     assert [w for i, w in enumerate(words) if i and words[i - 1] == "--run"] == [str(tiny_run), state["rounds"][0]["run"]]

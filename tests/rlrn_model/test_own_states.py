@@ -1,0 +1,107 @@
+"""rlrn_model/own_states.py: what a policy does beside real cars and ghosts close ahead at speed, counted on
+hand-made rows, and on a tiny DAgger round's rows by the command itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rlrn_model.own_states import AT_SPEED, describe, summarise, tally
+
+
+def _rows():
+    """Three rows of an ego and two agents (states x lateral, y ahead, vx, vy, yaw in the ego frame):
+    0: at speed, a real car 10 m ahead in the lane, a ghost in the next lane; the expert brakes hard;
+    1: at speed, a ghost 8 m ahead, a real car in the next lane;
+    2: slow, a real car 10 m ahead, and a padded agent ahead (flagged ghost, masked)."""
+    now = np.zeros((3, 3, 5))
+    now[:, 0, 3] = [20.0, 20.0, AT_SPEED - 5.0]
+    now[0, 1, :2], now[0, 2, :2] = (0.0, 10.0), (3.5, 6.0)
+    now[1, 1, :2], now[1, 2, :2] = (0.2, 8.0), (-3.5, 5.0)
+    now[2, 1, :2], now[2, 2, :2] = (0.0, 10.0), (0.0, 5.0)
+    mask = np.array([[1, 1, 1], [1, 1, 1], [1, 1, 0]], bool)
+    ghost = np.array([[0, 0, 1], [0, 1, 0], [0, 0, 1]], bool)
+    pred, expert, fooled = np.array([0.2, 0.1, 0.0]), np.array([0.8, 0.0, 0.0]), np.array([0.8, 0.9, 0.0])
+    scores = np.array([[0.0, 0.2, 0.5], [0.0, 0.9, 0.1], [0.0, 0.95, 0.99]])
+    return now, mask, ghost, pred, expert, fooled, scores
+
+
+def test_the_brakes_beside_real_cars_and_ghosts_close_ahead_at_speed():
+    rec = summarise([tally(*_rows())])
+    assert rec["rows"] == 3
+    assert rec["real_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.2), "expert_brake": pytest.approx(0.8),
+                                       "expert_hard": 1, "policy_hard_of_those": 0}
+    assert rec["ghosts_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.1), "expert_brake": 0.0,
+                                         "fooled_brake": pytest.approx(0.9)}
+
+
+def test_the_ghost_auroc_counts_the_agents_close_ahead_and_those_at_speed_apart():
+    rec = summarise([tally(*_rows())])
+    # close ahead: real 0.2 (row 0), ghost 0.9 (row 1), real 0.95 (row 2, slow); the masked agent is no agent
+    assert (rec["close_ahead_ghosts"], rec["close_ahead_real"]) == (1, 2)
+    assert rec["close_ahead_auroc"] == pytest.approx(0.5)
+    assert (rec["close_ahead_at_speed_ghosts"], rec["close_ahead_at_speed_real"]) == (1, 1)
+    assert rec["close_ahead_at_speed_auroc"] == pytest.approx(1.0)
+
+
+def test_a_row_with_a_real_car_and_a_ghost_close_ahead_counts_beside_the_real_car():
+    now, mask, ghost, pred, expert, fooled, scores = _rows()
+    now[0, 2, :2] = (0.5, 6.0)  # row 0's ghost moves into the lane, close ahead
+    rec = summarise([tally(now, mask, ghost, pred, expert, fooled, scores)])
+    assert rec["real_close_ahead"]["rows"] == 1 and rec["ghosts_close_ahead"]["rows"] == 1
+
+
+def test_tallies_of_batches_add_up_to_the_tally_of_all_rows():
+    rows = _rows()
+    parts = [tally(*(a[:2] for a in rows)), tally(*(a[2:] for a in rows))]
+    assert summarise(parts) == summarise([tally(*rows)])
+
+
+def test_a_model_without_ghost_scores_has_no_auroc_and_says_so():
+    rows = _rows()
+    rec = summarise([tally(*rows[:-1], None)])
+    assert rec["close_ahead_auroc"] is None and rec["real_close_ahead"]["rows"] == 1
+    assert "AUROC" not in describe(rec) and "(1 rows) it brakes 0.200 (the expert 0.800" in describe(rec)
+    assert summarise([])["real_close_ahead"]["policy_brake"] is None and "n/a" in describe(summarise([]))
+
+
+def test_the_record_of_a_run_counts_its_predictions(tiny_dataset, tmp_path, monkeypatch):
+    """own_states_record on a tiny rlrn-t run equals its `rlrn-train predict` rows counted by tally (tiny has no
+    real car within 15 m ahead: "close ahead" reaches 40 m here, so both classes are there)."""
+    import pyarrow.parquet as pq
+
+    from rlrn_data import reader
+    from rlrn_data.reader import open_dataset
+    from rlrn_model import cli
+    from rlrn_model.own_states import own_states_record
+    from rlrn_model.predict import predict
+
+    assert cli.main(["-q", "fit", "--model", "rlrn-t", "--data", str(tiny_dataset), "--preset", "tiny", "--out",
+                     str(tmp_path / "runs"), "--cache", str(tmp_path / "cache"), "--device", "cpu"]) == 0
+    run = next((tmp_path / "runs" / "rlrn-t").iterdir())
+    monkeypatch.setattr(reader, "CLOSE_AHEAD", 40.0)
+    ds = open_dataset(tiny_dataset)
+    rec = own_states_record(run, ds, 3, split="train", device="cpu")
+    predict(run, ds, "train", out=tmp_path / "p.parquet", device="cpu")
+    p = pq.read_table(tmp_path / "p.parquet").to_pydict()
+    at = {s: i for i, s in enumerate(p["sample_id"])}
+    parts = []
+    for k, g in ds.partitions("train"):
+        if k != 3:
+            continue
+        b = ds.load("train", n_normal=k, n_ghost=g).batch(np.arange(len(ds.load("train", n_normal=k, n_ghost=g))))
+        rows = [at[s] for s in b["sample_id"]]
+        mask = b["agent_mask"].numpy()
+        scores = np.zeros(mask.shape)
+        for j, i in enumerate(rows):
+            scores[j, mask[j]] = p["ghost_score"][i]
+        parts.append(tally(b["agent_hist"][:, :, -1].double().numpy(), mask, b["agent_is_ghost"].numpy().astype(bool),
+                           np.array([p["pred_brake"][i] for i in rows]), np.array([p["brake"][i] for i in rows]),
+                           np.array([p["fooled_brake"][i] for i in rows]), scores))
+    again = summarise(parts)
+    assert rec["rows"] == again["rows"] > 0 and rec["real_close_ahead"]["rows"] > 0
+    assert rec["close_ahead_at_speed_auroc"] is not None
+    for key in ("real_close_ahead", "ghosts_close_ahead"):
+        assert rec[key] == pytest.approx(again[key], abs=1e-6)
+    for key in ("close_ahead_auroc", "close_ahead_at_speed_auroc"):
+        assert rec[key] == pytest.approx(again[key], abs=1e-6)
