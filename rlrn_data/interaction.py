@@ -46,7 +46,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from .agents.tracking import HARD_BRAKE
-from .reader import CLOSE_AHEAD, SLOW_CLOSING, agent_states_now, close_ahead_masks
+from .reader import AT_SPEED, CLOSE_AHEAD, SLOW_CLOSING, agent_states_now, close_ahead_masks
 from .schema import EXPERT_MODES, HAZARD_CAUSES
 
 RELEVANT = 0.2  # summed |action change| above which a ghost sample is ghost-relevant
@@ -93,9 +93,6 @@ def _distances(tables: Sequence[pa.Table]) -> tuple[np.ndarray, np.ndarray]:
         ahead.append(dist[places == "ahead"])
     cat = lambda parts: np.concatenate(parts) if parts else np.zeros(0)  # noqa: E731
     return cat(hazard), cat(ahead)
-
-
-AT_SPEED = 10.0  # [m/s] ego speed from which a car close ahead is "at speed" (36 km/h: off congestion)
 
 
 def close_ahead(tables: Sequence[pa.Table]) -> dict:

@@ -446,6 +446,7 @@ def open_dataset(root: str | Path, verify: bool = True) -> Dataset:
 CLOSE_AHEAD = 15.0  # [m] centre distance ahead within which an agent in the ego's lane is "close ahead"
 LANE_HALF = 1.5  # [m] ... and sideways
 SLOW_CLOSING = 4.0  # [m/s] ... closing on more slowly than this: "slow"
+AT_SPEED = 10.0  # [m/s] ego speed from which a car close ahead is "at speed" (36 km/h: off congestion)
 
 
 def agent_states_now(table: pa.Table) -> Iterator[tuple[np.ndarray, pa.Table, np.ndarray]]:

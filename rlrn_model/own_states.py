@@ -9,8 +9,9 @@ them. So :func:`own_states_record` runs that policy on them, before the round tr
 counts what matters there:
 
 * beside a **real car close ahead** (``rlrn_data.reader.close_ahead_masks``: in the ego's lane, its
-  centre at most 15 m ahead) with the ego at ``AT_SPEED`` or more: the policy's mean brake against the
-  expert's label, and how many of the expert's hard brakes (``brake >= HARD_BRAKE``) it makes;
+  centre at most 15 m ahead) with the ego at ``rlrn_data.reader.AT_SPEED`` (10 m/s) or more: the
+  policy's mean brake against the expert's label, and how many of the expert's hard brakes
+  (``brake >= HARD_BRAKE``) it makes;
 * beside **only ghosts close ahead** at speed: its mean brake against the expert's and the fooled expert's
   (``action_if_ghosts_real``: the brake the ghosts would call for if they were real);
 * its **ghost scores** (models with a trained confidence module): the AUROC of ghost against real among
@@ -31,12 +32,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from rlrn_data.reader import DatasetLike, close_ahead_masks
+from rlrn_data.reader import AT_SPEED, DatasetLike, close_ahead_masks
 
 from .metrics import auroc
 from .runs import BRAKE, MODEL_KEYS, load_run_model, resolve_device, to_device
 
-AT_SPEED = 10.0  # [m/s] the ego speed from which a car close ahead is "at speed" (as rlrn-data info's line)
 HARD_BRAKE = 0.5  # [-] a brake at least this is a hard one (the dataset's and the closed loop's)
 
 
@@ -45,7 +45,7 @@ def tally(now: np.ndarray, mask: np.ndarray, is_ghost: np.ndarray, pred_brake: n
     """The counts of one batch of rows. Shapes: now (B, N, 5) each agent's state at t in the ego frame (the
     ego first), mask, is_ghost (B, N) bool, the brakes (B,), scores (B, N) ghost probabilities or None."""
     near = close_ahead_masks(now)[0] & mask
-    fast = np.hypot(now[:, 0, 2], now[:, 0, 3]) >= AT_SPEED
+    fast = now[:, 0, 3] >= AT_SPEED  # the ego's speed along its heading, as rlrn-data info counts it
     real = fast & (near & ~is_ghost).any(axis=1)
     ghost = fast & (near & is_ghost).any(axis=1) & ~real
     hard = real & (expert_brake >= HARD_BRAKE)
@@ -84,7 +84,8 @@ def summarise(parts: list[dict[str, Any]]) -> dict[str, Any]:
         "close_ahead_auroc": auroc(scores, labels),
         "close_ahead_ghosts": int(labels.sum()), "close_ahead_real": int((~labels).sum()),
         "close_ahead_at_speed_auroc": auroc(scores[fast], labels[fast]),
-        "close_ahead_at_speed_ghosts": int((labels & fast).sum()), "close_ahead_at_speed_real": int((~labels & fast).sum()),
+        "close_ahead_at_speed_ghosts": int((labels & fast).sum()),
+        "close_ahead_at_speed_real": int((~labels & fast).sum()),
     }
 
 
@@ -120,7 +121,8 @@ def describe(rec: dict[str, Any]) -> str:
     r, g = rec["real_close_ahead"], rec["ghosts_close_ahead"]
     text = (f"beside a real car close ahead at >= {rec['at_speed']:g} m/s ({r['rows']} rows) it brakes "
             f"{f(r['policy_brake'])} (the expert {f(r['expert_brake'])}; hard in {r['policy_hard_of_those']} of the "
-            f"expert's {r['expert_hard']} hard brakes); beside ghosts alone there ({g['rows']} rows) {f(g['policy_brake'])} "
+            f"expert's {r['expert_hard']} hard brakes); beside ghosts alone there ({g['rows']} rows) "
+            f"{f(g['policy_brake'])} "
             f"(the expert {f(g['expert_brake'])}, fooled {f(g['fooled_brake'])})")
     if rec["close_ahead_auroc"] is not None:
         text += (f"; ghost AUROC close ahead {f(rec['close_ahead_auroc'])}, at speed "

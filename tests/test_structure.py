@@ -136,6 +136,6 @@ def test_the_loop_and_the_collector_stay_below_600_lines(name, limit):
 @pytest.mark.parametrize("name", SPLIT_MODULES)
 def test_no_function_of_the_split_modules_is_over_80_lines(name):
     tree = ast.parse((ROOT / name).read_text())
-    long = [(n.name, n.end_lineno - n.lineno + 1) for n in ast.walk(tree)
-            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
+    functions = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
+    long = [(n.name, n.end_lineno - n.lineno + 1) for n in functions if n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
     assert long == [], name

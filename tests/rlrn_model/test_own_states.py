@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rlrn_model.own_states import AT_SPEED, describe, summarise, tally
+from rlrn_data.reader import AT_SPEED
+from rlrn_model.own_states import describe, summarise, tally
 
 
 def _rows():
@@ -29,8 +30,8 @@ def _rows():
 def test_the_brakes_beside_real_cars_and_ghosts_close_ahead_at_speed():
     rec = summarise([tally(*_rows())])
     assert rec["rows"] == 3
-    assert rec["real_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.2), "expert_brake": pytest.approx(0.8),
-                                       "expert_hard": 1, "policy_hard_of_those": 0}
+    assert rec["real_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.2),
+                                       "expert_brake": pytest.approx(0.8), "expert_hard": 1, "policy_hard_of_those": 0}
     assert rec["ghosts_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.1), "expert_brake": 0.0,
                                          "fooled_brake": pytest.approx(0.9)}
 
