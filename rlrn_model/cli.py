@@ -150,7 +150,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
                    device=args.device, cache=args.cache, progress=not args.quiet)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
-        print(f"  its policy on those states: {describe(r['policy_on_these_states'])}")
+        print(f"  the policy that drove it ({r['policy']}), on its rows: {describe(r['policy_on_these_states'])}")
     runs = " ".join(f"--run {shlex.quote(str(p))}" for p in [state["run"], *(r["run"] for r in state["rounds"])])
     print(f"compare the rounds in the loop: rlrn-train drive {runs} --data {shlex.quote(str(state['dataset']))}")
     return 0
@@ -261,6 +261,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Round k drives SUMO runs of the run's dataset settings with each ego driven by the "
                                    "expert with probability beta0 / 2^(k-1) per segment, else by the policy; records "
                                    "every scene as rows with the expert's labels (OUT/<model>-<run>/round-k/data); "
+                                   "runs the policy that drove them on those rows (its brake beside real cars and "
+                                   "ghosts close ahead at speed, its ghost AUROC there: dagger.json and the summary); "
                                    "merges them with the run's dataset and the earlier rounds (round-k/aggregate); "
                                    "and trains the same model on it (runs/<model>/round-k). Rerunning resumes. "
                                    "See the README's DAgger section and rlrn_model/dagger.py.")
@@ -276,7 +278,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")
-    g.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N for the fits (default: auto)")
+    g.add_argument("--device", default="auto", help="auto, cpu, cuda or cuda:N for the fits and for the check of "
+                                                    "each round's policy on its rows (default: auto)")
     g.set_defaults(func=cmd_dagger)
 
     m = sub.add_parser("models", help="list the registered models and their training data")

@@ -20,7 +20,7 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    Before the round trains on them, the policy that drove them is run on them
    (:func:`rlrn_model.own_states.own_states_record`): its brake beside real cars and ghosts close ahead at
    speed, and its ghost AUROC there, on states it has never seen (``policy_on_these_states`` in
-   ``dagger.json``, and the log);
+   ``dagger.json``, and the log; a resumed round keeps its record);
 3. **aggregates**: ``rlrn-data merge`` of D_0 and the rounds 1..k (``<out>/round-k/aggregate``): D_0's eval
    split stays as it is, so offline tables stay comparable;
 4. **trains** the same model with the same preset and settings on the aggregate
@@ -134,6 +134,18 @@ def _finished_run(run_dir: pathlib.Path, content_id: str) -> bool:
     return False
 
 
+def _earlier_rounds(path: pathlib.Path) -> dict[int, dict]:
+    """The rounds of an earlier ``dagger.json`` by number ({} where there is none or it is not ours), so a
+    resumed round keeps the record of its policy on its rows instead of running the model again."""
+    try:
+        state = json.loads(path.read_text(encoding="utf-8"))
+        if state.get("format") != "rlrn-dagger":
+            return {}
+        return {int(r["round"]): r for r in state.get("rounds", []) if isinstance(r, dict)}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
            progress: bool = True) -> dict[str, Any]:
@@ -172,6 +184,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
                              "dataset": str(base.root), "beta0": beta0, "rounds": []}
     datasets, current = [base], run
+    earlier = _earlier_rounds(folder / STATE_FILE)
     for k in range(1, rounds + 1):
         beta = beta0 / 2 ** (k - 1)
         rdir = folder / f"round-{k}"
@@ -181,8 +194,13 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
                       control_factory=make_control)
         datasets.append(open_dataset(rdir / "data"))
-        own = own_states_record(current, datasets[-1], neighbours, device=device)
-        logger.info("dagger round %d: the policy that drove it, on those states: %s", k, describe(own))
+        kept = earlier.get(k, {})
+        if (kept.get("policy_checkpoint") == checkpoint and kept.get("data_content") == datasets[-1].content_id
+                and isinstance(kept.get("policy_on_these_states"), dict)):
+            own = kept["policy_on_these_states"]  # a resumed round: the same policy on the same rows
+        else:
+            own = own_states_record(current, datasets[-1], neighbours, device=device)
+        logger.info("dagger round %d: the policy that drove it, on its rows: %s", k, describe(own))
         aggregate = rdir / "aggregate"
         if not _finished_merge(aggregate, datasets):
             merge_datasets(aggregate, [d.root for d in datasets], log=logger.info)
@@ -193,7 +211,8 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
                 resume=(run_dir / "run.json").is_file(), run_id=f"round-{k}", overrides=overrides)
         state["rounds"].append({"round": k, "beta": beta, "policy": str(current), "policy_checkpoint": checkpoint,
                                 "seeds": list(rcfg.splits[0].seeds), "data": str(rdir / "data"),
-                                "aggregate": str(aggregate), "run": str(run_dir), "policy_on_these_states": own})
+                                "data_content": datasets[-1].content_id, "aggregate": str(aggregate),
+                                "run": str(run_dir), "policy_on_these_states": own})
         write_atomic(folder / STATE_FILE, (json_text(state, indent=1) + "\n").encode())
         current = run_dir
     return state

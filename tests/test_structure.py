@@ -40,15 +40,16 @@ def _is_package(module: str) -> bool:
     return _modules()[module].name == "__init__.py"
 
 
-def _imports(module: str, path: Path) -> list[tuple[str, str | None, str | None]]:
-    """(imported module, imported name or None, local alias) of every import in ``path``, at any depth."""
+def _imports_of(module: str, source: str) -> list[tuple[str, str | None, str | None]]:
+    """(imported module, imported name or None, local alias) of every import in ``source``, at any depth
+    (in a function and under ``if TYPE_CHECKING:`` too: an import there still ties the two modules)."""
     out = []
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.ImportFrom):
             src = _resolve(module, node)
             out += [(src, a.name, a.asname or a.name) for a in node.names]
         elif isinstance(node, ast.Import):
-            out += [(a.name, None, a.asname or a.name.split(".")[0]) for a in node.names]
+            out += [(a.name, None, a.asname or a.name) for a in node.names]
     return out
 
 
@@ -60,29 +61,58 @@ def _private(name: str) -> bool:
     return name.startswith("_") and not name.startswith("__")
 
 
+def _dotted(node: ast.AST) -> str | None:
+    """``a.b.c`` of a chain of attributes on a name, else None."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    return ".".join([node.id, *reversed(parts)]) if isinstance(node, ast.Name) else None
+
+
+def private_uses(module: str, source: str, modules: dict[str, Path]) -> list[str]:
+    """Where ``source`` (of ``module``) takes a private name of another module of ours: ``from x import _y``,
+    or ``x._y`` on an imported module of ours (``import a.b`` then ``a.b._y`` too). A private *module*
+    (``from pkg import _mod``) is a file of its own, not a name hidden in one, and is allowed."""
+    found = []
+    imports = _imports_of(module, source)
+    for src, name, _ in imports:
+        if _ours(src) and name is not None and _private(name) and f"{src}.{name}" not in modules:
+            found.append(f"{module}: from {src} import {name}")
+    aliases = {alias: (f"{src}.{name}" if name else alias) for src, name, alias in imports
+               if _ours(src) and (name is None or f"{src}.{name}" in modules)}
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Attribute) and _private(node.attr):
+            owner = _dotted(node.value)
+            if owner is not None and (owner in modules or owner in aliases):
+                found.append(f"{module}: {owner}.{node.attr}")
+    return found
+
+
 def test_no_module_imports_another_modules_private_names():
     modules = _modules()
-    found = []
-    for module, path in modules.items():
-        imports = _imports(module, path)
-        for src, name, _ in imports:
-            if _ours(src) and name is not None and _private(name) and f"{src}.{name}" not in modules:
-                found.append(f"{module}: from {src} import {name}")
-        # attributes read off an imported module of ours (``T._at``)
-        aliases = {alias for src, name, alias in imports
-                   if _ours(src) and (name is None or f"{src}.{name}" in modules)}
-        for node in ast.walk(ast.parse(path.read_text())):
-            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id in aliases
-                    and _private(node.attr)):
-                found.append(f"{module}: {node.value.id}.{node.attr}")
-    assert found == []
+    assert [f for module, path in modules.items() for f in private_uses(module, path.read_text(), modules)] == []
+
+
+@pytest.mark.parametrize("source, found", [
+    ("from .reader import _flat", ["rlrn_data.loop: from rlrn_data.reader import _flat"]),
+    ("from rlrn_data.reader import _flat", ["rlrn_data.loop: from rlrn_data.reader import _flat"]),
+    ("from . import reader as R\nR._flat(1)", ["rlrn_data.loop: R._flat"]),
+    ("import rlrn_data.reader\nrlrn_data.reader._flat(1)", ["rlrn_data.loop: rlrn_data.reader._flat"]),
+    ("from .reader import flat as _flat\n_flat(1)", []),  # a public name under a private alias
+    ("import numpy as np\nnp._x", []),  # not ours
+    ("def _own(): pass\n_own()", []),
+])
+def test_the_private_name_check_finds_each_form(source, found):
+    modules = _modules()
+    assert private_uses("rlrn_data.loop", source, modules) == found
 
 
 def _graph() -> dict[str, set[str]]:
     modules = _modules()
     graph: dict[str, set[str]] = {m: set() for m in modules}
     for module, path in modules.items():
-        for src, name, _ in _imports(module, path):
+        for src, name, _ in _imports_of(module, path.read_text()):
             target = f"{src}.{name}" if name and f"{src}.{name}" in modules else src
             if target in modules and target != module and not _is_package(target):
                 graph[module].add(target)
@@ -137,5 +167,6 @@ def test_the_loop_and_the_collector_stay_below_600_lines(name, limit):
 def test_no_function_of_the_split_modules_is_over_80_lines(name):
     tree = ast.parse((ROOT / name).read_text())
     functions = [n for n in ast.walk(tree) if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))]
-    long = [(n.name, n.end_lineno - n.lineno + 1) for n in functions if n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
+    long = [(n.name, n.end_lineno - n.lineno + 1) for n in functions
+            if n.end_lineno - n.lineno + 1 > MAX_FUNCTION_LINES]
     assert long == [], name

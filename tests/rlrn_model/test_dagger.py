@@ -66,6 +66,20 @@ def test_a_round_records_what_the_policy_that_drove_it_does_on_its_rows(one_roun
         "policy_on_these_states"] == rec
 
 
+def test_a_resumed_round_keeps_its_record_unless_its_rows_or_policy_changed(tiny_run, tmp_path):
+    kw = dict(out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "cache"), progress=False)
+    state = dagger(tiny_run, 1, **kw)
+    path = tmp_path / f"{state['model']}-{tiny_run.name}" / "dagger.json"
+    kept = json.loads(path.read_text())
+    kept["rounds"][0]["policy_on_these_states"]["rows"] = -1  # a mark: computed again, it would be the rows
+    path.write_text(json.dumps(kept))
+    assert dagger(tiny_run, 1, **kw)["rounds"][0]["policy_on_these_states"]["rows"] == -1
+    kept["rounds"][0]["data_content"] = "other"
+    path.write_text(json.dumps(kept))
+    again = dagger(tiny_run, 1, **kw)["rounds"][0]["policy_on_these_states"]
+    assert again == state["rounds"][0]["policy_on_these_states"]
+
+
 def test_a_rounds_labels_are_the_experts_decision_in_the_recorded_state(one_round, tiny_cfg, replay_expert):
     out, state = one_round
     assert replay_expert(state["rounds"][0]["data"], tiny_cfg) >= 2
@@ -129,7 +143,8 @@ def test_the_cli_resumes_a_finished_round_and_prints_the_drive_that_compares_the
             str(out), "--cache", str(out / "cache"), "--device", "cpu"]
     assert cli.main(argv) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed[1].startswith("  its policy on those states: beside a real car close ahead at >= 10 m/s")
+    assert printed[1].startswith(f"  the policy that drove it ({tiny_run}), on its rows: mean brake beside a real car "
+                                 "close ahead at >= 10 m/s")
     line = printed[-1]
     words = shlex.split(line.split(": ", 1)[1])
     assert words[:2] == ["rlrn-train", "drive"] and words[-2] == "--data"

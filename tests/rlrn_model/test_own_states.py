@@ -11,26 +11,30 @@ from rlrn_model.own_states import describe, summarise, tally
 
 
 def _rows():
-    """Three rows of an ego and two agents (states x lateral, y ahead, vx, vy, yaw in the ego frame):
-    0: at speed, a real car 10 m ahead in the lane, a ghost in the next lane; the expert brakes hard;
-    1: at speed, a ghost 8 m ahead, a real car in the next lane;
-    2: slow, a real car 10 m ahead, and a padded agent ahead (flagged ghost, masked)."""
-    now = np.zeros((3, 3, 5))
-    now[:, 0, 3] = [20.0, 20.0, AT_SPEED - 5.0]
+    """Four rows of an ego and two agents (states x lateral, y ahead, vx, vy, yaw in the ego frame):
+    0: clean (N_g = 0), at speed, a real car 10 m ahead in the lane; the expert brakes hard;
+    1: N_g = 1, at speed, a ghost 8 m ahead, a real car in the next lane;
+    2: N_g = 1, slow, a real car 10 m ahead, and a padded agent ahead (flagged ghost, masked);
+    3: N_g = 1, at speed, the scene of row 0 with a ghost in the next lane: the real car counts once, clean."""
+    now = np.zeros((4, 3, 5))
+    now[:, 0, 3] = [20.0, 20.0, AT_SPEED - 5.0, 20.0]
     now[0, 1, :2], now[0, 2, :2] = (0.0, 10.0), (3.5, 6.0)
     now[1, 1, :2], now[1, 2, :2] = (0.2, 8.0), (-3.5, 5.0)
     now[2, 1, :2], now[2, 2, :2] = (0.0, 10.0), (0.0, 5.0)
-    mask = np.array([[1, 1, 1], [1, 1, 1], [1, 1, 0]], bool)
-    ghost = np.array([[0, 0, 1], [0, 1, 0], [0, 0, 1]], bool)
-    pred, expert, fooled = np.array([0.2, 0.1, 0.0]), np.array([0.8, 0.0, 0.0]), np.array([0.8, 0.9, 0.0])
-    scores = np.array([[0.0, 0.2, 0.5], [0.0, 0.9, 0.1], [0.0, 0.95, 0.99]])
-    return now, mask, ghost, pred, expert, fooled, scores
+    now[3, 1, :2], now[3, 2, :2] = (0.0, 10.0), (3.5, 6.0)
+    mask = np.array([[1, 1, 0], [1, 1, 1], [1, 1, 0], [1, 1, 1]], bool)
+    ghost = np.array([[0, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1]], bool)
+    n_ghost = np.array([0, 1, 1, 1])
+    pred, expert = np.array([0.2, 0.1, 0.0, 0.3]), np.array([0.8, 0.0, 0.0, 0.8])
+    fooled = np.array([0.8, 0.9, 0.0, 0.8])
+    scores = np.array([[0.0, 0.2, 0.0], [0.0, 0.9, 0.1], [0.0, 0.95, 0.99], [0.0, 0.3, 0.4]])
+    return now, mask, ghost, n_ghost, pred, expert, fooled, scores
 
 
 def test_the_brakes_beside_real_cars_and_ghosts_close_ahead_at_speed():
     rec = summarise([tally(*_rows())])
-    assert rec["rows"] == 3
-    assert rec["real_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.2),
+    assert rec["rows"] == 4
+    assert rec["real_close_ahead"] == {"scenes": 1, "policy_brake": pytest.approx(0.2),
                                        "expert_brake": pytest.approx(0.8), "expert_hard": 1, "policy_hard_of_those": 0}
     assert rec["ghosts_close_ahead"] == {"rows": 1, "policy_brake": pytest.approx(0.1), "expert_brake": 0.0,
                                          "fooled_brake": pytest.approx(0.9)}
@@ -38,18 +42,19 @@ def test_the_brakes_beside_real_cars_and_ghosts_close_ahead_at_speed():
 
 def test_the_ghost_auroc_counts_the_agents_close_ahead_and_those_at_speed_apart():
     rec = summarise([tally(*_rows())])
-    # close ahead: real 0.2 (row 0), ghost 0.9 (row 1), real 0.95 (row 2, slow); the masked agent is no agent
-    assert (rec["close_ahead_ghosts"], rec["close_ahead_real"]) == (1, 2)
-    assert rec["close_ahead_auroc"] == pytest.approx(0.5)
-    assert (rec["close_ahead_at_speed_ghosts"], rec["close_ahead_at_speed_real"]) == (1, 1)
+    # close ahead: real 0.2 (row 0), ghost 0.9 (1), real 0.95 (2, slow), real 0.3 (3); the masked agent is none
+    assert rec["ghost_scores"] and (rec["close_ahead_ghosts"], rec["close_ahead_real"]) == (1, 3)
+    assert rec["close_ahead_auroc"] == pytest.approx(2 / 3)
+    assert (rec["close_ahead_at_speed_ghosts"], rec["close_ahead_at_speed_real"]) == (1, 2)
     assert rec["close_ahead_at_speed_auroc"] == pytest.approx(1.0)
 
 
-def test_a_row_with_a_real_car_and_a_ghost_close_ahead_counts_beside_the_real_car():
-    now, mask, ghost, pred, expert, fooled, scores = _rows()
-    now[0, 2, :2] = (0.5, 6.0)  # row 0's ghost moves into the lane, close ahead
-    rec = summarise([tally(now, mask, ghost, pred, expert, fooled, scores)])
-    assert rec["real_close_ahead"]["rows"] == 1 and rec["ghosts_close_ahead"]["rows"] == 1
+def test_a_row_with_a_real_car_and_a_ghost_close_ahead_is_no_row_of_ghosts_alone():
+    now, mask, ghost, n_ghost, *rest = _rows()
+    now[3, 2, :2] = (0.5, 6.0)  # row 3's ghost moves into the lane, close ahead, beside the real car
+    rec = summarise([tally(now, mask, ghost, n_ghost, *rest)])
+    assert rec["real_close_ahead"]["scenes"] == 1 and rec["ghosts_close_ahead"]["rows"] == 1
+    assert rec["close_ahead_ghosts"] == 2
 
 
 def test_tallies_of_batches_add_up_to_the_tally_of_all_rows():
@@ -58,12 +63,20 @@ def test_tallies_of_batches_add_up_to_the_tally_of_all_rows():
     assert summarise(parts) == summarise([tally(*rows)])
 
 
-def test_a_model_without_ghost_scores_has_no_auroc_and_says_so():
+def test_a_model_without_ghost_scores_counts_the_agents_and_says_it_has_no_scores():
     rows = _rows()
     rec = summarise([tally(*rows[:-1], None)])
-    assert rec["close_ahead_auroc"] is None and rec["real_close_ahead"]["rows"] == 1
-    assert "AUROC" not in describe(rec) and "(1 rows) it brakes 0.200 (the expert 0.800" in describe(rec)
-    assert summarise([])["real_close_ahead"]["policy_brake"] is None and "n/a" in describe(summarise([]))
+    assert not rec["ghost_scores"] and rec["close_ahead_auroc"] is None and rec["close_ahead_at_speed_auroc"] is None
+    assert (rec["close_ahead_ghosts"], rec["close_ahead_real"]) == (1, 3)  # the data's, whatever the model
+    line = describe(rec)
+    assert line.endswith("; no ghost scores") and "AUROC" not in line
+    assert "close ahead at >= 10 m/s 0.200, the expert's 0.800 (1 clean scenes; hard in 0 of the expert's 1" in line
+    assert "n/a" in describe(summarise([]))
+
+
+def test_the_line_gives_each_auroc_with_its_own_counts():
+    line = describe(summarise([tally(*_rows())]))
+    assert "ghost AUROC close ahead 0.667 (1 ghosts, 3 real), at speed 1.000 (1 ghosts, 2 real)" in line
 
 
 def test_the_record_of_a_run_counts_its_predictions(tiny_dataset, tmp_path, monkeypatch):
@@ -97,10 +110,11 @@ def test_the_record_of_a_run_counts_its_predictions(tiny_dataset, tmp_path, monk
         for j, i in enumerate(rows):
             scores[j, mask[j]] = p["ghost_score"][i]
         parts.append(tally(b["agent_hist"][:, :, -1].double().numpy(), mask, b["agent_is_ghost"].numpy().astype(bool),
-                           np.array([p["pred_brake"][i] for i in rows]), np.array([p["brake"][i] for i in rows]),
+                           b["n_ghost"].numpy(), np.array([p["pred_brake"][i] for i in rows]),
+                           np.array([p["brake"][i] for i in rows]),
                            np.array([p["fooled_brake"][i] for i in rows]), scores))
     again = summarise(parts)
-    assert rec["rows"] == again["rows"] > 0 and rec["real_close_ahead"]["rows"] > 0
+    assert rec["rows"] == again["rows"] > 0 and rec["real_close_ahead"]["scenes"] > 0
     assert rec["close_ahead_at_speed_auroc"] is not None
     for key in ("real_close_ahead", "ghosts_close_ahead"):
         assert rec[key] == pytest.approx(again[key], abs=1e-6)
