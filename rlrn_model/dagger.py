@@ -16,11 +16,10 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    round's dataset (``<out>/round-k/data``) has D_0's settings but its train seeds (``ROLLOUT_SEED`` +
    100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation
    episodes, 2001..) and a ``rollout`` section naming the policy's run, its checkpoint's sha256, the
-   round and beta; ``rlrn-data validate`` passes it;
-   Before the round trains on them, the policy that drove them is run on them
-   (:func:`rlrn_model.own_states.own_states_record`): its brake beside real cars and ghosts close ahead at
-   speed, and its ghost AUROC there, on states it has never seen (``policy_on_these_states`` in
-   ``dagger.json``, and the log; a resumed round keeps its record);
+   round and beta; ``rlrn-data validate`` passes it. Before the round trains on them, the policy that
+   drove them is run on them (:func:`rlrn_model.own_states.own_states_record`): its brake beside real
+   cars and ghosts close ahead at speed, and its ghost AUROC there, on states it has never seen
+   (``policy_on_these_states`` in ``dagger.json``, and the log; a resumed round keeps its record);
 3. **aggregates**: ``rlrn-data merge`` of D_0 and the rounds 1..k (``<out>/round-k/aggregate``): D_0's eval
    split stays as it is, so offline tables stay comparable;
 4. **trains** the same model with the same preset and settings on the aggregate
