@@ -43,6 +43,7 @@ from .runs import BRAKE, MODEL_KEYS, load_run_model, resolve_device, to_device
 HARD_BRAKE = 0.5  # [-] a brake at least this is a hard one (rlrn_data.agents.tracking's and the closed loop's;
 #                   the model side reads only rlrn_data.reader of the data side)
 
+
 def tally(now: np.ndarray, mask: np.ndarray, is_ghost: np.ndarray, n_ghost: np.ndarray, pred_brake: np.ndarray,
           expert_brake: np.ndarray, fooled_brake: np.ndarray, scores: np.ndarray | None) -> dict[str, Any]:
     """The counts of one batch of rows. Shapes: now (B, N, 5) each agent's state at t in the ego frame (the
