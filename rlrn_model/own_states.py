@@ -38,7 +38,8 @@ import torch
 from rlrn_data.reader import AT_SPEED, DatasetLike, close_ahead_masks
 
 from .metrics import auroc
-from .runs import BRAKE, MODEL_KEYS, load_run_model, resolve_device, to_device
+from .runs import (BRAKE, MODEL_KEYS, check_inputs, has_ghost_scores, load_run_model, resolve_device,
+                   to_device)
 
 HARD_BRAKE = 0.5  # [-] a brake at least this is a hard one (rlrn_data.agents.tracking's and the closed loop's;
 #                   the model side reads only rlrn_data.reader of the data side)
@@ -64,9 +65,8 @@ def tally(now: np.ndarray, mask: np.ndarray, is_ghost: np.ndarray, n_ghost: np.n
                      int(hard.sum()), int((pred_brake[hard] >= HARD_BRAKE).sum())],
             "ghost": [int(ghost.sum()), float(pred_brake[ghost].sum()), float(expert_brake[ghost].sum()),
                       float(fooled_brake[ghost].sum())],
-            "labels": is_ghost[near].tolist(),
-            "at_speed": np.broadcast_to(fast[:, None], near.shape)[near].tolist(),
-            "scores": None if scores is None else scores[near].tolist()}
+            "labels": is_ghost[near], "at_speed": np.broadcast_to(fast[:, None], near.shape)[near],
+            "scores": None if scores is None else scores[near]}
 
 
 def summarise(parts: list[dict[str, Any]]) -> dict[str, Any]:
@@ -75,10 +75,10 @@ def summarise(parts: list[dict[str, Any]]) -> dict[str, Any]:
     scores)."""
     real = np.sum([p["real"] for p in parts], axis=0) if parts else np.zeros(5)
     ghost = np.sum([p["ghost"] for p in parts], axis=0) if parts else np.zeros(4)
-    labels = np.array([s for p in parts for s in p["labels"]], bool)
-    fast = np.array([s for p in parts for s in p["at_speed"]], bool)
+    labels = np.concatenate([p["labels"] for p in parts] or [np.zeros(0, bool)])
+    fast = np.concatenate([p["at_speed"] for p in parts] or [np.zeros(0, bool)])
     has_scores = bool(parts) and all(p["scores"] is not None for p in parts)
-    scores = np.array([s for p in parts for s in p["scores"]], np.float64) if has_scores else None
+    scores = np.concatenate([p["scores"] for p in parts]).astype(np.float64) if has_scores else None
 
     def mean(total: float, n: float) -> float | None:
         return float(total / n) if n else None
@@ -106,9 +106,10 @@ def own_states_record(run_dir: str | pathlib.Path, dataset: DatasetLike, n_norma
     trained on) and return :func:`summarise`'s record of it (see the module docstring)."""
     dev = resolve_device(device)
     model, meta = load_run_model(run_dir, dataset.info, dev)
+    if getattr(dataset, "config", None) is not None:  # the rows must be of the run's input settings
+        check_inputs(pathlib.Path(run_dir), meta, dataset.config, str(dataset.root), "check it on these rows")
     model.eval()
-    has_scores = (bool(getattr(model, "has_confidence", False))
-                  and "skipped" not in meta.get("stages", {}).get("confidence", {}))
+    has_scores = has_ghost_scores(model, meta)
     parts = []
     for k, g in dataset.partitions(split):
         if k != n_normal:

@@ -38,7 +38,7 @@ from rlrn_common.files import WriteError, check_writable_dir, write_atomic
 from rlrn_data.reader import DatasetLike, dataset_above
 
 from .errors import ConfigError
-from .runs import MODEL_KEYS, check_inputs, load_run_model, resolve_device, to_device
+from .runs import MODEL_KEYS, check_inputs, has_ghost_scores, load_run_model, resolve_device, to_device
 
 logger = logging.getLogger("rlrn_model")
 
@@ -90,8 +90,7 @@ def predict(run_dir: str | pathlib.Path, dataset: DatasetLike, split: str = "eva
     model, meta = load_run_model(run_dir, dataset.info, dev)
     if getattr(dataset, "config", None) is not None:  # a dataset of other BEV/history settings fits the shapes
         check_inputs(pathlib.Path(run_dir), meta, dataset.config, str(dataset.root), "predict with it")
-    stage3 = meta.get("stages", {}).get("confidence", {})
-    has_scores = bool(getattr(model, "has_confidence", False)) and "skipped" not in stage3
+    has_scores = has_ghost_scores(model, meta)
     parts = dataset.partitions(split)
     sets = [dataset.load(split, n_normal=k, n_ghost=g) for k, g in parts]
     columns: dict[str, list] = {name: [] for name in PREDICTION_SCHEMA.names}

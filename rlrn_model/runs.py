@@ -120,6 +120,13 @@ def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight
     return err.sum(dim=1).div(3.0).mean()
 
 
+def has_ghost_scores(model: torch.nn.Module, meta: dict[str, Any]) -> bool:
+    """Whether a loaded run's model gives ghost scores: it has a confidence module and stage 3 trained it
+    (``meta``: its checkpoint meta, as :func:`load_run_model` returns it)."""
+    stage3 = meta.get("stages", {}).get("confidence", {})
+    return bool(getattr(model, "has_confidence", False)) and "skipped" not in stage3
+
+
 def load_run_model(run_dir: str | pathlib.Path, info: Any, device: torch.device
                    ) -> tuple[torch.nn.Module, dict[str, Any]]:
     """The run's best model, checked against the dataset sizes ``info``; (model, checkpoint meta)."""

@@ -5,6 +5,7 @@ that were split stay at most 80. A change that breaks one of these fails here, n
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,7 @@ SPLIT_MODULES = ("rlrn_model/drive.py", "rlrn_model/report.py", "rlrn_data/card.
                  "rlrn_data/collector.py")
 
 
+@functools.lru_cache(maxsize=1)
 def _modules() -> dict[str, Path]:
     """Dotted module name -> file, for every module of the three packages."""
     out = {}

@@ -120,3 +120,23 @@ def test_the_record_of_a_run_counts_its_predictions(tiny_dataset, tmp_path, monk
         assert rec[key] == pytest.approx(again[key], abs=1e-6)
     for key in ("close_ahead_auroc", "close_ahead_at_speed_auroc"):
         assert rec[key] == pytest.approx(again[key], abs=1e-6)
+
+
+def test_a_run_is_checked_only_on_rows_of_its_input_settings(tiny_run, tiny_dataset):
+    from dataclasses import replace
+
+    from rlrn_data.reader import open_dataset
+    from rlrn_model.errors import CheckpointError
+    from rlrn_model.own_states import own_states_record
+
+    ds = open_dataset(tiny_dataset)
+    mpp = ds.config.raster.meters_per_pixel
+
+    class Other:  # the tiny dataset as if built with another BEV resolution (same shapes)
+        config = replace(ds.config, raster=replace(ds.config.raster, meters_per_pixel=mpp * 2))
+
+        def __getattr__(self, name):
+            return getattr(ds, name)
+
+    with pytest.raises(CheckpointError, match=rf"raster.meters_per_pixel = {mpp!r} .* check it on these rows"):
+        own_states_record(tiny_run, Other(), 3, device="cpu")
