@@ -103,7 +103,10 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
     return [f"- **DAgger round {ro.round}**: from the end of the warm-up on, each ego was driven for each "
             f"{ro.segment:g} s segment by the expert with probability beta = {ro.beta:g}, else by the policy of the run "
             f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
-            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011).",
+            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011)."
+            + (f" A regular scene every {ro.sample_interval:g} s per ego (the rollouts' own interval; "
+               f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover more of the "
+               f"policy's driving." if ro.sample_interval else ""),
             _episodes_line(jobs)]
 
 
@@ -158,7 +161,7 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "
         f"t = {cfg.sim.expert_from:g} s (SUMO's own model before, while every vehicle is inserted); SUMO keeps",
-        f"  lane keeping and lane changes. A scene every {s.sample_interval:g} s per ego"
+        f"  lane keeping and lane changes. A scene every {cfg.scene_interval:g} s per ego"
         + (f", and every {s.critical_every * s.history_interval:g} s while its expert brakes hard (brake >= 0.5)"
            " or is in an emergency (critical-state sampling, so a learner sees enough hard brakes; the figures"
            " below count those scenes too)." if s.critical_every else "."),

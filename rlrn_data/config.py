@@ -443,6 +443,9 @@ class RolloutConfig:
     beta: float = 1.0  # [-] probability that the expert drives an ego for one segment
     segment: float = 4.0  # [s] the mixture draws who drives each ego once per segment
     neighbours: int = 3  # [vehicles] real neighbours the policy sees (its training N_v)
+    sample_interval: float = 0.0  # [s] a regular scene every this per ego in the rollouts (0: the dataset's
+    #                               sampling.sample_interval); the critical states are sampled as always. A longer
+    #                               one drives the policy longer for the same rows (left out of to_dict while 0)
 
     def __post_init__(self) -> None:
         _check(bool(self.run) == bool(self.checkpoint), "rollout.checkpoint", self.checkpoint,
@@ -451,9 +454,14 @@ class RolloutConfig:
         _check(0.0 <= self.beta <= 1.0, "rollout.beta", self.beta, "[0, 1]")
         _check(0.0 < self.segment < 1e6, "rollout.segment", self.segment, "> 0 s, finite")
         _check(0 <= self.neighbours <= MAX_AGENTS - 1, "rollout.neighbours", self.neighbours, f"0..{MAX_AGENTS - 1}")
+        _check(isinstance(self.sample_interval, (int, float)) and 0.0 <= self.sample_interval <= MAX_SAMPLE_INTERVAL,
+               "rollout.sample_interval", self.sample_interval, f"0 (the dataset's) or up to {MAX_SAMPLE_INTERVAL:g} s")
+        _check(not self.sample_interval or bool(self.run), "rollout.sample_interval", self.sample_interval,
+               "0 in a dataset of the expert's own states (it is the rollouts' own; set sampling.sample_interval)")
 
 
 MAX_ROUNDS = 20  # DAgger rounds
+MAX_SAMPLE_INTERVAL = 600.0  # [s] between two regular scenes of one ego in a rollout
 
 
 @dataclass(frozen=True)
@@ -529,13 +537,15 @@ class DatasetConfig:
         steps = self.sampling.history_interval / self.sim.step_length
         _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.history_interval",
                self.sampling.history_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
-        steps = self.sampling.sample_interval / self.sim.step_length
-        _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.sample_interval",
-               self.sampling.sample_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
-        ratio = self.sampling.sample_interval / self.sampling.history_interval
-        _check(abs(ratio - round(ratio)) < 1e-6, "sampling.sample_interval", self.sampling.sample_interval,
-               f"a multiple of sampling.history_interval = {self.sampling.history_interval} "
-               f"(a scene's time t must be a recorded state)")
+        for name, value in (("sampling.sample_interval", self.sampling.sample_interval),
+                            ("rollout.sample_interval", self.rollout.sample_interval or self.sampling.sample_interval)):
+            steps = value / self.sim.step_length
+            _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, name, value,
+                   f"a positive multiple of sim.step_length = {self.sim.step_length}")
+            ratio = value / self.sampling.history_interval
+            _check(abs(ratio - round(ratio)) < 1e-6, name, value,
+                   f"a multiple of sampling.history_interval = {self.sampling.history_interval} "
+                   f"(a scene's time t must be a recorded state)")
         _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
         e = self.expert
         _check(e.accel_window < self.sampling.history_len, "expert.accel_window", e.accel_window,
@@ -561,9 +571,15 @@ class DatasetConfig:
         return self.sampling.critical_every * self.history_stride
 
     @property
+    def scene_interval(self) -> float:
+        """[s] between two regular scenes of one ego: the rollouts' own (``rollout.sample_interval``) where
+        it is set, else ``sampling.sample_interval``."""
+        return self.rollout.sample_interval or self.sampling.sample_interval
+
+    @property
     def sample_stride(self) -> int:
-        """SUMO steps between two scenes of one ego."""
-        return int(round(self.sampling.sample_interval / self.sim.step_length))
+        """SUMO steps between two regular scenes of one ego (:attr:`scene_interval`)."""
+        return int(round(self.scene_interval / self.sim.step_length))
 
     def split(self, name: str) -> SplitConfig:
         for s in self.splits:
@@ -576,6 +592,8 @@ class DatasetConfig:
         d = settings.to_dict(self)
         if self.rollout == RolloutConfig():  # the expert's own states: as before the section existed
             d.pop("rollout")
+        elif not self.rollout.sample_interval:  # the dataset's schedule: as before the setting existed
+            d["rollout"].pop("sample_interval")
         if not self.perturb.share:  # the expert unperturbed, whatever the other settings: as before the section
             d.pop("perturb")
         return d

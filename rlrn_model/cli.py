@@ -147,7 +147,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
             raise ConfigError(f"--model {args.model!r} is not a registered model (known: {', '.join(MODELS)})")
         run = find_run(pathlib.Path(args.runs), args.model, _open_dataset(args.data, verify=False))
     state = dagger(run, args.rounds, beta0=args.beta0, out=args.out, samples=args.samples, workers=args.workers,
-                   device=args.device, cache=args.cache, progress=not args.quiet)
+                   device=args.device, cache=args.cache, progress=not args.quiet, sample_interval=args.sample_interval)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
         print(f"  the policy that drove it ({r['policy']}), on its rows: {describe(r['policy_on_these_states'])}")
@@ -275,6 +275,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the expert's share in round 1, in [0, 1], halved each round (default: 0.5)")
     g.add_argument("--samples", type=int, default=None,
                    help="rows per train partition per round (default: the run's dataset's)")
+    g.add_argument("--sample-interval", type=float, default=None, metavar="SECONDS",
+                   help="a regular scene every SECONDS per ego in the rollouts, a multiple of the dataset's history "
+                        "interval (default: the run's dataset's); the critical states (every history interval "
+                        "while the expert brakes hard) are recorded as always. A longer one drives the policy "
+                        "longer for the same --samples, so a round holds more of the states it drives into")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")

@@ -10,8 +10,9 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    (beta_0 = 0.5), else the policy, on the clean rows it was trained on (its N_v real neighbours, no ghost);
    once half of an episode's egos have crashed, the job goes on in a new SUMO episode
    (``rlrn_data.collector.run_job``), so a policy that crashes is a round's data, not its error;
-2. **records**: every scene of those runs (the collector's schedule: every ``sampling.sample_interval``
-   and the critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
+2. **records**: every scene of those runs (the collector's schedule: every ``sampling.sample_interval``,
+   or the rollouts' own ``--sample-interval`` (``rollout.sample_interval``: the same rows then cover longer
+   driving by the policy), and the critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
    drawn exactly as the dataset draws them, the expert's label and ``action_if_ghosts_real``. The
    round's dataset (``<out>/round-k/data``) has D_0's settings but its train seeds (``ROLLOUT_SEED`` +
    100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation
@@ -37,6 +38,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import pathlib
 import shutil
 from typing import Any
@@ -71,9 +73,11 @@ def make_control(job, cfg):
     return MixtureControl(Policy(run, cfg, torch.device("cpu")), ro.beta, job.seed, ro.segment, ro.neighbours)
 
 
-def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int):
+def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int,
+                 sample_interval: float = 0.0):
     """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
-    partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``)."""
+    partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``), a
+    regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``)."""
     from rlrn_data.config import PerturbConfig, RolloutConfig
 
     train = next((s for s in base.splits if s.name == "train"), None)
@@ -81,9 +85,26 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
         raise ConfigError(f"the run's dataset has no train split ({', '.join(s.name for s in base.splits)})")
     seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
-    rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours)
+    rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours,
+                            sample_interval=sample_interval)
     # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
+
+
+def check_sample_interval(value: float | None, base) -> float:
+    """``--sample-interval`` as ``rollout.sample_interval`` (0: the dataset's own, which None also means), or
+    a one-line error naming the allowed values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's
+    history interval (a scene's time must be a recorded state)."""
+    from rlrn_data.config import MAX_SAMPLE_INTERVAL
+
+    if value is None or value == base.sampling.sample_interval:
+        return 0.0
+    h = base.sampling.history_interval
+    ok = math.isfinite(value) and 0.0 < value <= MAX_SAMPLE_INTERVAL
+    if not ok or abs(value / h - round(value / h)) > 1e-6:
+        raise ConfigError(f"--sample-interval {value:g} is not allowed: a multiple of the dataset's history interval "
+                          f"({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
+    return float(round(value / h) * h)
 
 
 def _finished_merge(out: pathlib.Path, inputs: list) -> bool:
@@ -147,7 +168,7 @@ def _earlier_rounds(path: pathlib.Path) -> dict[int, dict]:
 
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
-           progress: bool = True) -> dict[str, Any]:
+           progress: bool = True, sample_interval: float | None = None) -> dict[str, Any]:
     """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
     ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
     from rlrn_common.settings import flatten
@@ -173,6 +194,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         raise CheckpointError(f"--run {run}: its run.json names no dataset")
     base = open_dataset(root)
     check_run_fits(run, record, base.config, f"the settings of {root}")  # its dataset rebuilt since with others?
+    interval = check_sample_interval(sample_interval, base.config)
     model, preset, cfg = record["model_name"], record.get("preset", "quick"), record.get("config", {})
     from .models import get_spec
 
@@ -181,14 +203,15 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     overrides["train.progress"] = progress  # this command's, not the run's
     folder = pathlib.Path(out) / f"{model}-{run.name}"
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
-                             "dataset": str(base.root), "beta0": beta0, "rounds": []}
+                             "dataset": str(base.root), "beta0": beta0,
+                             "sample_interval": interval or base.config.sampling.sample_interval, "rounds": []}
     datasets, current = [base], run
     earlier = _earlier_rounds(folder / STATE_FILE)
     for k in range(1, rounds + 1):
         beta = beta0 / 2 ** (k - 1)
         rdir = folder / f"round-{k}"
         checkpoint = str(read_meta(current / "best.json").get("sha256"))
-        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours)
+        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval)
         logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
                       control_factory=make_control)

@@ -141,6 +141,40 @@ def test_a_rollout_whose_policy_crashes_its_egos_finishes_in_new_episodes(tiny_c
     assert f"took {job['episodes']} episode(s)" in (tmp_path / "out" / "README.md").read_text()
 
 
+class _ExpertFactory:
+    """A rollout whose mixture always hands the ego to the expert (beta 1): no crash, the expert's states."""
+
+    def __call__(self, job, cfg):
+        from rlrn_data.drivers import MixtureControl
+
+        return MixtureControl(lambda inputs: np.zeros((len(inputs["route_command"]), 3), np.float32), 1.0, job.seed,
+                              4.0, 3)
+
+
+def test_a_rollouts_own_sample_interval_spaces_its_regular_scenes(tiny_cfg, tmp_path):
+    """rollout.sample_interval: the rollout's regular scenes come every that many seconds per ego (its
+    critical scenes as always), so the same rows cover longer driving; the card says so."""
+    import re
+    from dataclasses import replace
+
+    import pyarrow.parquet as pq
+
+    from rlrn_data.build import build_dataset
+
+    cfg = _floor_it_rollout(tiny_cfg, 600.0)
+    cfg = replace(cfg, splits=(replace(cfg.splits[0], samples_per_partition=40),))
+    every = 4 * tiny_cfg.sampling.sample_interval
+    slow = replace(cfg, rollout=replace(cfg.rollout, beta=1.0, sample_interval=every))
+    assert slow.sample_stride == 4 * cfg.sample_stride and slow.to_dict()["rollout"]["sample_interval"] == every
+    build_dataset(slow, tmp_path / "slow", workers=1, progress=False, control_factory=_ExpertFactory())
+    (job,) = json.loads((tmp_path / "slow" / "manifest.json").read_text())["jobs"]
+    steps = [int(re.search(r"-t(\d+)-", s).group(1)) for f in (tmp_path / "slow").rglob("*.parquet")
+             for s in set(pq.read_table(f, columns=["scene_id"]).column("scene_id").to_pylist())]
+    off = sum(1 for t in set(steps) if t % slow.sample_stride)  # steps of critical scenes only
+    assert len(set(steps)) >= 3 and off <= job["critical_scenes"]
+    assert f"A regular scene every {every:g} s per ego (the rollouts' own interval" in (tmp_path / "slow" / "README.md").read_text()
+
+
 def test_episode_seeds_stay_clear_of_every_other_seed():
     from rlrn_data.collector import EPISODE_SEED_STRIDE, episode_seed
     from rlrn_data.errors import ScenarioError
@@ -232,6 +266,12 @@ def test_no_perturbation_gives_no_control():
                                                            r"of this dataset's splits \['train', 'eval'\]\)"),
     ({"perturb.share": 0.2, "rollout.run": "/r", "rollout.checkpoint": "ab"},
      r"perturb.share = 0.2 is out of range \(allowed: 0 in a dataset of a policy's rollouts"),
+    ({"rollout.sample_interval": 5.0}, r"rollout.sample_interval = 5.0 is out of range \(allowed: 0 in a dataset of "
+                                       r"the expert's own states"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.sample_interval": -1.0},
+     r"rollout.sample_interval = -1.0 is out of range \(allowed: 0 \(the dataset's\) or up to 600 s\)"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.sample_interval": 0.3},
+     r"rollout.sample_interval = 0.3 is out of range \(allowed: a multiple of sampling.history_interval = 0.2"),
 ])
 def test_bad_perturbation_settings_name_the_range(override, message):
     from rlrn_data.config import get_preset
@@ -248,6 +288,18 @@ def test_a_default_config_has_no_perturb_section_so_its_fingerprint_is_as_before
     assert cfg.with_overrides({"splits": [{"name": "eval", "seeds": [1001]}]}).perturb.share == 0  # no train split: fine
     assert "perturb" not in cfg.to_dict()
     assert cfg.with_overrides({"perturb.share": 0.25}).fingerprint() != cfg.fingerprint()
+
+
+def test_a_rollout_at_the_datasets_sample_interval_keeps_the_fingerprint_it_had_before_the_setting():
+    """rollout.sample_interval is left out of to_dict while it is 0, so the rounds built before it existed keep
+    their fingerprints (and resume)."""
+    from rlrn_data.config import get_preset
+
+    cfg = get_preset("tiny").with_overrides({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.round": 1})
+    assert cfg.to_dict()["rollout"] == {"run": "/r", "checkpoint": "ab", "round": 1, "beta": 1.0, "segment": 4.0,
+                                        "neighbours": 3}
+    assert cfg.scene_interval == cfg.sampling.sample_interval
+    assert cfg.with_overrides({"rollout.sample_interval": 5.0}).fingerprint() != cfg.fingerprint()
     assert cfg.with_overrides({"perturb.brake_scale": 0.3}).fingerprint() == cfg.fingerprint()  # off: the same data
 
 

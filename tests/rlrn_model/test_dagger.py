@@ -176,12 +176,29 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
     (["--rounds", "21"], "--rounds 21 is out of range (allowed: 1 to 20)"),
     (["--beta0", "1.5"], "--beta0 1.5 is out of range (allowed: [0, 1])"),
     (["--samples", "0"], "--samples 0 is out of range"),
+    (["--sample-interval", "0.3"], "--sample-interval 0.3 is not allowed: a multiple of the dataset's history "
+                                   "interval (0.2 s) from 0.2 to 600 s"),
+    (["--sample-interval", "0"], "--sample-interval 0 is not allowed"),
+    (["--sample-interval", "nan"], "--sample-interval nan is not allowed"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"rlrn-train: error: {message}"] or (len(err) == 1 and message in err[0]), err
     assert not (tmp_path / "d").exists()
+
+
+def test_a_round_with_its_own_sample_interval_records_it_and_merges_with_the_runs_dataset(tiny_run, tmp_path):
+    """--sample-interval: the round's dataset holds it (rollout.sample_interval, its card), dagger.json names
+    it, and the round still merges with D_0 (the interval is the rollouts', not the dataset's setting)."""
+    state = dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False, sample_interval=2.0)
+    (r,) = state["rounds"]
+    data = open_dataset(r["data"])
+    assert state["sample_interval"] == 2.0 and data.config.rollout.sample_interval == 2.0
+    assert data.config.scene_interval == 2.0 != data.config.sampling.sample_interval
+    assert "A regular scene every 2 s per ego" in (data.root / "README.md").read_text()
+    assert validate_dataset(r["aggregate"]) and open_dataset(r["aggregate"]).config.rollout.sample_interval == 0.0
 
 
 def test_rlrn_data_build_refuses_a_rollout_config(tmp_path, capsys):
