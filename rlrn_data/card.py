@@ -105,9 +105,25 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
             f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011)."
             + (f" A regular scene every {ro.sample_interval:g} s per ego (the rollouts' own interval; "
-               f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover more of the "
-               f"policy's driving." if ro.sample_interval else ""),
+               f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover "
+               + ("more" if ro.sample_interval > cfg.sampling.sample_interval else "less")
+               + " of the policy's driving." if ro.sample_interval else ""),
             _episodes_line(jobs)]
+
+
+def _merged_rollout_lines(extra: dict) -> list[str]:
+    """For a merge, which of its inputs are DAgger rounds, and the interval of their regular scenes (the
+    merged config's ``sampling.sample_interval`` is the expert's datasets')."""
+    merged = extra.get("merged_from") or []
+    rounds = [m for m in merged if isinstance(m, dict) and isinstance(m.get("rollout"), dict)]
+    if not rounds:
+        return []
+    return [f"- **DAgger rounds** in {len(rounds)} of the {len(merged)} merged inputs (the policy's and the expert's "
+            "states, the expert's labels): " + "; ".join(
+                f"`{m.get('root')}` (round {m['rollout'].get('round')}, beta {m['rollout'].get('beta')}"
+                + (f", a regular scene every {m['rollout']['sample_interval']:g} s per ego"
+                   if isinstance(m["rollout"].get("sample_interval"), (int, float)) else "") + ")"
+                for m in rounds) + "; see their cards."]
 
 
 def _episodes_line(jobs: list[dict]) -> str:
@@ -156,6 +172,7 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
     return [
         "## How it was made",
         *_rollout_lines(cfg, jobs),
+        *_merged_rollout_lines(extra),
         *_perturb_lines(cfg, jobs, extra),
         f"- Scenario `{extra['scenario']['name']}` (`{Path(extra['scenario']['sumocfg']).name}`), SUMO step "
         f"{cfg.sim.step_length} s, warm-up {cfg.sim.warmup:g} s, libsumo {extra['versions'].get('libsumo')}.",

@@ -86,7 +86,7 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
     rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours,
-                            sample_interval=sample_interval)
+                            sample_interval=float(sample_interval))
     # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
@@ -97,14 +97,36 @@ def check_sample_interval(value: float | None, base) -> float:
     history interval (a scene's time must be a recorded state)."""
     from rlrn_data.config import MAX_SAMPLE_INTERVAL
 
-    if value is None or value == base.sampling.sample_interval:
+    if value is None:
         return 0.0
     h = base.sampling.history_interval
-    ok = math.isfinite(value) and 0.0 < value <= MAX_SAMPLE_INTERVAL
-    if not ok or abs(value / h - round(value / h)) > 1e-6:
+    n = round(value / h) if math.isfinite(value) else 0
+    if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
         raise ConfigError(f"--sample-interval {value:g} is not allowed: a multiple of the dataset's history interval "
                           f"({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
-    return float(round(value / h) * h)
+    interval = round(n * h, 9)  # 3 x 0.2 is 0.6, not 0.6000000000000001: the same schedule, the same fingerprint
+    return 0.0 if interval == round(base.sampling.sample_interval, 9) else interval
+
+
+def check_round_folder(data: pathlib.Path, cfg) -> None:
+    """A round's data folder made earlier with other settings (another --sample-interval, --samples or
+    --beta0 into the same --out) is refused in one line naming the first setting that differs, before
+    the build's own, vaguer refusal (its fingerprint); a folder that is not a dataset is the build's to judge."""
+    from rlrn_common.settings import first_difference
+
+    try:
+        held = json.loads((data / "manifest.json").read_text(encoding="utf-8"))["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    diff = first_difference(held, cfg.to_dict()) if isinstance(held, dict) else None
+    if diff:
+        name, was, now = diff
+        raise ConfigError(f"{data} was made with {name} = {_shown(was)}, this command asks for {_shown(now)}; rerun it "
+                          f"with the options it was started with, or give another --out")
+
+
+def _shown(value) -> str:
+    return "(the dataset's)" if value is None else repr(value)
 
 
 def _finished_merge(out: pathlib.Path, inputs: list) -> bool:
@@ -213,6 +235,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         checkpoint = str(read_meta(current / "best.json").get("sha256"))
         rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval)
         logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
+        check_round_folder(rdir / "data", rcfg)
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
                       control_factory=make_control)
         datasets.append(open_dataset(rdir / "data"))

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import json
 import pathlib
+import re
 from collections import defaultdict
 
 import pytest
@@ -14,6 +15,7 @@ from rlrn_data.reader import open_dataset
 from rlrn_data.validate import validate_dataset
 from rlrn_model import cli
 from rlrn_model.dagger import ROLLOUT_SEED, dagger
+from rlrn_model.errors import ConfigError
 
 
 @pytest.fixture(scope="module")
@@ -199,6 +201,40 @@ def test_a_round_with_its_own_sample_interval_records_it_and_merges_with_the_run
     assert data.config.scene_interval == 2.0 != data.config.sampling.sample_interval
     assert "A regular scene every 2 s per ego" in (data.root / "README.md").read_text()
     assert validate_dataset(r["aggregate"]) and open_dataset(r["aggregate"]).config.rollout.sample_interval == 0.0
+    assert "(round 1, beta 0.5, a regular scene every 2 s per ego)" in (open_dataset(r["aggregate"]).root
+                                                                        / "README.md").read_text()
+    for other, shown in ((None, "(the dataset's)"), (0.6, "0.6")):  # another interval into the same --out
+        with pytest.raises(ConfigError, match=rf"round-1/data was made with rollout.sample_interval = 2.0, this "
+                                              rf"command asks for {re.escape(shown)}; rerun it with the options"):
+            dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False, sample_interval=other)
+    assert open_dataset(r["data"]).content_id == data.content_id
+
+
+def test_a_sample_interval_is_read_as_a_whole_number_of_history_intervals(tiny_cfg):
+    """The same schedule written differently is the same setting (and fingerprint): the dataset's own is 0, a
+    multiple carries no float noise, and one below a history interval is refused, not taken for the dataset's."""
+    from rlrn_model.dagger import check_sample_interval
+
+    assert check_sample_interval(None, tiny_cfg) == 0.0 == check_sample_interval(1.0000000001, tiny_cfg)
+    assert check_sample_interval(0.6, tiny_cfg) == 0.6 and check_sample_interval(599.8, tiny_cfg) == 599.8
+    assert check_sample_interval(2, tiny_cfg) == 2.0
+    for bad in (1e-7, 0.1, 600.2, float("inf"), -0.2):
+        with pytest.raises(ConfigError, match=r"--sample-interval .* is not allowed: a multiple of the dataset's "
+                                              r"history interval \(0.2 s\) from 0.2 to 600 s"):
+            check_sample_interval(bad, tiny_cfg)
+
+
+def test_a_round_whose_rollouts_sample_less_often_says_so_and_one_that_samples_more_often_too(tiny_cfg, tmp_path):
+    from rlrn_data.card import render_card
+    from rlrn_model.dagger import round_config
+
+    for interval, word in ((2.0, "more"), (0.6, "less")):
+        cfg = round_config(tiny_cfg, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3, interval)
+        jobs = [{"collisions": 0, "teleports": 0, "ego_collisions": 0, "ego_teleports": 0, "episodes": 1}]
+        line = next(x for x in render_card(cfg, [], {"scenario": {"name": "tiny", "sumocfg": "t.sumocfg"},
+                                                     "versions": {}}).splitlines() if "DAgger round 1" in x)
+        assert f"A regular scene every {interval:g} s per ego" in line and f"rows cover {word} of the policy's" in line
 
 
 def test_rlrn_data_build_refuses_a_rollout_config(tmp_path, capsys):
