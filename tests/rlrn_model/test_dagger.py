@@ -231,7 +231,6 @@ def test_a_round_whose_rollouts_sample_less_often_says_so_and_one_that_samples_m
 
     for interval, word in ((2.0, "more"), (0.6, "less")):
         cfg = round_config(tiny_cfg, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3, interval)
-        jobs = [{"collisions": 0, "teleports": 0, "ego_collisions": 0, "ego_teleports": 0, "episodes": 1}]
         line = next(x for x in render_card(cfg, [], {"scenario": {"name": "tiny", "sumocfg": "t.sumocfg"},
                                                      "versions": {}}).splitlines() if "DAgger round 1" in x)
         assert f"A regular scene every {interval:g} s per ego" in line and f"rows cover {word} of the policy's" in line
