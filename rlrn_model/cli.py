@@ -277,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="rows per train partition per round (default: the run's dataset's)")
     g.add_argument("--sample-interval", type=float, default=None, metavar="SECONDS",
                    help="a regular scene every SECONDS per ego in the rollouts, a multiple of the dataset's history "
-                        "interval (default: the run's dataset's); the critical states (every history interval "
+                        "interval (default: 5 s, or the run's dataset's sampling.sample_interval where that is "
+                        "longer; give that to sample as the dataset does); the critical states (every history interval "
                         "while the expert brakes hard) are recorded as always. A longer one drives the policy "
                         "longer for the same --samples, so a round holds more of the states it drives into")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")

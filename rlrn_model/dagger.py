@@ -10,9 +10,10 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    (beta_0 = 0.5), else the policy, on the clean rows it was trained on (its N_v real neighbours, no ghost);
    once half of an episode's egos have crashed, the job goes on in a new SUMO episode
    (``rlrn_data.collector.run_job``), so a policy that crashes is a round's data, not its error;
-2. **records**: every scene of those runs (the collector's schedule: every ``sampling.sample_interval``,
-   or the rollouts' own ``--sample-interval`` (``rollout.sample_interval``: the same rows then cover longer
-   driving by the policy), and the critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
+2. **records**: every scene of those runs (the collector's schedule, with the rollouts' own interval of
+   regular scenes, ``--sample-interval``, 5 s by default against D_0's 1 s: ``rollout.sample_interval``,
+   so the same rows cover longer driving by the policy; see :func:`check_sample_interval`; and the
+   critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
    drawn exactly as the dataset draws them, the expert's label and ``action_if_ghosts_real``. The
    round's dataset (``<out>/round-k/data``) has D_0's settings but its train seeds (``ROLLOUT_SEED`` +
    100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation
@@ -91,15 +92,24 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
 
+SAMPLE_INTERVAL = 5.0  # [s] the rollouts' regular scenes per ego by default (see check_sample_interval)
+
+
 def check_sample_interval(value: float | None, base) -> float:
-    """``--sample-interval`` as ``rollout.sample_interval`` (0: the dataset's own, which None also means), or
-    a one-line error naming the allowed values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's
-    history interval (a scene's time must be a recorded state)."""
+    """``--sample-interval`` as ``rollout.sample_interval`` (0: the dataset's own), or a one-line error naming
+    the allowed values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's history interval (a scene's
+    time must be a recorded state).
+
+    None is :data:`SAMPLE_INTERVAL` (5 s; the dataset's own where that is longer), rounded up to a whole
+    number of history intervals. At the dataset's 1 s, a round of ``--samples 2000`` on ``default`` (4 jobs
+    of about 20 egos) drove the policy for only about 25 s after the warm-up, while the loop's episodes
+    that judge it run 120 s; at 5 s it drives about 110 s, and its rows held 4x more scenes of a real car
+    close ahead at speed (97 against 23 in round 1; the README's DAgger section has the measurement)."""
     from rlrn_data.config import MAX_SAMPLE_INTERVAL
 
-    if value is None:
-        return 0.0
     h = base.sampling.history_interval
+    if value is None:
+        value = max(math.ceil(SAMPLE_INTERVAL / h - 1e-6) * h, base.sampling.sample_interval)
     n = round(value / h) if math.isfinite(value) else 0
     if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
         raise ConfigError(f"--sample-interval {value:g} is not allowed: a multiple of the dataset's history interval "

@@ -203,7 +203,7 @@ def test_a_round_with_its_own_sample_interval_records_it_and_merges_with_the_run
     assert validate_dataset(r["aggregate"]) and open_dataset(r["aggregate"]).config.rollout.sample_interval == 0.0
     assert "(round 1, beta 0.5, a regular scene every 2 s per ego)" in (open_dataset(r["aggregate"]).root
                                                                         / "README.md").read_text()
-    for other, shown in ((None, "(the dataset's)"), (0.6, "0.6")):  # another interval into the same --out
+    for other, shown in ((1.0, "(the dataset's)"), (None, "5.0")):  # another interval into the same --out
         with pytest.raises(ConfigError, match=rf"round-1/data was made with rollout.sample_interval = 2.0, this "
                                               rf"command asks for {re.escape(shown)}; rerun it with the options"):
             dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
@@ -216,7 +216,10 @@ def test_a_sample_interval_is_read_as_a_whole_number_of_history_intervals(tiny_c
     multiple carries no float noise, and one below a history interval is refused, not taken for the dataset's."""
     from rlrn_model.dagger import check_sample_interval
 
-    assert check_sample_interval(None, tiny_cfg) == 0.0 == check_sample_interval(1.0000000001, tiny_cfg)
+    assert check_sample_interval(None, tiny_cfg) == 5.0  # the default
+    assert check_sample_interval(1.0000000001, tiny_cfg) == 0.0 == check_sample_interval(1, tiny_cfg)
+    longer = tiny_cfg.with_overrides({"sampling.sample_interval": 8.0})
+    assert check_sample_interval(None, longer) == 0.0  # a dataset that samples less often keeps its own
     assert check_sample_interval(0.6, tiny_cfg) == 0.6 and check_sample_interval(599.8, tiny_cfg) == 599.8
     assert check_sample_interval(2, tiny_cfg) == 2.0
     for bad in (1e-7, 0.1, 600.2, float("inf"), -0.2):
