@@ -132,7 +132,8 @@ def check_round_folder(data: pathlib.Path, cfg) -> None:
     if diff:
         name, was, now = diff
         raise ConfigError(f"{data} was made with {name} = {_shown(was)}, this command asks for {_shown(now)}; rerun it "
-                          f"with the options it was started with, or give another --out")
+                          f"with the options it was started with, remove {data.parent} to make the round again, or "
+                          f"give another --out")
 
 
 def _shown(value) -> str:
