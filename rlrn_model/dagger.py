@@ -103,7 +103,7 @@ def check_sample_interval(value: float | None, base) -> float:
     None is :data:`SAMPLE_INTERVAL` (5 s; the dataset's own where that is longer), rounded up to a whole
     number of history intervals. At the dataset's 1 s, a round of ``--samples 2000`` on ``default`` (4 jobs
     of about 20 egos) drove the policy for only about 25 s after the warm-up, while the loop's episodes
-    that judge it run 120 s; at 5 s it drives about 110 s, and its rows held 4x more scenes of a real car
+    that judge it run 120 s; at 5 s it drove 95-115 s, and its rows held 4x more scenes of a real car
     close ahead at speed (97 against 23 in round 1; the README's DAgger section has the measurement)."""
     from rlrn_data.config import MAX_SAMPLE_INTERVAL
 
