@@ -537,8 +537,10 @@ class DatasetConfig:
         steps = self.sampling.history_interval / self.sim.step_length
         _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.history_interval",
                self.sampling.history_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
-        for name, value in (("sampling.sample_interval", self.sampling.sample_interval),
-                            ("rollout.sample_interval", self.rollout.sample_interval or self.sampling.sample_interval)):
+        intervals = [("sampling.sample_interval", self.sampling.sample_interval)]
+        if self.rollout.sample_interval:  # the rollouts' own schedule obeys the same grid
+            intervals.append(("rollout.sample_interval", self.rollout.sample_interval))
+        for name, value in intervals:
             steps = value / self.sim.step_length
             _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, name, value,
                    f"a positive multiple of sim.step_length = {self.sim.step_length}")
