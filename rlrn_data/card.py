@@ -107,7 +107,12 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             + (f" A regular scene every {ro.sample_interval:g} s per ego (the rollouts' own interval; "
                f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover "
                + ("more" if ro.sample_interval > cfg.sampling.sample_interval else "less")
-               + " of the policy's driving." if ro.sample_interval else ""),
+               + " of the policy's driving." if ro.sample_interval else "")
+            + (f" A critical scene every {ro.critical_interval:g} s per ego while its expert brakes hard (the "
+               f"rollouts' own interval; the dataset's is {cfg.sampling.critical_every * cfg.sampling.history_interval:g}"
+               " s), so its rows hold " + ("fewer" if ro.critical_interval > cfg.sampling.critical_every
+                                           * cfg.sampling.history_interval else "more")
+               + " of the brake states." if ro.critical_interval else ""),
             _episodes_line(jobs)]
 
 
@@ -122,7 +127,9 @@ def _merged_rollout_lines(extra: dict) -> list[str]:
             "states, the expert's labels): " + "; ".join(
                 f"`{m.get('root')}` (round {m['rollout'].get('round')}, beta {m['rollout'].get('beta')}"
                 + (f", a regular scene every {m['rollout']['sample_interval']:g} s per ego"
-                   if isinstance(m["rollout"].get("sample_interval"), (int, float)) else "") + ")"
+                   if isinstance(m["rollout"].get("sample_interval"), (int, float)) else "")
+                + (f", a critical scene every {m['rollout']['critical_interval']:g} s"
+                   if isinstance(m["rollout"].get("critical_interval"), (int, float)) else "") + ")"
                 for m in rounds) + "; see their cards."]
 
 
@@ -179,9 +186,9 @@ def _made_lines(cfg: DatasetConfig, jobs: list[dict], extra: dict) -> list[str]:
         f"- Egos: vehicles of vType {list(cfg.sim.ego_vtypes)}, driven by the rule-based expert below from "
         f"t = {cfg.sim.expert_from:g} s (SUMO's own model before, while every vehicle is inserted); SUMO keeps",
         f"  lane keeping and lane changes. A scene every {cfg.scene_interval:g} s per ego"
-        + (f", and every {s.critical_every * s.history_interval:g} s while its expert brakes hard (brake >= 0.5)"
+        + (f", and every {cfg.critical_interval:g} s while its expert brakes hard (brake >= 0.5)"
            " or is in an emergency (critical-state sampling, so a learner sees enough hard brakes; the figures"
-           " below count those scenes too)." if s.critical_every else "."),
+           " below count those scenes too)." if cfg.critical_interval else "."),
         f"- Neighbours: real vehicles within R = {s.obs_range:g} m with a full history; **the vehicle the expert",
         "  reacted to (its hazard) first, when it is one of them, then the nearest**, so every sample holds the",
         "  hazard when it is in range (`hazard_agent` gives its index in the shuffled agent order).",

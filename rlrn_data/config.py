@@ -446,6 +446,9 @@ class RolloutConfig:
     sample_interval: float = 0.0  # [s] a regular scene every this per ego in the rollouts (0: the dataset's
     #                               sampling.sample_interval); the critical states are sampled as always. A longer
     #                               one drives the policy longer for the same rows (left out of to_dict while 0)
+    critical_interval: float = 0.0  # [s] a critical scene every this per ego while its expert brakes hard, in the
+    #                                 rollouts (0: the dataset's sampling.critical_every history intervals). A longer
+    #                                 one takes fewer rows of the brake states (left out of to_dict while 0)
 
     def __post_init__(self) -> None:
         _check(bool(self.run) == bool(self.checkpoint), "rollout.checkpoint", self.checkpoint,
@@ -458,6 +461,11 @@ class RolloutConfig:
                "rollout.sample_interval", self.sample_interval, f"0 (the dataset's) or up to {MAX_SAMPLE_INTERVAL:g} s")
         _check(not self.sample_interval or bool(self.run), "rollout.sample_interval", self.sample_interval,
                "0 in a dataset of the expert's own states (it is the rollouts' own; set sampling.sample_interval)")
+        _check(isinstance(self.critical_interval, (int, float)) and 0.0 <= self.critical_interval <= MAX_SAMPLE_INTERVAL,
+               "rollout.critical_interval", self.critical_interval,
+               f"0 (the dataset's) or up to {MAX_SAMPLE_INTERVAL:g} s")
+        _check(not self.critical_interval or bool(self.run), "rollout.critical_interval", self.critical_interval,
+               "0 in a dataset of the expert's own states (it is the rollouts' own; set sampling.critical_every)")
 
 
 MAX_ROUNDS = 20  # DAgger rounds
@@ -538,8 +546,9 @@ class DatasetConfig:
         _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, "sampling.history_interval",
                self.sampling.history_interval, f"a positive multiple of sim.step_length = {self.sim.step_length}")
         intervals = [("sampling.sample_interval", self.sampling.sample_interval)]
-        if self.rollout.sample_interval:  # the rollouts' own schedule obeys the same grid
-            intervals.append(("rollout.sample_interval", self.rollout.sample_interval))
+        for name in ("sample_interval", "critical_interval"):  # the rollouts' own schedule obeys the same grid
+            if getattr(self.rollout, name):
+                intervals.append((f"rollout.{name}", getattr(self.rollout, name)))
         for name, value in intervals:
             steps = value / self.sim.step_length
             _check(abs(steps - round(steps)) < 1e-6 and round(steps) >= 1, name, value,
@@ -569,8 +578,16 @@ class DatasetConfig:
 
     @property
     def critical_stride(self) -> int:
-        """SUMO steps between two critical scenes of one ego (0: no critical sampling)."""
+        """SUMO steps between two critical scenes of one ego (0: no critical sampling): the rollouts' own
+        (``rollout.critical_interval``) where it is set, else ``sampling.critical_every`` history intervals."""
+        if self.rollout.critical_interval:
+            return int(round(self.rollout.critical_interval / self.sim.step_length))
         return self.sampling.critical_every * self.history_stride
+
+    @property
+    def critical_interval(self) -> float:
+        """[s] between two critical scenes of one ego (0: no critical sampling; :attr:`critical_stride`)."""
+        return round(self.critical_stride * self.sim.step_length, 9)
 
     @property
     def scene_interval(self) -> float:
@@ -594,8 +611,10 @@ class DatasetConfig:
         d = settings.to_dict(self)
         if self.rollout == RolloutConfig():  # the expert's own states: as before the section existed
             d.pop("rollout")
-        elif not self.rollout.sample_interval:  # the dataset's schedule: as before the setting existed
-            d["rollout"].pop("sample_interval")
+        else:
+            for name in ("sample_interval", "critical_interval"):  # the dataset's schedule: as before the setting
+                if not getattr(self.rollout, name):
+                    d["rollout"].pop(name)
         if not self.perturb.share:  # the expert unperturbed, whatever the other settings: as before the section
             d.pop("perturb")
         return d

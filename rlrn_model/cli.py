@@ -147,7 +147,8 @@ def cmd_dagger(args: argparse.Namespace) -> int:
             raise ConfigError(f"--model {args.model!r} is not a registered model (known: {', '.join(MODELS)})")
         run = find_run(pathlib.Path(args.runs), args.model, _open_dataset(args.data, verify=False))
     state = dagger(run, args.rounds, beta0=args.beta0, out=args.out, samples=args.samples, workers=args.workers,
-                   device=args.device, cache=args.cache, progress=not args.quiet, sample_interval=args.sample_interval)
+                   device=args.device, cache=args.cache, progress=not args.quiet, sample_interval=args.sample_interval,
+                   critical_interval=args.critical_interval)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
         print(f"  the policy that drove it ({r['policy']}), on its rows: {describe(r['policy_on_these_states'])}")
@@ -281,6 +282,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "longer; give that to sample as the dataset does); the critical states (every history interval "
                         "while the expert brakes hard) are recorded as always. A longer one drives the policy "
                         "longer for the same --samples, so a round holds more of the states it drives into")
+    g.add_argument("--critical-interval", type=float, default=None, metavar="SECONDS",
+                   help="a critical scene every SECONDS per ego while the expert brakes hard, in the rollouts, a "
+                        "multiple of the dataset's history interval (default: the run's dataset's, "
+                        "sampling.critical_every history intervals). The critical scenes come on top of the regular "
+                        "ones, so a shorter one gives the brake states more rows than their share of the driving")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")

@@ -75,10 +75,11 @@ def make_control(job, cfg):
 
 
 def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int,
-                 sample_interval: float = 0.0):
+                 sample_interval: float = 0.0, critical_interval: float = 0.0):
     """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
     partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``), a
-    regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``)."""
+    regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``) and a
+    critical one every ``critical_interval`` seconds while the expert brakes hard (0: D_0's)."""
     from rlrn_data.config import PerturbConfig, RolloutConfig
 
     train = next((s for s in base.splits if s.name == "train"), None)
@@ -87,7 +88,7 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
     rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours,
-                            sample_interval=float(sample_interval))
+                            sample_interval=float(sample_interval), critical_interval=float(critical_interval))
     # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
@@ -116,6 +117,29 @@ def check_sample_interval(value: float | None, base) -> float:
                           f"({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
     interval = round(n * h, 9)  # 3 x 0.2 is 0.6, not 0.6000000000000001: the same schedule, the same fingerprint
     return 0.0 if interval == round(base.sampling.sample_interval, 9) else interval
+
+
+def check_critical_interval(value: float | None, base) -> float:
+    """``--critical-interval`` as ``rollout.critical_interval`` (0: the dataset's own,
+    ``sampling.critical_every`` history intervals; None is that), or a one-line error naming the allowed
+    values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's history interval.
+
+    The critical scenes are taken only while the expert brakes hard, on top of the regular ones: the rows
+    of a brake state come more often than the share of driving it is. D_0 (``default``) takes a regular
+    scene every 1 s and a critical one every 0.2 s, and 2.1 % of its train scenes are critical; a round at
+    the default ``--sample-interval`` of 5 s with the dataset's 0.2 s takes 17-22 %. A longer interval here
+    keeps a round's brake states nearer their share of its driving."""
+    from rlrn_data.config import MAX_SAMPLE_INTERVAL
+
+    h = base.sampling.history_interval
+    if value is None:
+        return 0.0
+    n = round(value / h) if math.isfinite(value) else 0
+    if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
+        raise ConfigError(f"--critical-interval {value:g} is not allowed: a multiple of the dataset's history "
+                          f"interval ({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
+    interval = round(n * h, 9)
+    return 0.0 if interval == round(base.sampling.critical_every * h, 9) else interval
 
 
 def check_round_folder(data: pathlib.Path, cfg) -> None:
@@ -201,7 +225,8 @@ def _earlier_rounds(path: pathlib.Path) -> dict[int, dict]:
 
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
-           progress: bool = True, sample_interval: float | None = None) -> dict[str, Any]:
+           progress: bool = True, sample_interval: float | None = None,
+           critical_interval: float | None = None) -> dict[str, Any]:
     """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
     ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
     from rlrn_common.settings import flatten
@@ -228,6 +253,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     base = open_dataset(root)
     check_run_fits(run, record, base.config, f"the settings of {root}")  # its dataset rebuilt since with others?
     interval = check_sample_interval(sample_interval, base.config)
+    critical = check_critical_interval(critical_interval, base.config)
     model, preset, cfg = record["model_name"], record.get("preset", "quick"), record.get("config", {})
     from .models import get_spec
 
@@ -237,14 +263,15 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     folder = pathlib.Path(out) / f"{model}-{run.name}"
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
                              "dataset": str(base.root), "beta0": beta0,
-                             "sample_interval": interval or base.config.sampling.sample_interval, "rounds": []}
+                             "sample_interval": interval or base.config.sampling.sample_interval,
+                             "critical_interval": critical or base.config.critical_interval, "rounds": []}
     datasets, current = [base], run
     earlier = _earlier_rounds(folder / STATE_FILE)
     for k in range(1, rounds + 1):
         beta = beta0 / 2 ** (k - 1)
         rdir = folder / f"round-{k}"
         checkpoint = str(read_meta(current / "best.json").get("sha256"))
-        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval)
+        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval, critical)
         logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
         check_round_folder(rdir / "data", rcfg)
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
