@@ -280,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a regular scene every SECONDS per ego in the rollouts, a multiple of the dataset's history "
                         "interval (default: 5 s, or the run's dataset's sampling.sample_interval where that is "
                         "longer; give that to sample as the dataset does); the critical states (every history interval "
-                        "while the expert brakes hard) are recorded as always. A longer one drives the policy "
+                        "while the expert brakes hard, or --critical-interval) are recorded as always. A longer one drives the policy "
                         "longer for the same --samples, so a round holds more of the states it drives into")
     g.add_argument("--critical-interval", type=float, default=None, metavar="SECONDS",
                    help="a critical scene every SECONDS per ego while the expert brakes hard, in the rollouts, a "

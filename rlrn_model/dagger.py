@@ -13,7 +13,8 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
 2. **records**: every scene of those runs (the collector's schedule, with the rollouts' own interval of
    regular scenes, ``--sample-interval``, 5 s by default against D_0's 1 s: ``rollout.sample_interval``,
    so the same rows cover longer driving by the policy; see :func:`check_sample_interval`; and the
-   critical states) as rows of D_0's schema and partitions: its train partitions, with ghosts
+   critical states, every ``--critical-interval`` while the expert brakes hard, D_0's by default:
+   :func:`check_critical_interval`) as rows of D_0's schema and partitions: its train partitions, with ghosts
    drawn exactly as the dataset draws them, the expert's label and ``action_if_ghosts_real``. The
    round's dataset (``<out>/round-k/data``) has D_0's settings but its train seeds (``ROLLOUT_SEED`` +
    100 k + j: never a seed of the datasets, 1..999 and 1001..1999, nor of the loop's evaluation

@@ -175,6 +175,36 @@ def test_a_rollouts_own_sample_interval_spaces_its_regular_scenes(tiny_cfg, tmp_
     assert f"A regular scene every {every:g} s per ego (the rollouts' own interval" in (tmp_path / "slow" / "README.md").read_text()
 
 
+def test_a_rollouts_own_critical_interval_spaces_its_critical_scenes(tiny_cfg, tmp_path):
+    """rollout.critical_interval: while the expert brakes hard, the rollout's critical scenes come every that
+    many seconds per ego, not every history interval; the card says so."""
+    import re
+    from dataclasses import replace
+
+    import pyarrow.parquet as pq
+
+    from rlrn_data.build import build_dataset
+
+    cfg = _floor_it_rollout(tiny_cfg, 600.0)
+    cfg = replace(cfg, splits=(replace(cfg.splits[0], samples_per_partition=40),))
+    every = 5 * tiny_cfg.sampling.history_interval
+    sparse = replace(cfg, rollout=replace(cfg.rollout, beta=1.0, sample_interval=4 * tiny_cfg.sampling.sample_interval,
+                                          critical_interval=every))
+    assert sparse.critical_stride == 5 * cfg.critical_stride and sparse.critical_interval == every
+    assert sparse.to_dict()["rollout"]["critical_interval"] == every
+    build_dataset(sparse, tmp_path / "sparse", workers=1, progress=False, control_factory=_ExpertFactory())
+    (job,) = json.loads((tmp_path / "sparse" / "manifest.json").read_text())["jobs"]
+    steps = {int(re.search(r"-t(\d+)-", s).group(1)) for f in (tmp_path / "sparse").rglob("*.parquet")
+             for s in pq.read_table(f, columns=["scene_id"]).column("scene_id").to_pylist()}
+    critical = {t for t in steps if t % sparse.sample_stride}
+    assert job["critical_scenes"] > 0 and critical  # the expert braked hard: the test sees critical scenes
+    assert all(t % sparse.critical_stride == 0 for t in critical), sorted(critical)
+    card = (tmp_path / "sparse" / "README.md").read_text()
+    assert f"A critical scene every {every:g} s per ego while its expert brakes hard (the rollouts' own" in card
+    assert "so its rows hold fewer of the brake states" in card
+    assert f"and every {every:g} s while its expert brakes hard" in card
+
+
 def test_episode_seeds_stay_clear_of_every_other_seed():
     from rlrn_data.collector import EPISODE_SEED_STRIDE, episode_seed
     from rlrn_data.errors import ScenarioError
@@ -272,6 +302,12 @@ def test_no_perturbation_gives_no_control():
      r"rollout.sample_interval = -1.0 is out of range \(allowed: 0 \(the dataset's\) or up to 600 s\)"),
     ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.sample_interval": 0.3},
      r"rollout.sample_interval = 0.3 is out of range \(allowed: a multiple of sampling.history_interval = 0.2"),
+    ({"rollout.critical_interval": 1.0}, r"rollout.critical_interval = 1.0 is out of range \(allowed: 0 in a dataset "
+                                         r"of the expert's own states"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.critical_interval": 601.0},
+     r"rollout.critical_interval = 601.0 is out of range \(allowed: 0 \(the dataset's\) or up to 600 s\)"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.critical_interval": 0.5},
+     r"rollout.critical_interval = 0.5 is out of range \(allowed: a multiple of sampling.history_interval = 0.2"),
 ])
 def test_bad_perturbation_settings_name_the_range(override, message):
     from rlrn_data.config import get_preset
@@ -291,15 +327,17 @@ def test_a_default_config_has_no_perturb_section_so_its_fingerprint_is_as_before
 
 
 def test_a_rollout_at_the_datasets_sample_interval_keeps_the_fingerprint_it_had_before_the_setting():
-    """rollout.sample_interval is left out of to_dict while it is 0, so the rounds built before it existed keep
-    their fingerprints (and resume)."""
+    """rollout.sample_interval and rollout.critical_interval are left out of to_dict while they are 0, so the
+    rounds built before they existed keep their fingerprints (and resume)."""
     from rlrn_data.config import get_preset
 
     cfg = get_preset("tiny").with_overrides({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.round": 1})
     assert cfg.to_dict()["rollout"] == {"run": "/r", "checkpoint": "ab", "round": 1, "beta": 1.0, "segment": 4.0,
                                         "neighbours": 3}
     assert cfg.scene_interval == cfg.sampling.sample_interval
+    assert cfg.critical_interval == cfg.sampling.critical_every * cfg.sampling.history_interval
     assert cfg.with_overrides({"rollout.sample_interval": 5.0}).fingerprint() != cfg.fingerprint()
+    assert cfg.with_overrides({"rollout.critical_interval": 1.0}).fingerprint() != cfg.fingerprint()
     assert cfg.with_overrides({"perturb.brake_scale": 0.3}).fingerprint() == cfg.fingerprint()  # off: the same data
 
 

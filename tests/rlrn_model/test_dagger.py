@@ -182,6 +182,8 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
                                    "interval (0.2 s) from 0.2 to 600 s"),
     (["--sample-interval", "0"], "--sample-interval 0 is not allowed"),
     (["--sample-interval", "nan"], "--sample-interval nan is not allowed"),
+    (["--critical-interval", "0.5"], "--critical-interval 0.5 is not allowed: a multiple of the dataset's history "
+                                     "interval (0.2 s) from 0.2 to 600 s"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
@@ -190,25 +192,50 @@ def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, c
     assert not (tmp_path / "d").exists()
 
 
-def test_a_round_with_its_own_sample_interval_records_it_and_merges_with_the_runs_dataset(tiny_run, tmp_path):
-    """--sample-interval: the round's dataset holds it (rollout.sample_interval, its card), dagger.json names
-    it, and the round still merges with D_0 (the interval is the rollouts', not the dataset's setting)."""
+def test_a_round_with_its_own_intervals_records_them_and_merges_with_the_runs_dataset(tiny_run, tmp_path):
+    """--sample-interval and --critical-interval: the round's dataset holds them (rollout.sample_interval and
+    rollout.critical_interval, its card), dagger.json names them, and the round still merges with D_0 (the
+    intervals are the rollouts', not the dataset's settings)."""
     state = dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
-                   progress=False, sample_interval=2.0)
+                   progress=False, sample_interval=2.0, critical_interval=1.0)
     (r,) = state["rounds"]
     data = open_dataset(r["data"])
     assert state["sample_interval"] == 2.0 and data.config.rollout.sample_interval == 2.0
+    assert state["critical_interval"] == 1.0 and data.config.rollout.critical_interval == 1.0
     assert data.config.scene_interval == 2.0 != data.config.sampling.sample_interval
-    assert "A regular scene every 2 s per ego" in (data.root / "README.md").read_text()
-    assert validate_dataset(r["aggregate"]) and open_dataset(r["aggregate"]).config.rollout.sample_interval == 0.0
-    assert "(round 1, beta 0.5, a regular scene every 2 s per ego)" in (open_dataset(r["aggregate"]).root
-                                                                        / "README.md").read_text()
+    assert data.config.critical_interval == 1.0 != data.config.sampling.critical_every * 0.2
+    card = (data.root / "README.md").read_text()
+    assert "A regular scene every 2 s per ego" in card and "A critical scene every 1 s per ego" in card
+    pooled = open_dataset(r["aggregate"])
+    assert validate_dataset(r["aggregate"]) and pooled.config.rollout.sample_interval == 0.0
+    assert pooled.config.rollout.critical_interval == 0.0
+    assert "(round 1, beta 0.5, a regular scene every 2 s per ego, a critical scene every 1 s)" in (
+        pooled.root / "README.md").read_text()
     for other, shown in ((1.0, "(the dataset's)"), (None, "5.0")):  # another interval into the same --out
         with pytest.raises(ConfigError, match=rf"round-1/data was made with rollout.sample_interval = 2.0, this "
                                               rf"command asks for {re.escape(shown)}; rerun it with the options"):
             dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
-                   progress=False, sample_interval=other)
+                   progress=False, sample_interval=other, critical_interval=1.0)
+    with pytest.raises(ConfigError, match=r"round-1/data was made with rollout.critical_interval = 1.0, this command "
+                                          r"asks for \(the dataset's\); rerun it with the options"):
+        dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
+               progress=False, sample_interval=2.0)
     assert open_dataset(r["data"]).content_id == data.content_id
+
+
+def test_a_critical_interval_is_read_as_a_whole_number_of_history_intervals(tiny_cfg):
+    """--critical-interval: none given or the dataset's own is 0 (the dataset's sampling.critical_every), a
+    multiple carries no float noise, and one off the history grid or out of range is refused."""
+    from rlrn_model.dagger import check_critical_interval
+
+    assert check_critical_interval(None, tiny_cfg) == 0.0 == check_critical_interval(0.2000000001, tiny_cfg)
+    assert check_critical_interval(0.6, tiny_cfg) == 0.6 and check_critical_interval(1, tiny_cfg) == 1.0
+    off = tiny_cfg.with_overrides({"sampling.critical_every": 0})
+    assert check_critical_interval(0.2, off) == 0.2  # turns critical sampling on in rollouts of a dataset without it
+    for bad in (1e-7, 0.1, 600.2, float("nan"), -0.2, 0):
+        with pytest.raises(ConfigError, match=r"--critical-interval .* is not allowed: a multiple of the dataset's "
+                                              r"history interval \(0.2 s\) from 0.2 to 600 s"):
+            check_critical_interval(bad, tiny_cfg)
 
 
 def test_a_sample_interval_is_read_as_a_whole_number_of_history_intervals(tiny_cfg):

@@ -14,7 +14,7 @@ import pytest
 from rlrn_data import reader
 from rlrn_model import cli
 from rlrn_model import drive as D
-from rlrn_model.errors import CheckpointError, ConfigError
+from rlrn_model.errors import CheckpointError
 
 M = D.MetricsConfig()
 
