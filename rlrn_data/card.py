@@ -108,17 +108,30 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
                f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover "
                + ("more" if ro.sample_interval > cfg.sampling.sample_interval else "less")
                + " of the policy's driving." if ro.sample_interval else "")
-            + (f" A critical scene every {ro.critical_interval:g} s per ego while its expert brakes hard (the "
-               f"rollouts' own interval; the dataset's is {cfg.sampling.critical_every * cfg.sampling.history_interval:g}"
-               " s), so its rows hold " + ("fewer" if ro.critical_interval > cfg.sampling.critical_every
-                                           * cfg.sampling.history_interval else "more")
-               + " of the brake states." if ro.critical_interval else ""),
+            + _critical_line(cfg),
             _episodes_line(jobs)]
 
 
+def _critical_line(cfg: DatasetConfig) -> str:
+    """The rollouts' own interval of critical scenes against the dataset's ('' where they have none)."""
+    ro, s = cfg.rollout, cfg.sampling
+    if not ro.critical_interval:
+        return ""
+    own = round(s.critical_every * s.history_interval, 9)
+    if not own:
+        than = "the dataset takes no critical scenes (`sampling.critical_every` is 0), so its rows hold more"
+    elif ro.critical_interval == own:
+        than = f"the same as the dataset's {own:g} s"
+    else:
+        than = (f"the dataset's is {own:g} s, so its rows hold "
+                + ("fewer" if ro.critical_interval > own else "more"))
+    return (f" A critical scene every {ro.critical_interval:g} s per ego while its expert brakes hard (the rollouts' "
+            f"own interval; {than}" + (" of the brake states)." if than.endswith(("more", "fewer")) else ")."))
+
+
 def _merged_rollout_lines(extra: dict) -> list[str]:
-    """For a merge, which of its inputs are DAgger rounds, and the interval of their regular scenes (the
-    merged config's ``sampling.sample_interval`` is the expert's datasets')."""
+    """For a merge, which of its inputs are DAgger rounds, and the intervals of their regular and critical
+    scenes where they are the rollouts' own (the merged config's ``sampling`` is the expert's datasets')."""
     merged = extra.get("merged_from") or []
     rounds = [m for m in merged if isinstance(m, dict) and isinstance(m.get("rollout"), dict)]
     if not rounds:

@@ -369,7 +369,8 @@ class Pending:
 
 
 def critical(decision: Decision) -> np.ndarray:
-    """(E,) bool: the egos whose expert brakes hard or is in an emergency (``sampling.critical_interval``)."""
+    """(E,) bool: the egos whose expert brakes hard or is in an emergency (critical-state sampling: every
+    ``sampling.critical_every`` history intervals, or a rollout's ``rollout.critical_interval``)."""
     return (decision.brake >= HARD_BRAKE) | (decision.mode == EMERGENCY)
 
 

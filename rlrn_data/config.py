@@ -557,6 +557,10 @@ class DatasetConfig:
             _check(abs(ratio - round(ratio)) < 1e-6, name, value,
                    f"a multiple of sampling.history_interval = {self.sampling.history_interval} "
                    f"(a scene's time t must be a recorded state)")
+        if self.rollout.critical_interval:  # a critical scene at a regular scene's time is that scene
+            _check(self.rollout.critical_interval < self.scene_interval - 1e-9, "rollout.critical_interval",
+                   self.rollout.critical_interval, f"shorter than the rollouts' regular interval of "
+                   f"{self.scene_interval:g} s (rollout.sample_interval, else sampling.sample_interval)")
         _check(1 <= self.shard_rows <= 1_000_000, "shard_rows", self.shard_rows, "1..1000000")
         e = self.expert
         _check(e.accel_window < self.sampling.history_len, "expert.accel_window", e.accel_window,

@@ -279,14 +279,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--sample-interval", type=float, default=None, metavar="SECONDS",
                    help="a regular scene every SECONDS per ego in the rollouts, a multiple of the dataset's history "
                         "interval (default: 5 s, or the run's dataset's sampling.sample_interval where that is "
-                        "longer; give that to sample as the dataset does); the critical states (every history interval "
-                        "while the expert brakes hard, or --critical-interval) are recorded as always. A longer one drives the policy "
+                        "longer; give that to sample as the dataset does); the critical states (taken while the expert "
+                        "brakes hard) come as --critical-interval says. A longer one drives the policy "
                         "longer for the same --samples, so a round holds more of the states it drives into")
     g.add_argument("--critical-interval", type=float, default=None, metavar="SECONDS",
                    help="a critical scene every SECONDS per ego while the expert brakes hard, in the rollouts, a "
                         "multiple of the dataset's history interval (default: the run's dataset's, "
-                        "sampling.critical_every history intervals). The critical scenes come on top of the regular "
-                        "ones, so a shorter one gives the brake states more rows than their share of the driving")
+                        "sampling.critical_every history intervals), shorter than the rollouts' regular interval. The "
+                        "critical scenes come on top of the regular ones, so a shorter one gives the brake states "
+                        "more rows than their share of the driving")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")

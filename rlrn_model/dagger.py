@@ -114,31 +114,32 @@ def check_sample_interval(value: float | None, base) -> float:
         value = max(math.ceil(SAMPLE_INTERVAL / h - 1e-6) * h, base.sampling.sample_interval)
     n = round(value / h) if math.isfinite(value) else 0
     if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
-        raise ConfigError(f"--sample-interval {value:g} is not allowed: a multiple of the dataset's history interval "
+        raise ConfigError(f"--sample-interval {value:.12g} is not allowed: a multiple of the dataset's history interval "
                           f"({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
     interval = round(n * h, 9)  # 3 x 0.2 is 0.6, not 0.6000000000000001: the same schedule, the same fingerprint
     return 0.0 if interval == round(base.sampling.sample_interval, 9) else interval
 
 
-def check_critical_interval(value: float | None, base) -> float:
+def check_critical_interval(value: float | None, base, regular: float) -> float:
     """``--critical-interval`` as ``rollout.critical_interval`` (0: the dataset's own,
     ``sampling.critical_every`` history intervals; None is that), or a one-line error naming the allowed
-    values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's history interval.
+    values: a multiple of the dataset's history interval, shorter than the rollouts' ``regular`` interval
+    [s] (a critical scene at a regular scene's time is that scene: one as long would take none).
 
-    The critical scenes are taken only while the expert brakes hard, on top of the regular ones: the rows
-    of a brake state come more often than the share of driving it is. D_0 (``default``) takes a regular
-    scene every 1 s and a critical one every 0.2 s, and 2.1 % of its train scenes are critical; a round at
-    the default ``--sample-interval`` of 5 s with the dataset's 0.2 s takes 17-22 %. A longer interval here
+    The critical scenes are taken only while the expert brakes hard, on top of the regular ones, so the
+    rows of a brake state come more often than the share of driving it is. D_0 (``default``) takes a
+    regular scene every 1 s and a critical one every 0.2 s: 2.1 % of its train scenes are critical. A
+    round at the default ``--sample-interval`` of 5 s with the dataset's 0.2 s took 17-22 % (the
+    manifests' ``critical_scenes``; the README's "Critical scenes in proportion"). A longer interval here
     keeps a round's brake states nearer their share of its driving."""
-    from rlrn_data.config import MAX_SAMPLE_INTERVAL
-
     h = base.sampling.history_interval
     if value is None:
         return 0.0
     n = round(value / h) if math.isfinite(value) else 0
-    if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
-        raise ConfigError(f"--critical-interval {value:g} is not allowed: a multiple of the dataset's history "
-                          f"interval ({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
+    if not (0.0 < value < regular - 1e-9 and n >= 1 and abs(value / h - n) <= 1e-6):
+        raise ConfigError(f"--critical-interval {value:.12g} is not allowed: a multiple of the dataset's history "
+                          f"interval ({h:g} s) from {h:g} s to below the rollouts' regular interval of {regular:g} s "
+                          f"(--sample-interval)")
     interval = round(n * h, 9)
     return 0.0 if interval == round(base.sampling.critical_every * h, 9) else interval
 
@@ -254,7 +255,8 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     base = open_dataset(root)
     check_run_fits(run, record, base.config, f"the settings of {root}")  # its dataset rebuilt since with others?
     interval = check_sample_interval(sample_interval, base.config)
-    critical = check_critical_interval(critical_interval, base.config)
+    critical = check_critical_interval(critical_interval, base.config,
+                                       interval or base.config.sampling.sample_interval)
     model, preset, cfg = record["model_name"], record.get("preset", "quick"), record.get("config", {})
     from .models import get_spec
 

@@ -205,6 +205,24 @@ def test_a_rollouts_own_critical_interval_spaces_its_critical_scenes(tiny_cfg, t
     assert f"and every {every:g} s while its expert brakes hard" in card
 
 
+@pytest.mark.parametrize("dataset, rollout, says", [
+    ({}, 0.6, "the dataset's is 0.2 s, so its rows hold fewer of the brake states)."),
+    ({"sampling.critical_every": 5}, 0.4, "the dataset's is 1 s, so its rows hold more of the brake states)."),
+    ({"sampling.critical_every": 0}, 0.4, "the dataset takes no critical scenes (`sampling.critical_every` is 0), so "
+                                          "its rows hold more of the brake states)."),
+    ({}, 0.2, "the same as the dataset's 0.2 s)."),
+])
+def test_a_rounds_card_compares_its_critical_interval_with_the_datasets(tiny_cfg, dataset, rollout, says):
+    from rlrn_data.card import _rollout_lines
+
+    cfg = tiny_cfg.with_overrides({**dataset, "sampling.sample_interval": 2.0, "rollout.run": "/r",
+                                   "rollout.checkpoint": "ab", "rollout.round": 1,
+                                   "rollout.critical_interval": rollout})
+    line = _rollout_lines(cfg, [])[0]
+    assert f"A critical scene every {rollout:g} s per ego while its expert brakes hard (the rollouts' own interval; " \
+           f"{says}" in line, line
+
+
 def test_episode_seeds_stay_clear_of_every_other_seed():
     from rlrn_data.collector import EPISODE_SEED_STRIDE, episode_seed
     from rlrn_data.errors import ScenarioError
@@ -308,6 +326,10 @@ def test_no_perturbation_gives_no_control():
      r"rollout.critical_interval = 601.0 is out of range \(allowed: 0 \(the dataset's\) or up to 600 s\)"),
     ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.critical_interval": 0.5},
      r"rollout.critical_interval = 0.5 is out of range \(allowed: a multiple of sampling.history_interval = 0.2"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.critical_interval": 1.0},
+     r"rollout.critical_interval = 1.0 is out of range \(allowed: shorter than the rollouts' regular interval of 1 s"),
+    ({"rollout.run": "/r", "rollout.checkpoint": "ab", "rollout.sample_interval": 4.0, "rollout.critical_interval": 8.0},
+     r"rollout.critical_interval = 8.0 is out of range \(allowed: shorter than the rollouts' regular interval of 4 s"),
 ])
 def test_bad_perturbation_settings_name_the_range(override, message):
     from rlrn_data.config import get_preset
@@ -337,7 +359,7 @@ def test_a_rollout_at_the_datasets_sample_interval_keeps_the_fingerprint_it_had_
     assert cfg.scene_interval == cfg.sampling.sample_interval
     assert cfg.critical_interval == cfg.sampling.critical_every * cfg.sampling.history_interval
     assert cfg.with_overrides({"rollout.sample_interval": 5.0}).fingerprint() != cfg.fingerprint()
-    assert cfg.with_overrides({"rollout.critical_interval": 1.0}).fingerprint() != cfg.fingerprint()
+    assert cfg.with_overrides({"rollout.critical_interval": 0.4}).fingerprint() != cfg.fingerprint()
     assert cfg.with_overrides({"perturb.brake_scale": 0.3}).fingerprint() == cfg.fingerprint()  # off: the same data
 
 

@@ -183,7 +183,11 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
     (["--sample-interval", "0"], "--sample-interval 0 is not allowed"),
     (["--sample-interval", "nan"], "--sample-interval nan is not allowed"),
     (["--critical-interval", "0.5"], "--critical-interval 0.5 is not allowed: a multiple of the dataset's history "
-                                     "interval (0.2 s) from 0.2 to 600 s"),
+                                     "interval (0.2 s) from 0.2 s to below the rollouts' regular interval of 5 s "
+                                     "(--sample-interval)"),
+    (["--critical-interval", "2", "--sample-interval", "2"], "--critical-interval 2 is not allowed: a multiple of the "
+                                                             "dataset's history interval (0.2 s) from 0.2 s to below "
+                                                             "the rollouts' regular interval of 2 s"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
@@ -211,15 +215,13 @@ def test_a_round_with_its_own_intervals_records_them_and_merges_with_the_runs_da
     assert pooled.config.rollout.critical_interval == 0.0
     assert "(round 1, beta 0.5, a regular scene every 2 s per ego, a critical scene every 1 s)" in (
         pooled.root / "README.md").read_text()
-    for other, shown in ((1.0, "(the dataset's)"), (None, "5.0")):  # another interval into the same --out
-        with pytest.raises(ConfigError, match=rf"round-1/data was made with rollout.sample_interval = 2.0, this "
-                                              rf"command asks for {re.escape(shown)}; rerun it with the options"):
+    # another interval into the same --out: the refusal names the first setting that differs (by name)
+    for regular, critical, named in ((None, 1.0, "rollout.sample_interval = 2.0, this command asks for 5.0"),
+                                     (2.0, None, "rollout.critical_interval = 1.0, this command asks for (the dataset's)"),
+                                     (1.0, 0.6, "rollout.critical_interval = 1.0, this command asks for 0.6")):
+        with pytest.raises(ConfigError, match=rf"round-1/data was made with {re.escape(named)}; rerun it with the"):
             dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
-                   progress=False, sample_interval=other, critical_interval=1.0)
-    with pytest.raises(ConfigError, match=r"round-1/data was made with rollout.critical_interval = 1.0, this command "
-                                          r"asks for \(the dataset's\); rerun it with the options"):
-        dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
-               progress=False, sample_interval=2.0)
+                   progress=False, sample_interval=regular, critical_interval=critical)
     assert open_dataset(r["data"]).content_id == data.content_id
 
 
@@ -228,14 +230,18 @@ def test_a_critical_interval_is_read_as_a_whole_number_of_history_intervals(tiny
     multiple carries no float noise, and one off the history grid or out of range is refused."""
     from rlrn_model.dagger import check_critical_interval
 
-    assert check_critical_interval(None, tiny_cfg) == 0.0 == check_critical_interval(0.2000000001, tiny_cfg)
-    assert check_critical_interval(0.6, tiny_cfg) == 0.6 and check_critical_interval(1, tiny_cfg) == 1.0
+    assert check_critical_interval(None, tiny_cfg, 5.0) == 0.0 == check_critical_interval(0.2000000001, tiny_cfg, 5.0)
+    assert check_critical_interval(0.6, tiny_cfg, 5.0) == 0.6 and check_critical_interval(1, tiny_cfg, 5.0) == 1.0
+    assert check_critical_interval(4.8, tiny_cfg, 5.0) == 4.8
     off = tiny_cfg.with_overrides({"sampling.critical_every": 0})
-    assert check_critical_interval(0.2, off) == 0.2  # turns critical sampling on in rollouts of a dataset without it
-    for bad in (1e-7, 0.1, 600.2, float("nan"), -0.2, 0):
+    assert check_critical_interval(0.2, off, 5.0) == 0.2  # turns critical sampling on in rollouts of a dataset without
+    for bad in (1e-7, 0.1, 5.0, 8.0, 600.2, float("nan"), float("inf"), -0.2, 0, 0.2000005):
         with pytest.raises(ConfigError, match=r"--critical-interval .* is not allowed: a multiple of the dataset's "
-                                              r"history interval \(0.2 s\) from 0.2 to 600 s"):
-            check_critical_interval(bad, tiny_cfg)
+                                              r"history interval \(0.2 s\) from 0.2 s to below the rollouts' regular "
+                                              r"interval of 5 s \(--sample-interval\)"):
+            check_critical_interval(bad, tiny_cfg, 5.0)
+    with pytest.raises(ConfigError, match=r"^--critical-interval 0.2000005 is not allowed"):  # shown as given
+        check_critical_interval(0.2000005, tiny_cfg, 5.0)
 
 
 def test_a_sample_interval_is_read_as_a_whole_number_of_history_intervals(tiny_cfg):
