@@ -131,7 +131,9 @@ def check_critical_interval(value: float | None, base, regular: float) -> float:
     regular scene every 1 s and a critical one every 0.2 s: 2.1 % of its train scenes are critical. A
     round at the default ``--sample-interval`` of 5 s with the dataset's 0.2 s took 17-22 % (the
     manifests' ``critical_scenes``; the README's "Critical scenes in proportion"). A longer interval here
-    keeps a round's brake states nearer their share of its driving."""
+    keeps a round's brake states nearer their share of its driving. At 1 s (D_0's ratio), ``rlrn-t``'s
+    round 3 braked hard half as often in the loop as at 0.2 s, and collided at fault more often: the
+    default stays the dataset's (the README has the measurement and the rule fixed before it)."""
     h = base.sampling.history_interval
     if value is None:
         return 0.0
