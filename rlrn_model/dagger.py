@@ -97,6 +97,13 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
 SAMPLE_INTERVAL = 5.0  # [s] the rollouts' regular scenes per ego by default (see check_sample_interval)
 
 
+def _history_intervals(value: float, h: float) -> int:
+    """``value`` [s] as a whole number of history intervals ``h`` [s]; 0 where it is none (not finite, below
+    one, or off the grid by more than 1e-6 of one)."""
+    n = round(value / h) if math.isfinite(value) else 0
+    return n if n >= 1 and abs(value / h - n) <= 1e-6 else 0
+
+
 def check_sample_interval(value: float | None, base) -> float:
     """``--sample-interval`` as ``rollout.sample_interval`` (0: the dataset's own), or a one-line error naming
     the allowed values: up to MAX_SAMPLE_INTERVAL s, a multiple of the dataset's history interval (a scene's
@@ -112,8 +119,8 @@ def check_sample_interval(value: float | None, base) -> float:
     h = base.sampling.history_interval
     if value is None:
         value = max(math.ceil(SAMPLE_INTERVAL / h - 1e-6) * h, base.sampling.sample_interval)
-    n = round(value / h) if math.isfinite(value) else 0
-    if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n >= 1 and abs(value / h - n) <= 1e-6):
+    n = _history_intervals(value, h)
+    if not (0.0 < value <= MAX_SAMPLE_INTERVAL and n):
         raise ConfigError(f"--sample-interval {value:.12g} is not allowed: a multiple of the dataset's history interval "
                           f"({h:g} s) from {h:g} to {MAX_SAMPLE_INTERVAL:g} s")
     interval = round(n * h, 9)  # 3 x 0.2 is 0.6, not 0.6000000000000001: the same schedule, the same fingerprint
@@ -137,12 +144,12 @@ def check_critical_interval(value: float | None, base, regular: float) -> float:
     h = base.sampling.history_interval
     if value is None:
         return 0.0
-    n = round(value / h) if math.isfinite(value) else 0
-    if not (0.0 < value < regular - 1e-9 and n >= 1 and abs(value / h - n) <= 1e-6):
+    n = _history_intervals(value, h)
+    if not (0.0 < value < regular - 1e-9 and n):
         raise ConfigError(f"--critical-interval {value:.12g} is not allowed: a multiple of the dataset's history "
                           f"interval ({h:g} s) from {h:g} s to below the rollouts' regular interval of {regular:g} s "
                           f"(--sample-interval)")
-    interval = round(n * h, 9)
+    interval = round(n * h, 9)  # no float noise, as for --sample-interval
     return 0.0 if interval == round(base.sampling.critical_every * h, 9) else interval
 
 
