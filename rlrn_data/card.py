@@ -119,14 +119,15 @@ def _critical_line(cfg: DatasetConfig) -> str:
         return ""
     own = round(s.critical_every * s.history_interval, 9)
     if not own:
-        than = "the dataset takes no critical scenes (`sampling.critical_every` is 0), so its rows hold more"
+        than = ("the dataset takes no critical scenes (`sampling.critical_every` is 0), so its rows hold more of "
+                "the brake states")
     elif ro.critical_interval == own:
         than = f"the same as the dataset's {own:g} s"
     else:
         than = (f"the dataset's is {own:g} s, so its rows hold "
-                + ("fewer" if ro.critical_interval > own else "more"))
+                + ("fewer" if ro.critical_interval > own else "more") + " of the brake states")
     return (f" A critical scene every {ro.critical_interval:g} s per ego while its expert brakes hard (the rollouts' "
-            f"own interval; {than}" + (" of the brake states)." if than.endswith(("more", "fewer")) else ")."))
+            f"own interval; {than}).")
 
 
 def _merged_rollout_lines(extra: dict) -> list[str]:

@@ -10,10 +10,10 @@ tagged with its cause, and the actuator applies the commands
 
 After the warm-up (``sim.warmup`` seconds and until no vehicle waits for insertion), every
 ``sampling.sample_interval`` — and every ``sampling.critical_every`` history steps while its expert
-brakes hard or is in an emergency (critical-state sampling; a DAgger round's rollouts may have their own
-intervals of both, ``rollout.sample_interval`` and ``rollout.critical_interval``) — each ego (sorted by id) that has a full
-history, is on a normal lane and was never in a collision or teleport makes a *scene*: its state at
-t, its real neighbours within R (each with a full history and no incident inside the history
+brakes hard or is in an emergency (critical-state sampling; a DAgger round's rollouts may have their
+own intervals of both, ``rollout.sample_interval`` and ``rollout.critical_interval``) — each ego
+(sorted by id) that has a full history, is on a normal lane and was never in a collision or
+teleport makes a *scene*: its state at t, its real neighbours within R (each with a full history and no incident inside the history
 window), the planned path, the expert's command at t and why (hazard, gap, mode, cause, emergency
 margin, the expert's state before t), and up to ``max(n_ghost)`` ghosts
 drawn once per scene. **Which neighbours:** the vehicle the expert reacted to (its hazard) first,

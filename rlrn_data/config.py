@@ -444,8 +444,8 @@ class RolloutConfig:
     segment: float = 4.0  # [s] the mixture draws who drives each ego once per segment
     neighbours: int = 3  # [vehicles] real neighbours the policy sees (its training N_v)
     sample_interval: float = 0.0  # [s] a regular scene every this per ego in the rollouts (0: the dataset's
-    #                               sampling.sample_interval); the critical states are sampled as always. A longer
-    #                               one drives the policy longer for the same rows (left out of to_dict while 0)
+    #                               sampling.sample_interval); the critical states as critical_interval says. A
+    #                               longer one drives the policy longer for the same rows (left out of to_dict while 0)
     critical_interval: float = 0.0  # [s] a critical scene every this per ego while its expert brakes hard, in the
     #                                 rollouts (0: the dataset's sampling.critical_every history intervals). A longer
     #                                 one takes fewer rows of the brake states (left out of to_dict while 0)

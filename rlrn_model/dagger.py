@@ -154,8 +154,8 @@ def check_critical_interval(value: float | None, base, regular: float) -> float:
 
 
 def check_round_folder(data: pathlib.Path, cfg) -> None:
-    """A round's data folder made earlier with other settings (another --sample-interval, --samples or
-    --beta0 into the same --out) is refused in one line naming the first setting that differs, before
+    """A round's data folder made earlier with other settings (another --sample-interval, --critical-interval,
+    --samples or --beta0 into the same --out) is refused in one line naming the first setting that differs, before
     the build's own, vaguer refusal (its fingerprint); a folder that is not a dataset is the build's to judge."""
     from rlrn_common.settings import first_difference
 
