@@ -117,7 +117,7 @@ def _critical_line(cfg: DatasetConfig) -> str:
     ro, s = cfg.rollout, cfg.sampling
     if not ro.critical_interval:
         return ""
-    own = round(s.critical_every * s.history_interval, 9)
+    own = s.critical_interval
     if not own:
         than = ("the dataset takes no critical scenes (`sampling.critical_every` is 0), so its rows hold more of "
                 "the brake states")

@@ -106,6 +106,12 @@ class SamplingConfig:
                f"1..{MAX_ROUTE_POINTS}")
         _check(self.route_spacing > 0, "sampling.route_spacing", self.route_spacing, "> 0 m")
 
+    @property
+    def critical_interval(self) -> float:
+        """[s] between two critical scenes of one ego in the expert's own datasets (0: off); a DAgger round's
+        rollouts may have their own (:attr:`DatasetConfig.critical_interval`)."""
+        return round(self.critical_every * self.history_interval, 9)
+
 
 @dataclass(frozen=True)
 class LabelConfig:

@@ -150,7 +150,7 @@ def check_critical_interval(value: float | None, base, regular: float) -> float:
                           f"interval ({h:g} s) from {h:g} s to below the rollouts' regular interval of {regular:g} s "
                           f"(--sample-interval)")
     interval = round(n * h, 9)  # no float noise, as for --sample-interval
-    return 0.0 if interval == round(base.sampling.critical_every * h, 9) else interval
+    return 0.0 if interval == base.sampling.critical_interval else interval
 
 
 def check_round_folder(data: pathlib.Path, cfg) -> None:
