@@ -71,11 +71,12 @@ from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, Poli
 from .egos import Drive, EgoDriver
 from .errors import ConfigError, ScenarioError
 from .geometry import wrap_angle
-from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, track_from_sample
+from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, nearest_ahead, track_from_sample
 from .ghosts import draw_mix, sample_ghosts
 from .labels import steer_from_yaw_rate, yaw_rate_of_steer
 from .network import RoadNetwork
 from .raster import BevRasterizer
+from .reader import LANE_HALF
 from .scenario import resolve_scenario
 from .scene import SceneStep, ghost_boxes, ghost_context, loop_scene, model_row
 from .sim import LANE_CHANGE_STRATEGIC_ONLY, Simulation
@@ -180,7 +181,9 @@ class EpisodeLog:
     [m/s], ``accel`` [m/s^2] realised in the step before, ``limit`` [m/s], ``throttle``/``brake``/
     ``steer`` the command, ``expert_throttle``/``expert_brake`` the shadow expert's, ``decided`` True
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
-    ``ghosts`` live ghosts in range, ``realised_steer`` the bicycle-model steer of the yaw rate over
+    ``ghosts`` live ghosts in range, ``ghost_ahead`` the ``kind/placement`` of the nearest of them ahead in
+    the ego's lane (centre within :data:`~rlrn_data.reader.LANE_HALF` of its centre line; "": none) and
+    ``ghost_ahead_gap`` [m] its centre's distance ahead (inf: none), ``realised_steer`` the bicycle-model steer of the yaw rate over
     the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
     [m] the bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
     along the path (0: none), ``lead_seen``
@@ -195,7 +198,7 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "realised_steer", "lead", "lead_gap", "lead_closing", "lead_seen")})
+        "decided", "ttc", "ghosts", "ghost_ahead", "ghost_ahead_gap", "realised_steer", "lead", "lead_gap", "lead_closing", "lead_seen")})
     collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
     ghosts_born: int = 0
@@ -448,6 +451,8 @@ class Episode:
             yr = wrap_angle(yaw[k] - run.prev_yaw[vid]) / dt if vid in run.prev_yaw else 0.0
             run.prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
+            in_view = run.tracks.visible(r, pose, self.cfg.sampling.obs_range)
+            ahead, ahead_gap = nearest_ahead(in_view, pose, LANE_HALF)
             lead = drive.decision.leader
             k_lead = int(lead.index[e])
             lead_id = sim.frame.ids[int(drive.candidates[e][k_lead])] if k_lead >= 0 else None
@@ -457,7 +462,7 @@ class Episode:
                                ("throttle", c.throttle), ("brake", c.brake),
                                ("expert_throttle", float(drive.decision.throttle[e])),
                                ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
-                               ("ttc", ttc), ("ghosts", len(run.tracks.visible(r, pose, self.cfg.sampling.obs_range))),
+                               ("ttc", ttc), ("ghosts", len(in_view)), ("ghost_ahead", ahead), ("ghost_ahead_gap", ahead_gap),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
                                                                             self.cfg.labels)[0])),
                                ("lead", lead_id or ""), ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),

@@ -6,6 +6,12 @@ setting, over the driven egos of every episode, with the episodes and km behind 
 * ``phantom_brakes_per_100km`` — events (a run of consecutive steps counts once) where the ego's
   realised deceleration exceeds ``phantom_decel`` while the shadow expert (the expert on the real
   state at the step before, with its own PID state) commands no brake (``brake <= no_brake``);
+  Each is put down to the ghost it came with (``phantom_brakes_by_ghost``, :func:`ghost_cause`): the
+  ``kind/placement`` of the nearest ghost ahead in the ego's lane at the command that started it, else
+  :data:`GHOST_ELSEWHERE` (ghosts in view, none ahead in the lane) or :data:`NO_GHOST`; with the time
+  each kind of ghost spent nearest ahead in the lane (``ghost_ahead_s`` [s], over the driven egos), which
+  is the same for every driver up to where its egos went. A policy's count in a class over the fooled
+  expert's says which ghosts it still takes for real cars, and which it has learnt to ignore;
 * ``hard_brakes_per_100km`` — the same events whatever the expert does (real hazards included), and
   the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view.
   Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
@@ -35,6 +41,8 @@ from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
 
+from rlrn_data.reader import LANE_HALF
+
 if TYPE_CHECKING:  # the report reads these metrics without starting the loop (libsumo)
     from rlrn_data.loop import EpisodeLog
 
@@ -57,6 +65,21 @@ class MetricsConfig:
     anatomy_window: float = 3.0  # [s] an at-fault collision is looked at over this long before it
 
 
+GHOST_ELSEWHERE = "in view, not ahead"  # a phantom brake with ghosts in view, none ahead in the ego's lane
+NO_GHOST = "none in view"  # ... with no ghost in view: over-braking
+
+
+def ghost_cause(ahead: str, in_view: int) -> str:
+    """The class a phantom brake is put down to: the ``kind/placement`` of the nearest ghost ahead in the
+    ego's lane (``ahead``, "" if none), else :data:`GHOST_ELSEWHERE` or :data:`NO_GHOST` by the ghosts in view."""
+    return ahead if ahead else GHOST_ELSEWHERE if in_view > 0 else NO_GHOST
+
+
+def _count_into(counts: dict[str, float], keys: Sequence[str], weight: float = 1.0) -> None:
+    for k in keys:
+        counts[str(k)] = counts.get(str(k), 0.0) + weight
+
+
 def rising_edges(flag: np.ndarray) -> int:
     """Rising edges of a boolean sequence (a run of True counts once)."""
     f = np.asarray(flag, bool)
@@ -76,6 +99,7 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "lane_change_requests": log.lane_change_requests,
                            "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
                            "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
+                           "phantom_by_ghost": {}, "ghost_ahead_s": {},
                            "at_fault_anatomy": [at_fault_anatomy(a, r, t, other, log.dt, m)
                                                 for r, role, other, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
@@ -91,6 +115,11 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         # the acceleration realised in step t+1 answers the command of step t
         phantom = (accel[1:] < -m.phantom_decel) & (a["expert_brake"][sel][:-1] <= m.no_brake)
         out["phantom_brakes"] += rising_edges(phantom)
+        if "ghost_ahead" in a:  # a log of before these fields has none
+            ahead, seen_n = a["ghost_ahead"][sel], a["ghosts"][sel]
+            starts = np.flatnonzero(phantom & ~np.r_[False, phantom[:-1]])  # the command steps that began one
+            _count_into(out["phantom_by_ghost"], [ghost_cause(str(ahead[j]), int(seen_n[j])) for j in starts])
+            _count_into(out["ghost_ahead_s"], [x for x in ahead if x], dt)
         hard = accel[1:] < -m.phantom_decel
         out["hard_brakes"] += rising_edges(hard)
         onsets = np.flatnonzero(hard & ~np.r_[False, hard[:-1]])
@@ -137,11 +166,12 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, 
     newest model row at the last of them (None where the driver makes none); ``victim_ahead``: the
     victim was the corridor leader when the window opened (False: it became the leader later, as in a
     cut-in or a lane change); ``closing`` [m/s]: the ego's speed less the victim's at the first step
-    it led (None if it never did)."""
+    it led (None if it never did); ``ghost_seen``: a ghost was in view at one of them, and ``ghost_ahead``:
+    one was ahead in the ego's lane (None for a log of before that field)."""
     before = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] < t - dt / 2))
     if not len(before):
         return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                "victim_ahead": None, "closing": None}
+                "victim_ahead": None, "closing": None, "ghost_seen": False, "ghost_ahead": False}
     hard = np.flatnonzero(a["expert_brake"][before] >= m.hard_brake)
     seen = int(a["lead_seen"][before[-1]]) if "lead_seen" in a else -1
     led = before[a["lead"][before] == other] if "lead" in a else before[:0]
@@ -149,7 +179,9 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, 
             "driver_hard": bool((a["brake"][before] >= m.hard_brake).any()),
             "lead_seen": None if seen < 0 else bool(seen),
             "victim_ahead": bool(a["lead"][before[0]] == other) if "lead" in a else None,
-            "closing": float(a["lead_closing"][led[0]]) if len(led) else None}
+            "closing": float(a["lead_closing"][led[0]]) if len(led) else None,
+            "ghost_seen": bool((a["ghosts"][before] > 0).any()),
+            "ghost_ahead": bool((a["ghost_ahead"][before] != "").any()) if "ghost_ahead" in a else None}
 
 
 def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -162,6 +194,9 @@ def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "lead_seen": sum(1 for c in cases if c["lead_seen"]),
             "lead_known": sum(1 for c in cases if c["lead_seen"] is not None),
             "victim_ahead": sum(1 for c in cases if c["victim_ahead"]),
+            "ghost_seen": sum(1 for c in cases if c.get("ghost_seen")),
+            "ghost_ahead": sum(1 for c in cases if c.get("ghost_ahead")),
+            "ghost_known": sum(1 for c in cases if c.get("ghost_ahead") is not None),
             "median_warning_s": median("warning"), "median_closing": median("closing")}
 
 
@@ -189,7 +224,13 @@ def rate_intervals(parts: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, 
 def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, Any]:
     """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
     of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
-    s = {k: sum(p[k] for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy")}
+    per_class = ("phantom_by_ghost", "ghost_ahead_s")
+    s = {k: sum(p[k] for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy", *per_class)}
+    classes = {k: {} for k in per_class}
+    for p in parts:
+        for k in per_class:
+            for c, n in p.get(k, {}).items():
+                _count_into(classes[k], [c], n)
     ttc_min = np.array([t for p in parts for t in p["ttc_min"]])
     finite = ttc_min[np.isfinite(ttc_min)]
     steps, km = max(s["steps"], 1), s["km"]
@@ -198,6 +239,8 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
         "episodes": len(parts), "km": km, "ego_steps": s["steps"],
         "phantom_brakes": s["phantom_brakes"],
         "phantom_brakes_per_100km": 100.0 * s["phantom_brakes"] / km if km > 0 else None,
+        "phantom_brakes_by_ghost": {c: int(n) for c, n in sorted(classes["phantom_by_ghost"].items())},
+        "ghost_ahead_s": {c: round(n, 6) for c, n in sorted(classes["ghost_ahead_s"].items())},
         "hard_brakes": s["hard_brakes"], "hard_brakes_per_100km": 100.0 * s["hard_brakes"] / km if km > 0 else None,
         "hard_brake_manoeuvres_per_100km": 100.0 * s["hard_brake_manoeuvres"] / km if km > 0 else None,
         "hard_brakes_expert_hard_share": s["hard_brakes_expert_hard"] / s["hard_brakes"] if s["hard_brakes"] else None,
@@ -276,6 +319,7 @@ def closed_loop_markdown(doc: dict) -> list[str]:
           + (f"; videos: {', '.join(videos)}." if videos else "."), ""]
     md += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
     md += braking_markdown(doc)
+    md += phantom_cause_markdown(doc)
     md += dagger_markdown(doc)
     if doc.get("figure"):
         md += ["", f"![phantom brakes against at-fault collisions per 100 km]({doc['figure']})"]
@@ -299,15 +343,61 @@ def braking_markdown(doc: dict) -> list[str]:
     head = ["driver", "ghosts", "hard brakes /100 km", f"as manoeuvres (< {m.get('event_merge', 1.0):g} s apart: one)",
             "expert brakes hard too", "at fault", f"expert braked hard in the {win:g} s before",
             "its first hard brake [s before]", "driver braked hard", "leader in its input",
-            "victim ahead when they began", "closing speed on it [m/s]"]
+            "victim ahead when they began", "closing speed on it [m/s]", "a ghost in view / ahead in the lane"]
     return ["", "**What the hard brakes and at-fault collisions are.** A hard brake whose shadow expert brakes "
             f"hard (brake ≥ {m.get('hard_brake', 0.5):g}) at its onset is one the state called for. For each "
             f"at-fault collision, over the {win:g} s before the contact: did the shadow expert and the driver "
             f"brake hard (and how long before the contact the expert first did; {win:g} means at least "
             f"that), was the expert's corridor leader among the agents of the driver's last model row (the "
             "experts make none), was the victim that leader when they began (if not, it came in later: a "
-            "cut-in or a lane change), and the median closing speed on the victim when it first led.", "",
+            "cut-in or a lane change), the median closing speed on the victim when it first led, and whether a "
+            "ghost was in view, and ahead in the ego's lane, at any step of those seconds.", "",
             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
+
+
+def _cause_counts(r: Any, key: str) -> dict[str, float] | None:
+    """A row's per-class counts of ``key`` (a file of before these figures, or an odd one: None)."""
+    got = r.get(key) if isinstance(r, dict) else None
+    if not isinstance(got, dict) or not all(isinstance(c, str) and isinstance(n, (int, float))
+                                            and not isinstance(n, bool) for c, n in got.items()):
+        return None
+    return got
+
+
+def phantom_cause_markdown(doc: dict) -> list[str]:
+    """The table "Which ghosts the phantom brakes come with" (``phantom_brakes_by_ghost``, see the module
+    docstring): per driver and ghost setting, the phantom brakes put down to each kind of ghost ahead in
+    the lane, and for a driver other than the fooled expert their share of the fooled expert's in that
+    class (its ghosts fool it as much as they fool the expert at 100 %); empty unless a row with ghosts
+    has the figure."""
+    drivers = doc["drivers"]
+    rows = [(name, mode, got) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
+            if (got := _cause_counts(r, "phantom_brakes_by_ghost")) is not None]
+    if not any(mode == "on" for _, mode, _ in rows):
+        return []
+    named = sorted({c for _, _, got in rows for c in got if c not in (GHOST_ELSEWHERE, NO_GHOST)},
+                   key=lambda c: (c.split("/")[-1], c))
+    classes = named + [GHOST_ELSEWHERE, NO_GHOST]
+    fooled = _cause_counts(drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on"), "phantom_brakes_by_ghost")
+    exposure = _cause_counts(drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on"), "ghost_ahead_s")
+    out = []
+    for name, mode, got in rows:
+        cells = []
+        for c in classes:
+            n = int(got.get(c, 0))
+            ref = (fooled or {}).get(c)
+            share = f" ({n / ref:.0%})" if mode == "on" and name != "fooled-expert" and ref else ""
+            cells.append(f"{n}{share}")
+        out.append([name, mode, str(int(sum(got.values())))] + cells)
+    seen = ("; the fooled expert's egos had each kind nearest ahead in their lane for "
+            + ", ".join(f"`{c}` {exposure[c]:.0f} s" for c in named if c in exposure)) if exposure else ""
+    head = ["driver", "ghosts", "phantom brakes"] + [f"`{c}`" if "/" in c else c for c in classes]
+    return ["", "**Which ghosts the phantom brakes come with.** Each phantom brake is put down to the nearest "
+            f"ghost ahead in the ego's lane (centre within {LANE_HALF:g} m of its centre line) at the command "
+            "that began it, by the ghost's `kind/placement`; else to ghosts in view elsewhere, or to none (over-"
+            "braking). In brackets, with ghosts: the count over the fooled expert's in that class, which the "
+            f"same ghosts fool as a real car would{seen}.", "",
+            "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]
 
 
 def _braking_row(name: str, mode: str, r: dict) -> list[str]:
@@ -320,7 +410,9 @@ def _braking_row(name: str, mode: str, r: dict) -> list[str]:
             _f(r["hard_brakes_expert_hard_share"], ".0%"), str(n), part("expert_hard"),
             _f(an["median_warning_s"], ".1f"), part("driver_hard"),
             f"{int(an['lead_seen'])}/{int(an['lead_known'])}" if an["lead_known"] else "–",
-            part("victim_ahead") if "victim_ahead" in an else "–", _f(an["median_closing"], ".1f")]
+            part("victim_ahead") if "victim_ahead" in an else "–", _f(an["median_closing"], ".1f"),
+            f"{int(an['ghost_seen'])}/{int(an['ghost_ahead'])} of {int(an['ghost_known'])}"
+            if n and an.get("ghost_known") else "–"]
 
 
 def _ratio(x: float | None, ref: float | None, fmt: str) -> str:

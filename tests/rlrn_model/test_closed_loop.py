@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from rlrn_data.loop import EpisodeLog
-from rlrn_model.closed_loop import (MetricsConfig, aggregate, braking_markdown, closed_loop_markdown, episode_metrics,
-                                    manoeuvres, rate_intervals)
+from rlrn_model.closed_loop import (GHOST_ELSEWHERE, NO_GHOST, MetricsConfig, aggregate, braking_markdown,
+                                    closed_loop_markdown, episode_metrics, manoeuvres, phantom_cause_markdown,
+                                    rate_intervals)
 
 M = MetricsConfig()
 
@@ -200,17 +201,25 @@ def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
     expert = [0.0] * 35 + [0.9] * 15  # hard from t = 3.5 s
     log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * 49 + [0.9], lead=["bg.6"] * 25 + ["bg.7"] * 25,
                lead_gap=[10.0] * n, lead_closing=[0.1 * k for k in range(n)],
-               lead_seen=[-1] * 5 + [1] * 44 + [0])  # the contact's row lost the victim
+               lead_seen=[-1] * 5 + [1] * 44 + [0],  # the contact's row lost the victim
+               ghosts=[0] * 10 + [1] * 5 + [0] * 35, ghost_ahead=[""] * 12 + ["phantom/ahead"] * 3 + [""] * 35)
     log.collisions = [(0, "collider", "bg.7", 4.9), (0, "victim", "bg.8", 4.9), (1, "collider", "bg.9", 4.9)]
     m = episode_metrics(log, M)
     first, nothing = m["at_fault_anatomy"]
     assert first == {"expert_hard": True, "warning": pytest.approx(1.4), "driver_hard": False, "lead_seen": True,
-                     "victim_ahead": False, "closing": pytest.approx(2.5)}
+                     "victim_ahead": False, "closing": pytest.approx(2.5), "ghost_seen": False, "ghost_ahead": False}
     assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                       "victim_ahead": None, "closing": None}
+                       "victim_ahead": None, "closing": None, "ghost_seen": False, "ghost_ahead": False}
     an = aggregate([m], M)["at_fault_anatomy"]
     assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1, "victim_ahead": 0,
-                  "median_warning_s": pytest.approx(1.4), "median_closing": pytest.approx(2.5)}
+                  "median_warning_s": pytest.approx(1.4), "median_closing": pytest.approx(2.5),
+                  "ghost_seen": 0, "ghost_ahead": 0, "ghost_known": 2}  # the ghost of 1.0-1.4 s is before the window
+    log.steps["ghosts"][20], log.steps["ghost_ahead"][25] = 1, "displaced/lane"  # at 2.0 s and 2.5 s: in it
+    first = episode_metrics(log, M)["at_fault_anatomy"][0]
+    assert (first["ghost_seen"], first["ghost_ahead"]) == (True, True)
+    del log.steps["ghost_ahead"]  # a log of before that field
+    first = episode_metrics(log, M)["at_fault_anatomy"][0]
+    assert (first["ghost_seen"], first["ghost_ahead"]) == (True, None)
     ahead = _log(speed=[20.0] * n, expert_brake=[0.9] * n, lead=["bg.7"] * n, lead_gap=[10.0] * n,
                  lead_closing=[0.1 * k for k in range(n)], lead_seen=[1] * n)
     ahead.collisions = [(0, "collider", "bg.7", 4.9)]
@@ -233,8 +242,12 @@ def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
     doc = {"settings": {"metrics": {"event_merge": 1.0, "anatomy_window": 3.0}},
            "drivers": {"rlrn-t": {"by_ghosts": {"none": row}}}}
     md = braking_markdown(doc)
-    assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 1/1 | 4.0 |" in line
-               for line in md)
+    assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 1/1 | 4.0 | – |" in line
+               for line in md)  # a log without ghost_ahead: not known
+    log.steps.update(ghosts=[1] * n, ghost_ahead=[""] * n)
+    row = aggregate([episode_metrics(log, M)], M)
+    md = braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"on": row}}}})
+    assert any(line.startswith("| rlrn-t | on | ") and line.endswith("| 4.0 | 1/0 of 1 |") for line in md)
     old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
     assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []
     odd = {**row, "at_fault_anatomy": {"n": 2}}  # a hand-edited kept file: its row is left out, the others stay
@@ -246,3 +259,52 @@ def test_a_hard_brake_of_the_metrics_is_one_of_the_dataset():
     from rlrn_data.agents.tracking import HARD_BRAKE
 
     assert M.hard_brake == HARD_BRAKE
+
+
+def _cause_log():
+    """Four phantom brakes: one begun beside a phantom ghost ahead in the lane (its command at step 1, the
+    deceleration at step 2), one at a displaced ghost ahead, one with a ghost in view elsewhere, one with
+    none in view; a displaced ghost ahead while the expert brakes too is a hard brake, not a phantom one."""
+    accel = [0, 0, -4, -4, 0, -4, 0, -4, 0, -4, 0, -4, 0]
+    ahead = ["", "phantom/ahead", "phantom/ahead", "", "displaced/lane", "", "", "", "", "", "displaced/lane", "", ""]
+    seen = [0, 1, 1, 1, 1, 0, 2, 0, 0, 0, 1, 0, 0]
+    expert = [0.0] * 10 + [0.6, 0.0, 0.0]
+    return _log(speed=[20.0] * 13, accel=accel, expert_brake=expert, ghost_ahead=ahead, ghosts=seen,
+                ghost_ahead_gap=[math.inf] * 13)
+
+
+def test_each_phantom_brake_is_put_down_to_the_nearest_ghost_ahead_at_the_command_that_began_it():
+    m = episode_metrics(_cause_log(), M)
+    assert m["phantom_brakes"] == 4 and m["hard_brakes"] == 5
+    assert m["phantom_by_ghost"] == {"phantom/ahead": 1, "displaced/lane": 1, GHOST_ELSEWHERE: 1, NO_GHOST: 1}
+    assert m["ghost_ahead_s"] == {"phantom/ahead": pytest.approx(0.2), "displaced/lane": pytest.approx(0.2)}
+    row = aggregate([m, m], M)
+    assert row["phantom_brakes_by_ghost"] == {"displaced/lane": 2, GHOST_ELSEWHERE: 2, NO_GHOST: 2, "phantom/ahead": 2}
+    assert sum(row["phantom_brakes_by_ghost"].values()) == row["phantom_brakes"]
+    assert row["ghost_ahead_s"] == {"displaced/lane": pytest.approx(0.4), "phantom/ahead": pytest.approx(0.4)}
+    old = _cause_log()
+    for key in ("ghost_ahead", "ghost_ahead_gap"):  # a log of before these fields
+        del old.steps[key]
+    m_old = episode_metrics(old, M)
+    assert m_old["phantom_brakes"] == 4 and m_old["phantom_by_ghost"] == {} and m_old["ghost_ahead_s"] == {}
+    assert aggregate([m_old], M)["phantom_brakes_by_ghost"] == {}
+
+
+def test_the_cause_table_gives_each_class_and_the_share_of_the_fooled_experts():
+    fooled = {"phantom_brakes_by_ghost": {"phantom/ahead": 8, "displaced/ahead": 4, GHOST_ELSEWHERE: 2},
+              "ghost_ahead_s": {"phantom/ahead": 100.0, "displaced/ahead": 30.0}}
+    policy = {"phantom_brakes_by_ghost": {"displaced/ahead": 3, NO_GHOST: 5}, "ghost_ahead_s": {}}
+    clean = {"phantom_brakes_by_ghost": {NO_GHOST: 6}, "ghost_ahead_s": {}}
+    doc = {"drivers": {"fooled-expert": {"by_ghosts": {"on": fooled}},
+                       "rlrn-t": {"by_ghosts": {"none": clean, "on": policy, "odd": {"phantom_brakes_by_ghost": [1]}}}}}
+    md = phantom_cause_markdown(doc)
+    head = next(x for x in md if x.startswith("| driver"))
+    assert head == ("| driver | ghosts | phantom brakes | `displaced/ahead` | `phantom/ahead` | "
+                    f"{GHOST_ELSEWHERE} | {NO_GHOST} |")
+    assert "| fooled-expert | on | 14 | 4 | 8 | 2 | 0 |" in md
+    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 (0%) | 5 |" in md
+    assert "| rlrn-t | none | 6 | 0 | 0 | 0 | 6 |" in md  # no share without ghosts
+    assert not any(x.startswith("| rlrn-t | odd") for x in md)  # an odd entry is left out
+    assert "`phantom/ahead` 100 s" in md[1] and "`displaced/ahead` 30 s" in md[1]
+    assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"none": clean}}}}) == []  # no row with ghosts
+    assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"on": {"km": 1.0}}}}}) == []  # a file of before

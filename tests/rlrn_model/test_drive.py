@@ -183,6 +183,17 @@ def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
     assert rows[("fooled-expert", "none")]["phantom_brakes"] == 0 < rows[("fooled-expert", "on")]["phantom_brakes"]
     seen = np.asarray(logs[("fooled-expert", "on")][0].steps["ghosts"])
     assert seen.sum() > 5 * rows[("fooled-expert", "on")]["ghosts_born"] / 2  # a ghost is seen for many steps
+    # each phantom brake is put down to a ghost; most of the fooled expert's to one ahead in its lane
+    fooled = rows[("fooled-expert", "on")]
+    causes = fooled["phantom_brakes_by_ghost"]
+    assert sum(causes.values()) == fooled["phantom_brakes"]
+    assert sum(n for c, n in causes.items() if "/" in c) > fooled["phantom_brakes"] / 2, causes
+    a = logs[("fooled-expert", "on")][0].arrays()
+    ahead = a["ghost_ahead"] != ""
+    assert ahead.any() and (a["ghosts"][ahead] >= 1).all() and np.isinf(a["ghost_ahead_gap"][~ahead]).all()
+    assert (a["ghost_ahead_gap"][ahead] <= tiny_cfg.sampling.obs_range).all()
+    assert {c.split("/")[1] for c in fooled["ghost_ahead_s"]} <= {"uniform", "lane", "ahead"}
+    assert rows[("expert", "none")]["ghost_ahead_s"] == {} == rows[("expert", "none")]["phantom_brakes_by_ghost"]
 
 
 def _drive(tmp_out, data, *extra):
