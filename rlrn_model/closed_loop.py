@@ -5,7 +5,7 @@ setting, over the driven egos of every episode, with the episodes and km behind 
 
 * ``phantom_brakes_per_100km`` — events (a run of consecutive steps counts once) where the ego's
   realised deceleration exceeds ``phantom_decel`` while the shadow expert (the expert on the real
-  state at the step before, with its own PID state) commands no brake (``brake <= no_brake``);
+  state at the step before, with its own PID state) commands no brake (``brake <= no_brake``).
   Each is put down to the ghost it came with (``phantom_brakes_by_ghost``, :func:`ghost_cause`): the
   ``kind/placement`` of the nearest ghost ahead in the ego's lane at the command that started it, else
   :data:`GHOST_ELSEWHERE` (ghosts in view, none ahead in the lane) or :data:`NO_GHOST`; with the time
@@ -167,11 +167,12 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, 
     victim was the corridor leader when the window opened (False: it became the leader later, as in a
     cut-in or a lane change); ``closing`` [m/s]: the ego's speed less the victim's at the first step
     it led (None if it never did); ``ghost_seen``: a ghost was in view at one of them, and ``ghost_ahead``:
-    one was ahead in the ego's lane (None for a log of before that field)."""
+    one was ahead in the ego's lane (None for a log of before that field; both None when the log has no
+    step of the ego in the window)."""
     before = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] < t - dt / 2))
     if not len(before):
         return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                "victim_ahead": None, "closing": None, "ghost_seen": False, "ghost_ahead": False}
+                "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_ahead": None}
     hard = np.flatnonzero(a["expert_brake"][before] >= m.hard_brake)
     seen = int(a["lead_seen"][before[-1]]) if "lead_seen" in a else -1
     led = before[a["lead"][before] == other] if "lead" in a else before[:0]

@@ -209,11 +209,11 @@ def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
     assert first == {"expert_hard": True, "warning": pytest.approx(1.4), "driver_hard": False, "lead_seen": True,
                      "victim_ahead": False, "closing": pytest.approx(2.5), "ghost_seen": False, "ghost_ahead": False}
     assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                       "victim_ahead": None, "closing": None, "ghost_seen": False, "ghost_ahead": False}
+                       "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_ahead": None}
     an = aggregate([m], M)["at_fault_anatomy"]
     assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1, "victim_ahead": 0,
                   "median_warning_s": pytest.approx(1.4), "median_closing": pytest.approx(2.5),
-                  "ghost_seen": 0, "ghost_ahead": 0, "ghost_known": 2}  # the ghost of 1.0-1.4 s is before the window
+                  "ghost_seen": 0, "ghost_ahead": 0, "ghost_known": 1}  # the ghost of 1.0-1.4 s is before the window
     log.steps["ghosts"][20], log.steps["ghost_ahead"][25] = 1, "displaced/lane"  # at 2.0 s and 2.5 s: in it
     first = episode_metrics(log, M)["at_fault_anatomy"][0]
     assert (first["ghost_seen"], first["ghost_ahead"]) == (True, True)
