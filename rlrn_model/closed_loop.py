@@ -99,7 +99,8 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "lane_change_requests": log.lane_change_requests,
                            "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
                            "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
-                           "phantom_by_ghost": {}, "ghost_ahead_s": {},
+                           "phantom_by_ghost": {}, "ghost_ahead_s": {}, "ghost_window_steps": 0,
+                           "ghost_ahead_window_steps": 0,
                            "at_fault_anatomy": [at_fault_anatomy(a, r, t, other, log.dt, m)
                                                 for r, role, other, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
@@ -130,6 +131,10 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         out["brake_sum"] += float(brake.sum())
         out["expert_brake_sum"] += float(a["expert_brake"][sel].sum())
         out["ghost_steps"] += int(seen.sum())
+        window = int(round(m.anatomy_window / dt))
+        out["ghost_window_steps"] += int(seen_before(seen, window).sum())
+        if "ghost_ahead" in a:
+            out["ghost_ahead_window_steps"] += int(seen_before(a["ghost_ahead"][sel] != "", window).sum())
         out["brake_ghost_sum"] += float(brake[seen].sum())
         ttc = a["ttc"][sel]
         out["ttc_low_steps"] += int((ttc < m.ttc_low).sum())
@@ -145,6 +150,14 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
             out["steer_n"] += int(dec.sum())
     out["loop_steps"] = len(np.unique(a["t"]))
     return out
+
+
+def seen_before(flag: np.ndarray, window: int) -> np.ndarray:
+    """Per step of one ego, whether ``flag`` holds at one of the ``window`` steps before it (the window of
+    :func:`at_fault_anatomy`, the step itself left out). Shapes: flag (T,) bool -> (T,) bool."""
+    c = np.r_[0, np.cumsum(np.asarray(flag, bool))]
+    k = np.arange(len(flag))
+    return c[k] - c[np.maximum(k - window, 0)] > 0
 
 
 def manoeuvres(times: np.ndarray, merge: float) -> int:
@@ -226,7 +239,7 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
     """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
     of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
     per_class = ("phantom_by_ghost", "ghost_ahead_s")
-    s = {k: sum(p[k] for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy", *per_class)}
+    s = {k: sum(p.get(k, 0) for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy", *per_class)}
     classes = {k: {} for k in per_class}
     for p in parts:
         for k in per_class:
@@ -247,6 +260,8 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
         "hard_brakes_expert_hard_share": s["hard_brakes_expert_hard"] / s["hard_brakes"] if s["hard_brakes"] else None,
         "mean_brake": s["brake_sum"] / steps, "mean_expert_brake": s["expert_brake_sum"] / steps,
         "ghost_in_view_share": s["ghost_steps"] / steps,
+        "ghost_before_share": s.get("ghost_window_steps", 0) / steps,
+        "ghost_ahead_before_share": s.get("ghost_ahead_window_steps", 0) / steps,
         "mean_brake_ghost_in_view": s["brake_ghost_sum"] / s["ghost_steps"] if s["ghost_steps"] else None,
         "collisions_rear_end": s["rear_end"], "collisions_at_fault": s["at_fault"],
         "at_fault_per_100km": 100.0 * s["at_fault"] / km if km > 0 else None,
@@ -352,7 +367,8 @@ def braking_markdown(doc: dict) -> list[str]:
             f"that), was the expert's corridor leader among the agents of the driver's last model row (the "
             "experts make none), was the victim that leader when they began (if not, it came in later: a "
             "cut-in or a lane change), the median closing speed on the victim when it first led, and whether a "
-            "ghost was in view, and ahead in the ego's lane, at any step of those seconds.", "",
+            "ghost was in view, and ahead in the ego's lane, at any step of those seconds (in brackets: the "
+            "share of all the row's steps of which that holds, the rate by chance).", "",
             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
@@ -413,7 +429,9 @@ def _braking_row(name: str, mode: str, r: dict) -> list[str]:
             f"{int(an['lead_seen'])}/{int(an['lead_known'])}" if an["lead_known"] else "–",
             part("victim_ahead") if "victim_ahead" in an else "–", _f(an["median_closing"], ".1f"),
             f"{int(an['ghost_seen'])}/{int(an['ghost_ahead'])} of {int(an['ghost_known'])}"
-            if n and an.get("ghost_known") else "–"]
+            + (f" (all steps: {r['ghost_before_share']:.0%}/{r['ghost_ahead_before_share']:.0%})"
+               if isinstance(r.get("ghost_before_share"), float) and isinstance(r.get("ghost_ahead_before_share"), float)
+               else "") if n and an.get("ghost_known") else "–"]
 
 
 def _ratio(x: float | None, ref: float | None, fmt: str) -> str:

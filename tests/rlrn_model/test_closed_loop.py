@@ -12,7 +12,7 @@ import pytest
 from rlrn_data.loop import EpisodeLog
 from rlrn_model.closed_loop import (GHOST_ELSEWHERE, NO_GHOST, MetricsConfig, aggregate, braking_markdown,
                                     closed_loop_markdown, episode_metrics, manoeuvres, phantom_cause_markdown,
-                                    rate_intervals)
+                                    rate_intervals, seen_before)
 
 M = MetricsConfig()
 
@@ -247,7 +247,8 @@ def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
     log.steps.update(ghosts=[1] * n, ghost_ahead=[""] * n)
     row = aggregate([episode_metrics(log, M)], M)
     md = braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"on": row}}}})
-    assert any(line.startswith("| rlrn-t | on | ") and line.endswith("| 4.0 | 1/0 of 1 |") for line in md)
+    assert any(line.startswith("| rlrn-t | on | ") and line.endswith("| 4.0 | 1/0 of 1 (all steps: 98%/0%) |")
+               for line in md)  # a ghost in view from the first step: every step but the first has one before it
     old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
     assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []
     odd = {**row, "at_fault_anatomy": {"n": 2}}  # a hand-edited kept file: its row is left out, the others stay
@@ -308,3 +309,12 @@ def test_the_cause_table_gives_each_class_and_the_share_of_the_fooled_experts():
     assert "`phantom/ahead` 100 s" in md[1] and "`displaced/ahead` 30 s" in md[1]
     assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"none": clean}}}}) == []  # no row with ghosts
     assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"on": {"km": 1.0}}}}}) == []  # a file of before
+
+
+def test_the_rate_by_chance_of_a_ghost_before_a_step_is_over_the_anatomy_window():
+    """A ghost in view at steps 1 and 2, ahead in the lane at step 2; a 0.2 s window is the 2 steps before."""
+    assert seen_before(np.array([0, 1, 1, 0, 0, 0], bool), 2).tolist() == [False, False, True, True, True, False]
+    assert seen_before(np.array([1, 0, 0], bool), 5).tolist() == [False, True, True]
+    log = _log(speed=[20.0] * 6, ghosts=[0, 1, 1, 0, 0, 0], ghost_ahead=["", "", "phantom/ahead", "", "", ""])
+    row = aggregate([episode_metrics(log, MetricsConfig(anatomy_window=0.2))], M)
+    assert row["ghost_before_share"] == pytest.approx(3 / 6) and row["ghost_ahead_before_share"] == pytest.approx(2 / 6)
