@@ -385,8 +385,8 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
     """The table "Which ghosts the phantom brakes come with" (``phantom_brakes_by_ghost``, see the module
     docstring): per driver and ghost setting, the phantom brakes put down to each kind of ghost ahead in
     the lane, and for a driver other than the fooled expert their share of the fooled expert's in that
-    class (its ghosts fool it as much as they fool the expert at 100 %); empty unless a row with ghosts
-    has the figure."""
+    class (its ghosts fool it as much as they fool the expert at 100 %; none for :data:`NO_GHOST`, which
+    no ghost made); empty unless a row with ghosts has the figure."""
     drivers = doc["drivers"]
     rows = [(name, mode, got) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
             if (got := _cause_counts(r, "phantom_brakes_by_ghost")) is not None]
@@ -403,7 +403,7 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
         for c in classes:
             n = int(got.get(c, 0))
             ref = (fooled or {}).get(c)
-            share = f" ({n / ref:.0%})" if mode == "on" and name != "fooled-expert" and ref else ""
+            share = f" ({n / ref:.0%})" if mode == "on" and name != "fooled-expert" and ref and c != NO_GHOST else ""
             cells.append(f"{n}{share}")
         out.append([name, mode, str(int(sum(got.values())))] + cells)
     seen = ("; the fooled expert's egos had each kind nearest ahead in their lane for "
@@ -413,7 +413,7 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
             f"ghost ahead in the ego's lane (centre within {LANE_HALF:g} m of its centre line) at the command "
             "that began it, by the ghost's `kind/placement`; else to ghosts in view elsewhere, or to none (over-"
             "braking). In brackets, with ghosts: the count over the fooled expert's in that class, which the "
-            f"same ghosts fool as a real car would{seen}.", "",
+            f"same ghosts fool as a real car would (none for \"{NO_GHOST}\"){seen}.", "",
             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]
 
 

@@ -292,7 +292,7 @@ def test_each_phantom_brake_is_put_down_to_the_nearest_ghost_ahead_at_the_comman
 
 
 def test_the_cause_table_gives_each_class_and_the_share_of_the_fooled_experts():
-    fooled = {"phantom_brakes_by_ghost": {"phantom/ahead": 8, "displaced/ahead": 4, GHOST_ELSEWHERE: 2},
+    fooled = {"phantom_brakes_by_ghost": {"phantom/ahead": 8, "displaced/ahead": 4, GHOST_ELSEWHERE: 2, NO_GHOST: 1},
               "ghost_ahead_s": {"phantom/ahead": 100.0, "displaced/ahead": 30.0}}
     policy = {"phantom_brakes_by_ghost": {"displaced/ahead": 3, NO_GHOST: 5}, "ghost_ahead_s": {}}
     clean = {"phantom_brakes_by_ghost": {NO_GHOST: 6}, "ghost_ahead_s": {}}
@@ -302,8 +302,8 @@ def test_the_cause_table_gives_each_class_and_the_share_of_the_fooled_experts():
     head = next(x for x in md if x.startswith("| driver"))
     assert head == ("| driver | ghosts | phantom brakes | `displaced/ahead` | `phantom/ahead` | "
                     f"{GHOST_ELSEWHERE} | {NO_GHOST} |")
-    assert "| fooled-expert | on | 14 | 4 | 8 | 2 | 0 |" in md
-    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 (0%) | 5 |" in md
+    assert "| fooled-expert | on | 15 | 4 | 8 | 2 | 1 |" in md
+    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 (0%) | 5 |" in md  # over-braking: no share of the fooled's
     assert "| rlrn-t | none | 6 | 0 | 0 | 0 | 6 |" in md  # no share without ghosts
     assert not any(x.startswith("| rlrn-t | odd") for x in md)  # an odd entry is left out
     assert "`phantom/ahead` 100 s" in md[1] and "`displaced/ahead` 30 s" in md[1]
