@@ -183,8 +183,8 @@ class EpisodeLog:
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
     ``ghosts`` live ghosts in range, ``ghost_ahead`` the ``kind/placement`` of the nearest of them ahead in
     the ego's lane (centre within :data:`~rlrn_data.reader.LANE_HALF` of its centre line; "": none) and
-    ``ghost_ahead_gap`` [m] its centre's distance ahead (inf: none), ``realised_steer`` the bicycle-model steer of the yaw rate over
-    the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
+    ``ghost_ahead_gap`` [m] its centre's distance ahead (inf: none), ``realised_steer`` the bicycle-model
+    steer of the yaw rate over the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
     [m] the bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
     along the path (0: none), ``lead_seen``
     1 when that leader is among the agents of the driver's newest model row, 0 when not, -1 before the
@@ -198,7 +198,8 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "ghost_ahead", "ghost_ahead_gap", "realised_steer", "lead", "lead_gap", "lead_closing", "lead_seen")})
+        "decided", "ttc", "ghosts", "ghost_ahead", "ghost_ahead_gap", "realised_steer", "lead", "lead_gap",
+        "lead_closing", "lead_seen")})
     collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
     ghosts_born: int = 0
@@ -462,7 +463,8 @@ class Episode:
                                ("throttle", c.throttle), ("brake", c.brake),
                                ("expert_throttle", float(drive.decision.throttle[e])),
                                ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
-                               ("ttc", ttc), ("ghosts", len(in_view)), ("ghost_ahead", ahead), ("ghost_ahead_gap", ahead_gap),
+                               ("ttc", ttc), ("ghosts", len(in_view)), ("ghost_ahead", ahead),
+                               ("ghost_ahead_gap", ahead_gap),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
                                                                             self.cfg.labels)[0])),
                                ("lead", lead_id or ""), ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),

@@ -24,7 +24,10 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   collision is looked at over the ``anatomy_window`` seconds before the contact (:func:`at_fault_anatomy`):
   did the shadow expert brake hard (and how long before the contact it first did), did the driver, was
   the expert's corridor leader among the agents of the driver's last model row, was the victim that
-  leader when the window opened, and the closing speed on the victim when it first led;
+  leader when the window opened, the closing speed on the victim when it first led, and whether a ghost
+  was in view, and ahead in the ego's lane, in the window; beside them ``ghost_before_share`` and
+  ``ghost_ahead_before_share``, the share of all the row's steps with a ghost in view (ahead) in the
+  window before them: the rate by chance;
 * the follower's time to collision, ``gap / (v_follower - v_ego)`` when it closes in: the
   distribution (5 %, 25 %, 50 %) of each ego-episode's minimum, and the share of steps below ``ttc_low``;
 * mean speed, km driven, and the share of steps below ``jam_ratio`` of the speed limit (a proxy for jams);
