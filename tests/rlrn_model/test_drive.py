@@ -74,10 +74,11 @@ def test_drive_writes_the_json_the_table_and_a_video_per_driver(drove):
     assert (doc["drivers"]["cil-net"]["model"], doc["drivers"]["cil-net"]["dagger"]) == ("cil-net", {"round": 0, "beta": 1.0})
     assert doc["drivers"]["expert"]["by_ghosts"]["on"]["collisions_at_fault"] == 0
     md = (folder / "closed_loop.md").read_text()
-    assert md.count("| cil-net |") == 4 and "phantom brakes /100 km" in md  # the main table and the braking one
+    assert md.count("| cil-net |") == 6 and "phantom brakes /100 km" in md  # the main, braking and cause tables
     assert "**What the hard brakes and at-fault collisions are.**" in md
+    assert "**Which ghosts the phantom brakes come with.**" in md
     tables = [block.splitlines() for block in md.split("\n\n") if block.startswith("|")]
-    assert len(tables) == 2
+    assert len(tables) == 3
     for table in tables:  # every row has the header's cells: the table renders
         assert len({line.count("|") for line in table}) == 1
     assert not list(folder.glob(".*.tmp*"))
