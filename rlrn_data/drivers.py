@@ -21,15 +21,16 @@ DART's noise, ``perturb``).
 
 from __future__ import annotations
 
+import math
 import time
 import zlib
 from dataclasses import dataclass
-from typing import Callable, NamedTuple, Protocol
+from typing import Callable, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
-from .agents.expert import ExpertState, decide
-from .agents.observation import with_ghosts
+from .agents.expert import ExpertState, decide, find_hazard
+from .agents.observation import Observation, make_observation, with_ghosts
 from .geometry import states_in_frame
 from .scene import SceneStep, ghost_boxes, model_row
 
@@ -115,6 +116,33 @@ def ghost_states(tracks: list, pose: np.ndarray) -> np.ndarray:
         return np.zeros((0, 5))
     pos = np.stack([t.now_pos for t in tracks])
     return states_in_frame(pos, np.array([t.now_yaw for t in tracks]), np.array([t.now_speed for t in tracks]), pose)
+
+
+def ghosts_in_path(obs: Observation, rows: Sequence[int], ghosts: Sequence[list], poses: Sequence[np.ndarray],
+                   spacing: float, cfg) -> list[tuple[str, float]]:
+    """Per ego row ``rows[k]`` of ``obs`` (the expert's observation of the step): of its ghost tracks
+    ``ghosts[k]`` (the ego's world pose ``poses[k]`` (3,)), the one the expert would follow were they real,
+    the nearest in its corridor (its planned path, ego width / 2 + ``corridor_margin`` to each side) within
+    its look-ahead (:func:`~rlrn_data.agents.expert.find_hazard` on the ghosts alone): its ``kind/placement``
+    and bumper gap [m] along the path; ("", inf) where none. ``cfg`` is the dataset's ExpertConfig."""
+    out = [("", math.inf)] * len(rows)
+    width = max((len(t) for t in ghosts), default=0)
+    if width == 0:
+        return out
+    boxes, velocity = np.zeros((len(rows), width, 5)), np.zeros((len(rows), width, 2))
+    mask = np.zeros((len(rows), width), bool)
+    for k, (tracks, pose) in enumerate(zip(ghosts, poses)):
+        if tracks:
+            now = ghost_states(tracks, pose)
+            boxes[k, :len(tracks)] = ghost_boxes(now, np.stack([t.size for t in tracks]))
+            velocity[k, :len(tracks)], mask[k, :len(tracks)] = now[:, 2:4], True
+    e = np.asarray(rows, np.int64)
+    hazard = find_hazard(make_observation(obs.ego_speed[e], obs.ego_size[e], obs.speed_limit[e], obs.path[e], boxes,
+                                          velocity, mask, spacing, cfg), cfg)
+    for k, j in enumerate(hazard.index.tolist()):
+        if j >= 0:
+            out[k] = (f"{ghosts[k][j].kind}/{ghosts[k][j].placement}", float(hazard.gap[k]))
+    return out
 
 
 PolicyFn = Callable[[dict[str, np.ndarray]], np.ndarray]

@@ -26,7 +26,7 @@ import numpy as np
 
 from .geometry import ego_to_world, world_to_ego, wrap_angle
 
-__all__ = ["GhostTrack", "GhostTrackConfig", "GhostTracks", "nearest_ahead", "track_from_sample"]
+__all__ = ["GhostTrack", "GhostTrackConfig", "GhostTracks", "track_from_sample"]
 
 
 @dataclass(frozen=True)
@@ -141,14 +141,3 @@ class GhostTracks:
                 out.append(t)
         return out
 
-
-def nearest_ahead(tracks: list[GhostTrack], pose: np.ndarray, half_width: float) -> tuple[str, float]:
-    """Of ``tracks``, the nearest whose centre is ahead of the ego of ``pose`` (3,) and at most
-    ``half_width`` [m] beside its centre line (in the ego frame: x right, y ahead; the corridor a car in
-    its lane sits in): its ``kind/placement`` and its centre's distance ahead [m]; ("", inf) if none."""
-    best, gap = "", math.inf
-    for t in tracks:
-        x, y = world_to_ego(t.now_pos, pose)
-        if y > 0 and abs(x) <= half_width and y < gap:
-            best, gap = f"{t.kind}/{t.placement}", float(y)
-    return best, gap

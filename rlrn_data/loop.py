@@ -67,16 +67,16 @@ import numpy as np
 
 from .config import DatasetConfig
 from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, PolicyDriver, PolicyFn, ghost_states,
+                      ghosts_in_path,
                       policy_inputs)
 from .egos import Drive, EgoDriver
 from .errors import ConfigError, ScenarioError
 from .geometry import wrap_angle
-from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, nearest_ahead, track_from_sample
+from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, track_from_sample
 from .ghosts import draw_mix, sample_ghosts
 from .labels import steer_from_yaw_rate, yaw_rate_of_steer
 from .network import RoadNetwork
 from .raster import BevRasterizer
-from .reader import LANE_HALF
 from .scenario import resolve_scenario
 from .scene import SceneStep, ghost_boxes, ghost_context, loop_scene, model_row
 from .sim import LANE_CHANGE_STRATEGIC_ONLY, Simulation
@@ -181,9 +181,10 @@ class EpisodeLog:
     [m/s], ``accel`` [m/s^2] realised in the step before, ``limit`` [m/s], ``throttle``/``brake``/
     ``steer`` the command, ``expert_throttle``/``expert_brake`` the shadow expert's, ``decided`` True
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
-    ``ghosts`` live ghosts in range, ``ghost_ahead`` the ``kind/placement`` of the nearest of them ahead in
-    the ego's lane (centre within :data:`~rlrn_data.reader.LANE_HALF` of its centre line; "": none) and
-    ``ghost_ahead_gap`` [m] its centre's distance ahead (inf: none), ``realised_steer`` the bicycle-model
+    ``ghosts`` live ghosts in range, ``ghost_in_path`` the ``kind/placement`` of the one of them in the ego's
+    path, the one the expert would follow were they real (:func:`~rlrn_data.drivers.ghosts_in_path`: the
+    nearest in its corridor within its look-ahead; "": none) and ``ghost_in_path_gap`` [m] its bumper gap
+    along the path (inf: none), ``realised_steer`` the bicycle-model
     steer of the yaw rate over the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
     [m] the bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
     along the path (0: none), ``lead_seen``
@@ -198,7 +199,7 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "ghost_ahead", "ghost_ahead_gap", "realised_steer", "lead", "lead_gap",
+        "decided", "ttc", "ghosts", "ghost_in_path", "ghost_in_path_gap", "realised_steer", "lead", "lead_gap",
         "lead_closing", "lead_seen")})
     collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
@@ -438,6 +439,10 @@ class Episode:
         sim, dt = run.sim, self.cfg.sim.step_length
         _, yaw, accel = sim.motion([vid for _, vid in present])
         st = run.log.steps
+        poses = [sim.frame.pose(int(drive.egos[row_of[vid]])) for _, vid in present]
+        in_view = [run.tracks.visible(r, pose, self.cfg.sampling.obs_range) for (r, _), pose in zip(present, poses)]
+        in_path = ghosts_in_path(drive.obs, [row_of[vid] for _, vid in present], in_view, poses,
+                                 self.cfg.sampling.route_spacing, self.cfg.expert)
         for k, (r, vid) in enumerate(present):
             e = row_of[vid]
             i = int(drive.egos[e])
@@ -448,12 +453,10 @@ class Episode:
                 closing = float(sim.frame.speed[sim.index[fid]]) - v
                 if closing > 0:
                     ttc = max(gap, 0.0) / closing
-            pose = sim.frame.pose(i)
             yr = wrap_angle(yaw[k] - run.prev_yaw[vid]) / dt if vid in run.prev_yaw else 0.0
             run.prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
-            in_view = run.tracks.visible(r, pose, self.cfg.sampling.obs_range)
-            ahead, ahead_gap = nearest_ahead(in_view, pose, LANE_HALF)
+            ahead, ahead_gap = in_path[k]
             lead = drive.decision.leader
             k_lead = int(lead.index[e])
             lead_id = sim.frame.ids[int(drive.candidates[e][k_lead])] if k_lead >= 0 else None
@@ -463,8 +466,8 @@ class Episode:
                                ("throttle", c.throttle), ("brake", c.brake),
                                ("expert_throttle", float(drive.decision.throttle[e])),
                                ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
-                               ("ttc", ttc), ("ghosts", len(in_view)), ("ghost_ahead", ahead),
-                               ("ghost_ahead_gap", ahead_gap),
+                               ("ttc", ttc), ("ghosts", len(in_view[k])), ("ghost_in_path", ahead),
+                               ("ghost_in_path_gap", ahead_gap),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
                                                                             self.cfg.labels)[0])),
                                ("lead", lead_id or ""), ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),

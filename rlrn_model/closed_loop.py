@@ -7,11 +7,13 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   realised deceleration exceeds ``phantom_decel`` while the shadow expert (the expert on the real
   state at the step before, with its own PID state) commands no brake (``brake <= no_brake``).
   Each is put down to the ghost it came with (``phantom_brakes_by_ghost``, :func:`ghost_cause`): the
-  ``kind/placement`` of the nearest ghost ahead in the ego's lane at the command that started it, else
-  :data:`GHOST_ELSEWHERE` (ghosts in view, none ahead in the lane) or :data:`NO_GHOST`; with the time
-  each kind of ghost spent nearest ahead in the lane (``ghost_ahead_s`` [s], over the driven egos), which
-  is the same for every driver up to where its egos went. A policy's count in a class over the fooled
-  expert's says which ghosts it still takes for real cars, and which it has learnt to ignore;
+  ``kind/placement`` of the ghost in the ego's path at the command that started it (the one the expert
+  would follow were it real: :func:`rlrn_data.drivers.ghosts_in_path`), else :data:`GHOST_ELSEWHERE`
+  (ghosts in view, none in the path) or :data:`NO_GHOST`; with ``ghost_in_path_share``, the share of the
+  row's steps with each kind of ghost in the path (nearly, not exactly, the same for every driver: it
+  depends on where its egos went). A policy's count in a class over the fooled expert's says which
+  ghosts it still takes for real cars; its count by chance (:func:`phantom_cause_markdown`) says how
+  many its over-braking alone would have put there;
 * ``hard_brakes_per_100km`` — the same events whatever the expert does (real hazards included), and
   the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view.
   Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
@@ -25,9 +27,9 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   did the shadow expert brake hard (and how long before the contact it first did), did the driver, was
   the expert's corridor leader among the agents of the driver's last model row, was the victim that
   leader when the window opened, the closing speed on the victim when it first led, and whether a ghost
-  was in view, and ahead in the ego's lane, in the window; beside them ``ghost_before_share`` and
-  ``ghost_ahead_before_share``, the share of all the row's steps with a ghost in view (ahead) in the
-  window before them: the rate by chance;
+  was in view, and in the ego's path, in the window; beside them ``ghost_before_share`` and
+  ``ghost_in_path_before_share``, the share of all the row's steps with a ghost in view (in the path) in
+  the window before them: the rate by chance;
 * the follower's time to collision, ``gap / (v_follower - v_ego)`` when it closes in: the
   distribution (5 %, 25 %, 50 %) of each ego-episode's minimum, and the share of steps below ``ttc_low``;
 * mean speed, km driven, and the share of steps below ``jam_ratio`` of the speed limit (a proxy for jams);
@@ -43,8 +45,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
-
-from rlrn_data.reader import LANE_HALF
 
 if TYPE_CHECKING:  # the report reads these metrics without starting the loop (libsumo)
     from rlrn_data.loop import EpisodeLog
@@ -68,13 +68,13 @@ class MetricsConfig:
     anatomy_window: float = 3.0  # [s] an at-fault collision is looked at over this long before it
 
 
-GHOST_ELSEWHERE = "in view, not ahead"  # a phantom brake with ghosts in view, none ahead in the ego's lane
+GHOST_ELSEWHERE = "in view, not in the path"  # a phantom brake with ghosts in view, none in the ego's path
 NO_GHOST = "none in view"  # ... with no ghost in view: over-braking
 
 
 def ghost_cause(ahead: str, in_view: int) -> str:
-    """The class a phantom brake is put down to: the ``kind/placement`` of the nearest ghost ahead in the
-    ego's lane (``ahead``, "" if none), else :data:`GHOST_ELSEWHERE` or :data:`NO_GHOST` by the ghosts in view."""
+    """The class a phantom brake is put down to: the ``kind/placement`` of the ghost in the ego's path
+    (``ahead``, "" if none), else :data:`GHOST_ELSEWHERE` or :data:`NO_GHOST` by the ghosts in view."""
     return ahead if ahead else GHOST_ELSEWHERE if in_view > 0 else NO_GHOST
 
 
@@ -102,8 +102,8 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "lane_change_requests": log.lane_change_requests,
                            "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
                            "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
-                           "phantom_by_ghost": {}, "ghost_ahead_s": {}, "ghost_window_steps": 0,
-                           "ghost_ahead_window_steps": 0,
+                           "phantom_by_ghost": {}, "ghost_in_path_steps": {}, "ghost_window_steps": 0,
+                           "ghost_in_path_window_steps": 0,
                            "at_fault_anatomy": [at_fault_anatomy(a, r, t, other, log.dt, m)
                                                 for r, role, other, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
@@ -119,11 +119,11 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         # the acceleration realised in step t+1 answers the command of step t
         phantom = (accel[1:] < -m.phantom_decel) & (a["expert_brake"][sel][:-1] <= m.no_brake)
         out["phantom_brakes"] += rising_edges(phantom)
-        if "ghost_ahead" in a:  # a log of before these fields has none
-            ahead, seen_n = a["ghost_ahead"][sel], a["ghosts"][sel]
+        if "ghost_in_path" in a:  # a log of before these fields has none
+            ahead, seen_n = a["ghost_in_path"][sel], a["ghosts"][sel]
             starts = np.flatnonzero(phantom & ~np.r_[False, phantom[:-1]])  # the command steps that began one
             _count_into(out["phantom_by_ghost"], [ghost_cause(str(ahead[j]), int(seen_n[j])) for j in starts])
-            _count_into(out["ghost_ahead_s"], [x for x in ahead if x], dt)
+            _count_into(out["ghost_in_path_steps"], [x for x in ahead if x])
         hard = accel[1:] < -m.phantom_decel
         out["hard_brakes"] += rising_edges(hard)
         onsets = np.flatnonzero(hard & ~np.r_[False, hard[:-1]])
@@ -136,8 +136,8 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         out["ghost_steps"] += int(seen.sum())
         window = int(round(m.anatomy_window / dt))
         out["ghost_window_steps"] += int(seen_before(seen, window).sum())
-        if "ghost_ahead" in a:
-            out["ghost_ahead_window_steps"] += int(seen_before(a["ghost_ahead"][sel] != "", window).sum())
+        if "ghost_in_path" in a:
+            out["ghost_in_path_window_steps"] += int(seen_before(a["ghost_in_path"][sel] != "", window).sum())
         out["brake_ghost_sum"] += float(brake[seen].sum())
         ttc = a["ttc"][sel]
         out["ttc_low_steps"] += int((ttc < m.ttc_low).sum())
@@ -182,13 +182,13 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, 
     newest model row at the last of them (None where the driver makes none); ``victim_ahead``: the
     victim was the corridor leader when the window opened (False: it became the leader later, as in a
     cut-in or a lane change); ``closing`` [m/s]: the ego's speed less the victim's at the first step
-    it led (None if it never did); ``ghost_seen``: a ghost was in view at one of them, and ``ghost_ahead``:
-    one was ahead in the ego's lane (None for a log of before that field; both None when the log has no
+    it led (None if it never did); ``ghost_seen``: a ghost was in view at one of them, and ``ghost_in_path``:
+    one was in the ego's path (None for a log of before that field; both None when the log has no
     step of the ego in the window)."""
     before = np.flatnonzero((a["ego"] == rank) & (a["t"] > t - m.anatomy_window - dt / 2) & (a["t"] < t - dt / 2))
     if not len(before):
         return {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_ahead": None}
+                "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_in_path": None}
     hard = np.flatnonzero(a["expert_brake"][before] >= m.hard_brake)
     seen = int(a["lead_seen"][before[-1]]) if "lead_seen" in a else -1
     led = before[a["lead"][before] == other] if "lead" in a else before[:0]
@@ -198,7 +198,7 @@ def at_fault_anatomy(a: dict[str, np.ndarray], rank: int, t: float, other: str, 
             "victim_ahead": bool(a["lead"][before[0]] == other) if "lead" in a else None,
             "closing": float(a["lead_closing"][led[0]]) if len(led) else None,
             "ghost_seen": bool((a["ghosts"][before] > 0).any()),
-            "ghost_ahead": bool((a["ghost_ahead"][before] != "").any()) if "ghost_ahead" in a else None}
+            "ghost_in_path": bool((a["ghost_in_path"][before] != "").any()) if "ghost_in_path" in a else None}
 
 
 def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -212,8 +212,8 @@ def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "lead_known": sum(1 for c in cases if c["lead_seen"] is not None),
             "victim_ahead": sum(1 for c in cases if c["victim_ahead"]),
             "ghost_seen": sum(1 for c in cases if c.get("ghost_seen")),
-            "ghost_ahead": sum(1 for c in cases if c.get("ghost_ahead")),
-            "ghost_known": sum(1 for c in cases if c.get("ghost_ahead") is not None),
+            "ghost_in_path": sum(1 for c in cases if c.get("ghost_in_path")),
+            "ghost_known": sum(1 for c in cases if c.get("ghost_in_path") is not None),
             "median_warning_s": median("warning"), "median_closing": median("closing")}
 
 
@@ -241,7 +241,7 @@ def rate_intervals(parts: Sequence[dict[str, Any]], seed: int = 0) -> dict[str, 
 def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, Any]:
     """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
     of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
-    per_class = ("phantom_by_ghost", "ghost_ahead_s")
+    per_class = ("phantom_by_ghost", "ghost_in_path_steps")
     s = {k: sum(p.get(k, 0) for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy", *per_class)}
     classes = {k: {} for k in per_class}
     for p in parts:
@@ -257,14 +257,14 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
         "phantom_brakes": s["phantom_brakes"],
         "phantom_brakes_per_100km": 100.0 * s["phantom_brakes"] / km if km > 0 else None,
         "phantom_brakes_by_ghost": {c: int(n) for c, n in sorted(classes["phantom_by_ghost"].items())},
-        "ghost_ahead_s": {c: round(n, 6) for c, n in sorted(classes["ghost_ahead_s"].items())},
+        "ghost_in_path_share": {c: n / steps for c, n in sorted(classes["ghost_in_path_steps"].items())},
         "hard_brakes": s["hard_brakes"], "hard_brakes_per_100km": 100.0 * s["hard_brakes"] / km if km > 0 else None,
         "hard_brake_manoeuvres_per_100km": 100.0 * s["hard_brake_manoeuvres"] / km if km > 0 else None,
         "hard_brakes_expert_hard_share": s["hard_brakes_expert_hard"] / s["hard_brakes"] if s["hard_brakes"] else None,
         "mean_brake": s["brake_sum"] / steps, "mean_expert_brake": s["expert_brake_sum"] / steps,
         "ghost_in_view_share": s["ghost_steps"] / steps,
         "ghost_before_share": s.get("ghost_window_steps", 0) / steps,
-        "ghost_ahead_before_share": s.get("ghost_ahead_window_steps", 0) / steps,
+        "ghost_in_path_before_share": s.get("ghost_in_path_window_steps", 0) / steps,
         "mean_brake_ghost_in_view": s["brake_ghost_sum"] / s["ghost_steps"] if s["ghost_steps"] else None,
         "collisions_rear_end": s["rear_end"], "collisions_at_fault": s["at_fault"],
         "at_fault_per_100km": 100.0 * s["at_fault"] / km if km > 0 else None,
@@ -362,7 +362,7 @@ def braking_markdown(doc: dict) -> list[str]:
     head = ["driver", "ghosts", "hard brakes /100 km", f"as manoeuvres (< {m.get('event_merge', 1.0):g} s apart: one)",
             "expert brakes hard too", "at fault", f"expert braked hard in the {win:g} s before",
             "its first hard brake [s before]", "driver braked hard", "leader in its input",
-            "victim ahead when they began", "closing speed on it [m/s]", "a ghost in view / ahead in the lane"]
+            "victim ahead when they began", "closing speed on it [m/s]", "a ghost in view, in the path"]
     return ["", "**What the hard brakes and at-fault collisions are.** A hard brake whose shadow expert brakes "
             f"hard (brake ≥ {m.get('hard_brake', 0.5):g}) at its onset is one the state called for. For each "
             f"at-fault collision, over the {win:g} s before the contact: did the shadow expert and the driver "
@@ -370,54 +370,82 @@ def braking_markdown(doc: dict) -> list[str]:
             f"that), was the expert's corridor leader among the agents of the driver's last model row (the "
             "experts make none), was the victim that leader when they began (if not, it came in later: a "
             "cut-in or a lane change), the median closing speed on the victim when it first led, and whether a "
-            "ghost was in view, and ahead in the ego's lane, at any step of those seconds (in brackets: the "
-            "share of all the row's steps of which that holds, the rate by chance).", "",
+            "ghost was in view, and in the ego's path, at any step of those seconds (in brackets: the share of "
+            "all the row's steps of which that holds, the rate by chance).", "",
             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in rows]
 
 
 def _cause_counts(r: Any, key: str) -> dict[str, float] | None:
-    """A row's per-class counts of ``key`` (a file of before these figures, or an odd one: None)."""
+    """A row's per-class figures of ``key`` (a file of before these figures, or an odd one: None)."""
     got = r.get(key) if isinstance(r, dict) else None
-    if not isinstance(got, dict) or not all(isinstance(c, str) and isinstance(n, (int, float))
-                                            and not isinstance(n, bool) for c, n in got.items()):
+    if not isinstance(got, dict) or not all(isinstance(c, str) and isinstance(n, (int, float)) and not isinstance(n, bool)
+                                            and math.isfinite(n) and n >= 0 for c, n in got.items()):
         return None
     return got
 
 
+def _number(r: Any, key: str) -> float | None:
+    x = r.get(key) if isinstance(r, dict) else None
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+def chance_counts(none: Any, on: Any) -> dict[str, float] | None:
+    """How many of a driver's phantom brakes with ghosts its over-braking alone would put in each class:
+    its phantom brakes per step without ghosts (row ``none``, where no ghost can make one) times its steps
+    with ghosts (row ``on``) in which that class is what a brake would be put down to (a ghost of that
+    kind in the path, ghosts in view and none in the path, no ghost in view). None where a figure is missing.
+    It assumes that over-braking does not depend on the ghosts."""
+    shares = _cause_counts(on, "ghost_in_path_share")
+    pb, steps, steps_on, seen = (_number(none, "phantom_brakes"), _number(none, "ego_steps"), _number(on, "ego_steps"),
+                                 _number(on, "ghost_in_view_share"))
+    if shares is None or None in (pb, steps, steps_on, seen) or not steps:
+        return None
+    rate = pb / steps * steps_on
+    out = {c: rate * x for c, x in shares.items()}
+    out[GHOST_ELSEWHERE] = rate * max(seen - sum(shares.values()), 0.0)
+    out[NO_GHOST] = rate * max(1.0 - seen, 0.0)
+    return out
+
+
 def phantom_cause_markdown(doc: dict) -> list[str]:
     """The table "Which ghosts the phantom brakes come with" (``phantom_brakes_by_ghost``, see the module
-    docstring): per driver and ghost setting, the phantom brakes put down to each kind of ghost ahead in
-    the lane, and for a driver other than the fooled expert their share of the fooled expert's in that
-    class (its ghosts fool it as much as they fool the expert at 100 %; none for :data:`NO_GHOST`, which
-    no ghost made); empty unless a row with ghosts has the figure."""
+    docstring): per driver and ghost setting, the phantom brakes put down to each kind of ghost in the
+    ego's path, to ghosts elsewhere and to none; with ghosts, for a driver other than the fooled expert,
+    the share of the fooled expert's count in that class (its ghosts fool it as much as they fool the
+    expert at 100 %; none for :data:`NO_GHOST`, which no ghost made) and the count its over-braking alone
+    would give (:func:`chance_counts`). Empty unless a row with ghosts has the figure."""
     drivers = doc["drivers"]
     rows = [(name, mode, got) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
             if (got := _cause_counts(r, "phantom_brakes_by_ghost")) is not None]
     if not any(mode == "on" for _, mode, _ in rows):
         return []
-    named = sorted({c for _, _, got in rows for c in got if c not in (GHOST_ELSEWHERE, NO_GHOST)},
-                   key=lambda c: (c.split("/")[-1], c))
+    fooled_on = drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on")
+    fooled, exposure = _cause_counts(fooled_on, "phantom_brakes_by_ghost"), _cause_counts(fooled_on, "ghost_in_path_share")
+    named = sorted({c for _, _, got in rows for c in got} | set(exposure or {}), key=lambda c: (c.split("/")[-1], c))
+    named = [c for c in named if c not in (GHOST_ELSEWHERE, NO_GHOST)]
     classes = named + [GHOST_ELSEWHERE, NO_GHOST]
-    fooled = _cause_counts(drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on"), "phantom_brakes_by_ghost")
-    exposure = _cause_counts(drivers.get("fooled-expert", {}).get("by_ghosts", {}).get("on"), "ghost_ahead_s")
     out = []
     for name, mode, got in rows:
+        by_ghosts = drivers[name]["by_ghosts"]
+        chance = chance_counts(by_ghosts.get("none"), by_ghosts.get("on")) if mode == "on" else None
         cells = []
         for c in classes:
             n = int(got.get(c, 0))
-            ref = (fooled or {}).get(c)
-            share = f" ({n / ref:.0%})" if mode == "on" and name != "fooled-expert" and ref and c != NO_GHOST else ""
-            cells.append(f"{n}{share}")
+            ref = (fooled or {}).get(c) if mode == "on" and name != "fooled-expert" and c != NO_GHOST else None
+            extra = ([f"{n / ref:.0%}"] if ref else []) + ([f"{chance.get(c, 0.0):.1f} by chance"] if chance else [])
+            cells.append(f"{n} ({'; '.join(extra)})" if extra else str(n))
         out.append([name, mode, str(int(sum(got.values())))] + cells)
-    seen = ("; the fooled expert's egos had each kind nearest ahead in their lane for "
-            + ", ".join(f"`{c}` {exposure[c]:.0f} s" for c in named if c in exposure)) if exposure else ""
+    seen = ("; the fooled expert's egos had each kind of ghost in their path for "
+            + ", ".join(f"`{c}` {exposure[c]:.1%}" for c in named if c in exposure) + " of their steps") if exposure else ""
     head = ["driver", "ghosts", "phantom brakes"] + [f"`{c}`" if "/" in c else c for c in classes]
-    return ["", "**Which ghosts the phantom brakes come with.** Each phantom brake is put down to the nearest "
-            f"ghost ahead in the ego's lane (centre within {LANE_HALF:g} m of its centre line) at the command "
-            "that began it, by the ghost's `kind/placement`; else to ghosts in view elsewhere, or to none (over-"
-            "braking). In brackets, with ghosts: the count over the fooled expert's in that class, which the "
-            f"same ghosts fool as a real car would (none for \"{NO_GHOST}\"){seen}.", "",
-            "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]
+    return ["", "**Which ghosts the phantom brakes come with.** Each phantom brake is put down to the ghost in the "
+            "ego's path at the command that began it (the one the expert would follow were it real: the nearest "
+            "in its corridor within its look-ahead), by the ghost's `kind/placement`; else to ghosts in view "
+            "elsewhere, or to none (over-braking). In brackets, with ghosts: the count over the fooled expert's "
+            f"in that class, which the same ghosts fool as a real car would (none for \"{NO_GHOST}\"), and the "
+            "count by chance: the driver's phantom brakes per step without ghosts times its steps with ghosts in "
+            f"which that class is what a brake would be put down to (as if its over-braking ignored the ghosts){seen}.",
+            "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]
 
 
 def _braking_row(name: str, mode: str, r: dict) -> list[str]:
@@ -431,9 +459,9 @@ def _braking_row(name: str, mode: str, r: dict) -> list[str]:
             _f(an["median_warning_s"], ".1f"), part("driver_hard"),
             f"{int(an['lead_seen'])}/{int(an['lead_known'])}" if an["lead_known"] else "–",
             part("victim_ahead") if "victim_ahead" in an else "–", _f(an["median_closing"], ".1f"),
-            f"{int(an['ghost_seen'])}/{int(an['ghost_ahead'])} of {int(an['ghost_known'])}"
-            + (f" (all steps: {r['ghost_before_share']:.0%}/{r['ghost_ahead_before_share']:.0%})"
-               if isinstance(r.get("ghost_before_share"), float) and isinstance(r.get("ghost_ahead_before_share"), float)
+            f"{int(an['ghost_seen'])}, {int(an['ghost_in_path'])} of {int(an['ghost_known'])}"
+            + (f" (all steps: {r['ghost_before_share']:.0%}, {r['ghost_in_path_before_share']:.0%})"
+               if isinstance(r.get("ghost_before_share"), float) and isinstance(r.get("ghost_in_path_before_share"), float)
                else "") if n and an.get("ghost_known") else "–"]
 
 

@@ -249,7 +249,8 @@ def drive(runs: Sequence[str | pathlib.Path], data: str | None = None, scenario:
     previous = _previous(folder / "closed_loop.json", settings)
     names = _driver_names(policies, run_dirs, previous)
     drivers = [("expert", None), ("fooled-expert", None)] + list(zip(names, policies))
-    todo = [(n, p) for n, p in drivers if not (p is None and n in previous)]  # the experts do not change
+    todo = [(n, p) for n, p in drivers if not (p is None and _has_every_figure(previous.get(n)))]  # the experts do not
+    #   change, but one of an earlier drive without the phantom brakes' causes is driven again for them
     steps_per_episode = int(round(loop.duration / cfg.sim.step_length))
     bar = tqdm(total=len(todo) * len(modes) * len(seeds) * steps_per_episode, unit="step", disable=not progress,
                desc="drive", leave=False)
@@ -457,6 +458,13 @@ def check_closed_loop_out(path: pathlib.Path, force: bool = False) -> None:
         if other.exists() and other.name not in ours:
             raise WriteError(f"{other} exists and was not written by an earlier rlrn-train drive here; move it away, "
                              f"choose another --out, or pass --force to replace it")
+
+
+def _has_every_figure(entry: Any) -> bool:
+    """Whether a kept driver entry has every figure this version writes (an expert of an earlier drive
+    without ``phantom_brakes_by_ghost`` is driven again: the cause table needs the fooled expert's)."""
+    rows = entry.get("by_ghosts") if isinstance(entry, dict) else None
+    return isinstance(rows, dict) and all(isinstance(r, dict) and "phantom_brakes_by_ghost" in r for r in rows.values())
 
 
 def _previous(path: pathlib.Path, settings: dict) -> dict:

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from rlrn_data.drivers import Action, ExpertDriver, MixtureDriver, PolicyDriver, policy_inputs
+from rlrn_data.drivers import Action, ExpertDriver, MixtureDriver, PolicyDriver, ghosts_in_path, policy_inputs
 from rlrn_data.loop import Episode, LoopConfig
 
 
@@ -408,3 +408,34 @@ def test_a_perturbed_build_short_of_time_names_the_perturbation_not_a_policy(tin
                                             r"fewer samples \(splits.train.samples_per_partition\)"):
         build_dataset(cfg, tmp_path / "out", workers=1, progress=False, log=lambda m: None)
     assert not (tmp_path / "out" / "manifest.json").exists()
+
+
+def test_the_ghost_in_the_path_is_the_one_the_expert_would_follow_were_it_real(tiny_cfg):
+    """Two egos on a straight road (a path along +y in the ego frame). The corridor is the ego's width plus
+    corridor_margin (0.8 m) to each side: a ghost 2.4 m to the side still touches it, one 3 m aside does not;
+    nor one behind, nor one beyond the look-ahead. The nearest inside gives its kind/placement and bumper gap."""
+    import math
+
+    from rlrn_data.agents.observation import make_observation
+    from rlrn_data.ghost_tracks import track_from_sample
+    from rlrn_data.ghosts import phantom_history
+
+    cfg = tiny_cfg
+    spacing = cfg.sampling.route_spacing
+    path = np.stack([np.zeros(40), spacing * np.arange(1, 41)], 1)
+    obs = make_observation([20.0, 20.0], [[4.6, 1.9]] * 2, [30.0, 30.0], [path, path], np.zeros((2, 0, 5)),
+                           np.zeros((2, 0, 2)), np.zeros((2, 0), bool), spacing, cfg.expert)
+    pose = np.array([100.0, 50.0, 0.4])
+
+    def at(x, y, kind="phantom", placement="ahead"):
+        hist = phantom_history(np.array([x, y]), 0.0, 20.0, 0.0, 0.0, 8, 0.2, 2)
+        return track_from_sample(hist, np.array([4.6, 1.9]), kind, placement, pose, 0.0, 2.0, 0.2)
+
+    near, touching = at(0.3, 12.0), at(2.4, 9.0, "displaced", "lane")
+    aside, behind, far = at(3.0, 6.0), at(0.0, -10.0), at(0.0, 300.0)
+    got = ghosts_in_path(obs, [1, 0, 1], [[aside, near, far], [behind, aside], [near, touching]], [pose] * 3,
+                         spacing, cfg.expert)
+    assert got[0] == ("phantom/ahead", pytest.approx(12.0 - 2.3 - 2.3, abs=1e-3))
+    assert got[1] == ("", math.inf)
+    assert got[2] == ("displaced/lane", pytest.approx(9.0 - 4.6, abs=1e-3))
+    assert ghosts_in_path(obs, [0, 1], [[], []], [pose] * 2, spacing, cfg.expert) == [("", math.inf)] * 2

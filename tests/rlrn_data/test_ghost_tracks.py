@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rlrn_data.geometry import states_in_frame
-from rlrn_data.ghost_tracks import GhostTrackConfig, GhostTracks, nearest_ahead, track_from_sample
+from rlrn_data.ghost_tracks import GhostTrackConfig, GhostTracks, track_from_sample
 from rlrn_data.ghosts import phantom_history
 
 
@@ -97,19 +97,3 @@ def test_ghosts_die_at_the_end_of_their_life_and_respect_max_alive():
     assert g.alive[0] == []
     assert g.due(0, 101.2) is not None
 
-
-def test_the_nearest_ghost_ahead_in_the_lane_is_named_by_kind_and_placement():
-    """Ahead means a centre in front of the ego within the half width of its centre line; behind, beside
-    or farther ones are not it; none gives ("", inf). The ego at (10, -5) heads 0.3 rad left of +y."""
-    pose = np.array([10.0, -5.0, 0.3])
-
-    def at(x, y, kind="phantom", placement="ahead"):
-        hist = phantom_history(np.array([x, y]), 0.0, 20.0, 0.0, 0.0, 8, 0.2, 2)
-        return track_from_sample(hist, np.array([4.6, 1.9]), kind, placement, pose, 0.0, 2.0, 0.2)
-
-    far, near, beside, behind = at(0.5, 30.0, "displaced", "lane"), at(-1.2, 12.0), at(2.0, 5.0), at(0.0, -4.0)
-    assert nearest_ahead([far, beside, behind], pose, 1.5) == ("displaced/lane", pytest.approx(30.0))
-    assert nearest_ahead([far, near, beside, behind], pose, 1.5) == ("phantom/ahead", pytest.approx(12.0))
-    assert nearest_ahead([beside, behind], pose, 1.5) == ("", math.inf)
-    assert nearest_ahead([beside], pose, 2.5) == ("phantom/ahead", pytest.approx(5.0))
-    assert nearest_ahead([], pose, 1.5) == ("", math.inf)

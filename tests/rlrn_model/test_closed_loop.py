@@ -202,24 +202,24 @@ def test_an_at_fault_collision_is_told_by_the_3_s_before_it():
     log = _log(speed=[20.0] * n, expert_brake=expert, brake=[0.1] * 49 + [0.9], lead=["bg.6"] * 25 + ["bg.7"] * 25,
                lead_gap=[10.0] * n, lead_closing=[0.1 * k for k in range(n)],
                lead_seen=[-1] * 5 + [1] * 44 + [0],  # the contact's row lost the victim
-               ghosts=[0] * 10 + [1] * 5 + [0] * 35, ghost_ahead=[""] * 12 + ["phantom/ahead"] * 3 + [""] * 35)
+               ghosts=[0] * 10 + [1] * 5 + [0] * 35, ghost_in_path=[""] * 12 + ["phantom/ahead"] * 3 + [""] * 35)
     log.collisions = [(0, "collider", "bg.7", 4.9), (0, "victim", "bg.8", 4.9), (1, "collider", "bg.9", 4.9)]
     m = episode_metrics(log, M)
     first, nothing = m["at_fault_anatomy"]
     assert first == {"expert_hard": True, "warning": pytest.approx(1.4), "driver_hard": False, "lead_seen": True,
-                     "victim_ahead": False, "closing": pytest.approx(2.5), "ghost_seen": False, "ghost_ahead": False}
+                     "victim_ahead": False, "closing": pytest.approx(2.5), "ghost_seen": False, "ghost_in_path": False}
     assert nothing == {"expert_hard": False, "warning": None, "driver_hard": False, "lead_seen": None,
-                       "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_ahead": None}
+                       "victim_ahead": None, "closing": None, "ghost_seen": None, "ghost_in_path": None}
     an = aggregate([m], M)["at_fault_anatomy"]
     assert an == {"n": 2, "expert_hard": 1, "driver_hard": 0, "lead_seen": 1, "lead_known": 1, "victim_ahead": 0,
                   "median_warning_s": pytest.approx(1.4), "median_closing": pytest.approx(2.5),
-                  "ghost_seen": 0, "ghost_ahead": 0, "ghost_known": 1}  # the ghost of 1.0-1.4 s is before the window
-    log.steps["ghosts"][20], log.steps["ghost_ahead"][25] = 1, "displaced/lane"  # at 2.0 s and 2.5 s: in it
+                  "ghost_seen": 0, "ghost_in_path": 0, "ghost_known": 1}  # the ghost of 1.0-1.4 s is before the window
+    log.steps["ghosts"][20], log.steps["ghost_in_path"][25] = 1, "displaced/lane"  # at 2.0 s and 2.5 s: in it
     first = episode_metrics(log, M)["at_fault_anatomy"][0]
-    assert (first["ghost_seen"], first["ghost_ahead"]) == (True, True)
-    del log.steps["ghost_ahead"]  # a log of before that field
+    assert (first["ghost_seen"], first["ghost_in_path"]) == (True, True)
+    del log.steps["ghost_in_path"]  # a log of before that field
     first = episode_metrics(log, M)["at_fault_anatomy"][0]
-    assert (first["ghost_seen"], first["ghost_ahead"]) == (True, None)
+    assert (first["ghost_seen"], first["ghost_in_path"]) == (True, None)
     ahead = _log(speed=[20.0] * n, expert_brake=[0.9] * n, lead=["bg.7"] * n, lead_gap=[10.0] * n,
                  lead_closing=[0.1 * k for k in range(n)], lead_seen=[1] * n)
     ahead.collisions = [(0, "collider", "bg.7", 4.9)]
@@ -243,11 +243,11 @@ def test_the_braking_table_shows_each_driver_and_leaves_out_a_file_of_before():
            "drivers": {"rlrn-t": {"by_ghosts": {"none": row}}}}
     md = braking_markdown(doc)
     assert any(line.startswith("| rlrn-t | none | ") and "| 1 | 1/1 | 1.4 | 0/1 | 1/1 | 1/1 | 4.0 | – |" in line
-               for line in md)  # a log without ghost_ahead: not known
-    log.steps.update(ghosts=[1] * n, ghost_ahead=[""] * n)
+               for line in md)  # a log without ghost_in_path: not known
+    log.steps.update(ghosts=[1] * n, ghost_in_path=[""] * n)
     row = aggregate([episode_metrics(log, M)], M)
     md = braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"on": row}}}})
-    assert any(line.startswith("| rlrn-t | on | ") and line.endswith("| 4.0 | 1/0 of 1 (all steps: 98%/0%) |")
+    assert any(line.startswith("| rlrn-t | on | ") and line.endswith("| 4.0 | 1, 0 of 1 (all steps: 98%, 0%) |")
                for line in md)  # a ghost in view from the first step: every step but the first has one before it
     old = {k: v for k, v in row.items() if k not in ("at_fault_anatomy", "hard_brake_manoeuvres_per_100km")}
     assert braking_markdown({**doc, "drivers": {"rlrn-t": {"by_ghosts": {"none": old}}}}) == []
@@ -270,51 +270,62 @@ def _cause_log():
     ahead = ["", "phantom/ahead", "phantom/ahead", "", "displaced/lane", "", "", "", "", "", "displaced/lane", "", ""]
     seen = [0, 1, 1, 1, 1, 0, 2, 0, 0, 0, 1, 0, 0]
     expert = [0.0] * 10 + [0.6, 0.0, 0.0]
-    return _log(speed=[20.0] * 13, accel=accel, expert_brake=expert, ghost_ahead=ahead, ghosts=seen,
-                ghost_ahead_gap=[math.inf] * 13)
+    return _log(speed=[20.0] * 13, accel=accel, expert_brake=expert, ghost_in_path=ahead, ghosts=seen,
+                ghost_in_path_gap=[math.inf] * 13)
 
 
-def test_each_phantom_brake_is_put_down_to_the_nearest_ghost_ahead_at_the_command_that_began_it():
+def test_each_phantom_brake_is_put_down_to_the_ghost_in_the_path_at_the_command_that_began_it():
     m = episode_metrics(_cause_log(), M)
     assert m["phantom_brakes"] == 4 and m["hard_brakes"] == 5
     assert m["phantom_by_ghost"] == {"phantom/ahead": 1, "displaced/lane": 1, GHOST_ELSEWHERE: 1, NO_GHOST: 1}
-    assert m["ghost_ahead_s"] == {"phantom/ahead": pytest.approx(0.2), "displaced/lane": pytest.approx(0.2)}
+    assert m["ghost_in_path_steps"] == {"phantom/ahead": 2, "displaced/lane": 2}
     row = aggregate([m, m], M)
     assert row["phantom_brakes_by_ghost"] == {"displaced/lane": 2, GHOST_ELSEWHERE: 2, NO_GHOST: 2, "phantom/ahead": 2}
     assert sum(row["phantom_brakes_by_ghost"].values()) == row["phantom_brakes"]
-    assert row["ghost_ahead_s"] == {"displaced/lane": pytest.approx(0.4), "phantom/ahead": pytest.approx(0.4)}
+    assert row["ghost_in_path_share"] == {"displaced/lane": pytest.approx(2 / 13), "phantom/ahead": pytest.approx(2 / 13)}
     old = _cause_log()
-    for key in ("ghost_ahead", "ghost_ahead_gap"):  # a log of before these fields
+    for key in ("ghost_in_path", "ghost_in_path_gap"):  # a log of before these fields
         del old.steps[key]
     m_old = episode_metrics(old, M)
-    assert m_old["phantom_brakes"] == 4 and m_old["phantom_by_ghost"] == {} and m_old["ghost_ahead_s"] == {}
-    assert aggregate([m_old], M)["phantom_brakes_by_ghost"] == {}
+    assert m_old["phantom_brakes"] == 4 and m_old["phantom_by_ghost"] == {} and m_old["ghost_in_path_steps"] == {}
+    assert aggregate([m_old], M)["phantom_brakes_by_ghost"] == {} == aggregate([m_old], M)["ghost_in_path_share"]
 
 
-def test_the_cause_table_gives_each_class_and_the_share_of_the_fooled_experts():
+def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_the_count_by_chance():
     fooled = {"phantom_brakes_by_ghost": {"phantom/ahead": 8, "displaced/ahead": 4, GHOST_ELSEWHERE: 2, NO_GHOST: 1},
-              "ghost_ahead_s": {"phantom/ahead": 100.0, "displaced/ahead": 30.0}}
-    policy = {"phantom_brakes_by_ghost": {"displaced/ahead": 3, NO_GHOST: 5}, "ghost_ahead_s": {}}
-    clean = {"phantom_brakes_by_ghost": {NO_GHOST: 6}, "ghost_ahead_s": {}}
+              "ghost_in_path_share": {"phantom/ahead": 0.1, "displaced/ahead": 0.03, "phantom/lane": 0.005}}
+    # the policy over-brakes 5 times in 1,000 steps without ghosts; with ghosts it drove 2,000 steps, a ghost in
+    # view in 30 % of them, displaced/ahead in its path in 5 %, phantom/ahead in 10 %: by chance 0.5 and 1.0
+    # of its 10 brakes land there, 1.5 elsewhere in view and 7.0 with no ghost in view
+    policy = {"phantom_brakes_by_ghost": {"displaced/ahead": 3, NO_GHOST: 5}, "ego_steps": 2000,
+              "ghost_in_view_share": 0.3, "ghost_in_path_share": {"displaced/ahead": 0.05, "phantom/ahead": 0.1}}
+    clean = {"phantom_brakes_by_ghost": {NO_GHOST: 5}, "phantom_brakes": 5, "ego_steps": 1000, "ghost_in_path_share": {}}
     doc = {"drivers": {"fooled-expert": {"by_ghosts": {"on": fooled}},
                        "rlrn-t": {"by_ghosts": {"none": clean, "on": policy, "odd": {"phantom_brakes_by_ghost": [1]}}}}}
     md = phantom_cause_markdown(doc)
     head = next(x for x in md if x.startswith("| driver"))
-    assert head == ("| driver | ghosts | phantom brakes | `displaced/ahead` | `phantom/ahead` | "
-                    f"{GHOST_ELSEWHERE} | {NO_GHOST} |")
-    assert "| fooled-expert | on | 15 | 4 | 8 | 2 | 1 |" in md
-    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 (0%) | 5 |" in md  # over-braking: no share of the fooled's
-    assert "| rlrn-t | none | 6 | 0 | 0 | 0 | 6 |" in md  # no share without ghosts
+    assert head == ("| driver | ghosts | phantom brakes | `displaced/ahead` | `phantom/ahead` | `phantom/lane` | "
+                    f"{GHOST_ELSEWHERE} | {NO_GHOST} |")  # a kind with exposure only is a column too
+    assert "| fooled-expert | on | 15 | 4 | 8 | 0 | 2 | 1 |" in md
+    assert ("| rlrn-t | on | 8 | 3 (75%; 0.5 by chance) | 0 (0%; 1.0 by chance) | 0 (0.0 by chance) | "
+            "0 (0%; 1.5 by chance) | 5 (7.0 by chance) |") in md  # over-braking: no share of the fooled expert's
+    assert "| rlrn-t | none | 5 | 0 | 0 | 0 | 0 | 5 |" in md  # no share and no chance without ghosts
     assert not any(x.startswith("| rlrn-t | odd") for x in md)  # an odd entry is left out
-    assert "`phantom/ahead` 100 s" in md[1] and "`displaced/ahead` 30 s" in md[1]
+    assert "`phantom/ahead` 10.0%" in md[1] and "`displaced/ahead` 3.0%" in md[1]
     assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"none": clean}}}}) == []  # no row with ghosts
     assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"on": {"km": 1.0}}}}}) == []  # a file of before
+    for bad in (math.inf, math.nan, -1, True):  # a hand-edited count: the row is left out, nothing raises
+        odd = {**policy, "phantom_brakes_by_ghost": {"phantom/ahead": bad}}
+        md = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": odd, "none": clean}}}})
+        assert not any(x.startswith("| rlrn-t | on") for x in md) and any(x.startswith("| rlrn-t | none") for x in md)
+    no_clean = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": policy}}}})
+    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 | 0 (0%) | 5 |" in no_clean  # no clean row: no count by chance
 
 
 def test_the_rate_by_chance_of_a_ghost_before_a_step_is_over_the_anatomy_window():
     """A ghost in view at steps 1 and 2, ahead in the lane at step 2; a 0.2 s window is the 2 steps before."""
     assert seen_before(np.array([0, 1, 1, 0, 0, 0], bool), 2).tolist() == [False, False, True, True, True, False]
     assert seen_before(np.array([1, 0, 0], bool), 5).tolist() == [False, True, True]
-    log = _log(speed=[20.0] * 6, ghosts=[0, 1, 1, 0, 0, 0], ghost_ahead=["", "", "phantom/ahead", "", "", ""])
+    log = _log(speed=[20.0] * 6, ghosts=[0, 1, 1, 0, 0, 0], ghost_in_path=["", "", "phantom/ahead", "", "", ""])
     row = aggregate([episode_metrics(log, MetricsConfig(anatomy_window=0.2))], M)
-    assert row["ghost_before_share"] == pytest.approx(3 / 6) and row["ghost_ahead_before_share"] == pytest.approx(2 / 6)
+    assert row["ghost_before_share"] == pytest.approx(3 / 6) and row["ghost_in_path_before_share"] == pytest.approx(2 / 6)

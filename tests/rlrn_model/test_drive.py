@@ -95,6 +95,28 @@ def test_a_second_drive_keeps_the_experts_of_the_same_settings(drove):
     assert doc["settings"] == first["settings"]
 
 
+def test_an_expert_kept_from_a_drive_without_the_causes_of_its_phantom_brakes_is_driven_again(drove, tiny_dataset,
+                                                                                               tmp_path):
+    import shutil
+
+    folder, _ = drove
+    out = tmp_path / "out"
+    shutil.copytree(folder, out / folder.name)
+    path = out / folder.name / "closed_loop.json"
+    doc = json.loads(path.read_text())
+    for name in ("expert", "fooled-expert"):  # as an earlier version wrote them
+        for row in doc["drivers"][name]["by_ghosts"].values():
+            del row["phantom_brakes_by_ghost"]
+    doc["drivers"]["expert"]["by_ghosts"]["on"]["km"] = -1.0  # a mark: a kept row would keep it
+    path.write_text(json.dumps(doc))
+    assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8", "--egos", "2",
+                     "--video", "0", "--out", str(out), "--device", "cpu"]) == 0
+    again = json.loads(path.read_text())
+    assert again["drivers"]["expert"]["by_ghosts"]["on"]["km"] > 0  # driven again
+    assert "phantom_brakes_by_ghost" in again["drivers"]["fooled-expert"]["by_ghosts"]["on"]
+    assert set(again["drivers"]) == set(doc["drivers"])  # the policy's row is kept
+
+
 def test_the_closed_loop_table_goes_into_the_report_once(drove):
     folder, _ = drove
     text = (folder / "REPORT.md").read_text()
@@ -184,17 +206,18 @@ def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
     assert rows[("fooled-expert", "none")]["phantom_brakes"] == 0 < rows[("fooled-expert", "on")]["phantom_brakes"]
     seen = np.asarray(logs[("fooled-expert", "on")][0].steps["ghosts"])
     assert seen.sum() > 5 * rows[("fooled-expert", "on")]["ghosts_born"] / 2  # a ghost is seen for many steps
-    # each phantom brake is put down to a ghost; most of the fooled expert's to one ahead in its lane
+    # each phantom brake is put down to a ghost; nearly all of the fooled expert's to the ghost in its path,
+    # the one it follows (a brake held on after that ghost left it is the rest)
     fooled = rows[("fooled-expert", "on")]
     causes = fooled["phantom_brakes_by_ghost"]
     assert sum(causes.values()) == fooled["phantom_brakes"]
-    assert sum(n for c, n in causes.items() if "/" in c) > fooled["phantom_brakes"] / 2, causes
+    assert sum(n for c, n in causes.items() if "/" in c) >= 0.9 * fooled["phantom_brakes"], causes
     a = logs[("fooled-expert", "on")][0].arrays()
-    ahead = a["ghost_ahead"] != ""
-    assert ahead.any() and (a["ghosts"][ahead] >= 1).all() and np.isinf(a["ghost_ahead_gap"][~ahead]).all()
-    assert (a["ghost_ahead_gap"][ahead] <= tiny_cfg.sampling.obs_range).all()
-    assert {c.split("/")[1] for c in fooled["ghost_ahead_s"]} <= {"uniform", "lane", "ahead"}
-    assert rows[("expert", "none")]["ghost_ahead_s"] == {} == rows[("expert", "none")]["phantom_brakes_by_ghost"]
+    in_path = a["ghost_in_path"] != ""
+    assert in_path.any() and (a["ghosts"][in_path] >= 1).all() and np.isinf(a["ghost_in_path_gap"][~in_path]).all()
+    assert (a["ghost_in_path_gap"][in_path] <= tiny_cfg.sampling.obs_range).all()
+    assert {c.split("/")[1] for c in fooled["ghost_in_path_share"]} <= {"uniform", "lane", "ahead"}
+    assert rows[("expert", "none")]["ghost_in_path_share"] == {} == rows[("expert", "none")]["phantom_brakes_by_ghost"]
 
 
 def _drive(tmp_out, data, *extra):
