@@ -14,6 +14,9 @@ writes one that always brakes 0.3):
   the expert with probability ``beta``, else the policy; both act every step, so a switch never meets a
   stale command. At beta = 1 it is the expert, at beta = 0 the policy.
 
+:func:`ghosts_in_path` names the ghost in an ego's path, the one the expert would follow were it real: what
+the closed loop puts a phantom brake down to.
+
 **Controls of a collector job** (``run_job(control=...)``, called every step after the expert's command):
 :class:`MixtureControl` (DAgger's rollouts) and :class:`PerturbedControl` (the expert's own command with
 DART's noise, ``perturb``).
@@ -31,6 +34,7 @@ import numpy as np
 
 from .agents.expert import ExpertState, decide, find_hazard
 from .agents.observation import Observation, make_observation, with_ghosts
+from .config import ExpertConfig
 from .geometry import states_in_frame
 from .scene import SceneStep, ghost_boxes, model_row
 
@@ -119,12 +123,12 @@ def ghost_states(tracks: list, pose: np.ndarray) -> np.ndarray:
 
 
 def ghosts_in_path(obs: Observation, rows: Sequence[int], ghosts: Sequence[list], poses: Sequence[np.ndarray],
-                   spacing: float, cfg) -> list[tuple[str, float]]:
+                   spacing: float, cfg: ExpertConfig) -> list[tuple[str, float]]:
     """Per ego row ``rows[k]`` of ``obs`` (the expert's observation of the step): of its ghost tracks
     ``ghosts[k]`` (the ego's world pose ``poses[k]`` (3,)), the one the expert would follow were they real,
     the nearest in its corridor (its planned path, ego width / 2 + ``corridor_margin`` to each side) within
     its look-ahead (:func:`~rlrn_data.agents.expert.find_hazard` on the ghosts alone): its ``kind/placement``
-    and bumper gap [m] along the path; ("", inf) where none. ``cfg`` is the dataset's ExpertConfig."""
+    and bumper gap [m] along the path; ("", inf) where none. The closed loop logs it at every step."""
     out = [("", math.inf)] * len(rows)
     width = max((len(t) for t in ghosts), default=0)
     if width == 0:

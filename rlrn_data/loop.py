@@ -67,8 +67,7 @@ import numpy as np
 
 from .config import DatasetConfig
 from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, PolicyDriver, PolicyFn, ghost_states,
-                      ghosts_in_path,
-                      policy_inputs)
+                      ghosts_in_path, policy_inputs)
 from .egos import Drive, EgoDriver
 from .errors import ConfigError, ScenarioError
 from .geometry import wrap_angle
@@ -184,9 +183,9 @@ class EpisodeLog:
     ``ghosts`` live ghosts in range, ``ghost_in_path`` the ``kind/placement`` of the one of them in the ego's
     path, the one the expert would follow were they real (:func:`~rlrn_data.drivers.ghosts_in_path`: the
     nearest in its corridor within its look-ahead; "": none) and ``ghost_in_path_gap`` [m] its bumper gap
-    along the path (inf: none), ``realised_steer`` the bicycle-model
-    steer of the yaw rate over the step before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap``
-    [m] the bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
+    along the path (inf: none), ``realised_steer`` the bicycle-model steer of the yaw rate over the step
+    before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap`` [m] the
+    bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
     along the path (0: none), ``lead_seen``
     1 when that leader is among the agents of the driver's newest model row, 0 when not, -1 before the
     driver made one (the experts make none). ``collisions``: (rank, role, other, t [s]) with role
