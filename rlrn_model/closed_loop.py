@@ -411,9 +411,10 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
     """The table "Which ghosts the phantom brakes come with" (``phantom_brakes_by_ghost``, see the module
     docstring): per driver and ghost setting, the phantom brakes put down to each kind of ghost in the
     ego's path, to ghosts elsewhere and to none; with ghosts, for a driver other than the fooled expert,
-    the share of the fooled expert's count in that class (its ghosts fool it as much as they fool the
-    expert at 100 %; none for :data:`NO_GHOST`, which no ghost made) and the count its over-braking alone
-    would give (:func:`chance_counts`). Empty unless a row with ghosts has the figure."""
+    the share of the fooled expert's count in that class of ghost in the path (its ghosts fool it as much as
+    they fool the expert at 100 %; none for :data:`GHOST_ELSEWHERE` and :data:`NO_GHOST`, where the
+    fooled expert, which reacts to the ghost in its path, hardly brakes) and the count its over-braking
+    alone would give (:func:`chance_counts`). Empty unless a row with ghosts has the figure."""
     drivers = doc["drivers"]
     rows = [(name, mode, got) for name, d in drivers.items() for mode, r in d["by_ghosts"].items()
             if (got := _cause_counts(r, "phantom_brakes_by_ghost")) is not None]
@@ -427,11 +428,12 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
     out = []
     for name, mode, got in rows:
         by_ghosts = drivers[name]["by_ghosts"]
-        chance = chance_counts(by_ghosts.get("none"), by_ghosts.get("on")) if mode == "on" else None
+        policy = mode == "on" and name != "fooled-expert"  # the fooled expert's own row is the reference
+        chance = chance_counts(by_ghosts.get("none"), by_ghosts.get("on")) if policy else None
         cells = []
         for c in classes:
             n = int(got.get(c, 0))
-            ref = (fooled or {}).get(c) if mode == "on" and name != "fooled-expert" and c != NO_GHOST else None
+            ref = (fooled or {}).get(c) if policy and c in named else None  # what the fooled expert reacts to
             extra = ([f"{n / ref:.0%}"] if ref else []) + ([f"{chance.get(c, 0.0):.1f} by chance"] if chance else [])
             cells.append(f"{n} ({'; '.join(extra)})" if extra else str(n))
         out.append([name, mode, str(int(sum(got.values())))] + cells)
@@ -442,7 +444,7 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
             "ego's path at the command that began it (the one the expert would follow were it real: the nearest "
             "in its corridor within its look-ahead), by the ghost's `kind/placement`; else to ghosts in view "
             "elsewhere, or to none (over-braking). In brackets, with ghosts: the count over the fooled expert's "
-            f"in that class, which the same ghosts fool as a real car would (none for \"{NO_GHOST}\"), and the "
+            "in that class of ghost in the path, which the same ghosts fool as a real car would, and the "
             "count by chance: the driver's phantom brakes per step without ghosts times its steps with ghosts in "
             f"which that class is what a brake would be put down to (as if its over-braking ignored the ghosts){seen}.",
             "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]

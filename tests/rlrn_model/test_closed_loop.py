@@ -308,7 +308,7 @@ def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_th
                     f"{GHOST_ELSEWHERE} | {NO_GHOST} |")  # a kind with exposure only is a column too
     assert "| fooled-expert | on | 15 | 4 | 8 | 0 | 2 | 1 |" in md
     assert ("| rlrn-t | on | 8 | 3 (75%; 0.5 by chance) | 0 (0%; 1.0 by chance) | 0 (0.0 by chance) | "
-            "0 (0%; 1.5 by chance) | 5 (7.0 by chance) |") in md  # over-braking: no share of the fooled expert's
+            "0 (1.5 by chance) | 5 (7.0 by chance) |") in md  # no ghost in the path: no share of the fooled expert's
     assert "| rlrn-t | none | 5 | 0 | 0 | 0 | 0 | 5 |" in md  # no share and no chance without ghosts
     assert not any(x.startswith("| rlrn-t | odd") for x in md)  # an odd entry is left out
     assert "`phantom/ahead` 10.0%" in md[1] and "`displaced/ahead` 3.0%" in md[1]
@@ -319,7 +319,11 @@ def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_th
         md = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": odd, "none": clean}}}})
         assert not any(x.startswith("| rlrn-t | on") for x in md) and any(x.startswith("| rlrn-t | none") for x in md)
     no_clean = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": policy}}}})
-    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 | 0 (0%) | 5 |" in no_clean  # no clean row: no count by chance
+    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 | 0 | 5 |" in no_clean  # no clean row: no count by chance
+    with_clean = {"drivers": {"fooled-expert": {"by_ghosts": {"none": clean, "on": {**fooled, **{
+        k: policy[k] for k in ("ego_steps", "ghost_in_view_share")}}}}, "rlrn-t": {"by_ghosts": {"on": policy}}}}
+    fooled_row = next(x for x in phantom_cause_markdown(with_clean) if x.startswith("| fooled-expert | on"))
+    assert "by chance" not in fooled_row and "%" not in fooled_row  # the reference has neither
 
 
 def test_the_rate_by_chance_of_a_ghost_before_a_step_is_over_the_anatomy_window():
