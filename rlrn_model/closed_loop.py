@@ -123,7 +123,9 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
             ahead, seen_n = a["ghost_in_path"][sel], a["ghosts"][sel]
             starts = np.flatnonzero(phantom & ~np.r_[False, phantom[:-1]])  # the command steps that began one
             _count_into(out["phantom_by_ghost"], [ghost_cause(str(ahead[j]), int(seen_n[j])) for j in starts])
-            _count_into(out["ghost_in_path_steps"], [x for x in ahead if x])
+            for c, n in zip(*np.unique(ahead[ahead != ""], return_counts=True)):  # the steps of each kind in the path
+                _count_into(out["ghost_in_path_steps"], [c], int(n))
+            out["ghost_in_path_window_steps"] += int(seen_before(ahead != "", int(round(m.anatomy_window / dt))).sum())
         hard = accel[1:] < -m.phantom_decel
         out["hard_brakes"] += rising_edges(hard)
         onsets = np.flatnonzero(hard & ~np.r_[False, hard[:-1]])
@@ -134,10 +136,7 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
         out["brake_sum"] += float(brake.sum())
         out["expert_brake_sum"] += float(a["expert_brake"][sel].sum())
         out["ghost_steps"] += int(seen.sum())
-        window = int(round(m.anatomy_window / dt))
-        out["ghost_window_steps"] += int(seen_before(seen, window).sum())
-        if "ghost_in_path" in a:
-            out["ghost_in_path_window_steps"] += int(seen_before(a["ghost_in_path"][sel] != "", window).sum())
+        out["ghost_window_steps"] += int(seen_before(seen, int(round(m.anatomy_window / dt))).sum())
         out["brake_ghost_sum"] += float(brake[seen].sum())
         ttc = a["ttc"][sel]
         out["ttc_low_steps"] += int((ttc < m.ttc_low).sum())
