@@ -268,8 +268,9 @@ def _run_episode(run: _Collect, sim: Simulation, driver: EgoDriver, episode: int
         only = None if regular else critical(drive.decision)
         if only is not None and not only.any():
             continue
+        live = getattr(control, "ghosts_of", None) if cfg.rollout.ghosts == "tracks" else None
         pending = _sample_step(Step(sim, cfg, run.raster, run.network, drive, job=job, rng=run.rng, stats=stats,
-                                    episode=episode), need, only)
+                                    episode=episode, live_ghosts=live), need, only)
     return "done", step
 
 
@@ -355,6 +356,8 @@ class Step(SceneStep):
     rng: np.random.Generator
     stats: JobStats
     episode: int = 0  # the job's SUMO run (rollouts: see run_job)
+    live_ghosts: Callable[[str, np.ndarray, int], Ghosts] | None = None  # a rollout's ghost tracks by ego:
+    #   (vehicle id, pose (3,), h) -> its ghosts in view (rollout.ghosts = "tracks": MixtureControl.ghosts_of)
 
 
 @dataclass
@@ -452,16 +455,25 @@ def _label_pending(sim: Simulation, cfg: DatasetConfig, pending: list[Pending], 
 
 
 def _scene_ghosts(step: Step, sc: Scene, agent_size: np.ndarray, n: int) -> Ghosts:
-    """The scene's n ghosts, drawn from the local traffic around the ego (rlrn_data.ghosts)."""
+    """The scene's n ghosts: in a rollout with ``rollout.ghosts = "tracks"``, first the ghost tracks its
+    ego meets in view now (the states the policy drove with them, oldest first); the rest drawn from the
+    local traffic around the ego (rlrn_data.ghosts), as the dataset draws them."""
     cfg, s = step.cfg, step.cfg.sampling
     h = s.history_len
-    if n == 0:
-        return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
-    mix = draw_mix(n, cfg.ghosts, step.rng)
-    ctx = ghost_context(step, sc, agent_size[1:], lanes="lane" in mix[1])
-    ghosts = sample_ghosts(n, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
-                           (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix,
-                           substeps=cfg.history_stride)
+    live = step.live_ghosts(sc.ego_id, sc.pose, h) if step.live_ghosts is not None else None
+    have = Ghosts(live.hist[:n], live.size[:n], live.kind[:n], live.placement[:n]) if live is not None else None
+    m = n - (len(have.kind) if have is not None else 0)
+    if m == 0:
+        ghosts = have if have is not None else Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
+    else:
+        mix = draw_mix(m, cfg.ghosts, step.rng)
+        ctx = ghost_context(step, sc, agent_size[1:], lanes="lane" in mix[1])
+        ghosts = sample_ghosts(m, ctx, cfg.ghosts, s.obs_range, h, s.history_interval,
+                               (cfg.raster.vehicle_length, cfg.raster.vehicle_width), step.rng, mix,
+                               substeps=cfg.history_stride)
+        if have is not None and have.kind:
+            ghosts = Ghosts(np.concatenate([have.hist, ghosts.hist]), np.concatenate([have.size, ghosts.size]),
+                            have.kind + tuple(ghosts.kind), have.placement + tuple(ghosts.placement))
     for kd, pl in zip(ghosts.kind, ghosts.placement):
         step.stats.kinds[kd] = step.stats.kinds.get(kd, 0) + 1
         step.stats.placements[pl] = step.stats.placements.get(pl, 0) + 1

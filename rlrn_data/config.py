@@ -455,6 +455,11 @@ class RolloutConfig:
     critical_interval: float = 0.0  # [s] a critical scene every this per ego while its expert brakes hard, in the
     #                                 rollouts (0: the dataset's sampling.critical_every history intervals). A longer
     #                                 one takes fewer rows of the brake states (left out of to_dict while 0)
+    ghosts: str = "none"  # the ghosts of the rollouts (ROLLOUT_GHOSTS): "none", the policy drives on clean rows and
+    #                       every row's ghosts are drawn as the dataset draws them; "tracks", every ego meets the
+    #                       closed loop's persistent ghost tracks (rlrn_data.ghost_tracks, the loop's defaults), the
+    #                       policy drives with them in view, and a row holds those in view first (the rest drawn).
+    #                       Left out of to_dict while "none"
 
     def __post_init__(self) -> None:
         _check(bool(self.run) == bool(self.checkpoint), "rollout.checkpoint", self.checkpoint,
@@ -472,9 +477,13 @@ class RolloutConfig:
                f"0 (the dataset's) or up to {MAX_SAMPLE_INTERVAL:g} s")
         _check(not self.critical_interval or bool(self.run), "rollout.critical_interval", self.critical_interval,
                "0 in a dataset of the expert's own states (it is the rollouts' own; set sampling.critical_every)")
+        _check(self.ghosts in ROLLOUT_GHOSTS, "rollout.ghosts", self.ghosts, " or ".join(ROLLOUT_GHOSTS))
+        _check(self.ghosts == "none" or bool(self.run), "rollout.ghosts", self.ghosts,
+               "\"none\" in a dataset of the expert's own states (ghost tracks are the rollouts' own)")
 
 
 MAX_ROUNDS = 20  # DAgger rounds
+ROLLOUT_GHOSTS = ("none", "tracks")  # rollout.ghosts
 MAX_SAMPLE_INTERVAL = 600.0  # [s] between two regular scenes of one ego in a rollout
 
 
@@ -625,6 +634,8 @@ class DatasetConfig:
             for name in ("sample_interval", "critical_interval"):  # the dataset's schedule: as before the setting
                 if not getattr(self.rollout, name):
                     d["rollout"].pop(name)
+            if self.rollout.ghosts == "none":  # clean rollouts: as before the setting
+                d["rollout"].pop("ghosts")
         if not self.perturb.share:  # the expert unperturbed, whatever the other settings: as before the section
             d.pop("perturb")
         return d

@@ -36,7 +36,9 @@ from .agents.expert import ExpertState, decide, find_hazard
 from .agents.observation import Observation, make_observation, with_ghosts
 from .config import ExpertConfig
 from .geometry import states_in_frame
-from .scene import SceneStep, ghost_boxes, model_row
+from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, track_from_sample
+from .ghosts import Ghosts, draw_mix, sample_ghosts
+from .scene import SceneStep, ghost_boxes, ghost_context, loop_scene, model_row
 
 # -- drivers of the closed loop ---------------------------------------------------------------------
 
@@ -231,42 +233,109 @@ class MixtureDriver:
 class MixtureControl:
     """DAgger's mixture at the wheel of every ego of a collector job (``run_job(control=...)``), from the
     end of the warm-up on: per ego and segment the expert (its command stands) or ``policy``, which sees
-    each ego's clean model row (its real neighbours, no ghosts: the states a policy drives into without
-    ghosts) on the history grid. An ego's draws are keyed by a hash of its id, so a job's egos keep theirs
-    whatever the order of the frame."""
+    each ego's model row on the history grid: its real neighbours and, with ``ghosts`` (the loop's
+    :class:`~rlrn_data.ghost_tracks.GhostTrackConfig`), the ego's ghost tracks in view, born, moved and
+    kept as the closed loop's (:class:`~rlrn_data.ghost_tracks.GhostTracks`); without, no ghost (the
+    states a policy drives into without ghosts). :meth:`ghosts_of` gives a recorded scene those tracks
+    (``rollout.ghosts = "tracks"``). An ego's draws are keyed by a hash of its id, so a job's egos keep
+    theirs whatever the order of the frame."""
 
-    def __init__(self, policy: PolicyFn, beta: float, seed: int, segment: float, neighbours: int):
+    def __init__(self, policy: PolicyFn, beta: float, seed: int, segment: float, neighbours: int,
+                 ghosts: GhostTrackConfig | None = None):
         self.mixture = MixtureDriver(ExpertDriver(), PolicyDriver(policy), beta, seed, segment)
-        self.seed, self.neighbours = seed, neighbours
+        self.seed, self.neighbours, self.ghosts = seed, neighbours, ghosts
+        self.tracks: GhostTracks | None = None  # made at the first step (it needs the history interval)
+        self.ghosts_born = 0  # over every episode of the job
 
     @property
     def steps(self) -> dict[str, int]:
-        """Ego steps driven by the expert and by the policy (over every episode of the job)."""
-        return dict(self.mixture.steps)
+        """Ego steps driven by the expert and by the policy, and with ``ghosts`` the ghosts born
+        (``ghosts_born``), over every episode of the job."""
+        out = dict(self.mixture.steps)
+        if self.ghosts is not None:
+            out["ghosts_born"] = self.ghosts_born + (self.tracks.born_total if self.tracks is not None else 0)
+        return out
 
     def new_episode(self, seed: int) -> None:
-        """A new SUMO run of the job (``run_job``'s episodes), with its seed: fresh draws, no held command."""
+        """A new SUMO run of the job (``run_job``'s episodes), with its seed: fresh draws, no held command,
+        no ghost."""
         self.seed = self.mixture.seed = seed
         self.mixture.policy.held.clear()
+        self._count_born()
+        self.tracks = None
+
+    def _count_born(self) -> None:
+        self.ghosts_born += self.tracks.born_total if self.tracks is not None else 0
+
+    def ghosts_of(self, vid: str, pose: np.ndarray, h: int) -> Ghosts:
+        """The ghost tracks in view of ego ``vid`` at ``pose`` (3,) now, in its frame (none without ``ghosts``)."""
+        live = [] if self.tracks is None else self.tracks.visible(ego_rank(vid), pose, self._obs_range)
+        return tracks_as_ghosts(live, pose, h)
 
     def __call__(self, scene: SceneStep, record: bool) -> None:
-        sim, drive = scene.sim, scene.drive
+        sim, drive, cfg = scene.sim, scene.drive, scene.cfg
         row_of = {sim.frame.ids[i]: e for e, i in enumerate(drive.egos)}
         present = sorted(((ego_rank(vid), vid) for vid in row_of), key=lambda p: p[1])
+        if self.ghosts is not None:
+            if self.tracks is None:
+                self.tracks = GhostTracks(self.ghosts, self.seed, True, cfg.sampling.history_interval)
+                self._obs_range = cfg.sampling.obs_range
+            self.tracks.step(sim.time, cfg.sim.step_length, record, cfg.sampling.history_len)
+            if record:
+                ghost_births(scene, self.tracks, present, row_of, self.neighbours)
         rows: dict[str, tuple[dict, list[str]]] = {}
+
+        def ghosts(r: int, vid: str) -> list[GhostTrack]:
+            if self.tracks is None:
+                return []
+            return self.tracks.visible(r, sim.frame.pose(int(drive.egos[row_of[vid]])), cfg.sampling.obs_range)
 
         def row(r: int, vid: str) -> tuple[dict, list[str]]:
             if vid not in rows:
-                rows[vid] = model_row(scene, row_of[vid], self.neighbours, [],
+                rows[vid] = model_row(scene, row_of[vid], self.neighbours, ghosts(r, vid),
                                       np.random.default_rng([self.seed, r, sim.step_index]))
             return rows[vid]
 
-        commands = self.mixture.act(DriverStep(scene, present, row_of, record, lambda r, vid: [], row))
+        commands = self.mixture.act(DriverStep(scene, present, row_of, record, ghosts, row))
         applied = [vid for _, vid in present if not commands[vid].expert]
         if applied:
             sim.apply_control(np.array([sim.index[vid] for vid in applied], np.int64),
                               np.array([commands[vid].throttle for vid in applied]),
                               np.array([commands[vid].brake for vid in applied]))
+
+
+def ghost_births(step: SceneStep, tracks: GhostTracks, present: Sequence[tuple[int, str]], row_of: dict[str, int],
+                 neighbours: int) -> None:
+    """At a history step: the new ghosts of the egos ``present`` (rank, vehicle id) that
+    :meth:`~rlrn_data.ghost_tracks.GhostTracks.due` gives one, each drawn as the dataset draws a ghost
+    (:func:`rlrn_data.ghosts.sample_ghosts`) in the scene of its ego at the birth, with up to
+    ``neighbours`` real neighbours as its context."""
+    sim, cfg = step.sim, step.cfg
+    s = cfg.sampling
+    for r, vid in present:
+        due = tracks.due(r, sim.time)
+        if due is None:
+            continue
+        life, k = due
+        sc = loop_scene(step, row_of[vid], neighbours)
+        if sc is None:
+            continue
+        ctx = ghost_context(step, sc, sim.frame.size[sc.agents[1:]])
+        rng = tracks.birth_rng(r, k)
+        mix = draw_mix(1, cfg.ghosts, rng)
+        g = sample_ghosts(1, ctx, cfg.ghosts, s.obs_range, s.history_len, s.history_interval,
+                          (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix, substeps=cfg.history_stride)
+        tracks.add(r, track_from_sample(g.hist[0], g.size[0], g.kind[0], g.placement[0], sc.pose, sim.time, life,
+                                        s.history_interval))
+
+
+def tracks_as_ghosts(tracks: Sequence[GhostTrack], pose: np.ndarray, h: int) -> Ghosts:
+    """Ghost tracks as a scene's ghosts in the ego frame of ``pose`` (3,): histories (G, h, 5) x, y, vx, vy,
+    theta, sizes (G, 2), kinds and placements (those they were born with)."""
+    if not tracks:
+        return Ghosts(np.zeros((0, h, 5)), np.zeros((0, 2)), (), ())
+    return Ghosts(np.stack([states_in_frame(t.pos, t.yaw, t.speed, pose) for t in tracks]),
+                  np.stack([t.size for t in tracks]), tuple(t.kind for t in tracks), tuple(t.placement for t in tracks))
 
 
 def ego_rank(vid: str) -> int:

@@ -90,20 +90,26 @@ def track_from_sample(hist: np.ndarray, size: np.ndarray, kind: str, placement: 
 
 
 class GhostTracks:
-    """The ghosts of the driven egos (rank r = the ego's place in the driven list), their schedule
-    and their motion (see the module docstring)."""
+    """The ghosts of the driven egos, their schedule and their motion (see the module docstring). An ego is
+    its rank r: in the loop its place in the driven list, in DAgger's rollouts
+    (:class:`rlrn_data.drivers.MixtureControl`) a hash of its id; an ego's schedule starts at its first
+    :meth:`due`, so it depends on the seed and the rank alone."""
 
-    def __init__(self, cfg: GhostTrackConfig, seed: int, ranks: int, enabled: bool, interval: float):
+    def __init__(self, cfg: GhostTrackConfig, seed: int, enabled: bool, interval: float):
         self.cfg, self.seed, self.enabled, self.interval = cfg, seed, enabled, interval
-        self.schedule = [np.random.default_rng([seed, r, 0x6057]) for r in range(ranks)]
-        self.births = [0] * ranks
-        self.alive: list[list[GhostTrack]] = [[] for _ in range(ranks)]
+        self.schedule: dict[int, np.random.Generator] = {}
+        self.births: dict[int, int] = {}
+        self.alive: dict[int, list[GhostTrack]] = {}
         self.born_total = 0
 
     def due(self, rank: int, now: float) -> tuple[float, int] | None:
         """At a history step: whether ego ``rank`` gets a ghost now; (lifetime [s], birth number) or
         None. Drawn whether or not ghosts are enabled or room is left, so the schedule is a
         function of the seed alone."""
+        if rank not in self.schedule:
+            self.schedule[rank] = np.random.default_rng([self.seed, rank, 0x6057])
+            self.births.setdefault(rank, 0)
+            self.alive.setdefault(rank, [])
         g = self.schedule[rank]
         born = g.random() < 1.0 - math.exp(-self.cfg.rate * self.interval)
         life = float(self.cfg.lifetime_median * math.exp(self.cfg.lifetime_sigma * g.standard_normal()))
@@ -120,11 +126,11 @@ class GhostTracks:
         return np.random.default_rng([self.seed, rank, k, 0xB127])
 
     def add(self, rank: int, track: GhostTrack) -> None:
-        self.alive[rank].append(track)
+        self.alive.setdefault(rank, []).append(track)
         self.born_total += 1
 
     def step(self, now: float, dt: float, record: bool, h: int) -> None:
-        for tracks in self.alive:
+        for tracks in self.alive.values():
             tracks[:] = [t for t in tracks if t.dies > now]
             for t in tracks:
                 if t.born < now:
@@ -135,7 +141,7 @@ class GhostTracks:
     def visible(self, rank: int, pose: np.ndarray, obs_range: float) -> list[GhostTrack]:
         """The ego's live ghosts within R of it now, oldest first."""
         out = []
-        for t in self.alive[rank]:
+        for t in self.alive.get(rank, ()):
             d = world_to_ego(t.now_pos, pose)
             if math.hypot(d[0], d[1]) <= obs_range:
                 out.append(t)

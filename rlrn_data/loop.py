@@ -66,18 +66,17 @@ from typing import Callable
 import numpy as np
 
 from .config import DatasetConfig
-from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, PolicyDriver, PolicyFn, ghost_states,
-                      ghosts_in_path, policy_inputs)
+from .drivers import (Driver, DriverStep, ExpertDriver, FooledExpertDriver, PolicyDriver, PolicyFn, ghost_births,
+                      ghost_states, ghosts_in_path, policy_inputs)
 from .egos import Drive, EgoDriver
 from .errors import ConfigError, ScenarioError
 from .geometry import wrap_angle
-from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks, track_from_sample
-from .ghosts import draw_mix, sample_ghosts
+from .ghost_tracks import GhostTrack, GhostTrackConfig, GhostTracks
 from .labels import steer_from_yaw_rate, yaw_rate_of_steer
 from .network import RoadNetwork
 from .raster import BevRasterizer
 from .scenario import resolve_scenario
-from .scene import SceneStep, ghost_boxes, ghost_context, loop_scene, model_row
+from .scene import SceneStep, ghost_boxes, model_row
 from .sim import LANE_CHANGE_STRATEGIC_ONLY, Simulation
 
 # GhostTrackConfig is a part of LoopConfig (``loop.ghosts``), so the loop's settings are importable from here
@@ -317,7 +316,7 @@ class Episode:
         if driven is None:
             return False
         run.driven, run.log.egos = driven, list(driven)
-        run.tracks = GhostTracks(self.loop.ghosts, self.seed, len(driven), self.ghost_mode == "on",
+        run.tracks = GhostTracks(self.loop.ghosts, self.seed, self.ghost_mode == "on",
                                  self.cfg.sampling.history_interval)
         for vid in driven:
             run.lateral[vid] = (0.0, 0.0)
@@ -334,7 +333,7 @@ class Episode:
         present = [(r, vid) for r, vid in enumerate(run.driven) if vid in row_of and vid in sim.index]
         scene = SceneStep(sim, cfg, run.raster, run.network, drive)
         if record:
-            self._births(scene, run.tracks, present, row_of)
+            ghost_births(scene, run.tracks, present, row_of, self.loop.neighbours)
         rows: dict[str, tuple[dict, list[str]]] = {}
 
         def ghosts(r: int, vid: str) -> list[GhostTrack]:
@@ -390,27 +389,6 @@ class Episode:
             elif victim in rank:
                 seen.add((collider, victim))
                 log.collisions.append((rank[victim], "victim", collider, sim.time))
-
-    def _births(self, step: SceneStep, tracks: GhostTracks, present, row_of) -> None:
-        """New ghosts, drawn as the dataset draws them, in the scene of their ego at the birth."""
-        sim, cfg = step.sim, step.cfg
-        s = cfg.sampling
-        for r, vid in present:
-            due = tracks.due(r, sim.time)
-            if due is None:
-                continue
-            life, k = due
-            sc = loop_scene(step, row_of[vid], self.loop.neighbours)
-            if sc is None:
-                continue
-            ctx = ghost_context(step, sc, sim.frame.size[sc.agents[1:]])
-            rng = tracks.birth_rng(r, k)
-            mix = draw_mix(1, cfg.ghosts, rng)
-            g = sample_ghosts(1, ctx, cfg.ghosts, s.obs_range, s.history_len, s.history_interval,
-                              (cfg.raster.vehicle_length, cfg.raster.vehicle_width), rng, mix,
-                              substeps=cfg.history_stride)
-            tracks.add(r, track_from_sample(g.hist[0], g.size[0], g.kind[0], g.placement[0], sc.pose, sim.time,
-                                            life, s.history_interval))
 
     def _lateral(self, run: _Run, present, row_of, drive, commands) -> None:
         cfg, sim = self.cfg, run.sim

@@ -62,6 +62,7 @@ def make_control(job, cfg):
     import torch
 
     from rlrn_data.drivers import MixtureControl
+    from rlrn_data.loop import LoopConfig
 
     from .checkpoint import read_meta
     from .drive import Policy
@@ -72,15 +73,17 @@ def make_control(job, cfg):
     if str(read_meta(run / "best.json").get("sha256")) != ro.checkpoint:
         raise CheckpointError(f"{run}: its best checkpoint is not the one this round was planned with (sha256 "
                               f"{ro.checkpoint[:12]}…); it was retrained: remove the round's folder and run dagger again")
-    return MixtureControl(Policy(run, cfg, torch.device("cpu")), ro.beta, job.seed, ro.segment, ro.neighbours)
+    ghosts = LoopConfig().ghosts if ro.ghosts == "tracks" else None  # the ghosts `drive` judges the policy with
+    return MixtureControl(Policy(run, cfg, torch.device("cpu")), ro.beta, job.seed, ro.segment, ro.neighbours, ghosts)
 
 
 def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int,
-                 sample_interval: float = 0.0, critical_interval: float = 0.0):
+                 sample_interval: float = 0.0, critical_interval: float = 0.0, ghosts: str = "none"):
     """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
     partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``), a
-    regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``) and a
-    critical one every ``critical_interval`` seconds while the expert brakes hard (0: D_0's)."""
+    regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``), a
+    critical one every ``critical_interval`` seconds while the expert brakes hard (0: D_0's), and the
+    rollouts' ``ghosts`` (``rollout.ghosts``)."""
     from rlrn_data.config import PerturbConfig, RolloutConfig
 
     train = next((s for s in base.splits if s.name == "train"), None)
@@ -89,7 +92,8 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     seeds = tuple(ROLLOUT_SEED + 100 * k + j for j in range(len(train.seeds)))
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
     rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours,
-                            sample_interval=float(sample_interval), critical_interval=float(critical_interval))
+                            sample_interval=float(sample_interval), critical_interval=float(critical_interval),
+                            ghosts=ghosts)
     # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
@@ -237,7 +241,7 @@ def _earlier_rounds(path: pathlib.Path) -> dict[int, dict]:
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
            progress: bool = True, sample_interval: float | None = None,
-           critical_interval: float | None = None) -> dict[str, Any]:
+           critical_interval: float | None = None, rollout_ghosts: str = "none") -> dict[str, Any]:
     """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
     ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
     from rlrn_common.settings import flatten
@@ -254,6 +258,10 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
         raise ConfigError(f"--rounds {rounds} is out of range (allowed: 1 to {MAX_ROUNDS})")
     if not 0.0 <= beta0 <= 1.0:
         raise ConfigError(f"--beta0 {beta0} is out of range (allowed: [0, 1])")
+    from rlrn_data.config import ROLLOUT_GHOSTS
+
+    if rollout_ghosts not in ROLLOUT_GHOSTS:
+        raise ConfigError(f"--rollout-ghosts {rollout_ghosts!r} is not allowed (allowed: {', '.join(ROLLOUT_GHOSTS)})")
     if samples is not None and not 1 <= samples <= 10_000_000:
         raise ConfigError(f"--samples {samples} is out of range (allowed: 1 to 10,000,000 per partition)")
     run = pathlib.Path(run)
@@ -276,14 +284,16 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
                              "dataset": str(base.root), "beta0": beta0,
                              "sample_interval": interval or base.config.sampling.sample_interval,
-                             "critical_interval": critical or base.config.critical_interval, "rounds": []}
+                             "critical_interval": critical or base.config.critical_interval,
+                             "rollout_ghosts": rollout_ghosts, "rounds": []}
     datasets, current = [base], run
     earlier = _earlier_rounds(folder / STATE_FILE)
     for k in range(1, rounds + 1):
         beta = beta0 / 2 ** (k - 1)
         rdir = folder / f"round-{k}"
         checkpoint = str(read_meta(current / "best.json").get("sha256"))
-        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval, critical)
+        rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval, critical,
+                            rollout_ghosts)
         logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
         check_round_folder(rdir / "data", rcfg)
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,

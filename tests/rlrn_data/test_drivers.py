@@ -4,6 +4,7 @@ policy at beta 0."""
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -439,3 +440,103 @@ def test_the_ghost_in_the_path_is_the_one_the_expert_would_follow_were_it_real(t
     assert got[1] == ("", math.inf)
     assert got[2] == ("displaced/lane", pytest.approx(9.0 - 4.6, abs=1e-3))
     assert ghosts_in_path(obs, [0, 1], [[], []], [pose] * 2, spacing, cfg.expert) == [("", math.inf)] * 2
+
+
+class _TracksFactory:
+    """A rollout with ghost tracks (rollout.ghosts = "tracks"): the expert drives (beta 1, no crash), the
+    policy is asked every history step and keeps the agent counts it was shown, and the control keeps the
+    tracks it handed each recorded scene (``ghosts_of``)."""
+
+    def __init__(self, ghosts: bool):
+        self.ghosts, self.controls = ghosts, []
+
+    def __call__(self, job, cfg):
+        from rlrn_data.drivers import MixtureControl
+        from rlrn_data.loop import LoopConfig
+
+        seen: list[int] = []
+
+        def policy(inputs):
+            seen.extend(inputs["agent_mask"].sum(1).tolist())
+            return np.zeros((len(inputs["route_command"]), 3), np.float32)
+
+        class Recording(MixtureControl):
+            handed: list = []
+
+            def ghosts_of(self, vid, pose, h):
+                got = super().ghosts_of(vid, pose, h)
+                self.handed.append((vid, got))
+                return got
+
+        c = Recording(policy, 1.0, job.seed, 4.0, 3, LoopConfig().ghosts if self.ghosts else None)
+        c.seen = seen
+        self.controls.append(c)
+        return c
+
+
+def _tracks_rollout(tiny_cfg, ghosts: str):
+    from dataclasses import replace
+
+    cfg = _floor_it_rollout(tiny_cfg, 600.0)
+    return replace(cfg, splits=(replace(cfg.splits[0], samples_per_partition=60),),
+                   rollout=replace(cfg.rollout, beta=1.0, ghosts=ghosts))
+
+
+def test_a_rollout_with_ghost_tracks_shows_them_to_the_policy_and_its_rows_hold_them(tiny_cfg, tmp_path):
+    """rollout.ghosts = "tracks": the egos meet the loop's ghost tracks; the policy's rows have them (more
+    agents than the N_v = 3 real neighbours and the ego); a recorded scene's first ghosts are the tracks
+    its ego had in view, not fresh draws; the dataset validates and its manifest counts the births."""
+    import pyarrow.parquet as pq
+
+    from rlrn_data.build import build_dataset
+    from rlrn_data.validate import validate_dataset
+
+    factory = _TracksFactory(True)
+    build_dataset(_tracks_rollout(tiny_cfg, "tracks"), tmp_path / "trk", workers=1, progress=False,
+                  control_factory=factory)
+    validate_dataset(tmp_path / "trk")
+    (control,) = factory.controls
+    assert max(control.seen) > 4  # a ghost was in the policy's row
+    (job,) = json.loads((tmp_path / "trk" / "manifest.json").read_text())["jobs"]
+    assert job["rollout"]["ghosts_born"] > 0
+    handed = [(vid, g.hist[0].astype(np.float32)) for vid, g in control.handed if len(g.kind)]
+    assert len(handed) >= 3
+    rows = [r for f in (tmp_path / "trk").rglob("*.parquet")
+            for r in pq.read_table(f, columns=["ego_id", "n_ghost", "agent_hist", "agent_is_ghost"]).to_pylist()]
+    held = {}
+    for r in rows:
+        if r["n_ghost"]:
+            hist = np.array(r["agent_hist"], np.float32).reshape(len(r["agent_is_ghost"]), -1, 5)
+            for k in np.flatnonzero(r["agent_is_ghost"]):
+                held.setdefault(r["ego_id"], []).append(hist[k])
+    found = sum(any(np.array_equal(h, x) for x in held.get(vid, [])) for vid, h in handed)
+    assert found >= 0.9 * len(handed), (found, len(handed))  # those of a dropped scene (a collision) may be missing
+
+
+def test_a_clean_rollout_shows_the_policy_no_ghost_and_keeps_its_fingerprint(tiny_cfg, tmp_path):
+    """rollout.ghosts = "none" (the default): no ghost in the policy's rows, none born, and the setting is left
+    out of to_dict, so a round built before it existed keeps its fingerprint."""
+    from rlrn_data.build import build_dataset
+
+    cfg = _tracks_rollout(tiny_cfg, "none")
+    assert "ghosts" not in cfg.to_dict()["rollout"]
+    assert _tracks_rollout(tiny_cfg, "tracks").to_dict()["rollout"]["ghosts"] == "tracks"
+    assert _tracks_rollout(tiny_cfg, "tracks").fingerprint() != cfg.fingerprint()
+    factory = _TracksFactory(False)
+    build_dataset(cfg, tmp_path / "clean", workers=1, progress=False, control_factory=factory)
+    (control,) = factory.controls
+    assert control.seen and max(control.seen) <= 4
+    (job,) = json.loads((tmp_path / "clean" / "manifest.json").read_text())["jobs"]
+    assert "ghosts_born" not in job["rollout"]
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"rollout.ghosts": "on"}, "rollout.ghosts = 'on' is out of range (allowed: none or tracks)"),
+    ({"rollout.ghosts": "tracks"}, "rollout.ghosts = 'tracks' is out of range (allowed: \"none\" in a dataset of "
+                                   "the expert's own states"),
+])
+def test_bad_rollout_ghosts_name_the_allowed_values(tiny_cfg, override, message):
+    from rlrn_data.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        tiny_cfg.with_overrides(override)

@@ -73,7 +73,7 @@ def test_history_keeps_the_last_h_states():
 
 def test_the_birth_schedule_is_a_function_of_the_seed_alone():
     def births(enabled, seed=3):
-        g = GhostTracks(GhostTrackConfig(rate=0.5), seed, 2, enabled, 0.2)
+        g = GhostTracks(GhostTrackConfig(rate=0.5), seed, enabled, 0.2)
         out = []
         for k in range(500):
             for r in range(2):
@@ -82,14 +82,30 @@ def test_the_birth_schedule_is_a_function_of_the_seed_alone():
         return out, g
     on, g_on = births(True)
     off, g_off = births(False)
-    assert g_on.births == g_off.births and sum(g_on.births) > 50
+    assert g_on.births == g_off.births and sum(g_on.births.values()) > 50
     assert all(x is None for x in off)  # the clean control draws the same schedule and keeps no ghost
     assert births(True, seed=4)[0] != on
 
 
+def test_an_egos_schedule_is_its_own_whatever_the_other_egos_and_their_order():
+    """DAgger's rollouts key an ego by a hash of its id (any int) and meet egos as they come and go."""
+    def births(ranks, steps=300):
+        g = GhostTracks(GhostTrackConfig(rate=0.5), 7, True, 0.2)
+        out = {r: [] for r in ranks}
+        for k in range(steps):
+            for r in ranks:
+                d = g.due(r, k * 0.2)
+                out[r].append(None if d is None else d[1])
+        return out
+    alone = births([2_000_000_123])[2_000_000_123]
+    assert births([5, 2_000_000_123, 0])[2_000_000_123] == alone
+    assert births([2_000_000_123, 5])[5] == births([5])[5] != alone
+    assert sum(x is not None for x in alone) > 10
+
+
 def test_ghosts_die_at_the_end_of_their_life_and_respect_max_alive():
     _, t = _track()
-    g = GhostTracks(GhostTrackConfig(rate=100.0, max_alive=1), 1, 1, True, 0.2)
+    g = GhostTracks(GhostTrackConfig(rate=100.0, max_alive=1), 1, True, 0.2)
     t.dies = 101.0
     g.add(0, t)
     assert g.due(0, 100.2) is None  # born, but no room while the first one lives

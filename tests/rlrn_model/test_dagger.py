@@ -188,6 +188,7 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
     (["--critical-interval", "2", "--sample-interval", "2"], "--critical-interval 2 is not allowed: a multiple of the "
                                                              "dataset's history interval (0.2 s) from 0.2 s to below "
                                                              "the rollouts' regular interval of 2 s"),
+    (["--rollout-ghosts", "on"], "--rollout-ghosts 'on' is not allowed (allowed: none, tracks)"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
@@ -344,3 +345,38 @@ def test_a_rounds_rollouts_are_the_mixtures_without_the_datasets_perturbation(ti
     cfg = round_config(base, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3)
     assert cfg.perturb.share == 0.0 and "perturb" not in cfg.to_dict()
     assert cfg.rollout.round == 1 and cfg.rollout.beta == 0.5
+
+
+def test_rollout_ghosts_reach_the_rounds_config_and_its_control(tiny_cfg, tmp_path):
+    """--rollout-ghosts tracks: the round's dataset settings say so (rollout.ghosts, so its fingerprint differs)
+    and its control gives the egos the ghost tracks `drive` judges the policy with (the loop's defaults)."""
+    from types import SimpleNamespace
+
+    from rlrn_data.loop import LoopConfig
+    from rlrn_model import dagger as dg
+
+    clean = dg.round_config(tiny_cfg, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3)
+    tracks = dg.round_config(tiny_cfg, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3, ghosts="tracks")
+    assert clean.rollout.ghosts == "none" and tracks.rollout.ghosts == "tracks"
+    assert tracks.fingerprint() != clean.fingerprint()
+    made = {}
+
+    class FakeControl:
+        def __init__(self, policy, beta, seed, segment, neighbours, ghosts=None):
+            made["ghosts"] = ghosts
+
+    import rlrn_data.drivers as drivers
+    import rlrn_model.checkpoint as checkpoint
+    import rlrn_model.drive as drive
+
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(drivers, "MixtureControl", FakeControl)
+        mp.setattr(checkpoint, "read_meta", lambda path: {"sha256": "ab" * 32})
+        mp.setattr(drive, "Policy", lambda run, cfg, device: None)
+        dg.make_control(SimpleNamespace(seed=1), tracks)
+        assert made["ghosts"] == LoopConfig().ghosts
+        dg.make_control(SimpleNamespace(seed=1), clean)
+        assert made["ghosts"] is None
+    finally:
+        mp.undo()
