@@ -102,8 +102,14 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
         return []
     return [f"- **DAgger round {ro.round}**: from the end of the warm-up on, each ego was driven for each "
             f"{ro.segment:g} s segment by the expert with probability beta = {ro.beta:g}, else by the policy of the run "
-            f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on clean rows of {ro.neighbours} real "
-            f"neighbours); every row's label is still the expert's decision in that state (Ross et al., 2011)."
+            f"`{ro.run}` (checkpoint sha256 `{ro.checkpoint[:16]}…`, on "
+            + (f"rows of {ro.neighbours} real neighbours and the ego's ghost tracks in view" if ro.ghosts == "tracks"
+               else f"clean rows of {ro.neighbours} real neighbours")
+            + "); every row's label is still the expert's decision in that state (Ross et al., 2011)."
+            + (f" **Ghost tracks** (`rollout.ghosts = tracks`): every ego met the closed loop's persistent ghosts "
+               f"({_born(jobs)} born), the policy drove with them in view, and a row's first ghosts are those its "
+               "ego had in view (the rest drawn as the dataset draws them): the ghost states the policy drives "
+               "into, on-policy." if ro.ghosts == "tracks" else "")
             + (f" A regular scene every {ro.sample_interval:g} s per ego (the rollouts' own interval; "
                f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover "
                + ("more" if ro.sample_interval > cfg.sampling.sample_interval else "less")
@@ -130,6 +136,11 @@ def _critical_line(cfg: DatasetConfig) -> str:
             f"own interval; {than}).")
 
 
+def _born(jobs: list[dict]) -> str:
+    n = sum(int((j.get("rollout") or {}).get("ghosts_born", 0)) for j in jobs)
+    return f"{n:,}"
+
+
 def _merged_rollout_lines(extra: dict) -> list[str]:
     """For a merge, which of its inputs are DAgger rounds, and the intervals of their regular and critical
     scenes where they are the rollouts' own (the merged config's ``sampling`` is the expert's datasets')."""
@@ -143,7 +154,8 @@ def _merged_rollout_lines(extra: dict) -> list[str]:
                 + (f", a regular scene every {m['rollout']['sample_interval']:g} s per ego"
                    if isinstance(m["rollout"].get("sample_interval"), (int, float)) else "")
                 + (f", a critical scene every {m['rollout']['critical_interval']:g} s"
-                   if isinstance(m["rollout"].get("critical_interval"), (int, float)) else "") + ")"
+                   if isinstance(m["rollout"].get("critical_interval"), (int, float)) else "")
+                + (", ghost tracks" if m["rollout"].get("ghosts") == "tracks" else "") + ")"
                 for m in rounds) + "; see their cards."]
 
 

@@ -125,13 +125,14 @@ def ghost_states(tracks: list, pose: np.ndarray) -> np.ndarray:
 
 
 def ghosts_in_path(obs: Observation, rows: Sequence[int], ghosts: Sequence[list], poses: Sequence[np.ndarray],
-                   spacing: float, cfg: ExpertConfig) -> list[tuple[str, float]]:
+                   spacing: float, cfg: ExpertConfig) -> list[tuple[str, float, float]]:
     """Per ego row ``rows[k]`` of ``obs`` (the expert's observation of the step): of its ghost tracks
     ``ghosts[k]`` (the ego's world pose ``poses[k]`` (3,)), the one the expert would follow were they real,
     the nearest in its corridor (its planned path, ego width / 2 + ``corridor_margin`` to each side) within
-    its look-ahead (:func:`~rlrn_data.agents.expert.find_hazard` on the ghosts alone): its ``kind/placement``
-    and bumper gap [m] along the path; ("", inf) where none. The closed loop logs it at every step."""
-    out = [("", math.inf)] * len(rows)
+    its look-ahead (:func:`~rlrn_data.agents.expert.find_hazard` on the ghosts alone): its ``kind/placement``,
+    bumper gap [m] along the path and birth time [s]; ("", inf, inf) where none. The closed loop logs it at
+    every step."""
+    out = [("", math.inf, math.inf)] * len(rows)
     width = max((len(t) for t in ghosts), default=0)
     if width == 0:
         return out
@@ -147,7 +148,8 @@ def ghosts_in_path(obs: Observation, rows: Sequence[int], ghosts: Sequence[list]
                                           velocity, mask, spacing, cfg), cfg)
     for k, j in enumerate(hazard.index.tolist()):
         if j >= 0:
-            out[k] = (f"{ghosts[k][j].kind}/{ghosts[k][j].placement}", float(hazard.gap[k]))
+            g = ghosts[k][j]
+            out[k] = (f"{g.kind}/{g.placement}", float(hazard.gap[k]), float(g.born))
     return out
 
 

@@ -181,13 +181,13 @@ class EpisodeLog:
     where the driver chose a new command this step, ``ttc`` [s] of the follower (inf: not closing),
     ``ghosts`` live ghosts in range, ``ghost_in_path`` the ``kind/placement`` of the one of them in the ego's
     path, the one the expert would follow were they real (:func:`~rlrn_data.drivers.ghosts_in_path`: the
-    nearest in its corridor within its look-ahead; "": none) and ``ghost_in_path_gap`` [m] its bumper gap
-    along the path (inf: none), ``realised_steer`` the bicycle-model steer of the yaw rate over the step
-    before, ``lead`` the SUMO id of the shadow expert's corridor leader ("": none), ``lead_gap`` [m] the
-    bumper gap to it (inf: none) and ``lead_closing`` [m/s] the ego's speed less the leader's
-    along the path (0: none), ``lead_seen``
-    1 when that leader is among the agents of the driver's newest model row, 0 when not, -1 before the
-    driver made one (the experts make none). ``collisions``: (rank, role, other, t [s]) with role
+    nearest in its corridor within its look-ahead; "": none), ``ghost_in_path_gap`` [m] its bumper gap
+    along the path (inf: none) and ``ghost_in_path_age`` [s] the time since its birth (nan: none),
+    ``realised_steer`` the bicycle-model steer of the yaw rate over the step before, ``lead`` the SUMO id of
+    the shadow expert's corridor leader ("": none), ``lead_gap`` [m] the bumper gap to it (inf: none) and
+    ``lead_closing`` [m/s] the ego's speed less the leader's along the path (0: none), ``lead_seen`` 1 when
+    that leader is among the agents of the driver's newest model row, 0 when not, -1 before the driver made
+    one (the experts make none). ``collisions``: (rank, role, other, t [s]) with role
     ``victim`` (hit from behind by a follower, or side-swiped) or ``collider``, each pair once per episode."""
 
     seed: int
@@ -197,8 +197,8 @@ class EpisodeLog:
     egos: list[str]
     steps: dict[str, list] = field(default_factory=lambda: {k: [] for k in (
         "ego", "t", "speed", "accel", "limit", "throttle", "brake", "steer", "expert_throttle", "expert_brake",
-        "decided", "ttc", "ghosts", "ghost_in_path", "ghost_in_path_gap", "realised_steer", "lead", "lead_gap",
-        "lead_closing", "lead_seen")})
+        "decided", "ttc", "ghosts", "ghost_in_path", "ghost_in_path_gap", "ghost_in_path_age", "realised_steer",
+        "lead", "lead_gap", "lead_closing", "lead_seen")})
     collisions: list[tuple[int, str, str, float]] = field(default_factory=list)
     lane_change_requests: int = 0
     ghosts_born: int = 0
@@ -433,7 +433,7 @@ class Episode:
             yr = wrap_angle(yaw[k] - run.prev_yaw[vid]) / dt if vid in run.prev_yaw else 0.0
             run.prev_yaw[vid] = float(yaw[k])
             c = commands[vid]
-            ahead, ahead_gap = in_path[k]
+            ahead, ahead_gap, born = in_path[k]
             lead = drive.decision.leader
             k_lead = int(lead.index[e])
             lead_id = sim.frame.ids[int(drive.candidates[e][k_lead])] if k_lead >= 0 else None
@@ -445,6 +445,7 @@ class Episode:
                                ("expert_brake", float(drive.decision.brake[e])), ("decided", bool(c.decided)),
                                ("ttc", ttc), ("ghosts", len(in_view[k])), ("ghost_in_path", ahead),
                                ("ghost_in_path_gap", ahead_gap),
+                               ("ghost_in_path_age", sim.time - born if math.isfinite(born) else math.nan),
                                ("realised_steer", float(steer_from_yaw_rate(np.array([yr]), np.array([v]),
                                                                             self.cfg.labels)[0])),
                                ("lead", lead_id or ""), ("lead_gap", float(lead.gap[e]) if k_lead >= 0 else math.inf),

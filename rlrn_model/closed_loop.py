@@ -13,7 +13,10 @@ setting, over the driven egos of every episode, with the episodes and km behind 
   row's steps with each kind of ghost in the path (nearly, not exactly, the same for every driver: it
   depends on where its egos went). A policy's count in a class over the fooled expert's says which
   ghosts it still takes for real cars; its count by chance (:func:`phantom_cause_markdown`) says how
-  many its over-braking alone would have put there;
+  many its over-braking alone would have put there. ``phantom_ghost_age`` (:func:`ghost_age_summary`):
+  how long after the birth of the ghost in the path each such brake was commanded, its quartiles and
+  the share within ``new_ghost`` seconds (the fooled expert brakes as a ghost appears; a policy that
+  learned to discount a new ghost but brakes once it has closed on it shows later ages);
 * ``hard_brakes_per_100km`` — the same events whatever the expert does (real hazards included), and
   the mean brake command, overall, beside the shadow expert's, and over the steps with a ghost in view.
   Two figures say what those events are (neither changes the rate): ``hard_brake_manoeuvres_per_100km``
@@ -52,7 +55,8 @@ if TYPE_CHECKING:  # the report reads these metrics without starting the loop (l
 CLOSED_LOOP_HEADING = "## Closed loop (`rlrn-train drive`)"
 
 
-DESCRIPTIVE_METRICS = ("event_merge", "hard_brake", "anatomy_window")  # only braking_markdown's figures use these
+DESCRIPTIVE_METRICS = ("event_merge", "hard_brake", "anatomy_window", "new_ghost")  # only the braking and cause
+#   tables' figures use these, no rate
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,7 @@ class MetricsConfig:
     event_merge: float = 1.0  # [s] hard-brake events closer than this are one manoeuvre
     hard_brake: float = 0.5  # [-] a brake command at least this is a hard one (the dataset's, rlrn_data.agents.tracking)
     anatomy_window: float = 3.0  # [s] an at-fault collision is looked at over this long before it
+    new_ghost: float = 0.2  # [s] a phantom brake commanded at most this long after its ghost's birth meets a new one
 
 
 GHOST_ELSEWHERE = "in view, not in the path"  # a phantom brake with ghosts in view, none in the ego's path
@@ -103,7 +108,7 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
                            "loop_steps": 0, "loop_time": log.loop_time, "policy_time": log.policy_time,
                            "hard_brake_manoeuvres": 0, "hard_brakes_expert_hard": 0,
                            "phantom_by_ghost": {}, "ghost_in_path_steps": {}, "ghost_window_steps": 0,
-                           "ghost_in_path_window_steps": 0,
+                           "ghost_in_path_window_steps": 0, "phantom_ghost_ages": [],
                            "at_fault_anatomy": [at_fault_anatomy(a, r, t, other, log.dt, m)
                                                 for r, role, other, t in log.collisions if role == "collider"]}
     if not len(a["t"]):
@@ -123,6 +128,9 @@ def episode_metrics(log: EpisodeLog, m: MetricsConfig) -> dict[str, Any]:
             ahead, seen_n = a["ghost_in_path"][sel], a["ghosts"][sel]
             starts = np.flatnonzero(phantom & ~np.r_[False, phantom[:-1]])  # the command steps that began one
             _count_into(out["phantom_by_ghost"], [ghost_cause(str(ahead[j]), int(seen_n[j])) for j in starts])
+            if "ghost_in_path_age" in a:  # how old the ghost in the path was at the command that began each
+                age = a["ghost_in_path_age"][sel][starts]
+                out["phantom_ghost_ages"] += [float(x) for x in age[(ahead[starts] != "") & np.isfinite(age)]]
             for c, n in zip(*np.unique(ahead[ahead != ""], return_counts=True)):  # the steps of each kind in the path
                 _count_into(out["ghost_in_path_steps"], [c], int(n))
             out["ghost_in_path_window_steps"] += int(seen_before(ahead != "", int(round(m.anatomy_window / dt))).sum())
@@ -216,6 +224,17 @@ def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "median_warning_s": median("warning"), "median_closing": median("closing")}
 
 
+def ghost_age_summary(ages: Sequence[float], m: MetricsConfig) -> dict[str, Any] | None:
+    """How old the ghost in the path was [s] at the commands that began the phantom brakes put down to one:
+    their count, quartiles, and the share at most ``new_ghost`` seconds after its birth (a reaction to a
+    ghost that has just appeared, as the fooled expert's nearly always are). None where there are none."""
+    if not len(ages):
+        return None
+    q = np.percentile(np.asarray(ages, np.float64), [25, 50, 75])
+    return {"n": len(ages), "p25": float(q[0]), "p50": float(q[1]), "p75": float(q[2]),
+            "new_share": float(np.mean(np.asarray(ages) <= m.new_ghost + 1e-9))}
+
+
 BOOTSTRAP = 2000  # resamples of the episodes for the 95 % intervals of the per-100-km rates
 RATES = {"phantom_brakes": "phantom_brakes_per_100km", "hard_brakes": "hard_brakes_per_100km",
          "at_fault": "at_fault_per_100km", "rear_end": "rear_end_per_100km"}
@@ -241,7 +260,8 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
     """One table row from the episodes of one driver and ghost setting (with ``ci``: the 95 % intervals
     of its per-100-km rates by episode bootstrap, :func:`rate_intervals`)."""
     per_class = ("phantom_by_ghost", "ghost_in_path_steps")
-    s = {k: sum(p.get(k, 0) for p in parts) for k in parts[0] if k not in ("ttc_min", "at_fault_anatomy", *per_class)}
+    s = {k: sum(p.get(k, 0) for p in parts) for k in parts[0]
+         if k not in ("ttc_min", "at_fault_anatomy", "phantom_ghost_ages", *per_class)}
     classes = {k: {} for k in per_class}
     for p in parts:
         for k in per_class:
@@ -257,6 +277,7 @@ def aggregate(parts: Sequence[dict[str, Any]], m: MetricsConfig) -> dict[str, An
         "phantom_brakes_per_100km": 100.0 * s["phantom_brakes"] / km if km > 0 else None,
         "phantom_brakes_by_ghost": {c: int(n) for c, n in sorted(classes["phantom_by_ghost"].items())},
         "ghost_in_path_share": {c: n / steps for c, n in sorted(classes["ghost_in_path_steps"].items())},
+        "phantom_ghost_age": ghost_age_summary([x for p in parts for x in p.get("phantom_ghost_ages", [])], m),
         "hard_brakes": s["hard_brakes"], "hard_brakes_per_100km": 100.0 * s["hard_brakes"] / km if km > 0 else None,
         "hard_brake_manoeuvres_per_100km": 100.0 * s["hard_brake_manoeuvres"] / km if km > 0 else None,
         "hard_brakes_expert_hard_share": s["hard_brakes_expert_hard"] / s["hard_brakes"] if s["hard_brakes"] else None,
@@ -435,18 +456,33 @@ def phantom_cause_markdown(doc: dict) -> list[str]:
             ref = (fooled or {}).get(c) if policy and c in named else None  # what the fooled expert reacts to
             extra = ([f"{n / ref:.0%}"] if ref else []) + ([f"{chance.get(c, 0.0):.1f} by chance"] if chance else [])
             cells.append(f"{n} ({'; '.join(extra)})" if extra else str(n))
-        out.append([name, mode, str(int(sum(got.values())))] + cells)
+        out.append([name, mode, str(int(sum(got.values()))), _age_cell(drivers[name]["by_ghosts"][mode])] + cells)
     seen = ("; the fooled expert's egos had each kind of ghost in their path for "
             + ", ".join(f"`{c}` {exposure[c]:.1%}" for c in named if c in exposure) + " of their steps") if exposure else ""
-    head = ["driver", "ghosts", "phantom brakes"] + [f"`{c}`" if "/" in c else c for c in classes]
+    head = (["driver", "ghosts", "phantom brakes", "ghost's age at the brake [s]"]
+            + [f"`{c}`" if "/" in c else c for c in classes])
     return ["", "**Which ghosts the phantom brakes come with.** Each phantom brake is put down to the ghost in the "
             "ego's path at the command that began it (the one the expert would follow were it real: the nearest "
             "in its corridor within its look-ahead), by the ghost's `kind/placement`; else to ghosts in view "
             "elsewhere, or to none (over-braking). In brackets, with ghosts: the count over the fooled expert's "
             "in that class of ghost in the path, which the same ghosts fool as a real car would, and the "
             "count by chance: the driver's phantom brakes per step without ghosts times its steps with ghosts in "
-            f"which that class is what a brake would be put down to (as if its over-braking ignored the ghosts){seen}.",
+            f"which that class is what a brake would be put down to (as if its over-braking ignored the ghosts){seen}. "
+            "The ghost's age at the brake: the time from the birth of the ghost in the path to the command that "
+            "began the brake, median [25 %, 75 %] over the brakes put down to one, and the share within "
+            f"{doc.get('settings', {}).get('metrics', {}).get('new_ghost', MetricsConfig.new_ghost):g} s of its birth "
+            "(\"new\": the ghost had just appeared).",
             "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)] + ["| " + " | ".join(r) + " |" for r in out]
+
+
+def _age_cell(r: Any) -> str:
+    """A row's ``phantom_ghost_age`` as "median [p25, p75], x % new (n)"; "–" where it has none (a file
+    of before the figure, no brake put down to a ghost in the path, or an odd one)."""
+    a = r.get("phantom_ghost_age") if isinstance(r, dict) else None
+    keys = ("n", "p25", "p50", "p75", "new_share")
+    if not isinstance(a, dict) or not all(_number(a, k) is not None for k in keys):
+        return "–"
+    return f"{a['p50']:.1f} [{a['p25']:.1f}, {a['p75']:.1f}], {a['new_share']:.0%} new ({int(a['n'])})"
 
 
 def _braking_row(name: str, mode: str, r: dict) -> list[str]:

@@ -460,11 +460,15 @@ def check_closed_loop_out(path: pathlib.Path, force: bool = False) -> None:
                              f"choose another --out, or pass --force to replace it")
 
 
+FIGURES = ("phantom_brakes_by_ghost", "phantom_ghost_age")  # of every row; a kept expert without one is driven again
+
+
 def _has_every_figure(entry: Any) -> bool:
     """Whether a kept driver entry has every figure this version writes (an expert of an earlier drive
-    without ``phantom_brakes_by_ghost`` is driven again: the cause table needs the fooled expert's)."""
+    without ``phantom_brakes_by_ghost`` or ``phantom_ghost_age`` is driven again: the cause table needs
+    the fooled expert's)."""
     rows = entry.get("by_ghosts") if isinstance(entry, dict) else None
-    return isinstance(rows, dict) and all(isinstance(r, dict) and "phantom_brakes_by_ghost" in r for r in rows.values())
+    return isinstance(rows, dict) and all(isinstance(r, dict) and all(k in r for k in FIGURES) for r in rows.values())
 
 
 def _previous(path: pathlib.Path, settings: dict) -> dict:

@@ -436,10 +436,12 @@ def test_the_ghost_in_the_path_is_the_one_the_expert_would_follow_were_it_real(t
     aside, behind, far = at(3.0, 6.0), at(0.0, -10.0), at(0.0, 300.0)
     got = ghosts_in_path(obs, [1, 0, 1], [[aside, near, far], [behind, aside], [near, touching]], [pose] * 3,
                          spacing, cfg.expert)
-    assert got[0] == ("phantom/ahead", pytest.approx(12.0 - 2.3 - 2.3, abs=1e-3))
-    assert got[1] == ("", math.inf)
-    assert got[2] == ("displaced/lane", pytest.approx(9.0 - 4.6, abs=1e-3))
-    assert ghosts_in_path(obs, [0, 1], [[], []], [pose] * 2, spacing, cfg.expert) == [("", math.inf)] * 2
+    touching.born = 3.5
+    assert got[0] == ("phantom/ahead", pytest.approx(12.0 - 2.3 - 2.3, abs=1e-3), 0.0)
+    assert got[1] == ("", math.inf, math.inf)
+    assert got[2] == ("displaced/lane", pytest.approx(9.0 - 4.6, abs=1e-3), 0.0)
+    assert ghosts_in_path(obs, [1], [[touching]], [pose], spacing, cfg.expert)[0][2] == 3.5  # its birth time
+    assert ghosts_in_path(obs, [0, 1], [[], []], [pose] * 2, spacing, cfg.expert) == [("", math.inf, math.inf)] * 2
 
 
 class _TracksFactory:
@@ -499,6 +501,9 @@ def test_a_rollout_with_ghost_tracks_shows_them_to_the_policy_and_its_rows_hold_
     assert max(control.seen) > 4  # a ghost was in the policy's row
     (job,) = json.loads((tmp_path / "trk" / "manifest.json").read_text())["jobs"]
     assert job["rollout"]["ghosts_born"] > 0
+    card = (tmp_path / "trk" / "README.md").read_text()
+    assert "the ego's ghost tracks in view" in card
+    assert f"every ego met the closed loop's persistent ghosts ({job['rollout']['ghosts_born']:,} born)" in card
     handed = [(vid, g.hist[0].astype(np.float32)) for vid, g in control.handed if len(g.kind)]
     assert len(handed) >= 3
     rows = [r for f in (tmp_path / "trk").rglob("*.parquet")
@@ -528,6 +533,8 @@ def test_a_clean_rollout_shows_the_policy_no_ghost_and_keeps_its_fingerprint(tin
     assert control.seen and max(control.seen) <= 4
     (job,) = json.loads((tmp_path / "clean" / "manifest.json").read_text())["jobs"]
     assert "ghosts_born" not in job["rollout"]
+    card = (tmp_path / "clean" / "README.md").read_text()
+    assert "on clean rows of 3 real neighbours" in card and "Ghost tracks" not in card
 
 
 @pytest.mark.parametrize("override, message", [

@@ -152,3 +152,13 @@ def test_a_merge_killed_after_its_manifest_is_started_over(tiny_dataset, other_s
     assert "starting it over" in capsys.readouterr().err
     assert json.loads((out / "manifest.json").read_text()) == json.loads((clean / "manifest.json").read_text())
     assert not (out / ".rlrn" / "merge.json").exists()
+
+
+def test_a_merges_card_names_the_rounds_with_ghost_tracks():
+    from rlrn_data.card import _merged_rollout_lines
+
+    rounds = [{"root": "r1", "rollout": {"round": 1, "beta": 0.5}},
+              {"root": "r2", "rollout": {"round": 2, "beta": 0.25, "ghosts": "tracks"}}, {"root": "d0"}]
+    (line,) = _merged_rollout_lines({"merged_from": rounds})
+    assert "in 2 of the 3 merged inputs" in line
+    assert "`r1` (round 1, beta 0.5)" in line and "`r2` (round 2, beta 0.25, ghost tracks)" in line

@@ -270,8 +270,10 @@ def _cause_log():
     ahead = ["", "phantom/ahead", "phantom/ahead", "", "displaced/lane", "", "", "", "", "", "displaced/lane", "", ""]
     seen = [0, 1, 1, 1, 1, 0, 2, 0, 0, 0, 1, 0, 0]
     expert = [0.0] * 10 + [0.6, 0.0, 0.0]
+    age = [math.nan, 0.1, 0.2, math.nan, 1.3, math.nan, math.nan, math.nan, math.nan, math.nan, 0.4, math.nan,
+           math.nan]
     return _log(speed=[20.0] * 13, accel=accel, expert_brake=expert, ghost_in_path=ahead, ghosts=seen,
-                ghost_in_path_gap=[math.inf] * 13)
+                ghost_in_path_gap=[math.inf] * 13, ghost_in_path_age=age)
 
 
 def test_each_phantom_brake_is_put_down_to_the_ghost_in_the_path_at_the_command_that_began_it():
@@ -284,16 +286,29 @@ def test_each_phantom_brake_is_put_down_to_the_ghost_in_the_path_at_the_command_
     assert sum(row["phantom_brakes_by_ghost"].values()) == row["phantom_brakes"]
     assert row["ghost_in_path_share"] == {"displaced/lane": pytest.approx(2 / 13), "phantom/ahead": pytest.approx(2 / 13)}
     old = _cause_log()
-    for key in ("ghost_in_path", "ghost_in_path_gap"):  # a log of before these fields
+    for key in ("ghost_in_path", "ghost_in_path_gap", "ghost_in_path_age"):  # a log of before these fields
         del old.steps[key]
     m_old = episode_metrics(old, M)
     assert m_old["phantom_brakes"] == 4 and m_old["phantom_by_ghost"] == {} and m_old["ghost_in_path_steps"] == {}
     assert aggregate([m_old], M)["phantom_brakes_by_ghost"] == {} == aggregate([m_old], M)["ghost_in_path_share"]
+    assert aggregate([m_old], M)["phantom_ghost_age"] is None
+
+
+def test_the_ghosts_age_at_each_phantom_brake_is_taken_at_the_command_that_began_it():
+    """The two brakes put down to a ghost in the path began at steps 1 (its ghost 0.1 s old) and 4 (1.3 s);
+    the hard brake at step 10 is not a phantom one (the expert brakes), the others have no ghost in the path."""
+    m = episode_metrics(_cause_log(), M)
+    assert m["phantom_ghost_ages"] == [pytest.approx(0.1), pytest.approx(1.3)]
+    a = aggregate([m], M)["phantom_ghost_age"]
+    assert a["n"] == 2 and a["p50"] == pytest.approx(0.7) and a["p25"] == pytest.approx(0.4)
+    assert a["new_share"] == 0.5  # 0.1 s is within new_ghost = 0.2 s of the birth, 1.3 s is not
+    assert aggregate([m, m], M)["phantom_ghost_age"]["n"] == 4
 
 
 def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_the_count_by_chance():
     fooled = {"phantom_brakes_by_ghost": {"phantom/ahead": 8, "displaced/ahead": 4, GHOST_ELSEWHERE: 2, NO_GHOST: 1},
-              "ghost_in_path_share": {"phantom/ahead": 0.1, "displaced/ahead": 0.03, "phantom/lane": 0.005}}
+              "ghost_in_path_share": {"phantom/ahead": 0.1, "displaced/ahead": 0.03, "phantom/lane": 0.005},
+              "phantom_ghost_age": {"n": 12, "p25": 0.0, "p50": 0.0, "p75": 0.1, "new_share": 0.95}}
     # the policy over-brakes 5 times in 1,000 steps without ghosts; with ghosts it drove 2,000 steps, a ghost in
     # view in 30 % of them, displaced/ahead in its path in 5 %, phantom/ahead in 10 %: by chance 0.5 and 1.0
     # of its 10 brakes land there, 1.5 elsewhere in view and 7.0 with no ghost in view
@@ -304,12 +319,13 @@ def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_th
                        "rlrn-t": {"by_ghosts": {"none": clean, "on": policy, "odd": {"phantom_brakes_by_ghost": [1]}}}}}
     md = phantom_cause_markdown(doc)
     head = next(x for x in md if x.startswith("| driver"))
-    assert head == ("| driver | ghosts | phantom brakes | `displaced/ahead` | `phantom/ahead` | `phantom/lane` | "
+    assert head == ("| driver | ghosts | phantom brakes | ghost's age at the brake [s] | `displaced/ahead` | "
+                    "`phantom/ahead` | `phantom/lane` | "
                     f"{GHOST_ELSEWHERE} | {NO_GHOST} |")  # a kind with exposure only is a column too
-    assert "| fooled-expert | on | 15 | 4 | 8 | 0 | 2 | 1 |" in md
-    assert ("| rlrn-t | on | 8 | 3 (75%; 0.5 by chance) | 0 (0%; 1.0 by chance) | 0 (0.0 by chance) | "
+    assert "| fooled-expert | on | 15 | 0.0 [0.0, 0.1], 95% new (12) | 4 | 8 | 0 | 2 | 1 |" in md
+    assert ("| rlrn-t | on | 8 | – | 3 (75%; 0.5 by chance) | 0 (0%; 1.0 by chance) | 0 (0.0 by chance) | "
             "0 (1.5 by chance) | 5 (7.0 by chance) |") in md  # no ghost in the path: no share of the fooled expert's
-    assert "| rlrn-t | none | 5 | 0 | 0 | 0 | 0 | 5 |" in md  # no share and no chance without ghosts
+    assert "| rlrn-t | none | 5 | – | 0 | 0 | 0 | 0 | 5 |" in md  # no share and no chance without ghosts
     assert not any(x.startswith("| rlrn-t | odd") for x in md)  # an odd entry is left out
     assert "`phantom/ahead` 10.0%" in md[1] and "`displaced/ahead` 3.0%" in md[1]
     assert phantom_cause_markdown({"drivers": {"rlrn-t": {"by_ghosts": {"none": clean}}}}) == []  # no row with ghosts
@@ -319,11 +335,15 @@ def test_the_cause_table_gives_each_class_the_share_of_the_fooled_experts_and_th
         md = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": odd, "none": clean}}}})
         assert not any(x.startswith("| rlrn-t | on") for x in md) and any(x.startswith("| rlrn-t | none") for x in md)
     no_clean = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": policy}}}})
-    assert "| rlrn-t | on | 8 | 3 (75%) | 0 (0%) | 0 | 0 | 5 |" in no_clean  # no clean row: no count by chance
+    assert "| rlrn-t | on | 8 | – | 3 (75%) | 0 (0%) | 0 | 0 | 5 |" in no_clean  # no clean row: no count by chance
     with_clean = {"drivers": {"fooled-expert": {"by_ghosts": {"none": clean, "on": {**fooled, **{
         k: policy[k] for k in ("ego_steps", "ghost_in_view_share")}}}}, "rlrn-t": {"by_ghosts": {"on": policy}}}}
     fooled_row = next(x for x in phantom_cause_markdown(with_clean) if x.startswith("| fooled-expert | on"))
-    assert "by chance" not in fooled_row and "%" not in fooled_row  # the reference has neither
+    assert "by chance" not in fooled_row and "%)" not in fooled_row and "%;" not in fooled_row  # it has neither
+    for bad in ({"n": 2}, {"n": 2, "p25": 0, "p50": math.nan, "p75": 1, "new_share": 0.5}, [1], None):
+        odd = {**policy, "phantom_ghost_age": bad}  # a hand-edited or missing figure: "–", nothing raises
+        md = phantom_cause_markdown({"drivers": {**doc["drivers"], "rlrn-t": {"by_ghosts": {"on": odd}}}})
+        assert "| rlrn-t | on | 8 | – |" in "\n".join(md)
 
 
 def test_the_rate_by_chance_of_a_ghost_before_a_step_is_over_the_anatomy_window():

@@ -104,17 +104,19 @@ def test_an_expert_kept_from_a_drive_without_the_causes_of_its_phantom_brakes_is
     shutil.copytree(folder, out / folder.name)
     path = out / folder.name / "closed_loop.json"
     doc = json.loads(path.read_text())
-    for name in ("expert", "fooled-expert"):  # as an earlier version wrote them
-        for row in doc["drivers"][name]["by_ghosts"].values():
-            del row["phantom_brakes_by_ghost"]
-    doc["drivers"]["expert"]["by_ghosts"]["on"]["km"] = -1.0  # a mark: a kept row would keep it
-    path.write_text(json.dumps(doc))
-    assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8", "--egos", "2",
-                     "--video", "0", "--out", str(out), "--device", "cpu"]) == 0
-    again = json.loads(path.read_text())
-    assert again["drivers"]["expert"]["by_ghosts"]["on"]["km"] > 0  # driven again
-    assert "phantom_brakes_by_ghost" in again["drivers"]["fooled-expert"]["by_ghosts"]["on"]
-    assert set(again["drivers"]) == set(doc["drivers"])  # the policy's row is kept
+    for figure in ("phantom_brakes_by_ghost", "phantom_ghost_age"):
+        for name in ("expert", "fooled-expert"):  # as an earlier version wrote them
+            for row in doc["drivers"][name]["by_ghosts"].values():
+                del row[figure]
+        doc["drivers"]["expert"]["by_ghosts"]["on"]["km"] = -1.0  # a mark: a kept row would keep it
+        path.write_text(json.dumps(doc))
+        assert cli.main(["-q", "drive", "--data", str(tiny_dataset), "--episodes", "1", "--duration", "8", "--egos", "2",
+                         "--video", "0", "--out", str(out), "--device", "cpu"]) == 0
+        again = json.loads(path.read_text())
+        assert again["drivers"]["expert"]["by_ghosts"]["on"]["km"] > 0  # driven again
+        assert figure in again["drivers"]["fooled-expert"]["by_ghosts"]["on"]
+        assert set(again["drivers"]) == set(doc["drivers"])  # the policy's row is kept
+        doc = again
 
 
 def test_the_closed_loop_table_goes_into_the_report_once(drove):
@@ -212,6 +214,10 @@ def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
     causes = fooled["phantom_brakes_by_ghost"]
     assert sum(causes.values()) == fooled["phantom_brakes"]
     assert sum(n for c, n in causes.items() if "/" in c) >= 0.9 * fooled["phantom_brakes"], causes
+    # and it mostly brakes as the ghost appears: within 0.2 s of its birth (measured here 28 of 38; the default
+    # highway, 95 % within 0.2 s of entering the path)
+    age = fooled["phantom_ghost_age"]
+    assert age["n"] == sum(n for c, n in causes.items() if "/" in c) and age["new_share"] >= 0.6, age
     a = logs[("fooled-expert", "on")][0].arrays()
     in_path = a["ghost_in_path"] != ""
     assert in_path.any() and (a["ghosts"][in_path] >= 1).all() and np.isinf(a["ghost_in_path_gap"][~in_path]).all()
