@@ -15,7 +15,9 @@ writes one that always brakes 0.3):
   stale command. At beta = 1 it is the expert, at beta = 0 the policy.
 
 :func:`ghosts_in_path` names the ghost in an ego's path, the one the expert would follow were it real: what
-the closed loop puts a phantom brake down to.
+the closed loop puts a phantom brake down to. :func:`ghost_births` gives the egos their persistent ghost
+tracks (:mod:`rlrn_data.ghost_tracks`), drawn as the dataset draws a ghost, in the loop and in DAgger's
+rollouts with ``rollout.ghosts = "tracks"``.
 
 **Controls of a collector job** (``run_job(control=...)``, called every step after the expert's command):
 :class:`MixtureControl` (DAgger's rollouts) and :class:`PerturbedControl` (the expert's own command with
@@ -246,8 +248,9 @@ class MixtureControl:
                  ghosts: GhostTrackConfig | None = None):
         self.mixture = MixtureDriver(ExpertDriver(), PolicyDriver(policy), beta, seed, segment)
         self.seed, self.neighbours, self.ghosts = seed, neighbours, ghosts
-        self.tracks: GhostTracks | None = None  # made at the first step (it needs the history interval)
-        self.ghosts_born = 0  # over every episode of the job
+        self.tracks: GhostTracks | None = None  # made at an episode's first step (it needs the dataset's settings)
+        self.obs_range = 0.0  # [m] R, from the same settings
+        self.ghosts_born = 0  # in the job's earlier episodes
 
     @property
     def steps(self) -> dict[str, int]:
@@ -263,15 +266,12 @@ class MixtureControl:
         no ghost."""
         self.seed = self.mixture.seed = seed
         self.mixture.policy.held.clear()
-        self._count_born()
-        self.tracks = None
-
-    def _count_born(self) -> None:
         self.ghosts_born += self.tracks.born_total if self.tracks is not None else 0
+        self.tracks = None
 
     def ghosts_of(self, vid: str, pose: np.ndarray, h: int) -> Ghosts:
         """The ghost tracks in view of ego ``vid`` at ``pose`` (3,) now, in its frame (none without ``ghosts``)."""
-        live = [] if self.tracks is None else self.tracks.visible(ego_rank(vid), pose, self._obs_range)
+        live = [] if self.tracks is None else self.tracks.visible(ego_rank(vid), pose, self.obs_range)
         return tracks_as_ghosts(live, pose, h)
 
     def __call__(self, scene: SceneStep, record: bool) -> None:
@@ -281,7 +281,7 @@ class MixtureControl:
         if self.ghosts is not None:
             if self.tracks is None:
                 self.tracks = GhostTracks(self.ghosts, self.seed, True, cfg.sampling.history_interval)
-                self._obs_range = cfg.sampling.obs_range
+                self.obs_range = cfg.sampling.obs_range
             self.tracks.step(sim.time, cfg.sim.step_length, record, cfg.sampling.history_len)
             if record:
                 ghost_births(scene, self.tracks, present, row_of, self.neighbours)
@@ -290,7 +290,7 @@ class MixtureControl:
         def ghosts(r: int, vid: str) -> list[GhostTrack]:
             if self.tracks is None:
                 return []
-            return self.tracks.visible(r, sim.frame.pose(int(drive.egos[row_of[vid]])), cfg.sampling.obs_range)
+            return self.tracks.visible(r, sim.frame.pose(int(drive.egos[row_of[vid]])), self.obs_range)
 
         def row(r: int, vid: str) -> tuple[dict, list[str]]:
             if vid not in rows:
