@@ -491,6 +491,7 @@ def test_a_rollout_with_ghost_tracks_shows_them_to_the_policy_and_its_rows_hold_
     import pyarrow.parquet as pq
 
     from rlrn_data.build import build_dataset
+    from rlrn_data.reader import open_dataset
     from rlrn_data.validate import validate_dataset
 
     factory = _TracksFactory(True)
@@ -516,6 +517,9 @@ def test_a_rollout_with_ghost_tracks_shows_them_to_the_policy_and_its_rows_hold_
                 held.setdefault(r["ego_id"], []).append(hist[k])
     found = sum(any(np.array_equal(h, x) for x in held.get(vid, [])) for vid, h in handed)
     assert found >= 0.9 * len(handed), (found, len(handed))  # those of a dropped scene (a collision) may be missing
+    build_dataset(_tracks_rollout(tiny_cfg, "tracks"), tmp_path / "again", workers=1, progress=False,
+                  control_factory=_TracksFactory(True))
+    assert open_dataset(tmp_path / "again").content_id == open_dataset(tmp_path / "trk").content_id  # same seed
 
 
 def test_a_clean_rollout_shows_the_policy_no_ghost_and_keeps_its_fingerprint(tiny_cfg, tmp_path):
