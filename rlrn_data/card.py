@@ -106,10 +106,12 @@ def _rollout_lines(cfg: DatasetConfig, jobs: list[dict]) -> list[str]:
             + (f"rows of {ro.neighbours} real neighbours and the ego's ghost tracks in view" if ro.ghosts == "tracks"
                else f"clean rows of {ro.neighbours} real neighbours")
             + "); every row's label is still the expert's decision in that state (Ross et al., 2011)."
-            + (f" **Ghost tracks** (`rollout.ghosts = tracks`): every ego met the closed loop's persistent ghosts "
-               f"({_born(jobs)} born), the policy drove with them in view, and a row's first ghosts are those its "
-               "ego had in view (the rest drawn as the dataset draws them): the ghost states the policy drives "
-               "into, on-policy." if ro.ghosts == "tracks" else "")
+            + (f" **Ghost tracks** (`rollout.ghosts = tracks`): every ego met persistent ghosts as the closed loop's "
+               f"({ro.ghost_rate:g} births per s, median life {ro.ghost_life:g} s, at most {ro.ghost_max_alive} at "
+               f"once; {_born(jobs)} born), the policy drove with them in view, and a row with N_g ghosts holds up "
+               "to N_g of the tracks its ego had in view, oldest first, the rest drawn as the dataset draws them "
+               "(no column tells them apart): the ghost states the policy drives into, on-policy."
+               if ro.ghosts == "tracks" else "")
             + (f" A regular scene every {ro.sample_interval:g} s per ego (the rollouts' own interval; "
                f"`sampling.sample_interval` is {cfg.sampling.sample_interval:g} s), so its rows cover "
                + ("more" if ro.sample_interval > cfg.sampling.sample_interval else "less")

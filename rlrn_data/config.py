@@ -46,6 +46,11 @@ MAX_ROUTE_POINTS = 64  # waypoints: 8x the paper's; each one is planned along th
 MAX_NAME_CHARS = 100  # a dataset's name, shown in the card's title
 
 
+def _finite(x: Any) -> bool:
+    """A real number (not a bool), finite."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
 def _check(cond: bool, what: str, value: Any, allowed: str) -> None:
     if not cond:
         raise ConfigError(f"{what} = {value!r} is out of range (allowed: {allowed})")
@@ -458,8 +463,12 @@ class RolloutConfig:
     ghosts: str = "none"  # the ghosts of the rollouts (ROLLOUT_GHOSTS): "none", the policy drives on clean rows and
     #                       every row's ghosts are drawn as the dataset draws them; "tracks", every ego meets the
     #                       closed loop's persistent ghost tracks (rlrn_data.ghost_tracks, the loop's defaults), the
-    #                       policy drives with them in view, and a row holds those in view first (the rest drawn).
-    #                       Left out of to_dict while "none"
+    #                       policy drives with them in view, and a row with N_g ghosts holds up to N_g of those in
+    #                       view first, oldest first (the rest drawn). Left out of to_dict while "none", as are:
+    ghost_rate: float = 0.2  # [1/s] with "tracks": ghost births per ego and second (the loop's ghosts.rate)
+    ghost_life: float = 2.0  # [s] with "tracks": median ghost lifetime (the loop's ghosts.lifetime_median)
+    ghost_life_sigma: float = 0.5  # [-] with "tracks": std of the lifetime's logarithm (ghosts.lifetime_sigma)
+    ghost_max_alive: int = 2  # [ghosts] with "tracks": per ego at once (ghosts.max_alive)
 
     def __post_init__(self) -> None:
         _check(bool(self.run) == bool(self.checkpoint), "rollout.checkpoint", self.checkpoint,
@@ -480,10 +489,19 @@ class RolloutConfig:
         _check(self.ghosts in ROLLOUT_GHOSTS, "rollout.ghosts", self.ghosts, " or ".join(ROLLOUT_GHOSTS))
         _check(self.ghosts == "none" or bool(self.run), "rollout.ghosts", self.ghosts,
                "\"none\" in a dataset of the expert's own states (ghost tracks are the rollouts' own)")
+        _check(_finite(self.ghost_rate) and 0 < self.ghost_rate < 1e6, "rollout.ghost_rate", self.ghost_rate,
+               "> 0 per s, finite")
+        _check(_finite(self.ghost_life) and 0 < self.ghost_life < 1e6, "rollout.ghost_life", self.ghost_life,
+               "> 0 s, finite")
+        _check(_finite(self.ghost_life_sigma) and 0 <= self.ghost_life_sigma < 10, "rollout.ghost_life_sigma",
+               self.ghost_life_sigma, "[0, 10)")
+        _check(isinstance(self.ghost_max_alive, int) and not isinstance(self.ghost_max_alive, bool)
+               and self.ghost_max_alive >= 1, "rollout.ghost_max_alive", self.ghost_max_alive, "an integer >= 1")
 
 
 MAX_ROUNDS = 20  # DAgger rounds
 ROLLOUT_GHOSTS = ("none", "tracks")  # rollout.ghosts
+ROLLOUT_GHOST_TRACKS = ("ghost_rate", "ghost_life", "ghost_life_sigma", "ghost_max_alive")  # its tracks' settings
 MAX_SAMPLE_INTERVAL = 600.0  # [s] between two regular scenes of one ego in a rollout
 
 
@@ -635,7 +653,8 @@ class DatasetConfig:
                 if not getattr(self.rollout, name):
                     d["rollout"].pop(name)
             if self.rollout.ghosts == "none":  # clean rollouts: as before the setting
-                d["rollout"].pop("ghosts")
+                for name in ("ghosts", *ROLLOUT_GHOST_TRACKS):
+                    d["rollout"].pop(name)
         if not self.perturb.share:  # the expert unperturbed, whatever the other settings: as before the section
             d.pop("perturb")
         return d

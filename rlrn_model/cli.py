@@ -148,7 +148,8 @@ def cmd_dagger(args: argparse.Namespace) -> int:
         run = find_run(pathlib.Path(args.runs), args.model, _open_dataset(args.data, verify=False))
     state = dagger(run, args.rounds, beta0=args.beta0, out=args.out, samples=args.samples, workers=args.workers,
                    device=args.device, cache=args.cache, progress=not args.quiet, sample_interval=args.sample_interval,
-                   critical_interval=args.critical_interval, rollout_ghosts=args.rollout_ghosts)
+                   critical_interval=args.critical_interval, rollout_ghosts=args.rollout_ghosts,
+                   ghost_rate=args.ghost_rate, ghost_life=args.ghost_life)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
         print(f"  the policy that drove it ({r['policy']}), on its rows: {describe(r['policy_on_these_states'])}")
@@ -290,10 +291,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "more rows than their share of the driving")
     g.add_argument("--rollout-ghosts", default="none", metavar="{none,tracks}",
                    help="none (default): the policy drives the rollouts on clean rows and every row's ghosts are drawn "
-                        "as the dataset draws them. tracks: every ego meets the ghost tracks that `drive` judges the "
-                        "policy with (born as dataset ghosts, kept for about 2 s, moving by their own kinematics), "
-                        "the policy drives with them in view, and each row holds those in view first, labelled by "
-                        "the expert that ignores them: the ghost states the policy drives into, on-policy")
+                        "as the dataset draws them. tracks: every ego meets ghost tracks as `drive` does (born as "
+                        "dataset ghosts, kept for about --ghost-life seconds, moving by their own kinematics), "
+                        "the policy drives with them in view, and the rows hold those in view first, labelled by "
+                        "the expert that ignores them: the ghost states the policy drives into, on-policy. A row "
+                        "with N_g ghosts holds up to N_g of the tracks in view (oldest first), the rest drawn; a "
+                        "row with none holds none; no column tells a track from a draw")
+    g.add_argument("--ghost-rate", type=float, default=None, metavar="PER_S",
+                   help="with --rollout-ghosts tracks: [1/s] ghost births per ego (default: 0.2, as drive's)")
+    g.add_argument("--ghost-life", type=float, default=None, metavar="SECONDS",
+                   help="with --rollout-ghosts tracks: [s] median ghost lifetime (default: 2, as drive's)")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")

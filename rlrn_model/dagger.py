@@ -62,7 +62,7 @@ def make_control(job, cfg):
     import torch
 
     from rlrn_data.drivers import MixtureControl
-    from rlrn_data.loop import LoopConfig
+    from rlrn_data.ghost_tracks import GhostTrackConfig
 
     from .checkpoint import read_meta
     from .drive import Policy
@@ -73,17 +73,20 @@ def make_control(job, cfg):
     if str(read_meta(run / "best.json").get("sha256")) != ro.checkpoint:
         raise CheckpointError(f"{run}: its best checkpoint is not the one this round was planned with (sha256 "
                               f"{ro.checkpoint[:12]}…); it was retrained: remove the round's folder and run dagger again")
-    ghosts = LoopConfig().ghosts if ro.ghosts == "tracks" else None  # the ghosts `drive` judges the policy with
+    ghosts = (GhostTrackConfig(rate=ro.ghost_rate, lifetime_median=ro.ghost_life, lifetime_sigma=ro.ghost_life_sigma,
+                               max_alive=ro.ghost_max_alive) if ro.ghosts == "tracks" else None)
     return MixtureControl(Policy(run, cfg, torch.device("cpu")), ro.beta, job.seed, ro.segment, ro.neighbours, ghosts)
 
 
 def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, samples: int | None, neighbours: int,
-                 sample_interval: float = 0.0, critical_interval: float = 0.0, ghosts: str = "none"):
+                 sample_interval: float = 0.0, critical_interval: float = 0.0, ghosts: str = "none",
+                 ghost_tracks: dict[str, Any] | None = None):
     """D_0's settings for round ``k``: its train split alone, with the round's seeds and ``samples`` rows per
     partition (default: D_0's), driven by the mixture of ``run`` with beta (without D_0's ``perturb``), a
     regular scene every ``sample_interval`` seconds per ego (0: D_0's ``sampling.sample_interval``), a
     critical one every ``critical_interval`` seconds while the expert brakes hard (0: D_0's), and the
-    rollouts' ``ghosts`` (``rollout.ghosts``)."""
+    rollouts' ``ghosts`` (``rollout.ghosts``) with ``ghost_tracks``, the ``rollout.ghost_*`` settings that
+    differ from their defaults (the loop's)."""
     from rlrn_data.config import PerturbConfig, RolloutConfig
 
     train = next((s for s in base.splits if s.name == "train"), None)
@@ -93,7 +96,7 @@ def round_config(base, k: int, beta: float, run: pathlib.Path, checkpoint: str, 
     split = dataclasses.replace(train, seeds=seeds, samples_per_partition=samples or train.samples_per_partition)
     rollout = RolloutConfig(run=str(run.resolve()), checkpoint=checkpoint, round=k, beta=beta, neighbours=neighbours,
                             sample_interval=float(sample_interval), critical_interval=float(critical_interval),
-                            ghosts=ghosts)
+                            ghosts=ghosts, **(ghost_tracks or {}))
     # the mixture drives the rollouts: D_0's noise in the expert's driving (perturb, DART) is not theirs
     return dataclasses.replace(base, splits=(split,), rollout=rollout, perturb=PerturbConfig())
 
@@ -157,6 +160,54 @@ def check_critical_interval(value: float | None, base, regular: float) -> float:
     return 0.0 if interval == base.sampling.critical_interval else interval
 
 
+def check_ghost_tracks(ghosts: str, rate: float | None, life: float | None) -> dict[str, float]:
+    """``--ghost-rate`` and ``--ghost-life`` as the ``rollout.ghost_rate`` and ``rollout.ghost_life`` of the
+    rounds (only those given; the others are the loop's defaults), or a one-line error: either needs
+    ``--rollout-ghosts tracks``; the ranges are the config's."""
+    given = {k: float(v) for k, v in (("ghost_rate", rate), ("ghost_life", life)) if v is not None}
+    if given and ghosts != "tracks":
+        flags = " and ".join(f"--{k.replace('_', '-')}" for k in given)
+        raise ConfigError(f"{flags} set the ghost tracks of the rollouts: give --rollout-ghosts tracks, or leave them out")
+    for key, allowed in (("ghost_rate", "> 0 per s, finite"), ("ghost_life", "> 0 s, finite")):
+        if key in given and not (math.isfinite(given[key]) and 0 < given[key] < 1e6):
+            raise ConfigError(f"--{key.replace('_', '-')} {given[key]:g} is out of range (allowed: {allowed})")
+    return given
+
+
+STARTED_WITH = {"beta0": "--beta0", "samples": "--samples", "sample_interval": "--sample-interval",
+                "critical_interval": "--critical-interval", "rollout_ghosts": "--rollout-ghosts",
+                "ghost_tracks": "--ghost-rate / --ghost-life"}  # dagger.json's settings and their options
+STATE_DEFAULTS = {"rollout_ghosts": "none", "ghost_tracks": {}}  # of a dagger.json written before the setting
+
+
+def check_started_with(path: pathlib.Path, state: dict[str, Any]) -> None:
+    """A folder whose ``dagger.json`` (written before a round's first build, and after each round) holds
+    other settings than this command's is refused in one line naming the option, so an interrupted round
+    is not resumed with others; a setting that the file lacks is its default (``samples``: not compared)."""
+    try:
+        held = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return
+    if not isinstance(held, dict) or held.get("format") != "rlrn-dagger":
+        return
+    for key, option in STARTED_WITH.items():
+        if key not in held and key not in STATE_DEFAULTS:
+            continue
+        was, now = held.get(key, STATE_DEFAULTS.get(key)), state.get(key, STATE_DEFAULTS.get(key))
+        if was != now:
+            raise ConfigError(f"{path.parent} was started with {option} {_option_value(was)}, this command asks for "
+                              f"{_option_value(now)}; rerun it with the options it was started with, remove "
+                              f"{path.parent} to start again, or give another --out")
+
+
+def _option_value(value: Any) -> str:
+    if value is None:
+        return "(the default)"
+    if isinstance(value, dict):
+        return ", ".join(f"{k} = {v:g}" for k, v in sorted(value.items())) or "(the defaults)"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
 def check_round_folder(data: pathlib.Path, cfg) -> None:
     """A round's data folder made earlier with other settings (another --sample-interval, --critical-interval,
     --samples or --beta0 into the same --out) is refused in one line naming the first setting that differs, before
@@ -170,12 +221,20 @@ def check_round_folder(data: pathlib.Path, cfg) -> None:
     diff = first_difference(held, cfg.to_dict()) if isinstance(held, dict) else None
     if diff:
         name, was, now = diff
-        raise ConfigError(f"{data} was made with {name} = {_shown(was)}, this command asks for {_shown(now)}; rerun it "
+        raise ConfigError(f"{data} was made with {name} = {_shown(was, name)}, this command asks for "
+                          f"{_shown(now, name)}; rerun it "
                           f"with the options it was started with, remove {data.parent} to make the round again, or "
                           f"give another --out")
 
 
-def _shown(value) -> str:
+def _shown(value, name: str = "") -> str:
+    """A setting of a round's config as the refusal shows it: one left out of to_dict is its default there
+    (``rollout.ghosts``: 'none'; the intervals: the dataset's)."""
+    from rlrn_data.config import RolloutConfig
+
+    if value is None and name.startswith("rollout.") and name != "rollout.sample_interval" \
+            and name != "rollout.critical_interval" and hasattr(RolloutConfig, name[len("rollout."):]):
+        return repr(getattr(RolloutConfig(), name[len("rollout."):]))
     return "(the dataset's)" if value is None else repr(value)
 
 
@@ -241,7 +300,8 @@ def _earlier_rounds(path: pathlib.Path) -> dict[int, dict]:
 def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | pathlib.Path = "dagger",
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
            progress: bool = True, sample_interval: float | None = None,
-           critical_interval: float | None = None, rollout_ghosts: str = "none") -> dict[str, Any]:
+           critical_interval: float | None = None, rollout_ghosts: str = "none", ghost_rate: float | None = None,
+           ghost_life: float | None = None) -> dict[str, Any]:
     """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
     ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
     from rlrn_common.settings import flatten
@@ -262,6 +322,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
 
     if rollout_ghosts not in ROLLOUT_GHOSTS:
         raise ConfigError(f"--rollout-ghosts {rollout_ghosts!r} is not allowed (allowed: {', '.join(ROLLOUT_GHOSTS)})")
+    tracks = check_ghost_tracks(rollout_ghosts, ghost_rate, ghost_life)
     if samples is not None and not 1 <= samples <= 10_000_000:
         raise ConfigError(f"--samples {samples} is out of range (allowed: 1 to 10,000,000 per partition)")
     run = pathlib.Path(run)
@@ -285,17 +346,22 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
                              "dataset": str(base.root), "beta0": beta0,
                              "sample_interval": interval or base.config.sampling.sample_interval,
                              "critical_interval": critical or base.config.critical_interval,
-                             "rollout_ghosts": rollout_ghosts, "rounds": []}
+                             "rollout_ghosts": rollout_ghosts, **({"ghost_tracks": tracks} if tracks else {}),
+                             "samples": samples, "rounds": []}
     datasets, current = [base], run
     earlier = _earlier_rounds(folder / STATE_FILE)
+    check_started_with(folder / STATE_FILE, state)
     for k in range(1, rounds + 1):
         beta = beta0 / 2 ** (k - 1)
         rdir = folder / f"round-{k}"
         checkpoint = str(read_meta(current / "best.json").get("sha256"))
         rcfg = round_config(base.config, k, beta, current, checkpoint, samples, neighbours, interval, critical,
-                            rollout_ghosts)
+                            rollout_ghosts, tracks)
         logger.info("dagger round %d: beta %.3g, policy %s, seeds %s", k, beta, current, list(rcfg.splits[0].seeds))
         check_round_folder(rdir / "data", rcfg)
+        if not (folder / STATE_FILE).is_file():  # the settings it is started with, before its first build
+            folder.mkdir(parents=True, exist_ok=True)
+            write_atomic(folder / STATE_FILE, (json_text(state, indent=1) + "\n").encode())
         build_dataset(rcfg, rdir / "data", workers=workers, progress=progress, log=logger.info,
                       control_factory=make_control)
         datasets.append(open_dataset(rdir / "data"))

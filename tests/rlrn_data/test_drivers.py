@@ -504,7 +504,8 @@ def test_a_rollout_with_ghost_tracks_shows_them_to_the_policy_and_its_rows_hold_
     assert job["rollout"]["ghosts_born"] > 0
     card = (tmp_path / "trk" / "README.md").read_text()
     assert "the ego's ghost tracks in view" in card
-    assert f"every ego met the closed loop's persistent ghosts ({job['rollout']['ghosts_born']:,} born)" in card
+    assert (f"every ego met persistent ghosts as the closed loop's (0.2 births per s, median life 2 s, at most 2 at "
+            f"once; {job['rollout']['ghosts_born']:,} born)") in card
     handed = [(vid, g.hist[0].astype(np.float32)) for vid, g in control.handed if len(g.kind)]
     assert len(handed) >= 3
     rows = [r for f in (tmp_path / "trk").rglob("*.parquet")
@@ -528,8 +529,10 @@ def test_a_clean_rollout_shows_the_policy_no_ghost_and_keeps_its_fingerprint(tin
     from rlrn_data.build import build_dataset
 
     cfg = _tracks_rollout(tiny_cfg, "none")
-    assert "ghosts" not in cfg.to_dict()["rollout"]
-    assert _tracks_rollout(tiny_cfg, "tracks").to_dict()["rollout"]["ghosts"] == "tracks"
+    assert not {"ghosts", "ghost_rate", "ghost_life", "ghost_life_sigma", "ghost_max_alive"} & set(cfg.to_dict()["rollout"])
+    held = _tracks_rollout(tiny_cfg, "tracks").to_dict()["rollout"]
+    assert held["ghosts"] == "tracks" and (held["ghost_rate"], held["ghost_life"], held["ghost_life_sigma"],
+                                           held["ghost_max_alive"]) == (0.2, 2.0, 0.5, 2)  # the tracks' settings
     assert _tracks_rollout(tiny_cfg, "tracks").fingerprint() != cfg.fingerprint()
     factory = _TracksFactory(False)
     build_dataset(cfg, tmp_path / "clean", workers=1, progress=False, control_factory=factory)
@@ -545,9 +548,23 @@ def test_a_clean_rollout_shows_the_policy_no_ghost_and_keeps_its_fingerprint(tin
     ({"rollout.ghosts": "on"}, "rollout.ghosts = 'on' is out of range (allowed: none or tracks)"),
     ({"rollout.ghosts": "tracks"}, "rollout.ghosts = 'tracks' is out of range (allowed: \"none\" in a dataset of "
                                    "the expert's own states"),
+    ({"rollout.ghost_rate": 0.0}, "rollout.ghost_rate = 0.0 is out of range (allowed: > 0 per s, finite)"),
+    ({"rollout.ghost_life": float("nan")}, "rollout.ghost_life = nan must be a finite number"),
+    ({"rollout.ghost_life": 0.0}, "rollout.ghost_life = 0.0 is out of range (allowed: > 0 s, finite)"),
+    ({"rollout.ghost_life_sigma": 10}, "rollout.ghost_life_sigma = 10.0 is out of range (allowed: [0, 10))"),
+    ({"rollout.ghost_max_alive": 0}, "rollout.ghost_max_alive = 0 is out of range (allowed: an integer >= 1)"),
 ])
 def test_bad_rollout_ghosts_name_the_allowed_values(tiny_cfg, override, message):
     from rlrn_data.errors import ConfigError
 
     with pytest.raises(ConfigError, match=re.escape(message)):
         tiny_cfg.with_overrides(override)
+
+
+def test_the_rollouts_ghost_tracks_default_to_the_loops():
+    from rlrn_data.config import RolloutConfig
+    from rlrn_data.ghost_tracks import GhostTrackConfig
+
+    r, g = RolloutConfig(), GhostTrackConfig()
+    assert (r.ghost_rate, r.ghost_life, r.ghost_life_sigma, r.ghost_max_alive) == (
+        g.rate, g.lifetime_median, g.lifetime_sigma, g.max_alive)

@@ -189,6 +189,10 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
                                                              "dataset's history interval (0.2 s) from 0.2 s to below "
                                                              "the rollouts' regular interval of 2 s"),
     (["--rollout-ghosts", "on"], "--rollout-ghosts 'on' is not allowed (allowed: none, tracks)"),
+    (["--ghost-rate", "0.5"], "--ghost-rate set the ghost tracks of the rollouts: give --rollout-ghosts tracks"),
+    (["--ghost-life", "3", "--ghost-rate", "1"], "--ghost-rate and --ghost-life set the ghost tracks of the rollouts"),
+    (["--rollout-ghosts", "tracks", "--ghost-rate", "0"], "--ghost-rate 0 is out of range (allowed: > 0 per s, finite)"),
+    (["--rollout-ghosts", "tracks", "--ghost-life", "inf"], "--ghost-life inf is out of range (allowed: > 0 s, finite)"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
@@ -350,6 +354,7 @@ def test_a_rounds_rollouts_are_the_mixtures_without_the_datasets_perturbation(ti
 def test_rollout_ghosts_reach_the_rounds_config_and_its_control(tiny_cfg, tmp_path):
     """--rollout-ghosts tracks: the round's dataset settings say so (rollout.ghosts, so its fingerprint differs)
     and its control gives the egos the ghost tracks `drive` judges the policy with (the loop's defaults)."""
+    import dataclasses
     from types import SimpleNamespace
 
     from rlrn_data.loop import LoopConfig
@@ -375,8 +380,53 @@ def test_rollout_ghosts_reach_the_rounds_config_and_its_control(tiny_cfg, tmp_pa
         mp.setattr(checkpoint, "read_meta", lambda path: {"sha256": "ab" * 32})
         mp.setattr(drive, "Policy", lambda run, cfg, device: None)
         dg.make_control(SimpleNamespace(seed=1), tracks)
-        assert made["ghosts"] == LoopConfig().ghosts
+        assert made["ghosts"] == LoopConfig().ghosts  # the defaults are the loop's
+        faster = dg.round_config(tiny_cfg, 1, 0.5, tmp_path / "run", "ab" * 32, None, 3, ghosts="tracks",
+                                 ghost_tracks={"ghost_rate": 0.5})
+        assert faster.to_dict()["rollout"]["ghost_rate"] == 0.5 and faster.fingerprint() != tracks.fingerprint()
+        dg.make_control(SimpleNamespace(seed=1), faster)
+        assert made["ghosts"] == dataclasses.replace(LoopConfig().ghosts, rate=0.5)
         dg.make_control(SimpleNamespace(seed=1), clean)
         assert made["ghosts"] is None
     finally:
         mp.undo()
+
+
+def test_a_folder_started_with_other_settings_is_refused_naming_the_option(tiny_run, tmp_path, capsys, monkeypatch):
+    """dagger.json is written with the command's settings before the first round's build, so a round
+    interrupted during its build (hours on `default`) is not resumed with others; a dagger.json of before
+    the setting is read with its default (none)."""
+    import rlrn_data.build as build
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(build, "build_dataset", interrupted)
+    out = tmp_path / "d"
+    with pytest.raises(KeyboardInterrupt):
+        dagger(tiny_run, 1, out=out, samples=4, workers=1, device="cpu", progress=False, rollout_ghosts="tracks")
+    (state,) = out.glob("*/dagger.json")
+    held = json.loads(state.read_text())
+    assert held["rollout_ghosts"] == "tracks" and held["samples"] == 4 and held["rounds"] == []
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    argv = ["-q", "dagger", "--run", str(tiny_run), "--out", str(out), "--samples", "4", "--workers", "1"]
+    assert cli.main(argv) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"rlrn-train: error: {state.parent} was started with --rollout-ghosts tracks, this command asks for none; "
+        f"rerun it with the options it was started with, remove {state.parent} to start again, or give another --out")
+    assert cli.main([*argv[:-4], "--samples", "5", "--rollout-ghosts", "tracks"]) == 2
+    assert "was started with --samples 4, this command asks for 5" in capsys.readouterr().err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before  # nothing touched
+    del held["rollout_ghosts"], held["samples"]  # as an earlier version wrote it
+    state.write_text(json.dumps(held))
+    assert cli.main([*argv, "--rollout-ghosts", "tracks"]) == 2
+    assert "was started with --rollout-ghosts none, this command asks for tracks" in capsys.readouterr().err
+
+
+def test_a_round_made_with_other_ghosts_is_refused_showing_the_value_to_give():
+    from rlrn_model.dagger import _shown
+
+    assert _shown(None, "rollout.ghosts") == "'none'"  # left out of the config while it is the default
+    assert _shown(None, "rollout.ghost_rate") == "0.2"
+    assert _shown(None, "rollout.sample_interval") == "(the dataset's)"
+    assert _shown("tracks", "rollout.ghosts") == "'tracks'"

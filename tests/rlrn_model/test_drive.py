@@ -214,8 +214,7 @@ def test_ghosts_fool_the_fooled_expert_and_not_the_expert(tiny_cfg):
     causes = fooled["phantom_brakes_by_ghost"]
     assert sum(causes.values()) == fooled["phantom_brakes"]
     assert sum(n for c, n in causes.items() if "/" in c) >= 0.9 * fooled["phantom_brakes"], causes
-    # and it mostly brakes as the ghost appears: within 0.2 s of its birth (measured here 28 of 38; the default
-    # highway, 95 % within 0.2 s of entering the path)
+    # and it mostly brakes as the ghost appears: within 0.2 s of its birth (measured here: 28 of 38)
     age = fooled["phantom_ghost_age"]
     assert age["n"] == sum(n for c, n in causes.items() if "/" in c) and age["new_share"] >= 0.6, age
     a = logs[("fooled-expert", "on")][0].arrays()
