@@ -15,6 +15,7 @@ REPORT_MODELS ?= ego-history baseline cil-net rlrn-s rlrn-t
 EPISODES   ?= 3
 EGOS       ?= 1
 ROUNDS     ?= 3
+ROLLOUT_GHOSTS ?= none
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
 MODELS     := ego-history baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
@@ -36,8 +37,9 @@ help:
 	@echo "make train-all [DATA=...] [PRESET=...]   the paper's seven models and the ego-history null model"
 	@echo "make drive MODEL=rlrn-t [DATA=data/default] [EPISODES=3] [EGOS=1]   closed loop in SUMO: the model, the"
 	@echo "                               expert and the fooled expert, with and without ghosts -> reports/<data>/"
-	@echo "make dagger MODEL=rlrn-t [DATA=data/default] [ROUNDS=3]   DAgger: drive the latest run mixed with the"
-	@echo "                               expert, record, aggregate, retrain -> dagger/<model>-<run>/ (resumes)"
+	@echo "make dagger MODEL=rlrn-t [DATA=data/default] [ROUNDS=3] [ROLLOUT_GHOSTS=none|tracks]   DAgger: drive the"
+	@echo "                               latest run mixed with the expert (tracks: with the loop's ghost tracks),"
+	@echo "                               record, aggregate, retrain -> dagger/<model>-<run>/ (resumes)"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train,ray]"
@@ -91,7 +93,8 @@ drive: $(STAMP)
 	$(BIN)/rlrn-train drive --model $(MODEL) --data '$(DATA)' --runs $(RUNS) --episodes $(EPISODES) --egos $(EGOS)
 
 dagger: $(STAMP)
-	$(BIN)/rlrn-train dagger --model $(MODEL) --data '$(DATA)' --runs $(RUNS) --rounds $(ROUNDS) $(WORKERS_ARG)
+	$(BIN)/rlrn-train dagger --model $(MODEL) --data '$(DATA)' --runs $(RUNS) --rounds $(ROUNDS) \
+		--rollout-ghosts $(ROLLOUT_GHOSTS) $(WORKERS_ARG)
 
 clean-venv:
 	rm -rf $(VENV)
