@@ -113,6 +113,12 @@ class SampleSet:
         return SampleSet({k: v[index] for k, v in self._light.items()}, self._heavy, self._part[index],
                          self._local[index], self.n_max, self._keep)
 
+    def in_scenes(self, lo: float, hi: float) -> "SampleSet":
+        """The rows whose scene's bucket (:func:`scene_bucket`) lies in [lo, hi), in their order; they share
+        this set's heavy buffers, so splitting one load by scene costs no second copy. May be empty."""
+        b = scene_bucket(self._light["scene_id"])
+        return self.subset(np.flatnonzero((b >= lo) & (b < hi)))
+
     @property
     def arrays(self) -> dict[str, np.ndarray]:
         return self.gather(np.arange(len(self)))
@@ -338,12 +344,10 @@ class Dataset:
         tables = [(s, self._read(s, READ_COLUMNS)) for s in shards]
         sample_set = _to_sample_set(tables, self.info, self.root)
         if scenes is not None:
-            lo, hi = scenes
-            b = scene_bucket(sample_set._light["scene_id"])
-            keep = np.flatnonzero((b >= lo) & (b < hi))
-            if len(keep) == 0:
-                raise DatasetError(f"{self.root}: no rows of split={split} fall in scene range [{lo}, {hi})")
-            sample_set = sample_set.subset(keep)
+            sample_set = sample_set.in_scenes(*scenes)
+            if len(sample_set) == 0:
+                raise DatasetError(f"{self.root}: no rows of split={split} fall in scene range "
+                                   f"[{scenes[0]}, {scenes[1]})")
         return sample_set
 
 

@@ -132,14 +132,18 @@ def scene_ranges(train: TrainConfig) -> tuple[tuple[float, float], tuple[float, 
 
 
 def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) -> tuple[SampleSet, SampleSet]:
-    """The model's train partitions, split by scene into (training part, validation part)."""
+    """The model's train partitions, split by scene into (training part, validation part). One load, split
+    in memory: both parts share its buffers (two loads held the decompressed shards twice, 24 GB for the
+    96,000 train rows of a third DAgger round on ``default``, the whole of a 24 GB machine)."""
     fit_scenes, val_scenes = scene_ranges(train)
-    train_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=fit_scenes)
-    try:
-        val_set = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=val_scenes)
-    except DatasetError:
+    rows = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost)
+    train_set, val_set = rows.in_scenes(*fit_scenes), rows.in_scenes(*val_scenes)
+    if not len(train_set):
+        raise DatasetError(f"{dataset.root}: no rows of split=train fall in scene range [{fit_scenes[0]}, "
+                           f"{fit_scenes[1]})")
+    if not len(val_set):
         raise ConfigError(f"the validation part (scene buckets {val_scenes[0]:g}..1 of the train split) is "
-                          f"empty for {spec.name}; raise train.val_fraction or use a larger dataset") from None
+                          f"empty for {spec.name}; raise train.val_fraction or use a larger dataset")
     return train_set, val_set
 
 

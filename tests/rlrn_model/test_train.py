@@ -377,3 +377,31 @@ def test_parallel_fits_that_share_a_cache_both_finish_with_one_entry(tiny_datase
     (c,) = (tmp_path / "c" / "rlrn-t").iterdir()
     stages = json.loads((c / "run.json").read_text())["stages"]
     assert stages["scene_vae"]["cached"] and stages["trajectory_ae"]["cached"]
+
+
+def test_the_train_and_validation_parts_come_from_one_load_and_equal_two(tiny_dataset):
+    """load_train_val reads the shards once and splits the rows by scene in memory (two loads held the
+    decompressed shards twice: 24 GB for a third DAgger round on `default`); the parts are those that a load
+    per scene range gives, row for row."""
+    from rlrn_data.reader import open_dataset
+    from rlrn_model.config import get_preset
+    from rlrn_model.models import get_spec
+    from rlrn_model.train import load_train_val, scene_ranges
+
+    ds, spec, train = open_dataset(tiny_dataset), get_spec("rlrn-t"), get_preset("tiny").train
+    calls = []
+
+    class Counting:
+        root, info = ds.root, ds.info
+
+        def load(self, *args, **kwargs):
+            calls.append(kwargs.get("scenes"))
+            return ds.load(*args, **kwargs)
+
+    fit_part, val_part = load_train_val(Counting(), spec, train)
+    assert calls == [None]
+    for got, scenes in zip((fit_part, val_part), scene_ranges(train)):
+        want = ds.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost, scenes=scenes)
+        a, b = got.arrays, want.arrays
+        assert len(got) == len(want) > 0 and a.keys() == b.keys()
+        assert all(np.array_equal(a[k], b[k]) for k in a)
