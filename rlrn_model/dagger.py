@@ -62,7 +62,7 @@ def make_control(job, cfg):
     import torch
 
     from rlrn_data.drivers import MixtureControl
-    from rlrn_data.ghost_tracks import GhostTrackConfig
+    from rlrn_data.loop import GhostTrackConfig
 
     from .checkpoint import read_meta
     from .drive import Policy

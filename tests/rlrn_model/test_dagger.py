@@ -220,13 +220,25 @@ def test_a_round_with_its_own_intervals_records_them_and_merges_with_the_runs_da
     assert pooled.config.rollout.critical_interval == 0.0
     assert "(round 1, beta 0.5, a regular scene every 2 s per ego, a critical scene every 1 s)" in (
         pooled.root / "README.md").read_text()
-    # another interval into the same --out: the refusal names the first setting that differs (by name)
-    for regular, critical, named in ((None, 1.0, "rollout.sample_interval = 2.0, this command asks for 5.0"),
-                                     (2.0, None, "rollout.critical_interval = 1.0, this command asks for (the dataset's)"),
-                                     (1.0, 0.6, "rollout.critical_interval = 1.0, this command asks for 0.6")):
+    # another interval into the same --out: dagger.json's settings refuse it naming the option; without that
+    # file (a folder of before it was written early), the round's data refuses it naming the setting
+    for regular, critical, option, named in (
+            (None, 1.0, "--sample-interval 2, this command asks for 5", "rollout.sample_interval = 2.0, this command "
+                                                                         "asks for 5.0"),
+            (2.0, None, "--critical-interval 1, this command asks for 0.2", "rollout.critical_interval = 1.0, this "
+                                                                             "command asks for (the dataset's)"),
+            (2.0, 0.6, "--critical-interval 1, this command asks for 0.6", "rollout.critical_interval = 1.0, this "
+                                                                            "command asks for 0.6")):
+        with pytest.raises(ConfigError, match=rf"was started with {re.escape(option)}; rerun it with the"):
+            dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False, sample_interval=regular, critical_interval=critical)
+        (state_file,) = tmp_path.glob("*/dagger.json")
+        held = state_file.read_text()
+        state_file.unlink()
         with pytest.raises(ConfigError, match=rf"round-1/data was made with {re.escape(named)}; rerun it with the"):
             dagger(tiny_run, 1, out=tmp_path, samples=4, workers=1, device="cpu", cache=str(tmp_path / "c"),
                    progress=False, sample_interval=regular, critical_interval=critical)
+        state_file.write_text(held)
     assert open_dataset(r["data"]).content_id == data.content_id
 
 
