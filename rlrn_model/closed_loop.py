@@ -227,7 +227,8 @@ def anatomy_summary(cases: Sequence[dict[str, Any]]) -> dict[str, Any]:
 def ghost_age_summary(ages: Sequence[float], m: MetricsConfig) -> dict[str, Any] | None:
     """How old the ghost in the path was [s] at the commands that began the phantom brakes put down to one:
     their count, quartiles, and the share at most ``new_ghost`` seconds after its birth (a reaction to a
-    ghost that has just appeared, as the fooled expert's nearly always are). None where there are none."""
+    ghost that has just appeared, as most of the fooled expert's are: 84 % on ``default``). None where
+    there are none."""
     if not len(ages):
         return None
     q = np.percentile(np.asarray(ages, np.float64), [25, 50, 75])
