@@ -47,13 +47,13 @@ from typing import Callable
 
 import numpy as np
 
-from .agents.expert import EMERGENCY, Decision, decide
+from .agents.expert import Decision, decide
 from .agents.observation import speed_change, with_ghosts
-from .agents.tracking import HARD_BRAKE
 from .config import MAX_SEED, DatasetConfig
 from .egos import Drive, EgoDriver
 from .errors import ScenarioError
 from .ghosts import Ghosts, draw_mix, sample_ghosts
+from .intervals import is_critical
 from .labels import steer_from_yaw_rate
 from .network import RoadNetwork
 from .raster import BevRasterizer
@@ -374,7 +374,7 @@ class Pending:
 def critical(decision: Decision) -> np.ndarray:
     """(E,) bool: the egos whose expert brakes hard or is in an emergency (critical-state sampling: every
     ``sampling.critical_every`` history intervals, or a rollout's ``rollout.critical_interval``)."""
-    return (decision.brake >= HARD_BRAKE) | (decision.mode == EMERGENCY)
+    return is_critical(decision.brake, decision.mode)
 
 
 def _sample_step(step: Step, need: dict[Partition, int], only: np.ndarray | None = None) -> list[Pending]:

@@ -5,7 +5,8 @@ and ``samples_per_partition`` (the same scenario, expert, labels, ghosts, BEV, p
 generator version), and when no split has a seed in two of them (a seed is a SUMO run: the same
 seed twice would hold the same scenes twice). The merged dataset's config has, per split, the union
 of the seeds (sorted) and the sum of the samples per partition, and therefore its own fingerprint;
-its manifest records where it came from (``merged_from``). Each of its jobs holds what its input
+its manifest records where it came from (``merged_from``) and how often each input took its scenes
+(``scene_intervals``, :mod:`rlrn_data.intervals`). Each of its jobs holds what its input
 job held: a seed's rows follow the quota of the build that made them, which a direct build of the
 merged config would spread differently over the seeds.
 
@@ -172,6 +173,7 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
 
 def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> dict:
     fp = cfg.fingerprint()
+    intervals = [iv.to_dict() for ds in datasets for iv in ds.scene_intervals()]  # before a byte is copied: it may refuse
     records: dict[str, dict] = {}
     for ds in datasets:
         by_job: dict[str, list[dict]] = {}
@@ -211,6 +213,7 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
                          **({"rollout": ds.config.to_dict()["rollout"]} if ds.config.rollout.run else {}),
                          **({"perturb": ds.config.to_dict()["perturb"]} if ds.config.perturb.share else {})}
                         for ds in datasets],
+        "scene_intervals": intervals,  # each input's, for train.row_weight = "time" (rlrn_data.intervals)
     }
     extra["card_sha256"] = write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)

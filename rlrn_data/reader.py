@@ -36,6 +36,7 @@ from rlrn_common.settings import settings_hash
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
+from .intervals import SceneIntervals, of_config, recorded, time_weights  # noqa: F401 (time_weights: for rlrn_model)
 from .manifest import check_manifest
 from .schema import COLUMN_NAMES, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
@@ -45,7 +46,7 @@ reopenable = _reopenable  # for the model side's run records (it reads rlrn_data
 
 READ_COLUMNS = ["sample_id", "scene_id", "n_normal", "n_ghost", "n_agents", "agent_hist", "agent_is_ghost",
                 "route", "route_command", "steer", "throttle", "brake", "action_if_ghosts_real", "hazard_agent",
-                "expert_mode", "bev"]
+                "expert_mode", "seed", "bev"]
 
 
 def scene_bucket(scene_ids: Sequence[str]) -> np.ndarray:
@@ -118,6 +119,20 @@ class SampleSet:
         this set's heavy buffers, so splitting one load by scene costs no second copy. May be empty."""
         b = scene_bucket(self._light["scene_id"])
         return self.subset(np.flatnonzero((b >= lo) & (b < hi)))
+
+    def with_column(self, name: str, values: np.ndarray) -> "SampleSet":
+        """This set with one more light column (one value per row, batched like the others)."""
+        values = np.asarray(values)
+        if len(values) != len(self):
+            raise ValueError(f"column {name!r} has {len(values)} values for {len(self)} rows")
+        return SampleSet({**self._light, name: values}, self._heavy, self._part, self._local, self.n_max, self._keep)
+
+    def column(self, name: str) -> np.ndarray:
+        """A light column of every row (no copy)."""
+        return self._light[name]
+
+    def has_column(self, name: str) -> bool:
+        return name in self._light
 
     @property
     def arrays(self) -> dict[str, np.ndarray]:
@@ -267,6 +282,34 @@ class Dataset:
         return settings_hash({"fingerprint": self.fingerprint, "shards": sorted(
             (s["path"], s["sha256"], s["split"], s["n_normal"], s["n_ghost"], s["rows"]) for s in self.shards)})
 
+    def scene_intervals(self) -> list[SceneIntervals]:
+        """How often each of its inputs took a scene (:mod:`rlrn_data.intervals`): what ``train.row_weight =
+        "time"`` weighs the rows by. A build's come from its config; a merge records its inputs'. A merge made
+        before they were recorded is read through its inputs' manifests; where one is gone or changed since,
+        DatasetError says so and asks for the merge again."""
+        got = recorded(self.manifest, f"{self.root}/{MANIFEST}")
+        if got is not None:
+            return got
+        if "merged_from" not in self.manifest:
+            return [of_config(self.config, str(self.root))]
+        out: list[SceneIntervals] = []
+        for entry in self.manifest["merged_from"]:
+            root = entry.get("root") if isinstance(entry, dict) else None
+            try:
+                if not isinstance(root, str):
+                    raise DatasetError(f"merged_from names no root ({entry!r})")
+                inp = open_dataset(root, verify=False)
+            except DatasetError as e:
+                raise DatasetError(f"{self.root}: this merge does not record its inputs' scene intervals (made "
+                                   f"before they were recorded), and its input {root} cannot be read ({e}); merge "
+                                   f"its inputs again with `rlrn-data merge`") from None
+            if inp.fingerprint != entry.get("fingerprint"):
+                raise DatasetError(f"{self.root}: this merge does not record its inputs' scene intervals, and its "
+                                   f"input {root} has changed since (fingerprint {inp.fingerprint}, merged "
+                                   f"{entry.get('fingerprint')}); merge its inputs again with `rlrn-data merge`")
+            out += inp.scene_intervals()
+        return out
+
     def select(self, split: str, n_normal=None, n_ghost=None) -> list[dict]:
         ks, gs = _as_set(n_normal), _as_set(n_ghost)
         return [s for s in self.shards if s["split"] == split and (ks is None or s["n_normal"] in ks)
@@ -367,6 +410,7 @@ def _to_sample_set(tables: list[tuple[dict, pa.Table]], info: SchemaInfo, root: 
         "expert_mode": np.empty(total, np.int64),
         "n_normal": np.empty(total, np.int64),
         "n_ghost": np.empty(total, np.int64),
+        "seed": np.empty(total, np.int64),
         "sample_id": np.empty(total, object),
         "scene_id": np.empty(total, object),
     }
@@ -405,6 +449,7 @@ def _fill(light: dict[str, np.ndarray], sl: slice, s: dict, t: pa.Table, info: S
     light["expert_mode"][sl] = col["expert_mode"].to_numpy()
     light["n_normal"][sl] = col["n_normal"].to_numpy()
     light["n_ghost"][sl] = col["n_ghost"].to_numpy()
+    light["seed"][sl] = col["seed"].to_numpy()
     light["sample_id"][sl] = col["sample_id"].to_pylist()
     light["scene_id"][sl] = col["scene_id"].to_pylist()
     return heavy

@@ -149,7 +149,7 @@ def cmd_dagger(args: argparse.Namespace) -> int:
     state = dagger(run, args.rounds, beta0=args.beta0, out=args.out, samples=args.samples, workers=args.workers,
                    device=args.device, cache=args.cache, progress=not args.quiet, sample_interval=args.sample_interval,
                    critical_interval=args.critical_interval, rollout_ghosts=args.rollout_ghosts,
-                   ghost_rate=args.ghost_rate, ghost_life=args.ghost_life)
+                   ghost_rate=args.ghost_rate, ghost_life=args.ghost_life, row_weight=args.row_weight)
     for r in state["rounds"]:
         print(f"round {r['round']}: beta {r['beta']:.3g}, data {r['data']}, run {r['run']}")
         print(f"  the policy that drove it ({r['policy']}), on its rows: {describe(r['policy_on_these_states'])}")
@@ -301,6 +301,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --rollout-ghosts tracks: [1/s] ghost births per ego (default: 0.2, as drive's)")
     g.add_argument("--ghost-life", type=float, default=None, metavar="SECONDS",
                    help="with --rollout-ghosts tracks: [s] median ghost lifetime (default: 2, as drive's)")
+    g.add_argument("--row-weight", default=None, metavar="{equal,time}",
+                   help="how each row counts in the rounds' fits (train.row_weight; default: the run's). equal: every "
+                        "row the same (the paper). time: by the driving time it stands for within its own dataset, "
+                        "so the critical scenes, taken --critical-interval apart against the others' "
+                        "--sample-interval, do not count as if the expert braked hard that often")
     g.add_argument("--workers", type=int, default=None, help="SUMO processes (default: all cores)")
     g.add_argument("--out", default="dagger", help="folder of the rounds (default: dagger)")
     g.add_argument("--cache", default="cache", help="folder of the stage 1-2 cache (default: cache)")

@@ -102,6 +102,9 @@ class StageConfig:
         _check(0 < self.lr < 1, "stage.lr", self.lr, "0 < lr < 1")
 
 
+ROW_WEIGHTS = ("equal", "time")  # train.row_weight
+
+
 @dataclass(frozen=True)
 class TrainConfig:
     """The four stages of IV-E and what they share."""
@@ -124,6 +127,12 @@ class TrainConfig:
     # confidence module and by rlrn-f (its confidence path is frozen); the best epoch is still the one of the
     # lowest imitation loss
     ghost_loss_weight: float = 0.0
+    # stage 4: how each row counts in the imitation loss (and the validation loss that picks the best epoch).
+    # "equal": every row the same (the paper). "time": by the driving time it stands for within its own dataset
+    # (rlrn_data.intervals.time_weights): critical-state sampling takes the expert's hard brakes 5x (the expert's
+    # data of default) to 25x (a DAgger round of the defaults) as densely as the rest, which "equal" trains on as
+    # if they were that common. Stages 1-3 and the tables' figures are not weighted
+    row_weight: str = "equal"
     keep_checkpoints: int = 2  # [files] the newest checkpoints kept (older ones are pruned)
     progress: bool = True  # show tqdm bars (epoch, loss, samples/s)
 
@@ -140,6 +149,7 @@ class TrainConfig:
         _check(isinstance(self.ghost_loss_weight, (int, float)) and not isinstance(self.ghost_loss_weight, bool)
                and 0.0 <= self.ghost_loss_weight <= 100.0,
                "train.ghost_loss_weight", self.ghost_loss_weight, "0..100")
+        _check(self.row_weight in ROW_WEIGHTS, "train.row_weight", self.row_weight, " or ".join(map(repr, ROW_WEIGHTS)))
         _check(self.keep_checkpoints >= 1, "train.keep_checkpoints", self.keep_checkpoints, ">= 1")
 
 

@@ -26,7 +26,9 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
 3. **aggregates**: ``rlrn-data merge`` of D_0 and the rounds 1..k (``<out>/round-k/aggregate``): D_0's eval
    split stays as it is, so offline tables stay comparable;
 4. **trains** the same model with the same preset and settings on the aggregate
-   (``<out>/runs/<model>/round-k``). Every stage runs again: the aggregate is another dataset (its content
+   (``<out>/runs/<model>/round-k``); ``--row-weight time`` trains it with ``train.row_weight = "time"``
+   (each row weighed by the driving time it stands for, :mod:`rlrn_data.intervals`: a round's critical scenes
+   come 25x as densely as its others at the defaults) where the run was trained with the paper's equal rows. Every stage runs again: the aggregate is another dataset (its content
    id keys the stage 1-2 cache), and the frozen encoders of stages 1-2 should see the states the policy
    visits, not only the expert's.
 
@@ -176,8 +178,8 @@ def check_ghost_tracks(ghosts: str, rate: float | None, life: float | None) -> d
 
 STARTED_WITH = {"beta0": "--beta0", "samples": "--samples", "sample_interval": "--sample-interval",
                 "critical_interval": "--critical-interval", "rollout_ghosts": "--rollout-ghosts",
-                "ghost_tracks": "--ghost-rate / --ghost-life"}  # dagger.json's settings and their options
-STATE_DEFAULTS = {"rollout_ghosts": "none", "ghost_tracks": {}}  # of a dagger.json written before the setting
+                "ghost_tracks": "--ghost-rate / --ghost-life", "row_weight": "--row-weight"}  # dagger.json's settings
+STATE_DEFAULTS = {"rollout_ghosts": "none", "ghost_tracks": {}, "row_weight": "equal"}  # of a dagger.json of before
 
 
 def check_started_with(path: pathlib.Path, state: dict[str, Any]) -> None:
@@ -301,7 +303,7 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
            samples: int | None = None, workers: int | None = None, device: str = "auto", cache: str = "cache",
            progress: bool = True, sample_interval: float | None = None,
            critical_interval: float | None = None, rollout_ghosts: str = "none", ghost_rate: float | None = None,
-           ghost_life: float | None = None) -> dict[str, Any]:
+           ghost_life: float | None = None, row_weight: str | None = None) -> dict[str, Any]:
     """Run ``rounds`` DAgger rounds from ``run`` (see the module docstring); returns the state written to
     ``<out>/<model>-<run id>/dagger.json``: per round its beta, seeds, dataset, aggregate and run."""
     from rlrn_common.settings import flatten
@@ -323,6 +325,10 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     if rollout_ghosts not in ROLLOUT_GHOSTS:
         raise ConfigError(f"--rollout-ghosts {rollout_ghosts!r} is not allowed (allowed: {', '.join(ROLLOUT_GHOSTS)})")
     tracks = check_ghost_tracks(rollout_ghosts, ghost_rate, ghost_life)
+    from .config import ROW_WEIGHTS
+
+    if row_weight is not None and row_weight not in ROW_WEIGHTS:
+        raise ConfigError(f"--row-weight {row_weight!r} is not allowed (allowed: {', '.join(ROW_WEIGHTS)})")
     if samples is not None and not 1 <= samples <= 10_000_000:
         raise ConfigError(f"--samples {samples} is out of range (allowed: 1 to 10,000,000 per partition)")
     run = pathlib.Path(run)
@@ -341,13 +347,16 @@ def dagger(run: str | pathlib.Path, rounds: int, beta0: float = 0.5, out: str | 
     neighbours = max(get_spec(model).n_normal)  # the N_v it was trained on
     overrides = {k: v for k, v in flatten({s: cfg[s] for s in ("model", "train") if s in cfg}).items()}
     overrides["train.progress"] = progress  # this command's, not the run's
+    if row_weight is not None:  # else the run's (rlrn_data.intervals: a round takes its brake states 25x as densely)
+        overrides["train.row_weight"] = row_weight
     folder = pathlib.Path(out) / f"{model}-{run.name}"
     state: dict[str, Any] = {"format": "rlrn-dagger", "run": str(run), "model": model, "preset": preset,
                              "dataset": str(base.root), "beta0": beta0,
                              "sample_interval": interval or base.config.sampling.sample_interval,
                              "critical_interval": critical or base.config.critical_interval,
                              "rollout_ghosts": rollout_ghosts, **({"ghost_tracks": tracks} if tracks else {}),
-                             "samples": samples, "rounds": []}
+                             "samples": samples, "row_weight": overrides.get("train.row_weight", "equal"),
+                             "rounds": []}
     datasets, current = [base], run
     earlier = _earlier_rounds(folder / STATE_FILE)
     check_started_with(folder / STATE_FILE, state)

@@ -104,10 +104,13 @@ def to_device(batch: Mapping[str, Any], device: torch.device, keys: Iterable[str
 BRAKE = 2  # the brake's index in an action row (steer, throttle, brake)
 
 
-def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight: float = 1.0) -> torch.Tensor:
+def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight: float = 1.0,
+                   row_weight: torch.Tensor | None = None) -> torch.Tensor:
     """The paper's L, averaged over the batch, with the brake's squared error weighted by
     ``missed_brake_weight`` where the prediction brakes less than the expert (``train.missed_brake_weight``;
-    1, the default, is the paper's L). Shapes: pred (B, 3), target (B, 3) -> scalar.
+    1, the default, is the paper's L), and each row's error by ``row_weight`` where given (``train.row_weight``
+    "time": weights of mean 1 over the training rows, so the batch mean stays the weighted loss's unbiased
+    estimate). Shapes: pred (B, 3), target (B, 3), row_weight (B,) -> scalar.
 
     Where the inputs cannot tell a real car from a ghost, the squared error's minimiser is the mean brake of the
     two; a weight w moves it to their w / (1 + w) expectile, towards the real car's brake: a missed brake beside
@@ -117,7 +120,8 @@ def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight
         missed = pred[:, BRAKE] < target[:, BRAKE]
         brake = torch.where(missed, err[:, BRAKE] * missed_brake_weight, err[:, BRAKE])
         err = torch.cat([err[:, :BRAKE], brake[:, None], err[:, BRAKE + 1:]], dim=1)
-    return err.sum(dim=1).div(3.0).mean()
+    per_row = err.sum(dim=1).div(3.0)
+    return per_row.mul(row_weight.to(per_row.dtype)).mean() if row_weight is not None else per_row.mean()
 
 
 def has_ghost_scores(model: torch.nn.Module, meta: dict[str, Any]) -> bool:

@@ -46,7 +46,7 @@ from rlrn_common.files import (Locked, WriteError, check_writable_dir, exclusive
                                remove_empty_dirs, write_atomic)
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
-from rlrn_data.reader import DatasetLike, SampleSet, close_ahead_masks, reopenable
+from rlrn_data.reader import DatasetLike, SampleSet, close_ahead_masks, reopenable, time_weights
 
 from . import checkpoint as ckpt
 from . import distributed as D
@@ -63,6 +63,7 @@ CACHE_VERSION = 1  # bump when stage 1-2 training changes meaning
 STAGES = ("init", "trajectory_ae", "scene_vae", "confidence", "imitation")
 STAGE_NUMBER = {"trajectory_ae": 1, "scene_vae": 2, "confidence": 3, "imitation": 4}
 RESUMABLE_CHANGES = ("train.imitation.epochs", "train.progress")  # may differ when resuming
+ROW_WEIGHT = "row_weight"  # the light column of train.row_weight "time"'s weights (time_row_weights)
 
 
 # -- small helpers ------------------------------------------------------------------------------
@@ -137,6 +138,8 @@ def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) ->
     96,000 train rows of a third DAgger round on ``default``, the whole of a 24 GB machine)."""
     fit_scenes, val_scenes = scene_ranges(train)
     rows = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost)
+    if train.row_weight == "time":
+        rows = rows.with_column(ROW_WEIGHT, time_row_weights(dataset, rows))
     train_set, val_set = rows.in_scenes(*fit_scenes), rows.in_scenes(*val_scenes)
     if not len(train_set):
         raise DatasetError(f"{dataset.root}: no rows of split=train fall in scene range [{fit_scenes[0]}, "
@@ -145,6 +148,17 @@ def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) ->
         raise ConfigError(f"the validation part (scene buckets {val_scenes[0]:g}..1 of the train split) is "
                           f"empty for {spec.name}; raise train.val_fraction or use a larger dataset")
     return train_set, val_set
+
+
+def time_row_weights(dataset: DatasetLike, rows: SampleSet) -> np.ndarray:
+    """(n,) float32: ``train.row_weight = "time"``'s weight of each row, the driving time it stands for
+    within its input (:func:`rlrn_data.intervals.time_weights`, by the dataset's ``scene_intervals``)."""
+    intervals = getattr(dataset, "scene_intervals", None)
+    if intervals is None:
+        raise ConfigError(f"train.row_weight = 'time' needs a dataset that records how often it took its scenes; "
+                          f"{dataset.root} does not (use train.row_weight=equal)")
+    action, mode = rows.column("action"), rows.column("expert_mode")
+    return time_weights(rows.column("seed"), action[:, BRAKE], mode, intervals(), str(dataset.root)).astype(np.float32)
 
 
 # -- stages 1-3 ---------------------------------------------------------------------------------
@@ -323,7 +337,7 @@ def train_step(model: nn.Module, batch: dict | None, optimiser: torch.optim.Opti
     loss = None
     if batch is not None:
         out = model(batch)
-        loss = imitation_loss(out["action"], batch["action"], missed_brake_weight)
+        loss = imitation_loss(out["action"], batch["action"], missed_brake_weight, row_weight=batch.get(ROW_WEIGHT))
         if ghost_loss_weight > 0 and "ghost_logit" in out:
             loss = loss + ghost_loss_weight * ghost_cross_entropy(out["ghost_logit"], batch)
         _stop_if_not_finite(loss, where, last_good)
@@ -349,7 +363,12 @@ def evaluate(model: nn.Module, sample_set: SampleSet, batch_size: int, device: t
     pred, target = predict_actions(model, sample_set, batch_size, device)
     err = (pred - target) ** 2  # imitation_loss in numpy: at weight 1 the val losses of before, to the bit
     err[:, BRAKE] *= np.where(pred[:, BRAKE] < target[:, BRAKE], missed_brake_weight, 1.0).astype(err.dtype)
-    loss = float(err.sum(axis=1).mean() / 3.0)
+    per_row = err.sum(axis=1)
+    if sample_set.has_column(ROW_WEIGHT):  # train.row_weight "time": the weighted mean
+        w = sample_set.column(ROW_WEIGHT).astype(np.float64)
+        loss = float((per_row * w).sum() / w.sum() / 3.0)
+    else:
+        loss = float(per_row.mean() / 3.0)
     return {"loss": loss, "mAcc": mean_accuracy(pred, target)}
 
 
@@ -373,7 +392,8 @@ def train_epoch(model: nn.Module, optimiser: torch.optim.Optimizer, train_set: S
                 break
             batch, share = item
             if batch is not None:
-                batch = to_device(batch, device, (*MODEL_KEYS, "action", *(("agent_is_ghost",) if ghosts else ())))
+                batch = to_device(batch, device, (*MODEL_KEYS, "action", *(("agent_is_ghost",) if ghosts else ()),
+                                                  *((ROW_WEIGHT,) if ROW_WEIGHT in batch else ())))
             loss = train_step(model, batch, optimiser, f"imitation epoch {epoch + 1}, step {step + 1}", last_good,
                               share, group, train.missed_brake_weight, train.ghost_loss_weight if ghosts else 0.0)
             n = len(batch["action"]) if batch is not None else 0

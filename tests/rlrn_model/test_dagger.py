@@ -193,6 +193,7 @@ def test_a_rerun_keeps_every_byte_and_another_folder_gets_the_same_bytes(one_rou
     (["--ghost-life", "3", "--ghost-rate", "1"], "--ghost-rate and --ghost-life set the ghost tracks of the rollouts"),
     (["--rollout-ghosts", "tracks", "--ghost-rate", "0"], "--ghost-rate 0 is out of range (allowed: > 0 per s, finite)"),
     (["--rollout-ghosts", "tracks", "--ghost-life", "inf"], "--ghost-life inf is out of range (allowed: > 0 s, finite)"),
+    (["--row-weight", "rows"], "--row-weight 'rows' is not allowed (allowed: equal, time)"),
 ])
 def test_bad_dagger_settings_are_one_line_naming_the_range(tiny_run, tmp_path, capsys, argv, message):
     assert cli.main(["-q", "dagger", "--run", str(tiny_run), "--out", str(tmp_path / "d"), *argv]) == 2
@@ -218,6 +219,9 @@ def test_a_round_with_its_own_intervals_records_them_and_merges_with_the_runs_da
     pooled = open_dataset(r["aggregate"])
     assert validate_dataset(r["aggregate"]) and pooled.config.rollout.sample_interval == 0.0
     assert pooled.config.rollout.critical_interval == 0.0
+    # each input's own intervals, for train.row_weight "time": D_0's (1 s, 0.2 s), the round's (2 s, 1 s)
+    assert [(iv.regular, iv.critical) for iv in pooled.scene_intervals()] == [(1.0, 0.2), (2.0, 1.0)]
+    assert pooled.scene_intervals()[1].seeds == tuple(r["seeds"])
     assert "(round 1, beta 0.5, a regular scene every 2 s per ego, a critical scene every 1 s)" in (
         pooled.root / "README.md").read_text()
     # another interval into the same --out: dagger.json's settings refuse it naming the option; without that
@@ -315,6 +319,31 @@ def test_a_quiet_dagger_trains_quietly_whatever_the_run_was_trained_with(tiny_ru
 
     got = json.loads((pathlib.Path(state["rounds"][0]["run"]) / "run.json").read_text())
     assert got["config"]["train"]["progress"] is False and got["config"]["train"]["missed_brake_weight"] == 3.0
+
+
+def test_row_weight_time_reaches_every_rounds_fit_and_a_resume_with_another_is_refused(tiny_run, tmp_path, capsys):
+    """--row-weight time: each round's fit weighs its rows by the time they stand for (train.row_weight), the
+    aggregate holds each input's intervals for it, and dagger.json names the setting; without the option the
+    run's own (equal) is kept, and a rerun into the folder with another is refused naming the option."""
+    import pathlib
+
+    out = tmp_path / "d"
+    state = dagger(tiny_run, 1, out=out, samples=2, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False, row_weight="time")
+    got = json.loads((pathlib.Path(state["rounds"][0]["run"]) / "run.json").read_text())
+    assert got["config"]["train"]["row_weight"] == "time" and state["row_weight"] == "time"
+    assert [(iv.regular, iv.critical) for iv in open_dataset(state["rounds"][0]["aggregate"]).scene_intervals()] == [
+        (1.0, 0.2), (5.0, 0.2)]
+    argv = ["-q", "dagger", "--run", str(tiny_run), "--out", str(out), "--samples", "2", "--workers", "1",
+            "--device", "cpu", "--cache", str(tmp_path / "c")]
+    assert cli.main(argv) == 2
+    assert "was started with --row-weight time, this command asks for equal" in capsys.readouterr().err
+    assert cli.main([*argv, "--row-weight", "time"]) == 0  # the finished round, kept
+    plain = dagger(tiny_run, 1, out=tmp_path / "e", samples=2, workers=1, device="cpu", cache=str(tmp_path / "c"),
+                   progress=False)
+    assert plain["row_weight"] == "equal"
+    got = json.loads((pathlib.Path(plain["rounds"][0]["run"]) / "run.json").read_text())
+    assert got["config"]["train"]["row_weight"] == "equal"
 
 
 def test_a_damaged_round_is_redone_and_a_users_file_is_left_alone(tiny_run, tmp_path):

@@ -96,8 +96,9 @@ def test_models_without_a_trainable_classifier_ignore_the_ghost_loss(synthetic_d
 def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tmp_path, monkeypatch):
     weights = []
 
-    def spy(pred, target, *weight):
+    def spy(pred, target, *weight, row_weight=None):
         weights.extend(weight)
+        assert row_weight is None  # train.row_weight "equal"
         return imitation_loss(pred, target, *weight)
 
     monkeypatch.setattr(train_mod, "imitation_loss", spy)
@@ -116,6 +117,70 @@ def test_the_validation_loss_is_the_weighted_training_loss(synthetic_dataset, tm
         assert got == pytest.approx(imitation_loss(torch.from_numpy(pred), torch.from_numpy(true), w).item(), rel=1e-5)
     assert rec["best"]["val_loss"] == pytest.approx(train_mod.evaluate(model, val_set, 16, torch.device("cpu"), 5.0)
                                                     ["loss"], rel=1e-6)
+
+
+def test_a_row_weight_scales_each_rows_error():
+    pred = torch.tensor([[0.1, 0.5, 0.0], [0.0, 0.0, 1.0]])
+    true = torch.tensor([[0.0, 0.2, 0.0], [0.0, 0.0, 0.4]])
+    assert imitation_loss(pred, true, row_weight=torch.ones(2)).item() == pytest.approx(imitation_loss(pred, true).item())
+    first = imitation_loss(pred[:1], true[:1]).item()
+    assert imitation_loss(pred, true, row_weight=torch.tensor([2.0, 0.0])).item() == pytest.approx(first)
+    assert imitation_loss(pred, true, 4.0, row_weight=torch.tensor([0.5, 1.5])).item() == pytest.approx(
+        (0.5 * imitation_loss(pred[:1], true[:1], 4.0) + 1.5 * imitation_loss(pred[1:], true[1:], 4.0)).item() / 2)
+
+
+@pytest.fixture(scope="module")
+def braking_dataset(tmp_path_factory, tiny_cfg):
+    """tiny with its seeds swapped: seed 1001's train rows hold hard brakes (seed 1's hold none)."""
+    from rlrn_data.build import build_dataset
+    from rlrn_data.reader import open_dataset
+
+    out = tmp_path_factory.mktemp("braking") / "tiny"
+    build_dataset(tiny_cfg.with_overrides({"splits.train.seeds": [1001], "splits.eval.seeds": [1]}), out,
+                  workers=1, progress=False, log=lambda m: None)
+    return open_dataset(out)
+
+
+def test_row_weight_time_weighs_the_rows_by_the_time_they_stand_for(braking_dataset, tmp_path):
+    """train.row_weight "time": the training and validation rows carry their time weights (a hard brake of
+    tiny's critical sampling, 0.2 s against 1 s, weighs a fifth); the validation loss that picks the best
+    epoch is their weighted mean; "equal" carries none. Same seed, same run."""
+    import dataclasses
+
+    from rlrn_model.config import get_preset
+    from rlrn_model.models import get_spec
+
+    ds, spec, train = braking_dataset, get_spec("rlrn-t"), get_preset("tiny").train
+    plain_fit, _ = train_mod.load_train_val(ds, spec, train)
+    assert not plain_fit.has_column(train_mod.ROW_WEIGHT)
+    fit_part, val_part = train_mod.load_train_val(ds, spec, dataclasses.replace(train, row_weight="time"))
+    w = np.concatenate([p.column(train_mod.ROW_WEIGHT) for p in (fit_part, val_part)])
+    brake = np.concatenate([p.column("action")[:, 2] for p in (fit_part, val_part)])
+    crit = np.concatenate([(p.column("action")[:, 2] >= 0.5) | (p.column("expert_mode") == 4) for p in (fit_part, val_part)])
+    assert crit.sum() >= 10 and (~crit).sum() >= 10 and (brake[crit] >= 0.5).any()
+    assert np.allclose(w[crit] * 5, w[~crit][0]) and np.allclose(w[~crit], w[~crit][0])
+    assert w.mean() == pytest.approx(1.0, rel=1e-5)
+    recs = [_fit(ds, tmp_path, run_id=f"t{i}", overrides={"train.row_weight": "time"}) for i in range(2)]
+    run = tmp_path / "runs" / "rlrn-t" / "t0"
+    assert json.loads((run / "config.json").read_text())["config"]["train"]["row_weight"] == "time"
+    assert _weights(run).keys() and all(torch.equal(a, b) for a, b in zip(
+        _weights(run).values(), _weights(tmp_path / "runs" / "rlrn-t" / "t1").values()))
+    model, _ = load_run_model(run, ds.info, torch.device("cpu"))
+    pred, true = train_mod.predict_actions(model, val_part, 16, torch.device("cpu"))
+    w = val_part.column(train_mod.ROW_WEIGHT)
+    want = imitation_loss(torch.from_numpy(pred), torch.from_numpy(true), row_weight=torch.from_numpy(w)).item() \
+        * len(w) / w.sum()
+    assert recs[0]["best"]["val_loss"] == pytest.approx(want, rel=1e-5)
+    plain = _fit(ds, tmp_path, run_id="e")
+    assert plain["best"]["val_loss"] != pytest.approx(recs[0]["best"]["val_loss"], rel=1e-3)
+
+
+def test_row_weight_time_needs_a_dataset_that_records_its_scene_intervals(synthetic_dataset, tmp_path):
+    with pytest.raises(ConfigError, match=r"train.row_weight = 'time' needs a dataset that records how often it took "
+                                          r"its scenes; .* does not \(use train.row_weight=equal\)"):
+        _fit(synthetic_dataset, tmp_path, overrides={"train.row_weight": "time"})
+    with pytest.raises(ConfigError, match=r"train.row_weight = 'days' is out of range \(allowed: 'equal' or 'time'\)"):
+        _fit(synthetic_dataset, tmp_path, overrides={"train.row_weight": "days"})
 
 
 def test_fit_writes_a_complete_run(synthetic_dataset, tmp_path):
@@ -228,9 +293,9 @@ def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(synthetic_dataset, tm
     real = train_mod.imitation_loss
     steps_per_epoch = -(-len(synthetic_dataset.load("train", scenes=(0.0, 0.75))) // 16)
 
-    def poisoned(pred, target, *weight):
+    def poisoned(pred, target, *weight, **row_weight):
         calls["n"] += 1
-        loss = real(pred, target, *weight)
+        loss = real(pred, target, *weight, **row_weight)
         return loss * float("nan") if calls["n"] > steps_per_epoch else loss  # NaN in epoch 2
 
     monkeypatch.setattr(train_mod, "imitation_loss", poisoned)
