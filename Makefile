@@ -16,6 +16,7 @@ EPISODES   ?= 3
 EGOS       ?= 1
 ROUNDS     ?= 3
 ROLLOUT_GHOSTS ?= none
+ROW_WEIGHT ?=
 # `make train PRESET=tiny` names the training preset (tiny | quick | paper); default quick
 TRAIN_PRESET := $(if $(filter command line,$(origin PRESET)),$(PRESET),quick)
 MODELS     := ego-history baseline rlrn-s rlrn-t cil-net rlrn-wo-c rlrn-wo-r rlrn-f
@@ -37,9 +38,10 @@ help:
 	@echo "make train-all [DATA=...] [PRESET=...]   the paper's seven models and the ego-history null model"
 	@echo "make drive MODEL=rlrn-t [DATA=data/default] [EPISODES=3] [EGOS=1]   closed loop in SUMO: the model, the"
 	@echo "                               expert and the fooled expert, with and without ghosts -> reports/<data>/"
-	@echo "make dagger MODEL=rlrn-t [DATA=data/default] [ROUNDS=3] [ROLLOUT_GHOSTS=none|tracks]   DAgger: drive the"
-	@echo "                               latest run mixed with the expert (tracks: with the loop's ghost tracks),"
-	@echo "                               record, aggregate, retrain -> dagger/<model>-<run>/ (resumes)"
+	@echo "make dagger MODEL=rlrn-t [DATA=data/default] [ROUNDS=3] [ROLLOUT_GHOSTS=none|tracks] [ROW_WEIGHT=equal|time]"
+	@echo "                               DAgger: drive the latest run mixed with the expert (tracks: with the"
+	@echo "                               loop's ghost tracks), record, aggregate, retrain (time: rows weighed by"
+	@echo "                               the driving they stand for) -> dagger/<model>-<run>/ (resumes)"
 	@echo "make bench                     performance figures -> bench/results.json"
 	@echo "make scenarios                 regenerate the scenario sources (layout.py) and .net.xml (netconvert)"
 	@echo "make install                   create $(VENV): $(TORCH_SPEC) first, then the project [dev,train,ray]"
@@ -94,7 +96,7 @@ drive: $(STAMP)
 
 dagger: $(STAMP)
 	$(BIN)/rlrn-train dagger --model $(MODEL) --data '$(DATA)' --runs $(RUNS) --rounds $(ROUNDS) \
-		--rollout-ghosts $(ROLLOUT_GHOSTS) $(WORKERS_ARG)
+		--rollout-ghosts $(ROLLOUT_GHOSTS) $(if $(ROW_WEIGHT),--row-weight $(ROW_WEIGHT)) $(WORKERS_ARG)
 
 clean-venv:
 	rm -rf $(VENV)
