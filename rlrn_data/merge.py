@@ -29,6 +29,7 @@ from rlrn_common.settings import first_difference
 
 from . import storage
 from .build import split_figures
+from .intervals import IntervalsUnknown
 from .card import write_card
 from .collector import plan_jobs
 from .config import DatasetConfig, PerturbConfig, RolloutConfig
@@ -173,7 +174,11 @@ def merge_datasets(out: Path | str, inputs: list[Path | str], log=print) -> dict
 
 def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> dict:
     fp = cfg.fingerprint()
-    intervals = [iv.to_dict() for ds in datasets for iv in ds.scene_intervals()]  # before a byte is copied: it may refuse
+    try:  # before a byte is copied: a damaged record refuses the merge
+        intervals: list | None = [iv.to_dict() for ds in datasets for iv in ds.scene_intervals()]
+    except IntervalsUnknown as e:  # an old merge whose inputs are gone: only train.row_weight=time needs them
+        log(f"rlrn-data: the merge records no scene intervals, so train.row_weight=time cannot weigh its rows: {e}")
+        intervals = None
     records: dict[str, dict] = {}
     for ds in datasets:
         by_job: dict[str, list[dict]] = {}
@@ -213,7 +218,7 @@ def _merge(out: storage.Location, cfg: DatasetConfig, datasets: list, log) -> di
                          **({"rollout": ds.config.to_dict()["rollout"]} if ds.config.rollout.run else {}),
                          **({"perturb": ds.config.to_dict()["perturb"]} if ds.config.perturb.share else {})}
                         for ds in datasets],
-        "scene_intervals": intervals,  # each input's, for train.row_weight = "time" (rlrn_data.intervals)
+        **({"scene_intervals": intervals} if intervals is not None else {}),  # for train.row_weight "time"
     }
     extra["card_sha256"] = write_card(out, cfg, ordered, extra)
     manifest = write_manifest(out, cfg, ordered, extra)

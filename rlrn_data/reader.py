@@ -36,7 +36,8 @@ from rlrn_common.settings import settings_hash
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
-from .intervals import SceneIntervals, of_config, recorded, time_weights  # noqa: F401 (time_weights: for rlrn_model)
+from .intervals import (IntervalsUnknown, SceneIntervals, of_config, recorded,  # noqa: F401 (time_weights: for
+                        time_weights)  # rlrn_model)
 from .manifest import check_manifest
 from .schema import COLUMN_NAMES, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
@@ -286,7 +287,7 @@ class Dataset:
         """How often each of its inputs took a scene (:mod:`rlrn_data.intervals`): what ``train.row_weight =
         "time"`` weighs the rows by. A build's come from its config; a merge records its inputs'. A merge made
         before they were recorded is read through its inputs' manifests; where one is gone or changed since,
-        DatasetError says so and asks for the merge again."""
+        IntervalsUnknown (a DatasetError) says so and asks for the merge again."""
         got = recorded(self.manifest, f"{self.root}/{MANIFEST}")
         if got is not None:
             return got
@@ -300,11 +301,11 @@ class Dataset:
                     raise DatasetError(f"merged_from names no root ({entry!r})")
                 inp = open_dataset(root, verify=False)
             except DatasetError as e:
-                raise DatasetError(f"{self.root}: this merge does not record its inputs' scene intervals (made "
-                                   f"before they were recorded), and its input {root} cannot be read ({e}); merge "
-                                   f"its inputs again with `rlrn-data merge`") from None
+                raise IntervalsUnknown(f"{self.root}: this merge does not record its inputs' scene intervals (made "
+                                       f"before they were recorded), and its input {root} cannot be read ({e}); "
+                                       f"merge its inputs again with `rlrn-data merge`") from None
             if inp.fingerprint != entry.get("fingerprint"):
-                raise DatasetError(f"{self.root}: this merge does not record its inputs' scene intervals, and its "
+                raise IntervalsUnknown(f"{self.root}: this merge does not record its inputs' scene intervals, and its "
                                    f"input {root} has changed since (fingerprint {inp.fingerprint}, merged "
                                    f"{entry.get('fingerprint')}); merge its inputs again with `rlrn-data merge`")
             out += inp.scene_intervals()

@@ -41,7 +41,8 @@ class ShardDataset(Dataset):
     ``dataset[i]``: a dict of numpy arrays: ``agent_hist`` (N, h, 5) float32, ``bev`` (N, H, W, 3) uint8,
     ``agent_mask`` (N,) bool, ``agent_is_ghost`` (N,) bool, ``route`` (P, 2) float32, ``route_command``,
     ``action`` (3,) float32 [steer, throttle, brake], ``action_if_ghosts_real`` (3,), ``hazard_agent``,
-    ``expert_mode``, ``n_normal``, ``n_ghost`` (int64 scalars), and ``sample_id``, ``scene_id`` (str)."""
+    ``expert_mode``, ``n_normal``, ``n_ghost``, ``seed`` (the job's: int64 scalars), and ``sample_id``,
+    ``scene_id`` (str)."""
 
     def __init__(self, root: str | Path, split: str = "train", n_normal: int | Sequence[int] | None = None,
                  n_ghost: int | Sequence[int] | None = None, verify: bool = True):

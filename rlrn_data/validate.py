@@ -9,8 +9,9 @@ the expert's columns (modes and indices in range; ``action_if_ghosts_real`` equa
 ghosts, with the label's steer; a ``hazard_gap`` exactly when the expert reacted to a real vehicle,
 and that vehicle neither the ego nor a ghost; ``route`` the first waypoints of ``expert_path``),
 ``is_ghost`` counts equal ``n_ghost``, agent 0 the ego at the origin, BEV byte sizes, partition
-columns equal to the folder names; and the pairing of the N_g variants of a scene (same normal
-agents).
+columns equal to the folder names; the pairing of the N_g variants of a scene (same normal
+agents); and a merge's ``scene_intervals`` (:func:`rlrn_data.intervals.recorded`: each entry, every job's seed
+in exactly one).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import pyarrow.parquet as pq
 
 from .config import GHOST_KINDS, PLACEMENTS
 from .errors import DatasetError
+from .intervals import recorded
 from .manifest import shard_job
 from .reader import flat_values, binary_block, check_shard_file, open_dataset
 from .schema import EXPERT_MODES, HAZARD_CAUSES, ROUTE_COMMANDS, check_schema, schema_info
@@ -39,6 +41,7 @@ def validate_dataset(root: str | Path, check_hashes: bool = True) -> dict:
     ds = open_dataset(root)
     root = ds.root
     cfg = ds.config
+    recorded(ds.manifest, f"{root}/manifest.json")  # a merge's scene intervals, each entry and its seeds
     listed = {s["path"] for s in ds.shards}
     on_disk = {p.relative_to(root).as_posix() for pattern in ("data/**/*.parquet", "split=*/**/*.parquet")
                for p in root.glob(pattern)}  # version 3 and version 2 layouts

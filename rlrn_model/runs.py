@@ -109,8 +109,8 @@ def imitation_loss(pred: torch.Tensor, target: torch.Tensor, missed_brake_weight
     """The paper's L, averaged over the batch, with the brake's squared error weighted by
     ``missed_brake_weight`` where the prediction brakes less than the expert (``train.missed_brake_weight``;
     1, the default, is the paper's L), and each row's error by ``row_weight`` where given (``train.row_weight``
-    "time": weights of mean 1 over the training rows, so the batch mean stays the weighted loss's unbiased
-    estimate). Shapes: pred (B, 3), target (B, 3), row_weight (B,) -> scalar.
+    "time": weights of mean 1 per input over the rows trained on, so the batch mean estimates the weighted
+    mean over them). Shapes: pred (B, 3), target (B, 3), row_weight (B,) -> scalar.
 
     Where the inputs cannot tell a real car from a ghost, the squared error's minimiser is the mean brake of the
     two; a weight w moves it to their w / (1 + w) expectile, towards the real car's brake: a missed brake beside

@@ -46,7 +46,7 @@ from rlrn_common.files import (Locked, WriteError, check_writable_dir, exclusive
                                remove_empty_dirs, write_atomic)
 from rlrn_common.settings import first_difference
 from rlrn_data.errors import DatasetError
-from rlrn_data.reader import DatasetLike, SampleSet, close_ahead_masks, reopenable, time_weights
+from rlrn_data.reader import DatasetLike, SampleSet, close_ahead_masks, reopenable, scene_bucket, time_weights
 
 from . import checkpoint as ckpt
 from . import distributed as D
@@ -63,6 +63,8 @@ CACHE_VERSION = 1  # bump when stage 1-2 training changes meaning
 STAGES = ("init", "trajectory_ae", "scene_vae", "confidence", "imitation")
 STAGE_NUMBER = {"trajectory_ae": 1, "scene_vae": 2, "confidence": 3, "imitation": 4}
 RESUMABLE_CHANGES = ("train.imitation.epochs", "train.progress")  # may differ when resuming
+ADDED_SETTINGS = {"missed_brake_weight": 1.0, "ghost_loss_weight": 0.0, "row_weight": "equal"}  # train settings
+# added after runs were made: what those runs ran with
 ROW_WEIGHT = "row_weight"  # the light column of train.row_weight "time"'s weights (time_row_weights)
 
 
@@ -138,8 +140,10 @@ def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) ->
     96,000 train rows of a third DAgger round on ``default``, the whole of a 24 GB machine)."""
     fit_scenes, val_scenes = scene_ranges(train)
     rows = dataset.load("train", n_normal=spec.n_normal, n_ghost=spec.n_ghost)
-    if train.row_weight == "time":
-        rows = rows.with_column(ROW_WEIGHT, time_row_weights(dataset, rows))
+    if train.row_weight == "time":  # a mean of 1 per input over the rows trained on
+        bucket = scene_bucket(rows.column("scene_id"))
+        rows = rows.with_column(ROW_WEIGHT, time_row_weights(dataset, rows, (bucket >= fit_scenes[0])
+                                                             & (bucket < fit_scenes[1])))
     train_set, val_set = rows.in_scenes(*fit_scenes), rows.in_scenes(*val_scenes)
     if not len(train_set):
         raise DatasetError(f"{dataset.root}: no rows of split=train fall in scene range [{fit_scenes[0]}, "
@@ -150,15 +154,17 @@ def load_train_val(dataset: DatasetLike, spec: ModelSpec, train: TrainConfig) ->
     return train_set, val_set
 
 
-def time_row_weights(dataset: DatasetLike, rows: SampleSet) -> np.ndarray:
+def time_row_weights(dataset: DatasetLike, rows: SampleSet, norm: np.ndarray | None = None) -> np.ndarray:
     """(n,) float32: ``train.row_weight = "time"``'s weight of each row, the driving time it stands for
-    within its input (:func:`rlrn_data.intervals.time_weights`, by the dataset's ``scene_intervals``)."""
+    within its input (:func:`rlrn_data.intervals.time_weights`, by the dataset's ``scene_intervals``), of mean
+    1 per input over the rows ``norm`` marks (default: all)."""
     intervals = getattr(dataset, "scene_intervals", None)
     if intervals is None:
         raise ConfigError(f"train.row_weight = 'time' needs a dataset that records how often it took its scenes; "
                           f"{dataset.root} does not (use train.row_weight=equal)")
     action, mode = rows.column("action"), rows.column("expert_mode")
-    return time_weights(rows.column("seed"), action[:, BRAKE], mode, intervals(), str(dataset.root)).astype(np.float32)
+    return time_weights(rows.column("seed"), action[:, BRAKE], mode, intervals(), str(dataset.root),
+                        norm).astype(np.float32)
 
 
 # -- stages 1-3 ---------------------------------------------------------------------------------
@@ -464,6 +470,10 @@ def open_run(run: RunDir, resolved: dict[str, Any], resume: bool) -> None:
         new = json.loads(json.dumps(resolved))
         if "inputs" not in (old.get("dataset") or {}):  # a run of before fit recorded its inputs
             new.get("dataset", {}).pop("inputs", None)
+        train_old = (old.get("config") or {}).get("train")
+        for key, default in ADDED_SETTINGS.items():  # a run of before the setting ran with its default
+            if isinstance(train_old, dict) and key not in train_old:
+                train_old[key] = default
         for key in RESUMABLE_CHANGES:
             section, *rest = key.split(".")
             for cfg in (old, new):

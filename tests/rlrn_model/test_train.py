@@ -159,7 +159,7 @@ def test_row_weight_time_weighs_the_rows_by_the_time_they_stand_for(braking_data
     crit = np.concatenate([(p.column("action")[:, 2] >= 0.5) | (p.column("expert_mode") == 4) for p in (fit_part, val_part)])
     assert crit.sum() >= 10 and (~crit).sum() >= 10 and (brake[crit] >= 0.5).any()
     assert np.allclose(w[crit] * 5, w[~crit][0]) and np.allclose(w[~crit], w[~crit][0])
-    assert w.mean() == pytest.approx(1.0, rel=1e-5)
+    assert fit_part.column(train_mod.ROW_WEIGHT).mean() == pytest.approx(1.0, rel=1e-5)  # over the rows trained on
     recs = [_fit(ds, tmp_path, run_id=f"t{i}", overrides={"train.row_weight": "time"}) for i in range(2)]
     run = tmp_path / "runs" / "rlrn-t" / "t0"
     assert json.loads((run / "config.json").read_text())["config"]["train"]["row_weight"] == "time"
@@ -286,6 +286,26 @@ def test_resume_equals_an_uninterrupted_run(synthetic_dataset, tmp_path):
     assert [h["val_loss"] for h in hist] == [h["val_loss"] for h in straight]
     with pytest.raises(CheckpointError, match="other settings"):
         _fit(synthetic_dataset, tmp_path, run_id="resumed", resume=True, overrides={**over, "train.batch_size": 8})
+
+
+def test_a_run_of_before_a_setting_resumes_with_its_default_and_not_with_another(synthetic_dataset, tmp_path):
+    """A run made before train.row_weight (and the other added settings) existed ran with their defaults:
+    its config.json lacks them, and it resumes; asked for another value, it is refused naming the setting."""
+    def killed(epoch, state):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    over = {"train.imitation.epochs": 2}
+    with pytest.raises(KeyboardInterrupt):
+        _fit(synthetic_dataset, tmp_path, run_id="old", overrides=over, on_epoch_end=killed)
+    path = tmp_path / "runs/rlrn-t/old/config.json"
+    cfg = json.loads(path.read_text())
+    for key in train_mod.ADDED_SETTINGS:
+        del cfg["config"]["train"][key]
+    path.write_text(json.dumps(cfg))
+    with pytest.raises(CheckpointError, match=r"other settings \(config.train.missed_brake_weight: 1.0 then, 2.0 now\)"):
+        _fit(synthetic_dataset, tmp_path, run_id="old", resume=True, overrides={**over, "train.missed_brake_weight": 2.0})
+    assert _fit(synthetic_dataset, tmp_path, run_id="old", resume=True, overrides=over)["epochs_done"] == 2
 
 
 def test_nan_loss_stops_and_keeps_the_last_good_checkpoint(synthetic_dataset, tmp_path, monkeypatch):
