@@ -8,10 +8,9 @@ seconds (where the critical interval does not divide the regular one, the regula
 grid come on top: :meth:`SceneIntervals.critical_seconds`). On ``default`` the expert's own data takes its
 critical scenes 5x as densely as the others (0.2 s against 1 s), and a DAgger round of the defaults 25x (0.2 s
 against 5 s): 17-23 % of such a round's rows brake hard where about one in a hundred of its driving seconds
-does. ``train.row_weight = "time"``
-(:func:`time_weights`) weighs each row by the time it stands for, so that the loss is the mean over the
-driving, as DAgger's objective is; critical sampling then gives more distinct brake states without
-moving the learner's prior towards braking.
+does. ``train.row_weight = "time"`` (:func:`time_weights`) weighs each row by the time it stands for, so
+that the loss is the mean over the driving, as DAgger's objective is; critical sampling then gives more
+distinct brake states without moving the learner's prior towards braking.
 
 A dataset built in one go has one :class:`SceneIntervals`, from its config. A merge (:mod:`rlrn_data.merge`)
 records those of each of its inputs in its manifest (``scene_intervals``), since each DAgger round has its

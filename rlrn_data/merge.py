@@ -29,11 +29,11 @@ from rlrn_common.settings import first_difference
 
 from . import storage
 from .build import split_figures
-from .intervals import IntervalsUnknown
 from .card import write_card
 from .collector import plan_jobs
 from .config import DatasetConfig, PerturbConfig, RolloutConfig
 from .errors import ConfigError, DatasetError, RlrnDataError
+from .intervals import IntervalsUnknown
 from .manifest import shard_job
 from .reader import check_out_not_inside_a_dataset, open_dataset
 from .writer import MANIFEST, STATE_DIR, BuildLocked, build_lock, os_reason, versions, write_manifest

@@ -131,7 +131,7 @@ class TrainConfig:
     # "equal": every row the same (the paper). "time": by the driving time it stands for within its own dataset
     # (rlrn_data.intervals.time_weights): critical-state sampling takes the expert's hard brakes 5x (the expert's
     # data of default) to 25x (a DAgger round of the defaults) as densely as the rest, which "equal" trains on as
-    # if they were that common. Stages 1-3 and the tables' figures are not weighted
+    # if they were that common. Stage 4's ghost loss, stages 1-3 and the tables' figures are not weighted
     row_weight: str = "equal"
     keep_checkpoints: int = 2  # [files] the newest checkpoints kept (older ones are pruned)
     progress: bool = True  # show tqdm bars (epoch, loss, samples/s)

@@ -27,10 +27,11 @@ finished run (its model, preset, settings and training dataset D_0), round k = 1
    split stays as it is, so offline tables stay comparable;
 4. **trains** the same model with the same preset and settings on the aggregate
    (``<out>/runs/<model>/round-k``); ``--row-weight time`` trains it with ``train.row_weight = "time"``
-   (each row weighed by the driving time it stands for, :mod:`rlrn_data.intervals`: a round's critical scenes
-   come 25x as densely as its others at the defaults) where the run was trained with the paper's equal rows. Every stage runs again: the aggregate is another dataset (its content
-   id keys the stage 1-2 cache), and the frozen encoders of stages 1-2 should see the states the policy
-   visits, not only the expert's.
+   (each row weighed by the driving time it stands for, :mod:`rlrn_data.intervals`: a round's critical
+   scenes come 25x as densely as its others at the defaults) where the run was trained with the paper's
+   equal rows. Every stage runs again: the aggregate is another dataset (its content id keys the stage 1-2
+   cache), and the frozen encoders of stages 1-2 should see the states the policy visits, not only the
+   expert's.
 
 Every step resumes: a round's build resumes as any build, a finished merge or run is kept (a damaged one is
 redone: the build checks its shards, ``fit --resume`` its checkpoints), and the same run and seed give the
