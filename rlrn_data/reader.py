@@ -36,8 +36,8 @@ from rlrn_common.settings import settings_hash
 
 from .config import DatasetConfig
 from .errors import ConfigError, DatasetError
-from .intervals import (IntervalsUnknown, SceneIntervals, of_config, recorded,  # noqa: F401 (time_weights: for
-                        time_weights)  # rlrn_model)
+from .intervals import IntervalsUnknown, SceneIntervals, of_config, recorded
+from .intervals import time_weights  # noqa: F401 (the model side reads rlrn_data through this module)
 from .manifest import check_manifest
 from .schema import COLUMN_NAMES, OLD_SCHEMAS, READABLE_SCHEMA_VERSIONS, SchemaInfo, check_schema, schema_info
 from .storage import Location, ObjectPath, as_argument, is_uri, location, reopenable as _reopenable
@@ -305,9 +305,9 @@ class Dataset:
                                        f"before they were recorded), and its input {root} cannot be read ({e}); "
                                        f"merge its inputs again with `rlrn-data merge`") from None
             if inp.fingerprint != entry.get("fingerprint"):
-                raise IntervalsUnknown(f"{self.root}: this merge does not record its inputs' scene intervals, and its "
-                                   f"input {root} has changed since (fingerprint {inp.fingerprint}, merged "
-                                   f"{entry.get('fingerprint')}); merge its inputs again with `rlrn-data merge`")
+                raise IntervalsUnknown(f"{self.root}: this merge does not record its inputs' scene intervals, and "
+                                       f"its input {root} has changed since (fingerprint {inp.fingerprint}, merged "
+                                       f"{entry.get('fingerprint')}); merge its inputs again with `rlrn-data merge`")
             out += inp.scene_intervals()
         return out
 
